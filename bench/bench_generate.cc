@@ -1,0 +1,100 @@
+// Generator speed at 1920x1080 with every effect on (shadows, antialiasing,
+// motion blur, noise, vignetting, distortion, image circle), and the cost of
+// each effect by switching it off. Run: build/lapose_bench
+#include <benchmark/benchmark.h>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include "lapose/synth/generator.h"
+
+namespace lapose {
+namespace {
+
+struct Scene {
+  GeneratorOptions o;
+  CameraSetup cam;
+  FloorTexture tex;
+  ToolMotion motion;
+  Scene()
+      : motion(ToolMotion::Create(PathKind::kSpiral, WorkspaceOptions{}, MotionOptions{}, 50, 10, 4)) {
+    o.scopes.resize(1);
+    o.scopes[0].circular_field_probability = 1.0;
+    cam = MakeCameraSetups(o)[0];
+    tex = MakeFloorTexture(BackgroundKind::kAbdomen, {340, 280}, {0, 0}, 8);
+  }
+  FrameRequest Request(int i) const {
+    FrameRequest q;
+    auto pose = [&](double t) {
+      const ToolStateWorld s = motion.At(t);
+      ToolPose p;
+      p.tip_in_cam_mm = cam.ToCam(s.tip_mm);
+      p.axis_in_cam = cam.cam_from_world_R * s.axis;
+      p.x_in_cam = cam.cam_from_world_R * s.x_axis;
+      p.jaw_opening_deg = s.jaw_opening_deg;
+      return p;
+    };
+    const double t = i / 30.0;
+    q.pose = pose(t);
+    q.pose_exposure_start = pose(t - 1 / 120.0);
+    q.pose_exposure_end = pose(t + 1 / 120.0);
+    q.noise_seed = i;
+    return q;
+  }
+};
+
+const Scene& TheScene() {
+  static const Scene s;
+  return s;
+}
+
+// arg: 0 all effects, 1 no shadows, 2 no antialiasing, 3 no motion blur, 4 no noise
+void BM_RenderFrame1080p(benchmark::State& state) {
+  const Scene& s = TheScene();
+  RenderOptions ro = s.o.render;
+  switch (state.range(0)) {
+    case 1: ro.shadows = false; break;
+    case 2: ro.antialias = false; break;
+    case 3: ro.motion_blur = false; break;
+    case 4: ro.read_noise = ro.shot_noise = 0; break;
+    default: break;
+  }
+  ToolGeometry tool(s.o.tool);
+  SceneRenderer r(s.cam, tool, ro);
+  r.SetBackground(s.tex);
+  int i = 0;
+  for (auto _ : state) {
+    RenderedFrame f = r.Render(s.Request(i++ % 300), ToolAppearance{});
+    benchmark::DoNotOptimize(f.bgr.data);
+  }
+  state.counters["fps"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_RenderFrame1080p)->Arg(0)->Arg(1)->Arg(2)->Arg(3)->Arg(4)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void BM_EncodeJpegAndMask1080p(benchmark::State& state) {
+  const Scene& s = TheScene();
+  ToolGeometry tool(s.o.tool);
+  SceneRenderer r(s.cam, tool, s.o.render);
+  r.SetBackground(s.tex);
+  const RenderedFrame f = r.Render(s.Request(5), ToolAppearance{});
+  std::vector<uint8_t> buf;
+  for (auto _ : state) {
+    cv::imencode(".jpg", f.bgr, buf, {cv::IMWRITE_JPEG_QUALITY, 90});
+    cv::imencode(".png", f.labels, buf, {cv::IMWRITE_PNG_COMPRESSION, 1});
+    benchmark::DoNotOptimize(buf.data());
+  }
+}
+BENCHMARK(BM_EncodeJpegAndMask1080p)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void BM_FloorTexture(benchmark::State& state) {
+  uint64_t seed = 0;
+  for (auto _ : state) {
+    FloorTexture t = MakeFloorTexture(static_cast<BackgroundKind>(state.range(0)), {340, 280}, {0, 0}, seed++);
+    benchmark::DoNotOptimize(t.albedo.data);
+  }
+}
+BENCHMARK(BM_FloorTexture)->DenseRange(0, 3)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+}  // namespace
+}  // namespace lapose
+
+BENCHMARK_MAIN();

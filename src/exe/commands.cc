@@ -1,0 +1,219 @@
+#include "exe/commands.h"
+
+#include <CLI/CLI.hpp>
+#include <atomic>
+#include <csignal>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
+
+#include "lapose/annotate/annotate.h"
+#include "lapose/calibrate/calibrate.h"
+#include "lapose/dataset/dataset.h"
+#include "lapose/synth/generator.h"
+#include "lapose/util/config.h"
+#include "lapose/util/error.h"
+
+namespace lapose {
+namespace {
+
+std::atomic<bool> g_cancel{false};
+void OnSignal(int) { g_cancel = true; }
+
+// CLI11 prints its own message for bad flags; map to our exit codes.
+int ParseOrExit(CLI::App& app, int argc, char** argv, bool* exit_now) {
+  *exit_now = false;
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    *exit_now = true;
+    return app.exit(e);
+  }
+  return 0;
+}
+
+GeneratorOptions LoadGeneratorOptions(const std::string& config) {
+  GeneratorOptions o;
+  if (!config.empty()) o.UpdateFromJson(LoadConfigFile(config), "config '" + config + "'");
+  return o;
+}
+
+void PrintReport(const GenerateReport& r, const std::string& out) {
+  std::printf("%s: %d frames, %d images in %.1f s (%.2f images/s), %.1f MB\n", out.c_str(), r.frames, r.images,
+              r.seconds, r.images_per_s, r.bytes / 1e6);
+}
+
+// Draws the ground truth on a frame: points, edge lines, tip.
+void DrawGroundTruth(cv::Mat& img, const GroundTruthRow& r) {
+  if (r.edges_valid) {
+    for (const EdgeLine2d* e : {&r.edge_left, &r.edge_right})
+      cv::line(img, cv::Point2d(e->u0_px, e->v0_px), cv::Point2d(e->u1_px, e->v1_px), cv::Scalar(255, 200, 0), 1,
+               cv::LINE_AA);
+  }
+  for (int k = 0; k < 5; ++k) {
+    if (!r.points[k].present) continue;
+    const cv::Point2d p(r.points[k].u_px, r.points[k].v_px);
+    cv::circle(img, p, k == 0 ? 7 : 5, k == 0 ? cv::Scalar(0, 0, 255) : cv::Scalar(0, 255, 255), 2, cv::LINE_AA);
+    cv::putText(img, std::to_string(k + 1), p + cv::Point2d(8, -8), cv::FONT_HERSHEY_SIMPLEX, 0.6,
+                cv::Scalar(0, 255, 255), 1, cv::LINE_AA);
+  }
+  char buf[160];
+  std::snprintf(buf, sizeof(buf), "frame %d cam %d  tip (%.1f, %.1f, %.1f) mm  %s / %s", r.frame, r.camera,
+                r.tip_in_cam_mm.x(), r.tip_in_cam_mm.y(), r.tip_in_cam_mm.z(), r.background.c_str(), r.path.c_str());
+  cv::putText(img, buf, cv::Point(20, 40), cv::FONT_HERSHEY_SIMPLEX, 0.9, cv::Scalar(255, 255, 255), 2, cv::LINE_AA);
+}
+
+}  // namespace
+
+int RunGenerate(int argc, char** argv) {
+  CLI::App app("Render a synthetic box-trainer dataset with exact 3D ground truth (docs/dataset-format.md).",
+               "lapose generate");
+  std::string out, config, background_dir, print_config;
+  int frames = -1, width = -1, height = -1, seq = -1;
+  long long seed = -1;
+  bool overwrite = false, quiet = false, video = false, png = false;
+  app.add_option("--out", out, "output dataset folder");
+  app.add_option("--frames", frames, "time steps (each rendered by every scope)");
+  app.add_option("--seed", seed, "random seed (same seed and options: identical dataset)");
+  app.add_option("--config", config, "YAML or JSON file overriding the defaults")->check(CLI::ExistingFile);
+  app.add_option("--print-config", print_config, "print the effective options as yaml or json and exit")
+      ->expected(0, 1)
+      ->default_str("yaml");
+  app.add_option("--background-dir", background_dir, "folder of user background images (adds user_images)");
+  app.add_option("--width", width, "image width (px)");
+  app.add_option("--height", height, "image height (px)");
+  app.add_option("--sequence-frames", seq, "frames per sequence (one path and background each)");
+  app.add_flag("--video", video, "also write one MP4 per scope");
+  app.add_flag("--png", png, "write PNG frames instead of JPEG");
+  app.add_flag("--overwrite", overwrite, "replace the contents of a non-empty output folder");
+  app.add_flag("--quiet", quiet, "no progress line");
+  bool exit_now;
+  const int rc = ParseOrExit(app, argc, argv, &exit_now);
+  if (exit_now) return rc;
+  GeneratorOptions o = LoadGeneratorOptions(config);
+  if (frames >= 0) o.frames = frames;
+  if (seed >= 0) o.seed = static_cast<uint64_t>(seed);
+  if (width > 0) o.image_width = width;
+  if (height > 0) o.image_height = height;
+  if (seq > 0) o.sequence_frames = seq;
+  if (video) o.output.write_video = true;
+  if (png) o.output.image_format = "png";
+  if (!background_dir.empty()) {
+    o.appearance.background_dir = background_dir;
+    if (std::find(o.appearance.backgrounds.begin(), o.appearance.backgrounds.end(), "user_images") ==
+        o.appearance.backgrounds.end())
+      o.appearance.backgrounds.push_back("user_images");
+  }
+  if (app.count("--print-config")) {
+    o.Check();
+    if (print_config == "json")
+      std::cout << o.ToJson().dump(2) << "\n";
+    else
+      std::cout << "# lapose generate options (lapose " << LAPOSE_VERSION << ")\n" << ToYaml(o.ToJson());
+    return 0;
+  }
+  if (out.empty()) throw InputError("--out DIR is required (the dataset folder to write)");
+  std::signal(SIGINT, OnSignal);
+  std::signal(SIGTERM, OnSignal);
+  const GenerateReport r = GenerateDataset(o, out, overwrite, !quiet, &g_cancel);
+  if (!r.complete) {
+    std::fprintf(stderr, "lapose generate: interrupted after %d images; '%s' has no manifest.json and is incomplete\n",
+                 r.images, out.c_str());
+    return 130;
+  }
+  PrintReport(r, out);
+  return 0;
+}
+
+int RunDemo(int argc, char** argv) {
+  CLI::App app("Generate a short synthetic box-trainer video with ground truth and an annotated preview.",
+               "lapose demo");
+  std::string out = "lapose-demo";
+  int frames = 90;
+  app.add_option("--out", out, "output folder")->capture_default_str();
+  app.add_option("--frames", frames, "frames")->capture_default_str();
+  bool exit_now;
+  const int rc = ParseOrExit(app, argc, argv, &exit_now);
+  if (exit_now) return rc;
+  GeneratorOptions o;
+  o.frames = frames;
+  o.sequence_frames = std::max(1, frames / 3);
+  o.scopes.resize(1);
+  o.output.write_video = true;
+  const std::string data = (std::filesystem::path(out) / "dataset").string();
+  std::signal(SIGINT, OnSignal);
+  const GenerateReport r = GenerateDataset(o, data, true, true, &g_cancel);
+  if (!r.complete) return 130;
+  PrintReport(r, data);
+  // Preview: the rendered frames with the ground truth drawn on them.
+  const Dataset ds = Dataset::Open(data);
+  const std::string preview = (std::filesystem::path(out) / "preview.mp4").string();
+  cv::VideoWriter vw(preview, cv::VideoWriter::fourcc('m', 'p', '4', 'v'), o.fps,
+                     cv::Size(o.image_width, o.image_height));
+  if (!vw.isOpened()) throw InputError("cannot write '" + preview + "'");
+  for (const auto& row : ds.rows()) {
+    cv::Mat img = cv::imread((std::filesystem::path(data) / row.image).string());
+    DrawGroundTruth(img, row);
+    vw.write(img);
+  }
+  std::printf("preview with ground truth: %s\nframes, masks, labels, ground truth: %s\n", preview.c_str(), data.c_str());
+  std::printf("(the tracker itself arrives with the pipeline issues; see README)\n");
+  return 0;
+}
+
+}  // namespace lapose
+
+namespace lapose {
+
+int RunCalibrate(int argc, char** argv) {
+  CLI::App app("Scope intrinsics from chessboard images or a video (OpenCV calibration), written as OpenCV YAML.",
+               "lapose calibrate");
+  std::string input, out, board = "9x6";
+  CalibrateOptions o;
+  app.add_option("--input", input, "folder of chessboard images, or a video")->required();
+  app.add_option("--out", out, "calibration YAML to write")->required();
+  app.add_option("--board", board, "inner corners, COLSxROWS")->capture_default_str();
+  app.add_option("--square-mm", o.square_mm, "square size (mm)")->capture_default_str();
+  app.add_option("--max-views", o.max_views, "most frames taken from a video")->capture_default_str();
+  app.add_option("--distortion-coefficients", o.distortion_coefficients, "5, or 8 (rational model)")->capture_default_str();
+  bool exit_now;
+  const int rc = ParseOrExit(app, argc, argv, &exit_now);
+  if (exit_now) return rc;
+  if (std::sscanf(board.c_str(), "%dx%d", &o.board_cols, &o.board_rows) != 2)
+    throw InputError("--board must look like 9x6 (inner corners, columns x rows), not '" + board + "'");
+  const auto views = LoadCalibrationViews(input, o);
+  std::fprintf(stderr, "calibrate: %zu views from %s\n", views.size(), input.c_str());
+  const CalibrationResult r = Calibrate(views, o);
+  r.camera.Save(out);
+  std::printf("board found in %zu of %d views\nfx %.2f  fy %.2f  cx %.2f  cy %.2f px\nreprojection RMS %.3f px\n",
+              r.views_used.size(), r.views_tried, r.camera.fx(), r.camera.fy(), r.camera.cx(), r.camera.cy(), r.rms_px);
+  for (size_t i = 0; i < r.views_used.size(); ++i)
+    std::printf("  %-24s %.3f px\n", r.views_used[i].c_str(), r.view_rms_px[i]);
+  std::printf("wrote %s\n", out.c_str());
+  return 0;
+}
+
+int RunAnnotate(int argc, char** argv) {
+  CLI::App app("Labels and ground truth for real box-trainer video from per-frame tool poses (marker, robot, EM).",
+               "lapose annotate");
+  AnnotateOptions o;
+  app.add_option("--input", o.input, "video file or frame folder")->required();
+  app.add_option("--poses", o.poses_csv, "CSV: frame,tip_x_mm,tip_y_mm,tip_z_mm,axis_x,axis_y,axis_z[,jaw_opening_deg]")->required();
+  app.add_option("--camera", o.camera_yaml, "OpenCV calibration YAML of the scope")->required();
+  app.add_option("--out", o.out_dir, "dataset folder to write")->required();
+  app.add_option("--shaft-radius-mm", o.shaft_radius_mm, "shaft radius (mm)")->capture_default_str();
+  app.add_option("--point-spacing-mm", o.point_spacing_mm, "spacing of the five shaft points (mm)")->capture_default_str();
+  app.add_flag("--overwrite", o.overwrite, "replace a non-empty output folder");
+  bool exit_now;
+  const int rc = ParseOrExit(app, argc, argv, &exit_now);
+  if (exit_now) return rc;
+  const AnnotateReport r = Annotate(o);
+  std::printf("%d frames read, %d labelled, %d without a pose; dataset in %s\n", r.frames_read, r.frames_labelled,
+              r.frames_without_pose, o.out_dir.c_str());
+  return 0;
+}
+
+}  // namespace lapose

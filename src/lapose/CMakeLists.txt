@@ -1,0 +1,37 @@
+# One library; one folder per area. Tests sit beside the sources they test.
+set(LAPOSE_SOURCES
+  util/config.cc
+  util/progress.cc
+  camera/camera.cc
+  synth/tool_model.cc
+  synth/motion.cc
+  synth/background.cc
+  synth/renderer.cc
+  synth/generator.cc
+  dataset/dataset.cc
+  calibrate/calibrate.cc
+  annotate/annotate.cc
+)
+add_library(lapose_lib ${LAPOSE_SOURCES})
+target_include_directories(lapose_lib PUBLIC ${PROJECT_SOURCE_DIR}/src)
+target_link_libraries(lapose_lib PUBLIC ${OpenCV_LIBS} Eigen3::Eigen nlohmann_json::nlohmann_json Threads::Threads)
+target_compile_definitions(lapose_lib PUBLIC LAPOSE_VERSION="${PROJECT_VERSION}")
+set_target_properties(lapose_lib PROPERTIES OUTPUT_NAME lapose)
+
+if(LAPOSE_BUILD_TESTS)
+  set(LAPOSE_TESTS
+    util/config_test.cc
+    camera/camera_test.cc
+    synth/tool_model_test.cc
+    synth/motion_test.cc
+    synth/renderer_test.cc
+    synth/generator_test.cc
+    dataset/dataset_test.cc
+    calibrate/calibrate_test.cc
+    annotate/annotate_test.cc
+  )
+  add_executable(lapose_tests ${LAPOSE_TESTS})
+  target_link_libraries(lapose_tests PRIVATE lapose_lib GTest::gtest_main)
+  gtest_discover_tests(lapose_tests DISCOVERY_TIMEOUT 60
+                       PROPERTIES ENVIRONMENT "OPENCV_LOG_LEVEL=ERROR")
+endif()

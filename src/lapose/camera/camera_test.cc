@@ -1,0 +1,82 @@
+#include "lapose/camera/camera.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <random>
+
+#include "lapose/util/error.h"
+
+namespace lapose {
+namespace {
+
+CameraModel DistortedScope() {
+  return CameraModel(1920, 1080, 1371.0, 1368.0, 955.2, 541.7, {-0.28, 0.09, 0.0008, -0.0005, -0.012});
+}
+
+TEST(Camera, FromFovMatchesConventions) {
+  const CameraModel cam = CameraModel::FromHorizontalFov(1920, 1080, 70.0);
+  EXPECT_NEAR(cam.fx(), 1371.0, 1.0);
+  EXPECT_DOUBLE_EQ(cam.cx(), 959.5);
+  EXPECT_DOUBLE_EQ(cam.cy(), 539.5);
+  const cv::Point2d c = cam.Project(Eigen::Vector3d(0, 0, 100));
+  EXPECT_DOUBLE_EQ(c.x, 959.5);
+}
+
+TEST(Camera, ProjectBackProjectRoundTripWithDistortion) {
+  const CameraModel cam = DistortedScope();
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(0, 1919), v(0, 1079);
+  for (int i = 0; i < 200; ++i) {
+    const cv::Point2d px(u(rng), v(rng));
+    const Eigen::Vector3d ray = cam.BackProject(px);
+    EXPECT_NEAR(ray.norm(), 1.0, 1e-12);
+    const cv::Point2d back = cam.Project(ray * 87.0);
+    EXPECT_NEAR(back.x, px.x, 1e-6);
+    EXPECT_NEAR(back.y, px.y, 1e-6);
+  }
+}
+
+TEST(Camera, SaveLoadRoundTripAndOpenCvSampleFormat) {
+  const auto dir = std::filesystem::temp_directory_path();
+  const std::string path = (dir / "lapose_cam.yaml").string();
+  DistortedScope().Save(path);
+  const CameraModel back = CameraModel::Load(path);
+  EXPECT_EQ(back.width(), 1920);
+  EXPECT_DOUBLE_EQ(back.fy(), 1368.0);
+  ASSERT_EQ(back.distortion().size(), 5u);
+  EXPECT_DOUBLE_EQ(back.distortion()[0], -0.28);
+
+  // Exactly the layout OpenCV's calibration sample writes (extra keys ignored).
+  const std::string sample = (dir / "lapose_sample.yml").string();
+  std::ofstream(sample) << "%YAML:1.0\n---\ncalibration_time: \"x\"\nnr_of_frames: 20\nimage_width: 640\n"
+                           "image_height: 480\nflags: 0\ncamera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n"
+                           "   dt: d\n   data: [ 500., 0., 319.5, 0., 500., 239.5, 0., 0., 1. ]\n"
+                           "distortion_coefficients: !!opencv-matrix\n   rows: 5\n   cols: 1\n   dt: d\n"
+                           "   data: [ 0.1, -0.2, 0., 0., 0.05 ]\navg_reprojection_error: 0.3\n";
+  const CameraModel s = CameraModel::Load(sample);
+  EXPECT_EQ(s.width(), 640);
+  EXPECT_DOUBLE_EQ(s.fx(), 500.0);
+  EXPECT_DOUBLE_EQ(s.distortion()[4], 0.05);
+}
+
+TEST(Camera, BadFilesAreClearErrors) {
+  const auto dir = std::filesystem::temp_directory_path();
+  EXPECT_THROW(CameraModel::Load((dir / "nope.yaml").string()), InputError);
+  const std::string missing = (dir / "lapose_missing.yaml").string();
+  std::ofstream(missing) << "%YAML:1.0\nimage_width: 640\nimage_height: 480\n";
+  try {
+    CameraModel::Load(missing);
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("camera_matrix"), std::string::npos);
+  }
+  const std::string negative = (dir / "lapose_neg.yaml").string();
+  std::ofstream(negative) << "%YAML:1.0\nimage_width: 640\nimage_height: 480\ncamera_matrix: !!opencv-matrix\n"
+                             "   rows: 3\n   cols: 3\n   dt: d\n   data: [ -5., 0., 319.5, 0., 500., 239.5, 0., 0., 1. ]\n";
+  EXPECT_THROW(CameraModel::Load(negative), InputError);
+}
+
+}  // namespace
+}  // namespace lapose
