@@ -194,7 +194,12 @@ Dataset Dataset::Open(const std::string& dir) {
   }
   if (!ds.manifest_.value("complete", false))
     throw InputError("dataset '" + dir + "': manifest.json says the dataset is incomplete");
-  for (const auto& c : ds.manifest_.at("cameras")) ds.cameras_.push_back(CameraModel::Load((fs::path(dir) / c.get<std::string>()).string()));
+  if (!ds.manifest_.contains("cameras") || !ds.manifest_["cameras"].is_array() || !ds.manifest_.contains("point_spacing_mm"))
+    throw InputError("dataset '" + dir + "': manifest.json lacks 'cameras' or 'point_spacing_mm'");
+  for (const auto& c : ds.manifest_.at("cameras")) {
+    if (!c.is_string()) throw InputError("dataset '" + dir + "': manifest.json 'cameras' must list file names");
+    ds.cameras_.push_back(CameraModel::Load((fs::path(dir) / c.get<std::string>()).string()));
+  }
   ds.rows_ = ReadGroundTruthCsv((fs::path(dir) / "ground_truth.csv").string());
   for (const auto& r : ds.rows_)
     if (r.camera < 0 || r.camera >= static_cast<int>(ds.cameras_.size()))

@@ -27,11 +27,11 @@ ToolPose ToCam(const CameraSetup& cam, const ToolStateWorld& s) {
   return p;
 }
 
-char FileSep() { return '/'; }
-
+// Relative path of a per-frame file, e.g. "images/cam0/000042.jpg" (always '/',
+// so the ground truth reads the same on every platform).
 std::string FramePath(const char* folder, int cam, int frame, const char* ext) {
   char buf[96];
-  std::snprintf(buf, sizeof(buf), "%s%ccam%d%c%06d.%s", folder, FileSep(), cam, FileSep(), frame, ext);
+  std::snprintf(buf, sizeof(buf), "%s/cam%d/%06d.%s", folder, cam, frame, ext);
   return buf;
 }
 
@@ -327,14 +327,11 @@ GroundTruthRow MakeGroundTruth(const CameraSetup& cam, const ToolPose& pose, boo
   };
   for (int k = 0; k < 5; ++k) {
     cv::Point2d px;
-    const Eigen::Vector3d P = T + (k * spacing) * a;
-    row.points[k].present = point_present(P, &px);
-    if (P.z() > 1.0) {
-      px = cam.model.Project(P);
+    row.points[k].present = point_present(T + (k * spacing) * a, &px);
+    if (row.points[k].present) {  // an absent point is (0, 0), never a guess
       row.points[k].u_px = px.x;
       row.points[k].v_px = px.y;
     }
-    if (!row.points[k].present) row.points[k].u_px = row.points[k].v_px = 0;
   }
   row.visible = row.points[0].present;
   const auto edges = ShaftTangentEdges(pose, r);
@@ -488,9 +485,8 @@ GenerateReport GenerateDataset(const GeneratorOptions& o, const std::string& out
           if (!ok) throw InputError("cannot write image '" + ip + "' (disk full or not writable?)");
           if (!row.mask.empty() && !cv::imwrite((base / row.mask).string(), img.labels, {cv::IMWRITE_PNG_COMPRESSION, 1}))
             throw InputError("cannot write mask '" + (base / row.mask).string() + "'");
-          if (!yolo.empty() || o.output.write_yolo) {
-            std::ofstream(base / FramePath("labels", c, f, "txt")) << yolo;
-          }
+          // Frames without a visible point get an empty label file: a YOLO negative.
+          if (o.output.write_yolo) std::ofstream(base / FramePath("labels", c, f, "txt")) << yolo;
         });
         ++done;
         progress.Update(done);
