@@ -11,6 +11,7 @@ set(LAPOSE_SOURCES
   dataset/dataset.cc
   calibrate/calibrate.cc
   annotate/annotate.cc
+  pose_estimation/pose_estimation.cc
 )
 add_library(lapose_lib ${LAPOSE_SOURCES})
 target_include_directories(lapose_lib PUBLIC ${PROJECT_SOURCE_DIR}/src)
@@ -29,6 +30,7 @@ if(LAPOSE_BUILD_TESTS)
     dataset/dataset_test.cc
     calibrate/calibrate_test.cc
     annotate/annotate_test.cc
+    pose_estimation/pose_estimation_test.cc
   )
   add_executable(lapose_tests ${LAPOSE_TESTS})
   target_link_libraries(lapose_tests PRIVATE lapose_lib GTest::gtest_main)
