@@ -24,15 +24,7 @@ struct Scene {
   }
   FrameRequest Request(int i) const {
     FrameRequest q;
-    auto pose = [&](double t) {
-      const ToolStateWorld s = motion.At(t);
-      ToolPose p;
-      p.tip_in_cam_mm = cam.ToCam(s.tip_mm);
-      p.axis_in_cam = cam.cam_from_world_R * s.axis;
-      p.x_in_cam = cam.cam_from_world_R * s.x_axis;
-      p.jaw_opening_deg = s.jaw_opening_deg;
-      return p;
-    };
+    auto pose = [&](double t) { return ToolPoseInCam(cam, motion.At(t)); };
     const double t = i / 30.0;
     q.pose = pose(t);
     q.pose_exposure_start = pose(t - 1 / 120.0);

@@ -5,6 +5,7 @@
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -13,6 +14,7 @@
 #include "lapose/annotate/annotate.h"
 #include "lapose/calibrate/calibrate.h"
 #include "lapose/dataset/dataset.h"
+#include "lapose/eval/evaluation.h"
 #include "lapose/synth/generator.h"
 #include "lapose/util/config.h"
 #include "lapose/util/error.h"
@@ -213,6 +215,58 @@ int RunAnnotate(int argc, char** argv) {
   const AnnotateReport r = Annotate(o);
   std::printf("%d frames read, %d labelled, %d without a pose; dataset in %s\n", r.frames_read, r.frames_labelled,
               r.frames_without_pose, o.out_dir.c_str());
+  return 0;
+}
+
+}  // namespace lapose
+
+namespace lapose {
+
+int RunEval(int argc, char** argv) {
+  CLI::App app("Run contour, edge, tip and pose modules over a dataset with ground truth; write per_frame.csv and "
+               "summary.json (and the paper's Table 1 sweep with --sweep).",
+               "lapose eval");
+  std::string data, out, contour = "canny_fast", impl = "fast";
+  EvalOptions e;
+  GeometryPipelineOptions p;
+  bool sweep = false, no_refine = false, quiet = false;
+  app.add_option("--data", data, "dataset folder (lapose generate / annotate)")->required();
+  app.add_option("--out", out, "output folder")->required();
+  app.add_option("--detector", e.detector, "where the five points come from: oracle")->capture_default_str();
+  app.add_option("--oracle-noise-px", e.oracle_noise_px, "oracle: Gaussian noise on each point (px)")->capture_default_str();
+  app.add_option("--oracle-dropout", e.oracle_dropout, "oracle: probability of dropping each of points 3-5")->capture_default_str();
+  app.add_option("--seed", e.seed, "oracle noise seed")->capture_default_str();
+  app.add_option("--max-frames", e.max_frames, "evaluate at most N frames, spread over the dataset (0: all)")->capture_default_str();
+  app.add_option("--camera", e.camera, "only this scope (-1: all)")->capture_default_str();
+  app.add_option("--contour", contour, "canny_paper or canny_fast")->capture_default_str();
+  app.add_option("--edges", impl, "Algorithm 1 implementation: literal or fast")->capture_default_str();
+  app.add_option("--theta-rotate-deg", p.edges.theta_rotate_deg, "θ_rotate (deg)")->capture_default_str();
+  app.add_option("--theta-step-deg", p.edges.theta_rotate_step_deg, "θ_rotate-step (deg)")->capture_default_str();
+  app.add_option("--lambda-shift-px", p.edges.lambda_shift_px, "λ_shift (px)")->capture_default_str();
+  app.add_option("--lambda-step-px", p.edges.lambda_shift_step_px, "λ_shift-step (px)")->capture_default_str();
+  app.add_option("--shaft-radius-mm", p.pose.shaft_radius_mm, "shaft radius (mm)")->capture_default_str();
+  app.add_flag("--no-refine", no_refine, "skip the sub-pixel edge refinement (the paper's lines as they are)");
+  app.add_flag("--sweep", sweep, "the paper's Table 1: λ_shift-step × θ_rotate-step × contour variant");
+  app.add_flag("--quiet", quiet, "no progress line");
+  bool exit_now;
+  const int rc = ParseOrExit(app, argc, argv, &exit_now);
+  if (exit_now) return rc;
+  p.contour.variant = ParseContourVariant(contour);
+  if (impl != "fast" && impl != "literal") throw InputError("--edges must be 'fast' or 'literal'");
+  p.edges.impl = impl == "fast" ? EdgeSearchImpl::kFast : EdgeSearchImpl::kLiteral;
+  p.edges.subpixel_refine = !no_refine;
+  p.contour.roi_margin_px = std::max(p.contour.roi_margin_px, p.edges.lambda_shift_px + 15);
+  const Dataset ds = Dataset::Open(data);
+  if (ds.manifest().contains("shaft_radius_mm") && !app.count("--shaft-radius-mm"))
+    p.pose.shaft_radius_mm = ds.manifest()["shaft_radius_mm"].get<double>();
+  if (sweep) {
+    Sweep(ds, e, p, out, !quiet);
+    std::ifstream md((std::filesystem::path(out) / "sweep.md").string());
+    std::cout << md.rdbuf();
+    return 0;
+  }
+  const Json s = Evaluate(ds, e, p, out, !quiet);
+  std::cout << FormatSummary(s) << "wrote " << out << "/per_frame.csv and summary.json\n";
   return 0;
 }
 

@@ -8,5 +8,6 @@ int RunGenerate(int argc, char** argv);
 int RunDemo(int argc, char** argv);
 int RunCalibrate(int argc, char** argv);
 int RunAnnotate(int argc, char** argv);
+int RunEval(int argc, char** argv);
 
 }  // namespace lapose

@@ -19,6 +19,7 @@ const Command kCommands[] = {
     {"demo", lapose::RunDemo, "generate a short synthetic box-trainer video with ground truth and a preview"},
     {"generate", lapose::RunGenerate, "render a synthetic dataset with exact 3D ground truth"},
     {"calibrate", lapose::RunCalibrate, "scope intrinsics from chessboard images or a video"},
+    {"eval", lapose::RunEval, "run the geometric pipeline over a dataset and measure it (Table 1, --sweep)"},
     {"annotate", lapose::RunAnnotate, "labels for real video from a per-frame pose CSV (marker, robot, EM)"},
 };
 

@@ -12,6 +12,10 @@ set(LAPOSE_SOURCES
   calibrate/calibrate.cc
   annotate/annotate.cc
   pose_estimation/pose_estimation.cc
+  contour_detection/contour_detection.cc
+  edge_detection/edge_detection.cc
+  tip_detection/tip_detection.cc
+  eval/evaluation.cc
 )
 add_library(lapose_lib ${LAPOSE_SOURCES})
 target_include_directories(lapose_lib PUBLIC ${PROJECT_SOURCE_DIR}/src)
@@ -31,6 +35,9 @@ if(LAPOSE_BUILD_TESTS)
     calibrate/calibrate_test.cc
     annotate/annotate_test.cc
     pose_estimation/pose_estimation_test.cc
+    contour_detection/contour_detection_test.cc
+    edge_detection/edge_detection_test.cc
+    eval/evaluation_test.cc
   )
   add_executable(lapose_tests ${LAPOSE_TESTS})
   target_link_libraries(lapose_tests PRIVATE lapose_lib GTest::gtest_main)

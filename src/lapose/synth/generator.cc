@@ -18,15 +18,6 @@ namespace {
 
 Eigen::Vector3d V3(const std::array<double, 3>& a) { return {a[0], a[1], a[2]}; }
 
-ToolPose ToCam(const CameraSetup& cam, const ToolStateWorld& s) {
-  ToolPose p;
-  p.tip_in_cam_mm = cam.ToCam(s.tip_mm);
-  p.axis_in_cam = cam.cam_from_world_R * s.axis;
-  p.x_in_cam = cam.cam_from_world_R * s.x_axis;
-  p.jaw_opening_deg = s.jaw_opening_deg;
-  return p;
-}
-
 // Relative path of a per-frame file, e.g. "images/cam0/000042.jpg" (always '/',
 // so the ground truth reads the same on every platform).
 std::string FramePath(const char* folder, int cam, int frame, const char* ext) {
@@ -265,6 +256,15 @@ void GeneratorOptions::Check() const {
   }
 }
 
+ToolPose ToolPoseInCam(const CameraSetup& cam, const ToolStateWorld& s) {
+  ToolPose p;
+  p.tip_in_cam_mm = cam.ToCam(s.tip_mm);
+  p.axis_in_cam = cam.cam_from_world_R * s.axis;
+  p.x_in_cam = cam.cam_from_world_R * s.x_axis;
+  p.jaw_opening_deg = s.jaw_opening_deg;
+  return p;
+}
+
 std::vector<CameraSetup> MakeCameraSetups(const GeneratorOptions& o) {
   std::vector<CameraSetup> out;
   const Eigen::Vector3d centre = V3(o.workspace.cube_center_mm);
@@ -451,9 +451,9 @@ GenerateReport GenerateDataset(const GeneratorOptions& o, const std::string& out
         }
         FrameRequest req;
         req.tool_present = tool_present;
-        req.pose = ToCam(cams[c], mid);
-        req.pose_exposure_start = ToCam(cams[c], t0);
-        req.pose_exposure_end = ToCam(cams[c], t1);
+        req.pose = ToolPoseInCam(cams[c], mid);
+        req.pose_exposure_start = ToolPoseInCam(cams[c], t0);
+        req.pose_exposure_end = ToolPoseInCam(cams[c], t1);
         req.gain = base_gain * (1 + o.appearance.exposure_drift * std::sin(2 * M_PI * t / drift_period + drift_phase));
         req.noise_seed = MixSeed(o.seed, 0x401E, f, c);
         RenderedFrame img = renderers[c]->Render(req, look);

@@ -90,6 +90,9 @@ struct GeneratorOptions {
   void UpdateFromJson(const Json& j, const std::string& where);
 };
 
+// The tool's pose in a scope's camera frame.
+ToolPose ToolPoseInCam(const CameraSetup& camera, const ToolStateWorld& state);
+
 // Camera setups (intrinsics, placement, circular field) of the dataset.
 std::vector<CameraSetup> MakeCameraSetups(const GeneratorOptions& options);
 

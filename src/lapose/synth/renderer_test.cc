@@ -50,11 +50,7 @@ TEST_P(RendererEdges, SilhouetteLiesOnTheAnalyticContourAndPoint1OnTheJunction) 
   for (int k = 0; k < 6; ++k) {
     const ToolStateWorld st = motion.At(0.7 * k);
     FrameRequest req;
-    req.pose.tip_in_cam_mm = cam.ToCam(st.tip_mm);
-    req.pose.axis_in_cam = cam.cam_from_world_R * st.axis;
-    req.pose.x_in_cam = cam.cam_from_world_R * st.x_axis;
-    req.pose.jaw_opening_deg = st.jaw_opening_deg;
-    req.pose_exposure_start = req.pose_exposure_end = req.pose;
+    req.pose = req.pose_exposure_start = req.pose_exposure_end = ToolPoseInCam(cam, st);
     const RenderedFrame img = r.Render(req, ToolAppearance{});
     const GroundTruthRow gt = MakeGroundTruth(cam, req.pose, true, 2.5, 10.0, img.labels);
     if (!gt.visible || !gt.edges_valid) continue;

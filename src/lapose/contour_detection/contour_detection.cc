@@ -1,0 +1,74 @@
+#include "lapose/contour_detection/contour_detection.h"
+
+#include <algorithm>
+#include <opencv2/imgproc.hpp>
+
+#include "lapose/util/error.h"
+
+namespace lapose {
+
+const char* ContourVariantName(ContourVariant v) { return v == ContourVariant::kCannyPaper ? "canny_paper" : "canny_fast"; }
+
+ContourVariant ParseContourVariant(const std::string& name) {
+  if (name == "canny_paper") return ContourVariant::kCannyPaper;
+  if (name == "canny_fast") return ContourVariant::kCannyFast;
+  throw InputError("unknown contour variant '" + name + "' (use canny_paper or canny_fast)");
+}
+
+void ContourOptions::Check() const {
+  if (median_ksize < 3 || median_ksize % 2 == 0) throw InputError("contour.median_ksize must be odd and >= 3");
+  if (!(blend_low > 0 && blend_high > 0)) throw InputError("contour.blend_low and blend_high must be positive");
+  if (!(canny_low > 0 && canny_high >= canny_low)) throw InputError("contour: need 0 < canny_low <= canny_high");
+  if (!(roi_margin_px >= 0)) throw InputError("contour.roi_margin_px must be >= 0");
+}
+
+ContourDetector::ContourDetector(const ContourOptions& options) : o_(options) { o_.Check(); }
+
+ContourResult ContourDetector::Process(const cv::Mat& bgr, const std::vector<cv::Point2d>& points) const {
+  if (bgr.empty() || bgr.type() != CV_8UC3) throw std::invalid_argument("ContourDetector: expected an 8-bit BGR frame");
+  ContourResult out;
+  const cv::Rect frame(0, 0, bgr.cols, bgr.rows);
+  if (o_.variant == ContourVariant::kCannyPaper) {
+    cv::Mat blur, low, high, e1, e2;
+    cv::medianBlur(bgr, blur, o_.median_ksize);
+    blur.convertTo(low, -1, o_.blend_low, 0);  // linear blend with black: saturating gain
+    blur.convertTo(high, -1, o_.blend_high, 0);
+    cv::cvtColor(low, low, cv::COLOR_BGR2GRAY);
+    cv::cvtColor(high, high, cv::COLOR_BGR2GRAY);
+    cv::Canny(low, e1, o_.canny_low, o_.canny_high);
+    cv::Canny(high, e2, o_.canny_low, o_.canny_high);
+    cv::bitwise_or(e1, e2, out.edges);
+    out.roi = frame;
+    return out;
+  }
+  out.edges = cv::Mat(bgr.size(), CV_8U, cv::Scalar(0));
+  if (points.empty()) return out;
+  double x0 = 1e18, y0 = 1e18, x1 = -1e18, y1 = -1e18;
+  for (const auto& p : points) {
+    x0 = std::min(x0, p.x);
+    y0 = std::min(y0, p.y);
+    x1 = std::max(x1, p.x);
+    y1 = std::max(y1, p.y);
+  }
+  const double m = o_.roi_margin_px;
+  const cv::Rect roi = cv::Rect(cv::Point(cvFloor(x0 - m), cvFloor(y0 - m)), cv::Point(cvCeil(x1 + m) + 1, cvCeil(y1 + m) + 1)) & frame;
+  if (roi.area() == 0) return out;
+  // Padding by the median's radius (and Canny's 3×3 Sobel) so that the box's
+  // pixels are filtered from the same neighbourhood as in the full frame.
+  const int pad = o_.median_ksize / 2 + 2;
+  const cv::Rect padded = cv::Rect(roi.tl() - cv::Point(pad, pad), roi.br() + cv::Point(pad, pad)) & frame;
+  cv::Mat grey, blur, low, high, e1, e2;
+  cv::cvtColor(bgr(padded), grey, cv::COLOR_BGR2GRAY);
+  cv::medianBlur(grey, blur, o_.median_ksize);
+  blur.convertTo(low, -1, o_.blend_low, 0);
+  blur.convertTo(high, -1, o_.blend_high, 0);
+  cv::Canny(low, e1, o_.canny_low, o_.canny_high);
+  cv::Canny(high, e2, o_.canny_low, o_.canny_high);
+  cv::bitwise_or(e1, e2, e1);
+  const cv::Rect inner(roi.tl() - padded.tl(), roi.size());
+  e1(inner).copyTo(out.edges(roi));
+  out.roi = roi;
+  return out;
+}
+
+}  // namespace lapose

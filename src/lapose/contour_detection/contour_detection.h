@@ -1,0 +1,59 @@
+// Module 2 of the reference paper (Sec. III-B2): an edge image F' of the shaft.
+//
+// kCannyPaper is the paper's Canny variant exactly as written: median blur
+// (k = 25) of the colour frame, linear blending ×1.2, greyscale, Canny with
+// hysteresis 120/130; the same again with blending ×3; the two edge maps OR-ed.
+// It filters the whole frame (≈100 ms at 1920×1080 on a 2-core CPU, almost all
+// in the colour median).
+//
+// kCannyFast gives the same edges where the edge search looks: it filters
+// only the box around the detected shaft points plus the search margin (with
+// padding for the median's footprint, so pixels inside the box see the same
+// neighbourhood as in the full frame), and it takes the median of the grey
+// image instead of each colour channel (one channel instead of three; grey of
+// a blend equals a blend of grey up to rounding and saturation). Outside the
+// box F' is empty. `lapose eval --sweep` measures both variants' pose errors.
+//
+// Thread-compatible; single-threaded.
+#pragma once
+
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+namespace lapose {
+
+enum class ContourVariant { kCannyPaper, kCannyFast };
+const char* ContourVariantName(ContourVariant v);
+ContourVariant ParseContourVariant(const std::string& name);  // throws InputError
+
+struct ContourOptions {
+  ContourVariant variant = ContourVariant::kCannyFast;
+  int median_ksize = 25;       // odd, px
+  double blend_low = 1.2;      // first brightness gain
+  double blend_high = 3.0;     // second, brighter copy (robustness to lighting)
+  double canny_low = 120.0;    // hysteresis thresholds
+  double canny_high = 130.0;
+  // kCannyFast: margin around the shaft points' bounding box (px). Must cover
+  // the edge search: at least its λ_shift plus the 5-px intensity kernel.
+  double roi_margin_px = 90.0;
+  void Check() const;
+};
+
+struct ContourResult {
+  cv::Mat edges;  // CV_8U, 255 on edges, same size as the frame
+  cv::Rect roi;   // the area that was filtered (the whole frame for kCannyPaper)
+};
+
+class ContourDetector {
+ public:
+  explicit ContourDetector(const ContourOptions& options);
+  // `points`: the present shaft points (px); kCannyFast needs at least one.
+  ContourResult Process(const cv::Mat& bgr, const std::vector<cv::Point2d>& points) const;
+  const ContourOptions& options() const { return o_; }
+
+ private:
+  ContourOptions o_;
+};
+
+}  // namespace lapose

@@ -1,0 +1,55 @@
+#include "lapose/contour_detection/contour_detection.h"
+
+#include <gtest/gtest.h>
+
+#include <opencv2/imgproc.hpp>
+
+#include "lapose/util/error.h"
+
+namespace lapose {
+namespace {
+
+cv::Mat ShaftFrame() {
+  cv::Mat img(1080, 1920, CV_8UC3);
+  cv::randu(img, cv::Scalar(120, 110, 150), cv::Scalar(180, 170, 210));
+  cv::GaussianBlur(img, img, cv::Size(0, 0), 4);
+  cv::line(img, {600, 800}, {1200, 300}, cv::Scalar(20, 20, 22), 60, cv::LINE_AA);
+  return img;
+}
+
+TEST(ContourDetection, FastVariantFindsThePaperVariantsEdgesInItsBox) {
+  const cv::Mat img = ShaftFrame();
+  const std::vector<cv::Point2d> pts = {{700, 717}, {800, 633}, {900, 550}, {1000, 467}, {1100, 383}};
+  ContourOptions o;
+  o.variant = ContourVariant::kCannyPaper;
+  const ContourResult paper = ContourDetector(o).Process(img, pts);
+  o.variant = ContourVariant::kCannyFast;
+  const ContourResult fast = ContourDetector(o).Process(img, pts);
+  EXPECT_EQ(paper.roi, cv::Rect(0, 0, 1920, 1080));
+  EXPECT_LT(fast.roi.area(), paper.roi.area() / 4);
+  EXPECT_EQ(cv::countNonZero(fast.edges(cv::Rect(0, 0, 1920, 1080)) & ~[&] {
+              cv::Mat m(img.size(), CV_8U, cv::Scalar(0));
+              m(fast.roi).setTo(255);
+              return m;
+            }()),
+            0);  // nothing outside the box
+  // Inside the box, nearly every paper edge pixel has a fast edge pixel within 1 px.
+  cv::Mat near;
+  cv::dilate(fast.edges, near, cv::Mat::ones(3, 3, CV_8U));
+  const cv::Mat paper_in = paper.edges(fast.roi);
+  const int total = cv::countNonZero(paper_in);
+  const int matched = cv::countNonZero(paper_in & near(fast.roi));
+  ASSERT_GT(total, 500);
+  EXPECT_GT(static_cast<double>(matched) / total, 0.95) << matched << " of " << total;
+}
+
+TEST(ContourDetection, OptionsAreChecked) {
+  ContourOptions o;
+  o.median_ksize = 24;
+  EXPECT_THROW(o.Check(), InputError);
+  EXPECT_THROW(ParseContourVariant("sam"), InputError);
+  EXPECT_EQ(ParseContourVariant("canny_paper"), ContourVariant::kCannyPaper);
+}
+
+}  // namespace
+}  // namespace lapose

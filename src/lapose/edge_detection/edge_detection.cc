@@ -1,0 +1,258 @@
+#include "lapose/edge_detection/edge_detection.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <opencv2/imgproc.hpp>
+
+#include "lapose/util/error.h"
+
+namespace lapose {
+namespace {
+
+constexpr double kDeg = M_PI / 180.0;
+
+struct Segment {
+  cv::Point2d tip, base;
+};
+
+// The search geometry shared by both implementations (Algorithm 1, lines 1-5).
+struct SearchSets {
+  double theta_initial = 0;          // rad
+  std::vector<double> thetas;        // S_θ-Tip (rad)
+  std::vector<cv::Point2d> tips[2];  // S_X-Left, S_X-Right
+  double length = 0;                 // segment length (px)
+  cv::Point2d perp;                  // (cos(θ+90°), sin(θ+90°))
+};
+
+SearchSets MakeSets(const std::vector<cv::Point2d>& pts, const EdgeSearchOptions& o) {
+  SearchSets s;
+  // getBestFitLineSlope: total least squares through the points, oriented from
+  // point 1 toward the last point.
+  cv::Vec4f line;
+  std::vector<cv::Point2f> pf(pts.begin(), pts.end());
+  cv::fitLine(pf, line, cv::DIST_L2, 0, 0.01, 0.01);
+  cv::Point2d d(line[0], line[1]);
+  if (d.dot(pts.back() - pts.front()) < 0) d = -d;
+  s.theta_initial = std::atan2(d.y, d.x);
+  s.length = (pts.back() - pts.front()).dot(d);
+  const int n_theta = static_cast<int>(std::ceil(o.theta_rotate_deg / o.theta_rotate_step_deg - 1e-9));
+  for (int k = 0; k <= n_theta; ++k)
+    s.thetas.push_back(s.theta_initial + (-0.5 * o.theta_rotate_deg + k * o.theta_rotate_step_deg) * kDeg);
+  s.perp = {std::cos(s.theta_initial + M_PI / 2), std::sin(s.theta_initial + M_PI / 2)};
+  const int n_shift = static_cast<int>(std::ceil(o.lambda_shift_px / o.lambda_shift_step_px - 1e-9));
+  for (int k = 0; k <= n_shift; ++k) {
+    s.tips[0].push_back(pts.front() - k * o.lambda_shift_step_px * s.perp);
+    s.tips[1].push_back(pts.front() + k * o.lambda_shift_step_px * s.perp);
+  }
+  return s;
+}
+
+// getBestFitLine(S, 5): the mean of the best five segments' tips and bases
+// (the least-squares line through their end points, kept as a segment).
+ImageSegment BestFit(const std::vector<Segment>& segs, const std::vector<double>& score, double* best) {
+  std::vector<int> idx(segs.size());
+  std::iota(idx.begin(), idx.end(), 0);
+  // Stable: equal scores keep the search order, identically in both implementations.
+  std::stable_sort(idx.begin(), idx.end(), [&](int a, int b) { return score[a] > score[b]; });
+  ImageSegment out;
+  const int n = std::min<int>(5, static_cast<int>(idx.size()));
+  for (int i = 0; i < n; ++i) {
+    out.tip_px += segs[idx[i]].tip * (1.0 / n);
+    out.base_px += segs[idx[i]].base * (1.0 / n);
+  }
+  *best = n > 0 ? score[idx[0]] : 0.0;
+  return out;
+}
+
+// The weight and window loops of getIntensity, shared so that both
+// implementations add the same terms in the same order.
+inline double IdwSum(const cv::Mat& e, double x, double y, bool sparse) {
+  const int x0 = static_cast<int>(std::floor(x)), y0 = static_cast<int>(std::floor(y));
+  double num = 0, den = 0;
+  for (int j = y0 - 4; j <= y0 + 5; ++j) {
+    if (j < 0 || j >= e.rows) continue;  // outside F': weight 0
+    const uint8_t* row = e.ptr<uint8_t>(j);
+    for (int i = x0 - 4; i <= x0 + 5; ++i) {
+      if (i < 0 || i >= e.cols) continue;
+      const double dx = x - i, dy = y - j;
+      const double dist = std::sqrt(dx * dx + dy * dy);
+      if (dist == 0.0) continue;  // the sample's own pixel: weight 0
+      const double w = 1.0 / dist;
+      if (!sparse || row[i]) num += w * (row[i] ? 1.0 : 0.0);
+      den += w;
+    }
+  }
+  return den > 0 ? num / den : 0.0;
+}
+
+}  // namespace
+
+double EdgeIntensity(const cv::Mat& edges, const cv::Point2d& x) { return IdwSum(edges, x.x, x.y, false); }
+
+void EdgeSearchOptions::Check() const {
+  if (!(theta_rotate_deg >= 0 && theta_rotate_deg <= 90)) throw InputError("edges.theta_rotate_deg must be in [0, 90]");
+  if (!(theta_rotate_step_deg > 0)) throw InputError("edges.theta_rotate_step_deg must be positive");
+  if (!(lambda_shift_px > 0 && lambda_shift_step_px > 0))
+    throw InputError("edges.lambda_shift_px and lambda_shift_step_px must be positive");
+  if (theta_rotate_deg / theta_rotate_step_deg > 2000 || lambda_shift_px / lambda_shift_step_px > 2000)
+    throw InputError("edges: the search grid is too fine (over 2000 steps)");
+  if (!(refine_band_px > 0.5 && refine_band_px < 20)) throw InputError("edges.refine_band_px must be in (0.5, 20)");
+}
+
+EdgeDetector::EdgeDetector(const EdgeSearchOptions& options) : o_(options) { o_.Check(); }
+
+EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<cv::Point2d>& pts, const cv::Mat& grey) const {
+  EdgeSearchResult out;
+  if (edges.empty() || edges.type() != CV_8U) throw std::invalid_argument("EdgeDetector: F' must be CV_8U");
+  if (pts.size() < 2) {
+    out.reason = "fewer than two shaft points";
+    return out;
+  }
+  const SearchSets s = MakeSets(pts, o_);
+  if (!(s.length >= o_.min_length_px)) {
+    out.reason = "shaft points span less than min_length_px";
+    return out;
+  }
+  std::vector<Segment> segs[2];
+  std::vector<double> score[2];
+  if (o_.impl == EdgeSearchImpl::kLiteral) {
+    // Lines 6-11: every (X_tip, θ) pair, its base point, length and samples.
+    std::vector<Segment> s_line_segments;
+    std::vector<double> s_n_samples;
+    std::vector<cv::Point2d> s_x_samples;
+    std::vector<int> sample_count;
+    for (int side = 0; side < 2; ++side) {
+      for (const cv::Point2d& x_tip : s.tips[side]) {
+        for (double theta : s.thetas) {
+          const cv::Point2d x_base = x_tip + s.length * cv::Point2d(std::cos(theta), std::sin(theta));
+          s_line_segments.push_back({x_tip, x_base});
+          const double n = std::hypot(x_tip.x - x_base.x, x_tip.y - x_base.y);
+          s_n_samples.push_back(n);
+          const cv::Point2d u = (x_base - x_tip) * (1.0 / n);
+          const int m = static_cast<int>(std::ceil(n));
+          for (int k = 0; k <= m; ++k) s_x_samples.push_back(x_tip + k * u);
+          sample_count.push_back(m + 1);
+        }
+      }
+    }
+    // Lines 12-14: the intensity of every sample.
+    std::vector<double> s_x_intensity(s_x_samples.size());
+    for (size_t i = 0; i < s_x_samples.size(); ++i) s_x_intensity[i] = IdwSum(edges, s_x_samples[i].x, s_x_samples[i].y, false);
+    // Lines 15-19: mean intensity per segment.
+    std::vector<double> s_segment_intensity;
+    size_t c = 0;
+    for (size_t g = 0; g < s_line_segments.size(); ++g) {
+      double sum = 0;
+      for (int k = 0; k < sample_count[g]; ++k) sum += s_x_intensity[c + k];
+      c += sample_count[g];
+      s_segment_intensity.push_back(sum / sample_count[g]);
+    }
+    // Lines 20-22: the first half are the left side's, the second the right's.
+    const size_t c_segments = s_line_segments.size() / 2;
+    for (int side = 0; side < 2; ++side) {
+      segs[side].assign(s_line_segments.begin() + side * c_segments, s_line_segments.begin() + (side + 1) * c_segments);
+      score[side].assign(s_segment_intensity.begin() + side * c_segments,
+                         s_segment_intensity.begin() + (side + 1) * c_segments);
+    }
+  } else {
+    // Integral image of edge presence: a window with no edge pixel scores 0.
+    cv::Mat bin, integral;
+    cv::threshold(edges, bin, 0, 1, cv::THRESH_BINARY);
+    cv::integral(bin, integral, CV_32S);
+    auto window_empty = [&](double x, double y) {
+      const int x0 = static_cast<int>(std::floor(x)), y0 = static_cast<int>(std::floor(y));
+      const int l = std::clamp(x0 - 4, 0, edges.cols), r = std::clamp(x0 + 6, 0, edges.cols);
+      const int t = std::clamp(y0 - 4, 0, edges.rows), b = std::clamp(y0 + 6, 0, edges.rows);
+      if (l >= r || t >= b) return true;
+      return integral.at<int>(b, r) - integral.at<int>(t, r) - integral.at<int>(b, l) + integral.at<int>(t, l) == 0;
+    };
+    for (int side = 0; side < 2; ++side) {
+      for (const cv::Point2d& x_tip : s.tips[side]) {
+        for (double theta : s.thetas) {
+          const cv::Point2d x_base = x_tip + s.length * cv::Point2d(std::cos(theta), std::sin(theta));
+          const double n = std::hypot(x_tip.x - x_base.x, x_tip.y - x_base.y);
+          const cv::Point2d u = (x_base - x_tip) * (1.0 / n);
+          const int m = static_cast<int>(std::ceil(n));
+          double sum = 0;
+          for (int k = 0; k <= m; ++k) {
+            const cv::Point2d x = x_tip + k * u;
+            sum += window_empty(x.x, x.y) ? 0.0 : IdwSum(edges, x.x, x.y, true);
+          }
+          segs[side].push_back({x_tip, x_base});
+          score[side].push_back(sum / (m + 1));
+        }
+      }
+    }
+  }
+  out.segments_scored = static_cast<int>(segs[0].size() + segs[1].size());
+  out.left = BestFit(segs[0], score[0], &out.left_score);
+  out.right = BestFit(segs[1], score[1], &out.right_score);
+  if (out.left_score < o_.min_score || out.right_score < o_.min_score) {
+    out.reason = "no edge pair found (best segment scores " + std::to_string(out.left_score) + ", " +
+                 std::to_string(out.right_score) + ")";
+    return out;
+  }
+  if (o_.subpixel_refine && !grey.empty()) {
+    // For each side: along the line every 3 px, the strongest dark-to-bright
+    // step going outward (the shaft is the dark side), located by a parabola
+    // through the derivative's peak; then a robust line through those points.
+    for (int side = 0; side < 2; ++side) {
+      ImageSegment& seg = side == 0 ? out.left : out.right;
+      const cv::Point2d u = (seg.base_px - seg.tip_px) * (1.0 / cv::norm(seg.base_px - seg.tip_px));
+      cv::Point2d outward(-u.y, u.x);
+      const cv::Point2d mid_other = side == 0 ? 0.5 * (out.right.tip_px + out.right.base_px)
+                                              : 0.5 * (out.left.tip_px + out.left.base_px);
+      if ((0.5 * (seg.tip_px + seg.base_px) - mid_other).dot(outward) < 0) outward = -outward;
+      const double len = cv::norm(seg.base_px - seg.tip_px);
+      std::vector<cv::Point2f> found;
+      const double step = 0.25, band = o_.refine_band_px;
+      const int nprof = static_cast<int>(2 * band / step) + 1;
+      std::vector<float> prof(nprof);
+      for (double a = 6; a < len - 6; a += 3) {
+        const cv::Point2d c = seg.tip_px + a * u;
+        bool inside = true;
+        for (int i = 0; i < nprof; ++i) {
+          const cv::Point2d q = c + (-band + i * step) * outward;
+          if (q.x < 1 || q.y < 1 || q.x >= grey.cols - 2 || q.y >= grey.rows - 2) {
+            inside = false;
+            break;
+          }
+          const int x0 = static_cast<int>(q.x), y0 = static_cast<int>(q.y);
+          const float fx = static_cast<float>(q.x - x0), fy = static_cast<float>(q.y - y0);
+          prof[i] = (1 - fx) * (1 - fy) * grey.at<uint8_t>(y0, x0) + fx * (1 - fy) * grey.at<uint8_t>(y0, x0 + 1) +
+                    (1 - fx) * fy * grey.at<uint8_t>(y0 + 1, x0) + fx * fy * grey.at<uint8_t>(y0 + 1, x0 + 1);
+        }
+        if (!inside) continue;
+        int best = -1;
+        float best_d = 4.0f;  // grey levels per step·4: ignore flat profiles
+        for (int i = 2; i + 2 < nprof; ++i) {
+          const float d = prof[i + 2] - prof[i - 2];
+          if (d > best_d) {
+            best_d = d;
+            best = i;
+          }
+        }
+        if (best < 3 || best > nprof - 4) continue;
+        const float dm = prof[best + 1] - prof[best - 3], d0 = best_d, dp = prof[best + 3] - prof[best - 1];
+        const float den = dm - 2 * d0 + dp;
+        const double off = den < 0 ? 0.5 * (dm - dp) / den : 0.0;
+        found.emplace_back(c + (-band + (best + off) * step) * outward);
+      }
+      if (found.size() < 6) continue;  // keep the search's line
+      cv::Vec4f l;
+      cv::fitLine(found, l, cv::DIST_HUBER, 0, 0.01, 0.01);
+      const cv::Point2d p0(l[2], l[3]), d(l[0], l[1]);
+      // Sanity: the refined line must stay close to the searched one.
+      auto project = [&](const cv::Point2d& q) { return p0 + d * (q - p0).dot(d); };
+      const cv::Point2d nt = project(seg.tip_px), nb = project(seg.base_px);
+      if (cv::norm(nt - seg.tip_px) > band + 1 || cv::norm(nb - seg.base_px) > band + 1) continue;
+      seg.tip_px = nt;
+      seg.base_px = nb;
+    }
+  }
+  out.ok = true;
+  return out;
+}
+
+}  // namespace lapose

@@ -1,0 +1,83 @@
+// Module 3 of the reference paper (Sec. III-B3, Algorithm 1): the two shaft
+// edge lines, by a shift-rotate search over line segments scored on the edge
+// image F'.
+//
+// From the best-fit line through the shaft points (angle θ_initial), segments
+// start at X1 shifted sideways by k·λ_shift-step up to λ_shift on each side,
+// tilted by θ_initial − θ_rotate/2 + k·θ_rotate-step, and run toward the handle
+// for the length of the detected points. A segment's score is the mean over its
+// unit-spaced samples of the inverse-distance-weighted F' intensity in the
+// window ⌊x⌋−4..⌊x⌋+5 × ⌊y⌋−4..⌊y⌋+5 (the paper's formula; its text calls it
+// 9×9, its sums run over 10×10). Per side, the best-fit line of the five best
+// segments is the edge.
+//
+// Two implementations of the same arithmetic:
+// - kLiteral builds the paper's sets (S_θ, S_X, S_line-segments, S_n-samples,
+//   S_X-samples, S_X-intensity) and loops over them as written;
+// - kFast scores segments on the fly, and skips a sample whose window holds
+//   no edge pixel (found with an integral image): its intensity is exactly 0.
+//   Other samples are summed in the same order, so the scores, and the lines,
+//   are bit-identical (tested).
+// Beyond the paper, `subpixel_refine` fits each line to the sub-pixel
+// positions of the grey image's strongest dark-to-bright step across it
+// (depth comes from the apparent width, so tenths of a pixel matter).
+//
+// Left/right: the viewer's left/right looking from point 1 toward the handle.
+// Thread-compatible; single-threaded.
+#pragma once
+
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+#include "lapose/pose_estimation/pose_estimation.h"
+
+namespace lapose {
+
+enum class EdgeSearchImpl { kLiteral, kFast };
+
+struct EdgeSearchOptions {
+  // Full range of tilts searched around θ_initial (deg) and its step (deg).
+  double theta_rotate_deg = 12.0;
+  double theta_rotate_step_deg = 0.5;
+  // Sideways search on each side of X1 (px) and its step (px).
+  double lambda_shift_px = 75.0;
+  double lambda_shift_step_px = 1.0;
+  EdgeSearchImpl impl = EdgeSearchImpl::kFast;
+  // Segments shorter than this are not searched (px).
+  double min_length_px = 30.0;
+  // A side whose best score is below this has no edge (fraction of full intensity).
+  double min_score = 0.02;
+  // Refine each line to sub-pixel precision against the grey image.
+  bool subpixel_refine = true;
+  // Half-width of the refinement's search across the line (px).
+  double refine_band_px = 6.0;
+  void Check() const;
+};
+
+struct EdgeSearchResult {
+  bool ok = false;
+  std::string reason;
+  ImageSegment left, right;
+  double left_score = 0, right_score = 0;
+  int segments_scored = 0;
+};
+
+class EdgeDetector {
+ public:
+  explicit EdgeDetector(const EdgeSearchOptions& options);
+  // `points`: the present shaft points in order, point 1 first (at least two).
+  // `edges`: F' (CV_8U, non-zero on edges). `grey`: the frame in grey levels,
+  // used by the sub-pixel refinement (may be empty when refinement is off).
+  EdgeSearchResult Process(const cv::Mat& edges, const std::vector<cv::Point2d>& points, const cv::Mat& grey) const;
+  const EdgeSearchOptions& options() const { return o_; }
+
+ private:
+  EdgeSearchOptions o_;
+};
+
+// The paper's getIntensity: inverse-distance-weighted mean of F' (scaled to
+// 0..1) around X. Public for tests.
+double EdgeIntensity(const cv::Mat& edges, const cv::Point2d& x);
+
+}  // namespace lapose

@@ -1,0 +1,143 @@
+#include "lapose/edge_detection/edge_detection.h"
+
+#include <gtest/gtest.h>
+
+#include <opencv2/imgproc.hpp>
+#include <tuple>
+
+#include "lapose/contour_detection/contour_detection.h"
+#include "lapose/synth/test_scene.h"
+#include "lapose/util/error.h"
+#include "lapose/util/random.h"
+
+namespace lapose {
+namespace {
+
+// A synthetic dark shaft on a textured background, its two edges known.
+struct ShaftImage {
+  cv::Mat bgr, grey, edges;
+  ImageSegment left, right;  // true edges, tip end first
+  std::vector<cv::Point2d> points;
+};
+
+ShaftImage MakeShaft(uint64_t seed) {
+  Rng rng(seed);
+  ShaftImage s;
+  const cv::Size size(640, 480);
+  cv::Mat bg(size, CV_8UC3);
+  cv::randu(bg, cv::Scalar::all(150), cv::Scalar::all(200));
+  cv::GaussianBlur(bg, s.bgr, cv::Size(0, 0), 3);
+  const double ang = rng.Uniform(-M_PI, M_PI);
+  const cv::Point2d tip(320 + rng.Uniform(-40, 40), 240 + rng.Uniform(-40, 40));
+  const cv::Point2d u(std::cos(ang), std::sin(ang)), n(-u.y, u.x);
+  const double hw_tip = rng.Uniform(14, 30), hw_base = hw_tip * rng.Uniform(1.0, 1.15), len = 400;
+  // Left = viewer's left looking from tip to base = -n side with n = (-u.y, u.x)... computed from the definition below.
+  const cv::Point2d a0 = tip + hw_tip * n, a1 = tip + len * u + hw_base * n;
+  const cv::Point2d b0 = tip - hw_tip * n, b1 = tip + len * u - hw_base * n;
+  std::vector<cv::Point> poly = {cv::Point(cvRound(a0.x * 16), cvRound(a0.y * 16)), cv::Point(cvRound(a1.x * 16), cvRound(a1.y * 16)),
+                                 cv::Point(cvRound(b1.x * 16), cvRound(b1.y * 16)), cv::Point(cvRound(b0.x * 16), cvRound(b0.y * 16))};
+  cv::fillConvexPoly(s.bgr, poly, cv::Scalar(25, 25, 28), cv::LINE_AA, 4);
+  const cv::Point2d left_normal(u.y, -u.x);  // viewer's left of tip -> base
+  const bool a_is_left = n.dot(left_normal) > 0;
+  s.left = a_is_left ? ImageSegment{a0, a1} : ImageSegment{b0, b1};
+  s.right = a_is_left ? ImageSegment{b0, b1} : ImageSegment{a0, a1};
+  for (int k = 0; k < 5; ++k) s.points.push_back(tip + (k * 80.0) * u + cv::Point2d(rng.Normal(), rng.Normal()));
+  cv::cvtColor(s.bgr, s.grey, cv::COLOR_BGR2GRAY);
+  cv::Canny(s.grey, s.edges, 60, 120);
+  return s;
+}
+
+double LineDistance(const cv::Point2d& q, const ImageSegment& s) {
+  const cv::Point2d d = s.base_px - s.tip_px;
+  return std::abs((q - s.tip_px).cross(d)) / cv::norm(d);
+}
+
+TEST(EdgeDetection, FastAndLiteralReturnTheSameLines) {
+  for (uint64_t seed = 1; seed <= 4; ++seed) {
+    const ShaftImage s = MakeShaft(seed);
+    EdgeSearchOptions o;
+    o.subpixel_refine = false;
+    o.theta_rotate_deg = 6;
+    o.lambda_shift_px = 40;
+    o.impl = EdgeSearchImpl::kLiteral;
+    const EdgeSearchResult lit = EdgeDetector(o).Process(s.edges, s.points, s.grey);
+    o.impl = EdgeSearchImpl::kFast;
+    const EdgeSearchResult fast = EdgeDetector(o).Process(s.edges, s.points, s.grey);
+    ASSERT_TRUE(lit.ok && fast.ok) << lit.reason << fast.reason;
+    EXPECT_EQ(lit.segments_scored, fast.segments_scored);
+    EXPECT_EQ(lit.left_score, fast.left_score);  // bit-identical
+    EXPECT_EQ(lit.right_score, fast.right_score);
+    EXPECT_EQ(lit.left.tip_px, fast.left.tip_px);
+    EXPECT_EQ(lit.left.base_px, fast.left.base_px);
+    EXPECT_EQ(lit.right.tip_px, fast.right.tip_px);
+    EXPECT_EQ(lit.right.base_px, fast.right.base_px);
+  }
+}
+
+TEST(EdgeDetection, FindsBothEdgesOfARenderedShaftAndRefinesThemBelowAPixel) {
+  CameraModel cam;
+  double sum_search = 0, sum_refined = 0, worst_refined = 0;
+  int n = 0;
+  for (const TestFrame& frame : CleanTestFrames(5, 3, &cam)) {
+    const cv::Mat& bgr = frame.bgr;
+    const GroundTruthRow& gt = frame.gt;
+    std::vector<cv::Point2d> pts;
+    for (const auto& p : gt.points) pts.emplace_back(p.u_px, p.v_px);
+    ContourOptions co;
+    const ContourResult contour = ContourDetector(co).Process(bgr, pts);
+    cv::Mat grey;
+    cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
+    EdgeSearchOptions o;
+    o.subpixel_refine = false;
+    const EdgeSearchResult r = EdgeDetector(o).Process(contour.edges, pts, grey);
+    o.subpixel_refine = true;
+    const EdgeSearchResult rr = EdgeDetector(o).Process(contour.edges, pts, grey);
+    ASSERT_TRUE(r.ok && rr.ok) << r.reason;
+    const ImageSegment tl{{gt.edge_left.u0_px, gt.edge_left.v0_px}, {gt.edge_left.u1_px, gt.edge_left.v1_px}};
+    const ImageSegment tr{{gt.edge_right.u0_px, gt.edge_right.v0_px}, {gt.edge_right.u1_px, gt.edge_right.v1_px}};
+    for (const auto& [a, b, truth] : {std::tuple{r.left, rr.left, tl}, std::tuple{r.right, rr.right, tr}}) {
+      // Compare at the shaft's body (a quarter and three quarters along), away from the head.
+      for (double f : {0.25, 0.75}) {
+        sum_search += LineDistance(a.tip_px + f * (a.base_px - a.tip_px), truth);
+        const double d = LineDistance(b.tip_px + f * (b.base_px - b.tip_px), truth);
+        sum_refined += d;
+        worst_refined = std::max(worst_refined, d);
+        ++n;
+      }
+    }
+  }
+  ASSERT_GE(n, 8);
+  RecordProperty("mean_search_px", std::to_string(sum_search / n));
+  RecordProperty("mean_refined_px", std::to_string(sum_refined / n));
+  RecordProperty("worst_refined_px", std::to_string(worst_refined));
+  EXPECT_LT(sum_search / n, 3.0);
+  EXPECT_LT(sum_refined / n, 0.3);
+  EXPECT_LT(worst_refined, 1.0);
+  EXPECT_LT(sum_refined, sum_search);
+}
+
+TEST(EdgeDetection, IntensityFollowsThePapersFormula) {
+  cv::Mat e(20, 20, CV_8U, cv::Scalar(0));
+  e.at<uint8_t>(10, 10) = 255;
+  // At the edge pixel itself the own weight is zero: only neighbours count.
+  EXPECT_DOUBLE_EQ(EdgeIntensity(e, {10, 10}), 0.0);
+  // Half a pixel away the edge pixel dominates the weighted mean.
+  const double near = EdgeIntensity(e, {10.5, 10}), far = EdgeIntensity(e, {13.5, 10});
+  EXPECT_GT(near, far);
+  EXPECT_GT(far, 0);
+  EXPECT_EQ(EdgeIntensity(e, {2, 2}), 0.0);  // window 2-4..2+5 misses (10, 10)
+}
+
+TEST(EdgeDetection, NoEdgesOrNoPointsMeansNoLines) {
+  cv::Mat blank(200, 200, CV_8U, cv::Scalar(0));
+  EdgeSearchOptions o;
+  const EdgeSearchResult r = EdgeDetector(o).Process(blank, {{50, 50}, {150, 150}}, cv::Mat());
+  EXPECT_FALSE(r.ok);
+  EXPECT_NE(r.reason.find("no edge pair"), std::string::npos);
+  EXPECT_FALSE(EdgeDetector(o).Process(blank, {{50, 50}}, cv::Mat()).ok);
+  o.theta_rotate_step_deg = 0;
+  EXPECT_THROW(o.Check(), InputError);
+}
+
+}  // namespace
+}  // namespace lapose

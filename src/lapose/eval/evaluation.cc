@@ -1,0 +1,262 @@
+#include "lapose/eval/evaluation.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <numeric>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+
+#include "lapose/util/error.h"
+#include "lapose/util/progress.h"
+#include "lapose/util/random.h"
+
+namespace lapose {
+namespace fs = std::filesystem;
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Ms(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double, std::milli>(b - a).count(); }
+
+Json Stats(std::vector<double> v) {
+  if (v.empty()) return {{"mean", nullptr}, {"std", nullptr}, {"p95", nullptr}, {"median", nullptr}};
+  const double mean = std::accumulate(v.begin(), v.end(), 0.0) / v.size();
+  double var = 0;
+  for (double x : v) var += (x - mean) * (x - mean);
+  std::sort(v.begin(), v.end());
+  auto q = [&](double p) { return v[std::min(v.size() - 1, static_cast<size_t>(std::floor(p * (v.size() - 1) + 0.5)))]; };
+  return {{"mean", mean}, {"std", std::sqrt(var / v.size())}, {"p95", q(0.95)}, {"median", q(0.5)}};
+}
+
+}  // namespace
+
+void GeometryPipelineOptions::Check() const {
+  contour.Check();
+  edges.Check();
+  tip.Check();
+  pose.Check();
+  if (contour.variant == ContourVariant::kCannyFast && contour.roi_margin_px < edges.lambda_shift_px + 6)
+    throw InputError("contour.roi_margin_px (" + std::to_string(contour.roi_margin_px) +
+                     ") must cover the edge search: at least edges.lambda_shift_px + 6");
+}
+
+void EvalOptions::Check() const {
+  if (detector != "oracle")
+    throw InputError("--detector '" + detector + "': only 'oracle' exists so far (the learned detector is to come)");
+  if (!(oracle_noise_px >= 0)) throw InputError("--oracle-noise-px must be >= 0");
+  if (!(oracle_dropout >= 0 && oracle_dropout <= 1)) throw InputError("--oracle-dropout must be in [0, 1]");
+  if (max_frames < 0) throw InputError("--max-frames must be >= 0");
+}
+
+GeometryResult RunGeometry(const cv::Mat& bgr, const std::vector<cv::Point2d>& points, const CameraModel& camera,
+                           const GeometryPipelineOptions& o) {
+  GeometryResult r;
+  auto t0 = Clock::now();
+  if (points.size() < 2 || bgr.empty()) {
+    r.failed_stage = "detect";
+    r.reason = bgr.empty() ? "empty frame" : "fewer than two shaft points detected";
+    return r;
+  }
+  const ContourResult contour = ContourDetector(o.contour).Process(bgr, points);
+  cv::Mat grey;
+  cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
+  auto t1 = Clock::now();
+  r.contour_ms = Ms(t0, t1);
+  r.edges = EdgeDetector(o.edges).Process(contour.edges, points, grey);
+  auto t2 = Clock::now();
+  r.edges_ms = Ms(t1, t2);
+  if (!r.edges.ok) {
+    r.failed_stage = "edges";
+    r.reason = r.edges.reason;
+    return r;
+  }
+  r.tip = TipDetector(o.tip).Process(grey, r.edges.left, r.edges.right);
+  auto t3 = Clock::now();
+  r.tip_ms = Ms(t2, t3);
+  if (!r.tip.ok) {
+    r.failed_stage = "tip";
+    r.reason = r.tip.reason;
+    return r;
+  }
+  PoseEstimationInput in{r.edges.left, r.edges.right, r.tip.junction_px};
+  r.pose = PoseEstimator(o.pose).Process(in, camera);
+  r.pose_ms = Ms(t3, Clock::now());
+  if (!r.pose.ok) {
+    r.failed_stage = "pose";
+    r.reason = r.pose.reason;
+    return r;
+  }
+  r.ok = true;
+  return r;
+}
+
+Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipelineOptions& pipe, const std::string& out_dir,
+              bool show_progress) {
+  eval.Check();
+  pipe.Check();
+  std::error_code ec;
+  fs::create_directories(out_dir, ec);
+  if (ec) throw InputError("cannot create '" + out_dir + "': " + ec.message());
+  std::vector<const GroundTruthRow*> rows;
+  for (const auto& r : data.rows())
+    if (eval.camera < 0 || r.camera == eval.camera) rows.push_back(&r);
+  if (eval.max_frames > 0 && static_cast<int>(rows.size()) > eval.max_frames) {
+    // Spread the subset over the whole dataset (every path and background).
+    std::vector<const GroundTruthRow*> sub;
+    for (int i = 0; i < eval.max_frames; ++i) sub.push_back(rows[static_cast<size_t>(i) * rows.size() / eval.max_frames]);
+    rows = sub;
+  }
+  if (rows.empty()) throw InputError("no frames to evaluate (check --camera)");
+  std::ostringstream csv;
+  csv << "frame,camera,background,path,fully_visible,status,failed_stage,reason,gt_x_mm,gt_y_mm,gt_z_mm,est_x_mm,est_y_mm,"
+         "est_z_mm,err_x_mm,err_y_mm,err_z_mm,err_mm,orientation_err_deg,detect_ms,contour_ms,edges_ms,tip_ms,pose_ms\n";
+  std::vector<double> ex, ey, ez, ee, eo, t_det, t_con, t_edg, t_tip, t_pose;
+  int with_pose = 0, fully_visible = 0, fully_visible_with_pose = 0;
+  std::map<std::string, int> failures;
+  Progress progress("eval", static_cast<int64_t>(rows.size()), show_progress);
+  for (size_t i = 0; i < rows.size(); ++i) {
+    const GroundTruthRow& gt = *rows[i];
+    const cv::Mat bgr = cv::imread((fs::path(data.dir()) / gt.image).string(), cv::IMREAD_COLOR);
+    if (bgr.empty()) throw InputError("cannot read frame '" + gt.image + "' of dataset '" + data.dir() + "'");
+    const auto td0 = Clock::now();
+    Rng rng(MixSeed(eval.seed, gt.frame, gt.camera, 0x0AC1E));
+    std::vector<cv::Point2d> pts;
+    for (int k = 0; k < 5; ++k) {
+      const double nx = eval.oracle_noise_px * rng.Normal(), ny = eval.oracle_noise_px * rng.Normal();
+      const bool drop = k >= 2 && rng.Chance(eval.oracle_dropout);
+      if (!gt.points[k].present || drop) continue;
+      if (k > 0 && pts.empty()) break;  // point 1 absent: the oracle reports nothing usable
+      pts.emplace_back(gt.points[k].u_px + nx, gt.points[k].v_px + ny);
+    }
+    const double det_ms = Ms(td0, Clock::now());
+    const GeometryResult r = RunGeometry(bgr, pts, data.cameras()[gt.camera], pipe);
+    const bool full = gt.NumPointsPresent() == 5 && gt.edges_valid;
+    fully_visible += full;
+    csv << gt.frame << ',' << gt.camera << ',' << gt.background << ',' << gt.path << ',' << int(full) << ','
+        << (r.ok ? "ok" : "no_pose") << ',' << r.failed_stage << ',' << '"' << r.reason << '"' << ',' << gt.tip_in_cam_mm.x()
+        << ',' << gt.tip_in_cam_mm.y() << ',' << gt.tip_in_cam_mm.z();
+    if (r.ok) {
+      ++with_pose;
+      fully_visible_with_pose += full;
+      const Eigen::Vector3d d = (r.pose.tip_in_cam_mm - gt.tip_in_cam_mm).cwiseAbs();
+      const double o = std::acos(std::clamp(r.pose.axis_in_cam.dot(gt.axis_in_cam), -1.0, 1.0)) * 180 / M_PI;
+      ex.push_back(d.x());
+      ey.push_back(d.y());
+      ez.push_back(d.z());
+      ee.push_back(d.norm());
+      eo.push_back(o);
+      csv << ',' << r.pose.tip_in_cam_mm.x() << ',' << r.pose.tip_in_cam_mm.y() << ',' << r.pose.tip_in_cam_mm.z() << ','
+          << d.x() << ',' << d.y() << ',' << d.z() << ',' << d.norm() << ',' << o;
+    } else {
+      ++failures[r.failed_stage];
+      csv << ",,,,,,,,";
+    }
+    csv << ',' << det_ms << ',' << r.contour_ms << ',' << r.edges_ms << ',' << r.tip_ms << ',' << r.pose_ms << '\n';
+    t_det.push_back(det_ms);
+    if (pts.size() >= 2) t_con.push_back(r.contour_ms);
+    if (r.edges_ms > 0) t_edg.push_back(r.edges_ms);
+    if (r.tip_ms > 0) t_tip.push_back(r.tip_ms);
+    if (r.pose_ms > 0) t_pose.push_back(r.pose_ms);
+    progress.Update(static_cast<int64_t>(i + 1));
+  }
+  progress.Finish();
+  Json s;
+  s["dataset"] = data.dir();
+  s["detector"] = eval.detector;
+  s["oracle_noise_px"] = eval.oracle_noise_px;
+  s["oracle_dropout"] = eval.oracle_dropout;
+  s["frames"] = rows.size();
+  s["frames_with_pose"] = with_pose;
+  s["detection_rate"] = static_cast<double>(with_pose) / rows.size();
+  s["frames_fully_visible"] = fully_visible;
+  s["pose_rate_fully_visible"] = fully_visible ? static_cast<double>(fully_visible_with_pose) / fully_visible : 0.0;
+  s["failures_by_stage"] = failures;
+  s["error_mm"] = {{"x", Stats(ex)}, {"y", Stats(ey)}, {"z", Stats(ez)}, {"euclid", Stats(ee)}};
+  s["orientation_error_deg"] = Stats(eo);
+  s["stage_ms"] = {{"detect", Stats(t_det)}, {"contour", Stats(t_con)}, {"edges", Stats(t_edg)}, {"tip", Stats(t_tip)},
+                   {"pose", Stats(t_pose)}};
+  s["pipeline"] = {{"contour", ContourVariantName(pipe.contour.variant)},
+                   {"edges_impl", pipe.edges.impl == EdgeSearchImpl::kFast ? "fast" : "literal"},
+                   {"theta_rotate_deg", pipe.edges.theta_rotate_deg},
+                   {"theta_rotate_step_deg", pipe.edges.theta_rotate_step_deg},
+                   {"lambda_shift_px", pipe.edges.lambda_shift_px},
+                   {"lambda_shift_step_px", pipe.edges.lambda_shift_step_px},
+                   {"subpixel_refine", pipe.edges.subpixel_refine},
+                   {"shaft_radius_mm", pipe.pose.shaft_radius_mm}};
+  WriteFileAtomically((fs::path(out_dir) / "per_frame.csv").string(), csv.str());
+  WriteFileAtomically((fs::path(out_dir) / "summary.json").string(), s.dump(2) + "\n");
+  return s;
+}
+
+std::string FormatSummary(const Json& s) {
+  std::ostringstream os;
+  char buf[256];
+  auto num = [](const Json& j) { return j.is_null() ? std::nan("") : j.get<double>(); };
+  std::snprintf(buf, sizeof(buf), "frames %d, with pose %d (%.1f %%), fully visible %d (pose on %.1f %% of them)\n",
+                s["frames"].get<int>(), s["frames_with_pose"].get<int>(), 100 * s["detection_rate"].get<double>(),
+                s["frames_fully_visible"].get<int>(), 100 * s["pose_rate_fully_visible"].get<double>());
+  os << buf;
+  os << "                 mean      std      p95\n";
+  for (const char* k : {"x", "y", "z", "euclid"}) {
+    const Json& e = s["error_mm"][k];
+    std::snprintf(buf, sizeof(buf), "error %-6s mm %8.3f %8.3f %8.3f\n", k, num(e["mean"]), num(e["std"]), num(e["p95"]));
+    os << buf;
+  }
+  const Json& o = s["orientation_error_deg"];
+  std::snprintf(buf, sizeof(buf), "orientation deg %8.3f %8.3f %8.3f\n", num(o["mean"]), num(o["std"]), num(o["p95"]));
+  os << buf << "stage ms         median    mean      p95\n";
+  for (const char* k : {"detect", "contour", "edges", "tip", "pose"}) {
+    const Json& t = s["stage_ms"][k];
+    std::snprintf(buf, sizeof(buf), "  %-13s %8.3f %8.3f %8.3f\n", k, num(t["median"]), num(t["mean"]), num(t["p95"]));
+    os << buf;
+  }
+  return os.str();
+}
+
+Json Sweep(const Dataset& data, const EvalOptions& eval, const GeometryPipelineOptions& base, const std::string& out_dir,
+           bool show_progress) {
+  std::ostringstream md, csv;
+  md << "| contour | λ_shift-step (px) | θ_rotate-step (°) | X (mm) | Y (mm) | Z (mm) | orient. (°) | pose rate | "
+        "contour ms | Alg. 1 ms |\n|---|---|---|---|---|---|---|---|---|---|\n";
+  csv << "contour,lambda_shift_step_px,theta_rotate_step_deg,x_mm_mean,x_mm_std,y_mm_mean,y_mm_std,z_mm_mean,z_mm_std,"
+         "orientation_deg_mean,orientation_deg_std,pose_rate,contour_ms_median,edges_ms_median\n";
+  Json all = Json::array();
+  for (ContourVariant cv : {ContourVariant::kCannyPaper, ContourVariant::kCannyFast}) {
+    for (double ls : {1.0, 2.0, 3.0}) {
+      for (double ts : {0.1, 0.5, 1.0}) {
+        GeometryPipelineOptions p = base;
+        p.contour.variant = cv;
+        p.edges.lambda_shift_step_px = ls;
+        p.edges.theta_rotate_step_deg = ts;
+        char sub[96];
+        std::snprintf(sub, sizeof(sub), "%s_l%.0f_t%.1f", ContourVariantName(cv), ls, ts);
+        const Json s = Evaluate(data, eval, p, (fs::path(out_dir) / sub).string(), show_progress);
+        const Json& e = s["error_mm"];
+        auto v = [](const Json& j) { return j.is_null() ? std::nan("") : j.get<double>(); };
+        char line[512];
+        std::snprintf(line, sizeof(line), "| %s | %.0f | %.1f | %.3f ± %.3f | %.3f ± %.3f | %.3f ± %.3f | %.3f ± %.3f | %.1f %% | %.1f | %.2f |\n",
+                      ContourVariantName(cv), ls, ts, v(e["x"]["mean"]), v(e["x"]["std"]), v(e["y"]["mean"]), v(e["y"]["std"]),
+                      v(e["z"]["mean"]), v(e["z"]["std"]), v(s["orientation_error_deg"]["mean"]),
+                      v(s["orientation_error_deg"]["std"]), 100 * v(s["detection_rate"]),
+                      v(s["stage_ms"]["contour"]["median"]), v(s["stage_ms"]["edges"]["median"]));
+        md << line;
+        std::snprintf(line, sizeof(line), "%s,%.0f,%.1f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.3f,%.3f\n",
+                      ContourVariantName(cv), ls, ts, v(e["x"]["mean"]), v(e["x"]["std"]), v(e["y"]["mean"]),
+                      v(e["y"]["std"]), v(e["z"]["mean"]), v(e["z"]["std"]), v(s["orientation_error_deg"]["mean"]),
+                      v(s["orientation_error_deg"]["std"]), v(s["detection_rate"]), v(s["stage_ms"]["contour"]["median"]),
+                      v(s["stage_ms"]["edges"]["median"]));
+        csv << line;
+        all.push_back(s);
+      }
+    }
+  }
+  WriteFileAtomically((fs::path(out_dir) / "sweep.md").string(), md.str());
+  WriteFileAtomically((fs::path(out_dir) / "sweep.csv").string(), csv.str());
+  return all;
+}
+
+}  // namespace lapose

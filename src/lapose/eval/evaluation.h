@@ -1,0 +1,68 @@
+// `lapose eval`: modules 2-5 over a dataset with ground truth, measured the
+// way the reference paper's Table 1 is (per-axis and Euclidean tip error,
+// orientation error, per-stage time), plus the paper's parameter sweep.
+//
+// Until the learned detector exists the five points come from an oracle: the
+// ground-truth points with Gaussian noise (oracle_noise_px) and random
+// dropouts of points 3-5. Frames are processed one after another on one thread
+// (offline mode); per-stage times are wall-clock per frame.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "lapose/contour_detection/contour_detection.h"
+#include "lapose/dataset/dataset.h"
+#include "lapose/edge_detection/edge_detection.h"
+#include "lapose/pose_estimation/pose_estimation.h"
+#include "lapose/tip_detection/tip_detection.h"
+#include "lapose/util/config.h"
+
+namespace lapose {
+
+struct GeometryPipelineOptions {
+  ContourOptions contour;
+  EdgeSearchOptions edges;
+  TipDetectionOptions tip;
+  PoseEstimationOptions pose;
+  void Check() const;
+};
+
+struct GeometryResult {
+  bool ok = false;
+  std::string failed_stage;  // contour, edges, tip or pose
+  std::string reason;
+  EdgeSearchResult edges;
+  TipDetectionResult tip;
+  PoseEstimate pose;
+  double contour_ms = 0, edges_ms = 0, tip_ms = 0, pose_ms = 0;
+};
+
+// One frame through contour → edges → tip → pose.
+GeometryResult RunGeometry(const cv::Mat& bgr, const std::vector<cv::Point2d>& points, const CameraModel& camera,
+                           const GeometryPipelineOptions& options);
+
+struct EvalOptions {
+  std::string detector = "oracle";
+  double oracle_noise_px = 2.0;
+  // Probability that each of points 3, 4, 5 is dropped.
+  double oracle_dropout = 0.1;
+  uint64_t seed = 1;
+  int max_frames = 0;  // 0: all
+  int camera = -1;     // -1: all scopes
+  void Check() const;
+};
+
+// Evaluates, writes DIR/per_frame.csv and DIR/summary.json, returns the summary.
+Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipelineOptions& pipeline,
+              const std::string& out_dir, bool show_progress);
+
+// A readable table of a summary.
+std::string FormatSummary(const Json& summary);
+
+// The paper's Table 1 sweep: λ_shift-step ∈ {1,2,3} × θ_rotate-step ∈
+// {0.1,0.5,1.0} × contour variant; writes DIR/sweep.md and DIR/sweep.csv.
+Json Sweep(const Dataset& data, const EvalOptions& eval, const GeometryPipelineOptions& base, const std::string& out_dir,
+           bool show_progress);
+
+}  // namespace lapose

@@ -1,0 +1,77 @@
+#include "lapose/eval/evaluation.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "lapose/synth/generator.h"
+#include "lapose/synth/test_scene.h"
+#include "lapose/util/error.h"
+
+namespace lapose {
+namespace {
+
+TEST(Geometry, CleanFramesGiveAccurateTipAndAxis) {
+  CameraModel cam;
+  const auto frames = CleanTestFrames(6, 4, &cam);
+  ASSERT_GE(frames.size(), 4u);
+  GeometryPipelineOptions o;
+  double max_mm = 0, max_deg = 0, max_junction_px = 0;
+  for (const TestFrame& f : frames) {
+    std::vector<cv::Point2d> pts;
+    for (const auto& p : f.gt.points) pts.emplace_back(p.u_px, p.v_px);
+    const GeometryResult r = RunGeometry(f.bgr, pts, cam, o);
+    ASSERT_TRUE(r.ok) << r.failed_stage << ": " << r.reason;
+    const cv::Point2d rim = cam.Project(NearRimPoint(f.pose, 2.5));
+    max_junction_px = std::max(max_junction_px, cv::norm(r.tip.junction_px - rim));
+    max_mm = std::max(max_mm, (r.pose.tip_in_cam_mm - f.gt.tip_in_cam_mm).norm());
+    max_deg = std::max(max_deg, std::acos(std::clamp(r.pose.axis_in_cam.dot(f.gt.axis_in_cam), -1.0, 1.0)) * 180 / M_PI);
+  }
+  RecordProperty("max_tip_error_mm", std::to_string(max_mm));
+  RecordProperty("max_axis_error_deg", std::to_string(max_deg));
+  RecordProperty("max_junction_error_px", std::to_string(max_junction_px));
+  EXPECT_LT(max_junction_px, 1.5);  // the tip module finds the near rim
+  EXPECT_LT(max_mm, 3.0);
+  EXPECT_LT(max_deg, 1.5);
+}
+
+TEST(Geometry, NoPointsOrNoToolGiveNoPoseWithAReason) {
+  CameraModel cam = CameraModel::FromHorizontalFov(1920, 1080, 70);
+  cv::Mat blank(1080, 1920, CV_8UC3, cv::Scalar(120, 120, 120));
+  GeometryPipelineOptions o;
+  GeometryResult r = RunGeometry(blank, {}, cam, o);
+  EXPECT_FALSE(r.ok);
+  EXPECT_EQ(r.failed_stage, "detect");
+  r = RunGeometry(blank, {{500, 500}, {700, 400}, {900, 300}}, cam, o);
+  EXPECT_FALSE(r.ok);
+  EXPECT_EQ(r.failed_stage, "edges");
+  EXPECT_TRUE(r.pose.tip_in_cam_mm.allFinite());
+}
+
+TEST(Evaluate, WritesPerFrameAndSummaryWithTheDocumentedKeys) {
+  GeneratorOptions g;
+  g.frames = 3;
+  g.scopes.resize(1);
+  g.image_width = 960;
+  g.image_height = 540;
+  const std::string data = (std::filesystem::temp_directory_path() / "lapose_eval_data").string();
+  const std::string out = (std::filesystem::temp_directory_path() / "lapose_eval_out").string();
+  std::filesystem::remove_all(data);
+  ASSERT_TRUE(GenerateDataset(g, data, true, false).complete);
+  GeometryPipelineOptions p;
+  p.edges.lambda_shift_px = 40;
+  const Json s = Evaluate(Dataset::Open(data), EvalOptions{}, p, out, false);
+  EXPECT_EQ(s["frames"].get<int>(), 3);
+  for (const char* k : {"frames_with_pose", "detection_rate", "error_mm", "orientation_error_deg", "stage_ms"})
+    EXPECT_TRUE(s.contains(k)) << k;
+  for (const char* k : {"x", "y", "z", "euclid"}) EXPECT_TRUE(s["error_mm"][k].contains("p95"));
+  for (const char* k : {"detect", "contour", "edges", "tip", "pose"}) EXPECT_TRUE(s["stage_ms"][k].contains("mean"));
+  EXPECT_TRUE(std::filesystem::exists(std::filesystem::path(out) / "per_frame.csv"));
+  EXPECT_FALSE(FormatSummary(s).empty());
+  EvalOptions bad;
+  bad.detector = "yolo";
+  EXPECT_THROW(bad.Check(), InputError);
+}
+
+}  // namespace
+}  // namespace lapose

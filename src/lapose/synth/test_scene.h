@@ -1,0 +1,48 @@
+// For tests: frames of the analytic renderer on a bright, shadowless, noiseless
+// plain screen with their exact ground truth, so that a module's error is its
+// own (the renderer's outlines are within 0.25 px of the true contour).
+#pragma once
+
+#include <vector>
+
+#include "lapose/synth/generator.h"
+
+namespace lapose {
+
+struct TestFrame {
+  cv::Mat bgr;
+  cv::Mat labels;
+  GroundTruthRow gt;
+  ToolPose pose;
+};
+
+inline std::vector<TestFrame> CleanTestFrames(int count, uint64_t seed, CameraModel* camera) {
+  GeneratorOptions g;
+  g.scopes.resize(1);
+  g.scopes[0].distortion = {};
+  g.scopes[0].circular_field_probability = 0;
+  g.render.shadows = false;
+  g.render.read_noise = g.render.shot_noise = 0;
+  g.render.motion_blur = false;
+  const CameraSetup cam = MakeCameraSetups(g)[0];
+  *camera = cam.model;
+  ToolGeometry tool(g.tool);
+  SceneRenderer renderer(cam, tool, g.render);
+  FloorTexture tex = MakeFloorTexture(BackgroundKind::kPlainScreen, {340, 280}, {0, 0}, seed);
+  tex.albedo.setTo(cv::Scalar::all(0.45));
+  renderer.SetBackground(tex);
+  const ToolMotion motion = ToolMotion::Create(PathKind::kSpiral, g.workspace, g.motion, 50, 10, seed);
+  std::vector<TestFrame> out;
+  for (int k = 0; k < count; ++k) {
+    const ToolStateWorld st = motion.At(1.7 * k);
+    FrameRequest req;
+    req.pose = req.pose_exposure_start = req.pose_exposure_end = ToolPoseInCam(cam, st);
+    RenderedFrame img = renderer.Render(req, ToolAppearance{});
+    TestFrame f{img.bgr, img.labels, MakeGroundTruth(cam, req.pose, true, g.tool.shaft_radius_mm, 10.0, img.labels),
+                req.pose};
+    if (f.gt.NumPointsPresent() == 5 && f.gt.edges_valid) out.push_back(f);
+  }
+  return out;
+}
+
+}  // namespace lapose
