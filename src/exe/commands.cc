@@ -238,7 +238,7 @@ int RunEval(int argc, char** argv) {
   app.add_option("--seed", e.seed, "oracle noise seed")->capture_default_str();
   app.add_option("--max-frames", e.max_frames, "evaluate at most N frames, spread over the dataset (0: all)")->capture_default_str();
   app.add_option("--camera", e.camera, "only this scope (-1: all)")->capture_default_str();
-  app.add_option("--contour", contour, "canny_paper or canny_fast")->capture_default_str();
+  app.add_option("--contour", contour, "canny_paper, canny_fast, or mask (the dataset's shaft masks: a perfect segmentation)")->capture_default_str();
   app.add_option("--edges", impl, "Algorithm 1 implementation: literal or fast")->capture_default_str();
   app.add_option("--theta-rotate-deg", p.edges.theta_rotate_deg, "θ_rotate (deg)")->capture_default_str();
   app.add_option("--theta-step-deg", p.edges.theta_rotate_step_deg, "θ_rotate-step (deg)")->capture_default_str();
@@ -246,6 +246,8 @@ int RunEval(int argc, char** argv) {
   app.add_option("--lambda-step-px", p.edges.lambda_shift_step_px, "λ_shift-step (px)")->capture_default_str();
   app.add_option("--shaft-radius-mm", p.pose.shaft_radius_mm, "shaft radius (mm)")->capture_default_str();
   app.add_flag("--no-refine", no_refine, "skip the sub-pixel edge refinement (the paper's lines as they are)");
+  bool paper_edges = false;
+  app.add_flag("--paper-edges", paper_edges, "Algorithm 1 exactly as the paper: no pairing, no mirror rule, no refinement");
   app.add_flag("--sweep", sweep, "the paper's Table 1: λ_shift-step × θ_rotate-step × contour variant");
   app.add_flag("--quiet", quiet, "no progress line");
   bool exit_now;
@@ -254,7 +256,12 @@ int RunEval(int argc, char** argv) {
   p.contour.variant = ParseContourVariant(contour);
   if (impl != "fast" && impl != "literal") throw InputError("--edges must be 'fast' or 'literal'");
   p.edges.impl = impl == "fast" ? EdgeSearchImpl::kFast : EdgeSearchImpl::kLiteral;
-  p.edges.subpixel_refine = !no_refine;
+  p.edges.subpixel_refine = !no_refine && !paper_edges;
+  if (paper_edges) {
+    p.edges.pair_by_symmetry = false;
+    p.edges.weak_side_ratio = 0;
+    p.edges.polarity_filter = false;
+  }
   p.contour.roi_margin_px = std::max(p.contour.roi_margin_px, p.edges.lambda_shift_px + 15);
   const Dataset ds = Dataset::Open(data);
   if (ds.manifest().contains("shaft_radius_mm") && !app.count("--shaft-radius-mm"))

@@ -7,12 +7,20 @@
 
 namespace lapose {
 
-const char* ContourVariantName(ContourVariant v) { return v == ContourVariant::kCannyPaper ? "canny_paper" : "canny_fast"; }
+const char* ContourVariantName(ContourVariant v) {
+  switch (v) {
+    case ContourVariant::kCannyPaper: return "canny_paper";
+    case ContourVariant::kCannyFast: return "canny_fast";
+    case ContourVariant::kMask: return "mask";
+  }
+  return "?";
+}
 
 ContourVariant ParseContourVariant(const std::string& name) {
   if (name == "canny_paper") return ContourVariant::kCannyPaper;
   if (name == "canny_fast") return ContourVariant::kCannyFast;
-  throw InputError("unknown contour variant '" + name + "' (use canny_paper or canny_fast)");
+  if (name == "mask") return ContourVariant::kMask;
+  throw InputError("unknown contour variant '" + name + "' (use canny_paper, canny_fast or mask)");
 }
 
 void ContourOptions::Check() const {
@@ -23,6 +31,18 @@ void ContourOptions::Check() const {
 }
 
 ContourDetector::ContourDetector(const ContourOptions& options) : o_(options) { o_.Check(); }
+
+ContourResult ContourDetector::ProcessMask(const cv::Mat& shaft_mask) const {
+  if (shaft_mask.empty() || shaft_mask.type() != CV_8U) throw std::invalid_argument("ProcessMask: expected a CV_8U mask");
+  ContourResult out;
+  cv::Mat bin = shaft_mask != 0;
+  // Outline pixels: the mask minus its erosion (inner boundary, 1 px).
+  cv::Mat eroded;
+  cv::erode(bin, eroded, cv::Mat::ones(3, 3, CV_8U));
+  out.edges = bin & ~eroded;
+  out.roi = cv::Rect(0, 0, bin.cols, bin.rows);
+  return out;
+}
 
 ContourResult ContourDetector::Process(const cv::Mat& bgr, const std::vector<cv::Point2d>& points) const {
   if (bgr.empty() || bgr.type() != CV_8UC3) throw std::invalid_argument("ContourDetector: expected an 8-bit BGR frame");

@@ -23,7 +23,10 @@
 
 namespace lapose {
 
-enum class ContourVariant { kCannyPaper, kCannyFast };
+// kMask: F' = the outline of a given shaft mask (a segmentation: the ground
+// truth's in evaluation, a learned one later) — the paper's segmentation
+// variant, with the mask supplied instead of computed.
+enum class ContourVariant { kCannyPaper, kCannyFast, kMask };
 const char* ContourVariantName(ContourVariant v);
 ContourVariant ParseContourVariant(const std::string& name);  // throws InputError
 
@@ -50,6 +53,8 @@ class ContourDetector {
   explicit ContourDetector(const ContourOptions& options);
   // `points`: the present shaft points (px); kCannyFast needs at least one.
   ContourResult Process(const cv::Mat& bgr, const std::vector<cv::Point2d>& points) const;
+  // kMask: `shaft_mask` non-zero on the shaft (CV_8U, frame size).
+  ContourResult ProcessMask(const cv::Mat& shaft_mask) const;
   const ContourOptions& options() const { return o_; }
 
  private:

@@ -22,6 +22,7 @@ struct SearchSets {
   std::vector<double> thetas;        // S_θ-Tip (rad)
   std::vector<cv::Point2d> tips[2];  // S_X-Left, S_X-Right
   double length = 0;                 // segment length (px)
+  cv::Point2d line_point;            // a point of the best-fit line (the points' centroid)
   cv::Point2d perp;                  // (cos(θ+90°), sin(θ+90°))
 };
 
@@ -35,6 +36,7 @@ SearchSets MakeSets(const std::vector<cv::Point2d>& pts, const EdgeSearchOptions
   cv::Point2d d(line[0], line[1]);
   if (d.dot(pts.back() - pts.front()) < 0) d = -d;
   s.theta_initial = std::atan2(d.y, d.x);
+  s.line_point = {line[2], line[3]};
   s.length = (pts.back() - pts.front()).dot(d);
   const int n_theta = static_cast<int>(std::ceil(o.theta_rotate_deg / o.theta_rotate_step_deg - 1e-9));
   for (int k = 0; k <= n_theta; ++k)
@@ -86,6 +88,36 @@ inline double IdwSum(const cv::Mat& e, double x, double y, bool sparse) {
   return den > 0 ? num / den : 0.0;
 }
 
+// F' without the edge pixels whose gradient points toward the points' line.
+cv::Mat PolarityFilteredImpl(const cv::Mat& edges, const cv::Mat& grey, const SearchSets& s) {
+  cv::Mat out = cv::Mat::zeros(edges.size(), CV_8U);
+  // Only the area the search can reach: X1 ± λ plus the segment length.
+  std::vector<cv::Point2f> corners;
+  for (int side = 0; side < 2; ++side)
+    for (const cv::Point2d& t : {s.tips[side].front(), s.tips[side].back()})
+      for (double th : {s.thetas.front(), s.thetas.back()}) {
+        corners.emplace_back(t);
+        corners.emplace_back(t + s.length * cv::Point2d(std::cos(th), std::sin(th)));
+      }
+  const cv::Rect box = (cv::boundingRect(corners) + cv::Size(12, 12) - cv::Point(6, 6)) & cv::Rect(0, 0, edges.cols, edges.rows);
+  if (box.area() == 0) return out;
+  cv::Mat gx, gy;
+  cv::Sobel(grey(box), gx, CV_32F, 1, 0, 3);
+  cv::Sobel(grey(box), gy, CV_32F, 0, 1, 3);
+  for (int y = 0; y < box.height; ++y) {
+    const uint8_t* e = edges.ptr<uint8_t>(box.y + y) + box.x;
+    uint8_t* o = out.ptr<uint8_t>(box.y + y) + box.x;
+    for (int x = 0; x < box.width; ++x) {
+      if (!e[x]) continue;
+      const cv::Point2d p(box.x + x, box.y + y);
+      const double side = (p - s.line_point).dot(s.perp);  // < 0 left, > 0 right
+      const double g = gx.at<float>(y, x) * s.perp.x + gy.at<float>(y, x) * s.perp.y;
+      if ((side < 0 && g < 0) || (side > 0 && g > 0)) o[x] = e[x];  // brighter outward
+    }
+  }
+  return out;
+}
+
 }  // namespace
 
 double EdgeIntensity(const cv::Mat& edges, const cv::Point2d& x) { return IdwSum(edges, x.x, x.y, false); }
@@ -102,7 +134,8 @@ void EdgeSearchOptions::Check() const {
 
 EdgeDetector::EdgeDetector(const EdgeSearchOptions& options) : o_(options) { o_.Check(); }
 
-EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<cv::Point2d>& pts, const cv::Mat& grey) const {
+EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<cv::Point2d>& pts, const cv::Mat& grey,
+                                       double min_width_px) const {
   EdgeSearchResult out;
   if (edges.empty() || edges.type() != CV_8U) throw std::invalid_argument("EdgeDetector: F' must be CV_8U");
   if (pts.size() < 2) {
@@ -114,6 +147,8 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
     out.reason = "shaft points span less than min_length_px";
     return out;
   }
+  const cv::Mat filtered = o_.polarity_filter && !grey.empty() ? PolarityFilteredImpl(edges, grey, s) : cv::Mat();
+  const cv::Mat& f_prime = filtered.empty() ? edges : filtered;
   std::vector<Segment> segs[2];
   std::vector<double> score[2];
   if (o_.impl == EdgeSearchImpl::kLiteral) {
@@ -138,7 +173,7 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
     }
     // Lines 12-14: the intensity of every sample.
     std::vector<double> s_x_intensity(s_x_samples.size());
-    for (size_t i = 0; i < s_x_samples.size(); ++i) s_x_intensity[i] = IdwSum(edges, s_x_samples[i].x, s_x_samples[i].y, false);
+    for (size_t i = 0; i < s_x_samples.size(); ++i) s_x_intensity[i] = IdwSum(f_prime, s_x_samples[i].x, s_x_samples[i].y, false);
     // Lines 15-19: mean intensity per segment.
     std::vector<double> s_segment_intensity;
     size_t c = 0;
@@ -158,12 +193,12 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
   } else {
     // Integral image of edge presence: a window with no edge pixel scores 0.
     cv::Mat bin, integral;
-    cv::threshold(edges, bin, 0, 1, cv::THRESH_BINARY);
+    cv::threshold(f_prime, bin, 0, 1, cv::THRESH_BINARY);
     cv::integral(bin, integral, CV_32S);
     auto window_empty = [&](double x, double y) {
       const int x0 = static_cast<int>(std::floor(x)), y0 = static_cast<int>(std::floor(y));
-      const int l = std::clamp(x0 - 4, 0, edges.cols), r = std::clamp(x0 + 6, 0, edges.cols);
-      const int t = std::clamp(y0 - 4, 0, edges.rows), b = std::clamp(y0 + 6, 0, edges.rows);
+      const int l = std::clamp(x0 - 4, 0, f_prime.cols), r = std::clamp(x0 + 6, 0, f_prime.cols);
+      const int t = std::clamp(y0 - 4, 0, f_prime.rows), b = std::clamp(y0 + 6, 0, f_prime.rows);
       if (l >= r || t >= b) return true;
       return integral.at<int>(b, r) - integral.at<int>(t, r) - integral.at<int>(b, l) + integral.at<int>(t, l) == 0;
     };
@@ -177,7 +212,7 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
           double sum = 0;
           for (int k = 0; k <= m; ++k) {
             const cv::Point2d x = x_tip + k * u;
-            sum += window_empty(x.x, x.y) ? 0.0 : IdwSum(edges, x.x, x.y, true);
+            sum += window_empty(x.x, x.y) ? 0.0 : IdwSum(f_prime, x.x, x.y, true);
           }
           segs[side].push_back({x_tip, x_base});
           score[side].push_back(sum / (m + 1));
@@ -188,6 +223,62 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
   out.segments_scored = static_cast<int>(segs[0].size() + segs[1].size());
   out.left = BestFit(segs[0], score[0], &out.left_score);
   out.right = BestFit(segs[1], score[1], &out.right_score);
+  if (o_.pair_by_symmetry && out.left_score > 0 && out.right_score > 0) {
+    // Signed distance from the points' line: left side negative, right positive.
+    auto offset = [&](const cv::Point2d& q) { return (q - s.line_point).dot(s.perp); };
+    std::vector<int> cand[2];
+    const double best[2] = {out.left_score, out.right_score};
+    for (int side = 0; side < 2; ++side) {
+      for (size_t i = 0; i < segs[side].size(); ++i)
+        if (score[side][i] >= o_.pair_min_relative_score * best[side]) cand[side].push_back(static_cast<int>(i));
+      std::stable_sort(cand[side].begin(), cand[side].end(), [&](int a, int b) { return score[side][a] > score[side][b]; });
+      if (cand[side].size() > 200) cand[side].resize(200);
+    }
+    double best_cost = 1e18;
+    int bl = cand[0][0], br = cand[1][0];
+    for (int l : cand[0]) {
+      for (int r : cand[1]) {
+        const double w_tip = offset(segs[1][r].tip) - offset(segs[0][l].tip);
+        const double w_base = offset(segs[1][r].base) - offset(segs[0][l].base);
+        if (std::min(w_tip, w_base) < min_width_px) continue;
+        const double asym = std::abs(offset(segs[0][l].tip) + offset(segs[1][r].tip)) +
+                            std::abs(offset(segs[0][l].base) + offset(segs[1][r].base));
+        const double cost = asym + o_.pair_score_weight_px * ((1 - score[0][l] / best[0]) + (1 - score[1][r] / best[1]));
+        if (cost < best_cost) {
+          best_cost = cost;
+          bl = l;
+          br = r;
+        }
+      }
+    }
+    // Each side: the best five segments around the chosen one (within 2 px at both ends).
+    for (int side = 0; side < 2; ++side) {
+      const Segment& chosen = segs[side][side == 0 ? bl : br];
+      std::vector<Segment> near;
+      std::vector<double> near_score;
+      for (size_t i = 0; i < segs[side].size(); ++i) {
+        if (cv::norm(segs[side][i].tip - chosen.tip) <= 2.0 && cv::norm(segs[side][i].base - chosen.base) <= 2.0) {
+          near.push_back(segs[side][i]);
+          near_score.push_back(score[side][i]);
+        }
+      }
+      double sc;
+      (side == 0 ? out.left : out.right) = BestFit(near, near_score, &sc);
+      (side == 0 ? out.left_score : out.right_score) = sc;
+    }
+  }
+  if (o_.weak_side_ratio > 0 && o_.subpixel_refine && !grey.empty()) {
+    const bool left_weak = out.left_score < o_.weak_side_ratio * out.right_score;
+    const bool right_weak = out.right_score < o_.weak_side_ratio * out.left_score;
+    if (left_weak || right_weak) {
+      auto mirror = [&](const cv::Point2d& q) { return q - 2.0 * (q - s.line_point).dot(s.perp) * s.perp; };
+      const ImageSegment& strong = left_weak ? out.right : out.left;
+      ImageSegment& weak = left_weak ? out.left : out.right;
+      weak = {mirror(strong.tip_px), mirror(strong.base_px)};
+      (left_weak ? out.left_score : out.right_score) = (left_weak ? out.right_score : out.left_score);
+      out.mirrored_side = left_weak ? 0 : 1;
+    }
+  }
   if (out.left_score < o_.min_score || out.right_score < o_.min_score) {
     out.reason = "no edge pair found (best segment scores " + std::to_string(out.left_score) + ", " +
                  std::to_string(out.right_score) + ")";
@@ -224,17 +315,26 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
                     (1 - fx) * fy * grey.at<uint8_t>(y0 + 1, x0) + fx * fy * grey.at<uint8_t>(y0 + 1, x0 + 1);
         }
         if (!inside) continue;
+        // Among the dark-to-bright steps at least half as strong as the
+        // strongest, the one nearest the searched line: a shadow's outer edge
+        // a few pixels away is often the stronger step.
+        // Either polarity: next to a shadow darker than itself the shaft is
+        // the brighter side.
+        float max_d = 4.0f;  // grey levels over 1 px: ignore flat profiles
+        for (int i = 2; i + 2 < nprof; ++i) max_d = std::max(max_d, std::abs(prof[i + 2] - prof[i - 2]));
         int best = -1;
-        float best_d = 4.0f;  // grey levels per step·4: ignore flat profiles
-        for (int i = 2; i + 2 < nprof; ++i) {
-          const float d = prof[i + 2] - prof[i - 2];
-          if (d > best_d) {
-            best_d = d;
+        float best_d = 0;
+        for (int i = 3; i + 3 < nprof; ++i) {
+          const float d = std::abs(prof[i + 2] - prof[i - 2]);
+          const bool peak = d >= std::abs(prof[i + 1] - prof[i - 3]) && d >= std::abs(prof[i + 3] - prof[i - 1]);
+          if (!peak || d < 0.3f * max_d || d <= 5.0f) continue;
+          if (best < 0 || std::abs(i - (nprof - 1) / 2) < std::abs(best - (nprof - 1) / 2)) {
             best = i;
+            best_d = d;
           }
         }
         if (best < 3 || best > nprof - 4) continue;
-        const float dm = prof[best + 1] - prof[best - 3], d0 = best_d, dp = prof[best + 3] - prof[best - 1];
+        const float dm = std::abs(prof[best + 1] - prof[best - 3]), d0 = best_d, dp = std::abs(prof[best + 3] - prof[best - 1]);
         const float den = dm - 2 * d0 + dp;
         const double off = den < 0 ? 0.5 * (dm - dp) / den : 0.0;
         found.emplace_back(c + (-band + (best + off) * step) * outward);

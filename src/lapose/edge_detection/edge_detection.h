@@ -48,6 +48,27 @@ struct EdgeSearchOptions {
   double min_length_px = 30.0;
   // A side whose best score is below this has no edge (fraction of full intensity).
   double min_score = 0.02;
+  // Beyond the paper: keep only edge pixels whose grey-level gradient points
+  // away from the shaft points' line (dark shaft inside, brighter surround
+  // outside). This removes the edges of the specular stripe that the scope's
+  // light paints along the shaft (bright inside, so the opposite polarity),
+  // which the paper's ×3 brightened Canny picks up strongly. Needs `grey`.
+  bool polarity_filter = false;
+  // Beyond the paper: choose the two edges together, as the pair of strong
+  // candidates most symmetric about the shaft points' line (the points lie on
+  // the projected axis, and so midway between the true edges). A shadow or a
+  // tissue edge next to the shaft is strong but breaks the symmetry. Off: each
+  // side takes its own five best segments, as in the paper.
+  bool pair_by_symmetry = true;
+  // Candidates per side: segments scoring at least this fraction of the side's best.
+  double pair_min_relative_score = 0.3;
+  // Cost of a pair = asymmetry (px) + pair_score_weight_px × (1 − relative score), per side.
+  double pair_score_weight_px = 10.0;
+  // When one side's best score is below this fraction of the other's (a dark
+  // shaft against dark, shadowed tissue leaves almost no edge), that side
+  // starts from the strong side's mirror image about the points' line and is
+  // found by the sub-pixel refinement. 0 disables.
+  double weak_side_ratio = 0.4;
   // Refine each line to sub-pixel precision against the grey image.
   bool subpixel_refine = true;
   // Half-width of the refinement's search across the line (px).
@@ -61,6 +82,7 @@ struct EdgeSearchResult {
   ImageSegment left, right;
   double left_score = 0, right_score = 0;
   int segments_scored = 0;
+  int mirrored_side = -1;  // 0 left, 1 right: that side came from the mirror rule
 };
 
 class EdgeDetector {
@@ -69,7 +91,12 @@ class EdgeDetector {
   // `points`: the present shaft points in order, point 1 first (at least two).
   // `edges`: F' (CV_8U, non-zero on edges). `grey`: the frame in grey levels,
   // used by the sub-pixel refinement (may be empty when refinement is off).
-  EdgeSearchResult Process(const cv::Mat& edges, const std::vector<cv::Point2d>& points, const cv::Mat& grey) const;
+  // `min_width_px` (optional): the narrowest the shaft can appear here. With
+  // points spaced s mm along the axis appearing p px apart, a shaft of radius
+  // r appears at least 2r·p/s px wide (foreshortening only shortens p), so
+  // the specular stripe's two edges cannot pass for the shaft's.
+  EdgeSearchResult Process(const cv::Mat& edges, const std::vector<cv::Point2d>& points, const cv::Mat& grey,
+                           double min_width_px = 0.0) const;
   const EdgeSearchOptions& options() const { return o_; }
 
  private:

@@ -53,7 +53,8 @@ void EvalOptions::Check() const {
 }
 
 GeometryResult RunGeometry(const cv::Mat& bgr, const std::vector<cv::Point2d>& points, const CameraModel& camera,
-                           const GeometryPipelineOptions& o) {
+                           const GeometryPipelineOptions& o, const std::vector<int>& point_index, double spacing_mm,
+                           const cv::Mat& shaft_mask) {
   GeometryResult r;
   auto t0 = Clock::now();
   if (points.size() < 2 || bgr.empty()) {
@@ -61,12 +62,29 @@ GeometryResult RunGeometry(const cv::Mat& bgr, const std::vector<cv::Point2d>& p
     r.reason = bgr.empty() ? "empty frame" : "fewer than two shaft points detected";
     return r;
   }
-  const ContourResult contour = ContourDetector(o.contour).Process(bgr, points);
+  if (o.contour.variant == ContourVariant::kMask && shaft_mask.empty()) {
+    r.failed_stage = "contour";
+    r.reason = "the mask contour variant needs a shaft mask";
+    return r;
+  }
+  const ContourDetector contour_detector(o.contour);
+  const ContourResult contour = o.contour.variant == ContourVariant::kMask ? contour_detector.ProcessMask(shaft_mask)
+                                                                           : contour_detector.Process(bgr, points);
   cv::Mat grey;
   cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
   auto t1 = Clock::now();
   r.contour_ms = Ms(t0, t1);
-  r.edges = EdgeDetector(o.edges).Process(contour.edges, points, grey);
+  double min_width_px = 0;
+  if (spacing_mm > 0) {
+    const int last = point_index.empty() ? static_cast<int>(points.size()) - 1 : point_index.back();
+    const int first = point_index.empty() ? 0 : point_index.front();
+    if (last > first) {
+      const double px_per_step = cv::norm(points.back() - points.front()) / (last - first);
+      // 0.8: perspective makes the spacing vary along the shaft.
+      min_width_px = 0.8 * 2 * o.pose.shaft_radius_mm * px_per_step / spacing_mm;
+    }
+  }
+  r.edges = EdgeDetector(o.edges).Process(contour.edges, points, grey, min_width_px);
   auto t2 = Clock::now();
   r.edges_ms = Ms(t1, t2);
   if (!r.edges.ok) {
@@ -125,15 +143,24 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     const auto td0 = Clock::now();
     Rng rng(MixSeed(eval.seed, gt.frame, gt.camera, 0x0AC1E));
     std::vector<cv::Point2d> pts;
+    std::vector<int> idx;
     for (int k = 0; k < 5; ++k) {
       const double nx = eval.oracle_noise_px * rng.Normal(), ny = eval.oracle_noise_px * rng.Normal();
       const bool drop = k >= 2 && rng.Chance(eval.oracle_dropout);
       if (!gt.points[k].present || drop) continue;
       if (k > 0 && pts.empty()) break;  // point 1 absent: the oracle reports nothing usable
       pts.emplace_back(gt.points[k].u_px + nx, gt.points[k].v_px + ny);
+      idx.push_back(k);
     }
     const double det_ms = Ms(td0, Clock::now());
-    const GeometryResult r = RunGeometry(bgr, pts, data.cameras()[gt.camera], pipe);
+    cv::Mat mask;
+    if (pipe.contour.variant == ContourVariant::kMask) {
+      if (gt.mask.empty()) throw InputError("--contour mask: dataset '" + data.dir() + "' has no masks");
+      mask = cv::imread((fs::path(data.dir()) / gt.mask).string(), cv::IMREAD_UNCHANGED);
+      if (mask.empty()) throw InputError("cannot read mask '" + gt.mask + "'");
+      mask = mask == 1;  // the shaft only: its outline is the edge evidence
+    }
+    const GeometryResult r = RunGeometry(bgr, pts, data.cameras()[gt.camera], pipe, idx, data.point_spacing_mm(), mask);
     const bool full = gt.NumPointsPresent() == 5 && gt.edges_valid;
     fully_visible += full;
     csv << gt.frame << ',' << gt.camera << ',' << gt.background << ',' << gt.path << ',' << int(full) << ','

@@ -39,8 +39,12 @@ struct GeometryResult {
 };
 
 // One frame through contour → edges → tip → pose.
+// `point_index[i]` is the number (0-4) of points[i] among the five; empty
+// means 0, 1, 2, ... `point_spacing_mm` (0: unknown) bounds the shaft's
+// apparent width from below (see EdgeDetector::Process).
 GeometryResult RunGeometry(const cv::Mat& bgr, const std::vector<cv::Point2d>& points, const CameraModel& camera,
-                           const GeometryPipelineOptions& options);
+                           const GeometryPipelineOptions& options, const std::vector<int>& point_index = {},
+                           double point_spacing_mm = 0.0, const cv::Mat& shaft_mask = cv::Mat());
 
 struct EvalOptions {
   std::string detector = "oracle";

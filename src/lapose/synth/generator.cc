@@ -99,7 +99,8 @@ Json GeneratorOptions::ToJson() const {
                  {"read_noise", render.read_noise}, {"shot_noise", render.shot_noise},
                  {"motion_blur", render.motion_blur}, {"exposure_time_s", render.exposure_time_s}};
   j["appearance"] = {{"backgrounds", appearance.backgrounds}, {"background_dir", appearance.background_dir},
-                     {"paths", appearance.paths}, {"exposure_jitter", appearance.exposure_jitter},
+                     {"paths", appearance.paths}, {"schedule", appearance.schedule},
+                     {"exposure_jitter", appearance.exposure_jitter},
                      {"exposure_drift", appearance.exposure_drift},
                      {"tool_absent_probability", appearance.tool_absent_probability}};
   j["output"] = {{"image_format", output.image_format}, {"jpeg_quality", output.jpeg_quality},
@@ -174,6 +175,7 @@ void GeneratorOptions::UpdateFromJson(const Json& j, const std::string& where) {
     g.Get("backgrounds", &appearance.backgrounds);
     g.Get("background_dir", &appearance.background_dir);
     g.Get("paths", &appearance.paths);
+    g.Get("schedule", &appearance.schedule);
     g.Get("exposure_jitter", &appearance.exposure_jitter);
     g.Get("exposure_drift", &appearance.exposure_drift);
     g.Get("tool_absent_probability", &appearance.tool_absent_probability);
@@ -218,6 +220,8 @@ void GeneratorOptions::Check() const {
     }
   }
   if (appearance.paths.empty()) throw InputError("appearance.paths is empty");
+  if (appearance.schedule != "random" && appearance.schedule != "grid")
+    throw InputError("appearance.schedule must be 'random' or 'grid', not '" + appearance.schedule + "'");
   for (const auto& p : appearance.paths)
     if (!ParsePathName(p))
       throw InputError("appearance.paths: unknown path '" + p + "' (use circle, sinusoid, spiral, waypoints, reach_grasp)");
@@ -414,8 +418,11 @@ GenerateReport GenerateDataset(const GeneratorOptions& o, const std::string& out
   int done = 0;
   for (int s = 0; s < n_seq && !stopped; ++s) {
     Rng rng(MixSeed(o.seed, 0x5E9, s));
-    const std::string path_name = o.appearance.paths[rng.Int(static_cast<int>(o.appearance.paths.size()))];
-    const std::string bg_name = o.appearance.backgrounds[rng.Int(static_cast<int>(o.appearance.backgrounds.size()))];
+    const int nb = static_cast<int>(o.appearance.backgrounds.size()), np = static_cast<int>(o.appearance.paths.size());
+    const int path_pick = rng.Int(np), bg_pick = rng.Int(nb);
+    const bool grid = o.appearance.schedule == "grid";
+    const std::string path_name = o.appearance.paths[grid ? (s / nb) % np : path_pick];
+    const std::string bg_name = o.appearance.backgrounds[grid ? s % nb : bg_pick];
     const BackgroundKind bg_kind = *ParseBackgroundName(bg_name);
     const FloorTexture tex = MakeFloorTexture(bg_kind == BackgroundKind::kUserImage ? BackgroundKind::kPlainScreen : bg_kind,
                                               floor_size, phantom_centre, rng.Next());

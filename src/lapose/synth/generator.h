@@ -62,6 +62,10 @@ struct GeneratorOptions {
     std::string background_dir;
     // Paths drawn per sequence: circle, sinusoid, spiral, waypoints, reach_grasp.
     std::vector<std::string> paths = {"circle", "sinusoid", "spiral", "waypoints", "reach_grasp"};
+    // "random": each sequence draws its background and path; "grid": sequence
+    // s takes backgrounds[s % B] and paths[(s / B) % P], so B×P sequences cover
+    // every combination once (the paper's 3 backgrounds × 3 paths layout).
+    std::string schedule = "random";
     // Relative standard deviation of the exposure between sequences and its
     // slow drift within one (auto-exposure).
     double exposure_jitter = 0.15;
