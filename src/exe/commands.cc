@@ -246,7 +246,9 @@ int RunEval(int argc, char** argv) {
   app.add_option("--lambda-step-px", p.edges.lambda_shift_step_px, "λ_shift-step (px)")->capture_default_str();
   app.add_option("--shaft-radius-mm", p.pose.shaft_radius_mm, "shaft radius (mm)")->capture_default_str();
   app.add_flag("--no-refine", no_refine, "skip the sub-pixel edge refinement (the paper's lines as they are)");
-  bool paper_edges = false;
+  bool paper_edges = false, no_pairing = false, no_mirror = false;
+  app.add_flag("--no-pairing", no_pairing, "choose each side's edge on its own (no symmetric pairing)");
+  app.add_flag("--no-mirror", no_mirror, "no mirror rule for a weak side");
   app.add_flag("--paper-edges", paper_edges, "Algorithm 1 exactly as the paper: no pairing, no mirror rule, no refinement");
   app.add_flag("--sweep", sweep, "the paper's Table 1: λ_shift-step × θ_rotate-step × contour variant");
   app.add_flag("--quiet", quiet, "no progress line");
@@ -257,6 +259,9 @@ int RunEval(int argc, char** argv) {
   if (impl != "fast" && impl != "literal") throw InputError("--edges must be 'fast' or 'literal'");
   p.edges.impl = impl == "fast" ? EdgeSearchImpl::kFast : EdgeSearchImpl::kLiteral;
   p.edges.subpixel_refine = !no_refine && !paper_edges;
+  p.ApplyContourDefaults();
+  if (no_pairing) p.edges.pair_by_symmetry = false;
+  if (no_mirror) p.edges.weak_side_ratio = 0;
   if (paper_edges) {
     p.edges.pair_by_symmetry = false;
     p.edges.weak_side_ratio = 0;

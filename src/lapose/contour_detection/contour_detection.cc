@@ -36,10 +36,13 @@ ContourResult ContourDetector::ProcessMask(const cv::Mat& shaft_mask) const {
   if (shaft_mask.empty() || shaft_mask.type() != CV_8U) throw std::invalid_argument("ProcessMask: expected a CV_8U mask");
   ContourResult out;
   cv::Mat bin = shaft_mask != 0;
-  // Outline pixels: the mask minus its erosion (inner boundary, 1 px).
-  cv::Mat eroded;
+  // Outline: the last pixels inside and the first outside (a 2-px band whose
+  // centre line is the mask's boundary). The inner ring alone would sit half
+  // a pixel inside each edge: a shaft 1 px too narrow, ~2 mm too deep.
+  cv::Mat eroded, dilated;
   cv::erode(bin, eroded, cv::Mat::ones(3, 3, CV_8U));
-  out.edges = bin & ~eroded;
+  cv::dilate(bin, dilated, cv::Mat::ones(3, 3, CV_8U));
+  out.edges = dilated & ~eroded;
   out.roi = cv::Rect(0, 0, bin.cols, bin.rows);
   return out;
 }

@@ -129,7 +129,10 @@ void EdgeSearchOptions::Check() const {
     throw InputError("edges.lambda_shift_px and lambda_shift_step_px must be positive");
   if (theta_rotate_deg / theta_rotate_step_deg > 2000 || lambda_shift_px / lambda_shift_step_px > 2000)
     throw InputError("edges: the search grid is too fine (over 2000 steps)");
-  if (!(refine_band_px > 0.5 && refine_band_px < 20)) throw InputError("edges.refine_band_px must be in (0.5, 20)");
+  if (!(refine_band_px > 0.5 && refine_band_px < 20 && refine_band_mirrored_px > 0.5 && refine_band_mirrored_px < 20))
+    throw InputError("edges.refine_band_px and refine_band_mirrored_px must be in (0.5, 20)");
+  if (!(refine_min_relative_step > 0 && refine_min_relative_step <= 1))
+    throw InputError("edges.refine_min_relative_step must be in (0, 1]");
 }
 
 EdgeDetector::EdgeDetector(const EdgeSearchOptions& options) : o_(options) { o_.Check(); }
@@ -297,7 +300,7 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
       if ((0.5 * (seg.tip_px + seg.base_px) - mid_other).dot(outward) < 0) outward = -outward;
       const double len = cv::norm(seg.base_px - seg.tip_px);
       std::vector<cv::Point2f> found;
-      const double step = 0.25, band = o_.refine_band_px;
+      const double step = 0.25, band = out.mirrored_side == side ? o_.refine_band_mirrored_px : o_.refine_band_px;
       const int nprof = static_cast<int>(2 * band / step) + 1;
       std::vector<float> prof(nprof);
       for (double a = 6; a < len - 6; a += 3) {
@@ -327,7 +330,7 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
         for (int i = 3; i + 3 < nprof; ++i) {
           const float d = std::abs(prof[i + 2] - prof[i - 2]);
           const bool peak = d >= std::abs(prof[i + 1] - prof[i - 3]) && d >= std::abs(prof[i + 3] - prof[i - 1]);
-          if (!peak || d < 0.3f * max_d || d <= 5.0f) continue;
+          if (!peak || d < static_cast<float>(o_.refine_min_relative_step) * max_d || d <= 5.0f) continue;
           if (best < 0 || std::abs(i - (nprof - 1) / 2) < std::abs(best - (nprof - 1) / 2)) {
             best = i;
             best_d = d;

@@ -71,8 +71,12 @@ struct EdgeSearchOptions {
   double weak_side_ratio = 0.4;
   // Refine each line to sub-pixel precision against the grey image.
   bool subpixel_refine = true;
-  // Half-width of the refinement's search across the line (px).
-  double refine_band_px = 6.0;
+  // Half-width of the refinement's search across the line (px): for a line the
+  // search found, and for one that came from the mirror rule (less certain).
+  double refine_band_px = 3.0;
+  double refine_band_mirrored_px = 6.0;
+  // A step counts if it is at least this fraction of the band's strongest.
+  double refine_min_relative_step = 0.15;
   void Check() const;
 };
 

@@ -44,6 +44,13 @@ void GeometryPipelineOptions::Check() const {
                      ") must cover the edge search: at least edges.lambda_shift_px + 6");
 }
 
+void GeometryPipelineOptions::ApplyContourDefaults() {
+  if (contour.variant != ContourVariant::kMask) return;
+  edges.pair_by_symmetry = false;
+  edges.weak_side_ratio = 0;
+  edges.subpixel_refine = false;
+}
+
 void EvalOptions::Check() const {
   if (detector != "oracle")
     throw InputError("--detector '" + detector + "': only 'oracle' exists so far (the learned detector is to come)");
@@ -252,11 +259,15 @@ Json Sweep(const Dataset& data, const EvalOptions& eval, const GeometryPipelineO
   csv << "contour,lambda_shift_step_px,theta_rotate_step_deg,x_mm_mean,x_mm_std,y_mm_mean,y_mm_std,z_mm_mean,z_mm_std,"
          "orientation_deg_mean,orientation_deg_std,pose_rate,contour_ms_median,edges_ms_median\n";
   Json all = Json::array();
-  for (ContourVariant cv : {ContourVariant::kCannyPaper, ContourVariant::kCannyFast}) {
+  const bool masks = !data.rows().empty() && !data.rows().front().mask.empty();
+  std::vector<ContourVariant> variants = {ContourVariant::kCannyPaper, ContourVariant::kCannyFast};
+  if (masks) variants.push_back(ContourVariant::kMask);  // our stand-in for the paper's segmentation variant
+  for (ContourVariant cv : variants) {
     for (double ls : {1.0, 2.0, 3.0}) {
       for (double ts : {0.1, 0.5, 1.0}) {
         GeometryPipelineOptions p = base;
         p.contour.variant = cv;
+        p.ApplyContourDefaults();
         p.edges.lambda_shift_step_px = ls;
         p.edges.theta_rotate_step_deg = ts;
         char sub[96];

@@ -26,6 +26,11 @@ struct GeometryPipelineOptions {
   TipDetectionOptions tip;
   PoseEstimationOptions pose;
   void Check() const;
+  // Pairing, the mirror rule and the grey-level refinement are remedies for
+  // the clutter of Canny edges (specular stripe, shadows); on a mask's clean
+  // outline they only cost accuracy (measured: docs/geometry-pipeline.md), so
+  // the mask variant switches them off.
+  void ApplyContourDefaults();
 };
 
 struct GeometryResult {
