@@ -16,6 +16,7 @@ set(LAPOSE_SOURCES
   edge_detection/edge_detection.cc
   tip_detection/tip_detection.cc
   eval/evaluation.cc
+  eval/plots.cc
 )
 add_library(lapose_lib ${LAPOSE_SOURCES})
 target_include_directories(lapose_lib PUBLIC ${PROJECT_SOURCE_DIR}/src)

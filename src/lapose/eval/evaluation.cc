@@ -11,6 +11,7 @@
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 
+#include "lapose/eval/plots.h"
 #include "lapose/util/error.h"
 #include "lapose/util/progress.h"
 #include "lapose/util/random.h"
@@ -142,6 +143,9 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   std::vector<double> ex, ey, ez, ee, eo, t_det, t_con, t_edg, t_tip, t_pose;
   int with_pose = 0, fully_visible = 0, fully_visible_with_pose = 0;
   std::map<std::string, int> failures;
+  // Trajectory of the first sequence seen (one scope): ground truth and estimate.
+  std::vector<double> traj_t, traj_gt[3], traj_est[3];
+  const int traj_cam = rows.front()->camera, traj_seq = rows.front()->sequence;
   Progress progress("eval", static_cast<int64_t>(rows.size()), show_progress);
   for (size_t i = 0; i < rows.size(); ++i) {
     const GroundTruthRow& gt = *rows[i];
@@ -190,6 +194,13 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
       csv << ",,,,,,,,";
     }
     csv << ',' << det_ms << ',' << r.contour_ms << ',' << r.edges_ms << ',' << r.tip_ms << ',' << r.pose_ms << '\n';
+    if (gt.camera == traj_cam && gt.sequence == traj_seq) {
+      traj_t.push_back(gt.time_s);
+      for (int k = 0; k < 3; ++k) {
+        traj_gt[k].push_back(gt.tip_in_cam_mm[k]);
+        traj_est[k].push_back(r.ok ? r.pose.tip_in_cam_mm[k] : std::nan(""));
+      }
+    }
     t_det.push_back(det_ms);
     if (pts.size() >= 2) t_con.push_back(r.contour_ms);
     if (r.edges_ms > 0) t_edg.push_back(r.edges_ms);
@@ -221,6 +232,21 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
                    {"lambda_shift_step_px", pipe.edges.lambda_shift_step_px},
                    {"subpixel_refine", pipe.edges.subpixel_refine},
                    {"shaft_radius_mm", pipe.pose.shaft_radius_mm}};
+  {
+    std::vector<cv::Mat> panels;
+    const char* axis_names[] = {"x", "y", "z"};
+    for (int k = 0; k < 3; ++k) {
+      panels.push_back(LinePlot(std::string("tip ") + axis_names[k] + " (camera frame), sequence " +
+                                    std::to_string(traj_seq) + ", scope " + std::to_string(traj_cam),
+                                "time (s)", "mm",
+                                {{"ground truth", traj_t, traj_gt[k], PlotColour(0)},
+                                 {"estimate", traj_t, traj_est[k], PlotColour(3)}},
+                                cv::Size(1000, 300)));
+    }
+    cv::Mat stacked;
+    cv::vconcat(panels, stacked);
+    cv::imwrite((fs::path(out_dir) / "trajectory.png").string(), stacked);
+  }
   WriteFileAtomically((fs::path(out_dir) / "per_frame.csv").string(), csv.str());
   WriteFileAtomically((fs::path(out_dir) / "summary.json").string(), s.dump(2) + "\n");
   return s;
@@ -259,11 +285,18 @@ Json Sweep(const Dataset& data, const EvalOptions& eval, const GeometryPipelineO
   csv << "contour,lambda_shift_step_px,theta_rotate_step_deg,x_mm_mean,x_mm_std,y_mm_mean,y_mm_std,z_mm_mean,z_mm_std,"
          "orientation_deg_mean,orientation_deg_std,pose_rate,contour_ms_median,edges_ms_median\n";
   Json all = Json::array();
+  // Curves against θ_rotate-step, one per (variant, λ_shift-step), as the paper's Figs. 7-9.
+  std::vector<PlotSeries> pos, ori, tim;
   const bool masks = !data.rows().empty() && !data.rows().front().mask.empty();
   std::vector<ContourVariant> variants = {ContourVariant::kCannyPaper, ContourVariant::kCannyFast};
   if (masks) variants.push_back(ContourVariant::kMask);  // our stand-in for the paper's segmentation variant
   for (ContourVariant cv : variants) {
     for (double ls : {1.0, 2.0, 3.0}) {
+      const std::string name = std::string(ContourVariantName(cv)) + ", shift step " + std::to_string(static_cast<int>(ls));
+      const cv::Scalar colour = PlotColour(static_cast<int>(pos.size()));
+      pos.push_back({name, {}, {}, colour});
+      ori.push_back({name, {}, {}, colour});
+      tim.push_back({name, {}, {}, colour});
       for (double ts : {0.1, 0.5, 1.0}) {
         GeometryPipelineOptions p = base;
         p.contour.variant = cv;
@@ -289,9 +322,19 @@ Json Sweep(const Dataset& data, const EvalOptions& eval, const GeometryPipelineO
                       v(s["stage_ms"]["edges"]["median"]));
         csv << line;
         all.push_back(s);
+        for (auto* series : {&pos.back(), &ori.back(), &tim.back()}) series->x.push_back(ts);
+        pos.back().y.push_back(v(e["euclid"]["mean"]));
+        ori.back().y.push_back(v(s["orientation_error_deg"]["mean"]));
+        tim.back().y.push_back(v(s["stage_ms"]["edges"]["median"]));
       }
     }
   }
+  cv::imwrite((fs::path(out_dir) / "sweep_position.png").string(),
+              LinePlot("Tip position error (Euclidean, mean)", "theta_rotate-step (deg)", "mm", pos));
+  cv::imwrite((fs::path(out_dir) / "sweep_orientation.png").string(),
+              LinePlot("Orientation error (mean)", "theta_rotate-step (deg)", "deg", ori));
+  cv::imwrite((fs::path(out_dir) / "sweep_time.png").string(),
+              LinePlot("Algorithm 1 time (median)", "theta_rotate-step (deg)", "ms", tim));
   WriteFileAtomically((fs::path(out_dir) / "sweep.md").string(), md.str());
   WriteFileAtomically((fs::path(out_dir) / "sweep.csv").string(), csv.str());
   return all;
