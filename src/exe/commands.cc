@@ -239,7 +239,7 @@ int RunEval(int argc, char** argv) {
   app.add_option("--max-frames", e.max_frames, "evaluate at most N frames, spread over the dataset (0: all)")->capture_default_str();
   app.add_option("--camera", e.camera, "only this scope (-1: all)")->capture_default_str();
   app.add_option("--contour", contour, "canny_paper, canny_fast, or mask (the dataset's shaft masks: a perfect segmentation)")->capture_default_str();
-  app.add_option("--edges", impl, "Algorithm 1 implementation: literal or fast")->capture_default_str();
+  app.add_option("--edges", impl, "Algorithm 1 implementation: literal, fast (bit-identical) or map (approximate, fastest)")->capture_default_str();
   app.add_option("--theta-rotate-deg", p.edges.theta_rotate_deg, "θ_rotate (deg)")->capture_default_str();
   app.add_option("--theta-step-deg", p.edges.theta_rotate_step_deg, "θ_rotate-step (deg)")->capture_default_str();
   app.add_option("--lambda-shift-px", p.edges.lambda_shift_px, "λ_shift (px)")->capture_default_str();
@@ -256,8 +256,8 @@ int RunEval(int argc, char** argv) {
   const int rc = ParseOrExit(app, argc, argv, &exit_now);
   if (exit_now) return rc;
   p.contour.variant = ParseContourVariant(contour);
-  if (impl != "fast" && impl != "literal") throw InputError("--edges must be 'fast' or 'literal'");
-  p.edges.impl = impl == "fast" ? EdgeSearchImpl::kFast : EdgeSearchImpl::kLiteral;
+  if (impl != "fast" && impl != "literal" && impl != "map") throw InputError("--edges must be 'literal', 'fast' or 'map'");
+  p.edges.impl = impl == "fast" ? EdgeSearchImpl::kFast : impl == "map" ? EdgeSearchImpl::kMap : EdgeSearchImpl::kLiteral;
   p.edges.subpixel_refine = !no_refine && !paper_edges;
   p.ApplyContourDefaults();
   if (no_pairing) p.edges.pair_by_symmetry = false;

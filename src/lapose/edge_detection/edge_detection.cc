@@ -118,6 +118,136 @@ cv::Mat PolarityFilteredImpl(const cv::Mat& edges, const cv::Mat& grey, const Se
   return out;
 }
 
+// kMap (see the header). Fills segs/score in the same order as the others.
+void ScoreByMap(const cv::Mat& e, const SearchSets& s, const EdgeSearchOptions& o, std::vector<Segment>* segs,
+                std::vector<double>* score) {
+  const double lam = o.lambda_shift_step_px;
+  const int n_shift = static_cast<int>(s.tips[0].size());
+  const double L = s.length;
+  const int m = static_cast<int>(std::ceil(L));  // samples 0..m along every segment
+  const cv::Point2d u0(std::cos(s.theta_initial), std::sin(s.theta_initial));
+  const cv::Point2d x1 = s.tips[0].front();
+  double max_sin = 0;
+  for (double th : s.thetas) max_sin = std::max(max_sin, std::abs(std::sin(th - s.theta_initial)));
+  // Search frame: a along u0 (0..m), b across (perp), covering every sample.
+  const double b_reach = (n_shift - 1) * lam + m * max_sin + 2;
+  const int b_min = static_cast<int>(std::floor(-b_reach)), nb = static_cast<int>(std::ceil(2 * b_reach)) + 2;
+  const int na = m + 3;
+  // Pixel box of the frame in the image, plus the formula's window.
+  std::vector<cv::Point2f> corners;
+  for (int ia : {-1, na}) for (int ib : {b_min, b_min + nb})
+    corners.emplace_back(x1 + ia * u0 + static_cast<double>(ib) * s.perp);
+  const cv::Rect img_rect(0, 0, e.cols, e.rows);
+  const cv::Rect box = (cv::boundingRect(corners) + cv::Size(4, 4) - cv::Point(2, 2)) & img_rect;
+  cv::Mat intensity(box.size(), CV_32F, cv::Scalar(0));
+  if (box.area() > 0) {
+    // Numerator: splat 1/|p − q| from each edge pixel q to the centres p whose
+    // window (⌊p⌋−4..⌊p⌋+5) holds q, i.e. p − q in [−5, 4]².
+    cv::Mat num(box.size(), CV_32F, cv::Scalar(0));
+    float kern[10][10];
+    for (int dy = -5; dy <= 4; ++dy)
+      for (int dx = -5; dx <= 4; ++dx) kern[dy + 5][dx + 5] = (dx || dy) ? 1.0f / std::sqrt(float(dx * dx + dy * dy)) : 0.0f;
+    const cv::Rect src = (box + cv::Size(10, 10) - cv::Point(5, 5)) & img_rect;
+    for (int y = src.y; y < src.y + src.height; ++y) {
+      const uint8_t* row = e.ptr<uint8_t>(y);
+      for (int x = src.x; x < src.x + src.width; ++x) {
+        if (!row[x]) continue;
+        for (int dy = -5; dy <= 4; ++dy) {
+          const int py = y + dy - box.y;
+          if (py < 0 || py >= box.height) continue;
+          float* nrow = num.ptr<float>(py);
+          for (int dx = -5; dx <= 4; ++dx) {
+            const int px = x + dx - box.x;
+            if (px >= 0 && px < box.width) nrow[px] += kern[dy + 5][dx + 5];
+          }
+        }
+      }
+    }
+    // Denominator: the same weights over the in-image part of the window.
+    float interior = 0;
+    for (auto& r : kern) for (float w : r) interior += w;
+    for (int py = 0; py < box.height; ++py) {
+      const int y = py + box.y;
+      for (int px = 0; px < box.width; ++px) {
+        const int x = px + box.x;
+        float den = interior;
+        if (y - 4 < 0 || y + 5 >= e.rows || x - 4 < 0 || x + 5 >= e.cols) {
+          den = 0;
+          for (int j = y - 4; j <= y + 5; ++j)
+            for (int i = x - 4; i <= x + 5; ++i)
+              if (j >= 0 && j < e.rows && i >= 0 && i < e.cols) den += kern[y - j + 5][x - i + 5];
+        }
+        intensity.at<float>(py, px) = den > 0 ? num.at<float>(py, px) / den : 0.0f;
+      }
+    }
+  }
+  // Resample into the search frame: R(a, b) = intensity at x1 + a·u0 + (b_min + b)·perp.
+  cv::Mat R;
+  const cv::Point2d o0 = x1 + static_cast<double>(b_min) * s.perp - cv::Point2d(box.x, box.y);
+  const cv::Matx23d to_src(s.perp.x, u0.x, o0.x, s.perp.y, u0.y, o0.y);
+  cv::warpAffine(intensity, R, to_src, cv::Size(nb, na), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP, cv::BORDER_CONSTANT, 0);
+  // Scores: for each tilt, sum over samples j the bilinear value at
+  // (a_j, c_j ± k·λ) for all shifts k at once.
+  for (int side = 0; side < 2; ++side) {
+    segs[side].clear();
+    score[side].clear();
+  }
+  const bool integral_step = std::abs(lam - std::round(lam)) < 1e-12;
+  // Per-tilt accumulators in float: sums of at most a few thousand values in 0..1.
+  std::vector<std::vector<float>> by_theta[2];
+  for (int side = 0; side < 2; ++side) by_theta[side].assign(s.thetas.size(), std::vector<float>(n_shift, 0.0f));
+  for (size_t ti = 0; ti < s.thetas.size(); ++ti) {
+    const cv::Point2d ud(std::cos(s.thetas[ti]), std::sin(s.thetas[ti]));
+    // Segment direction in the search frame.
+    const double ca = ud.dot(u0), cb = ud.dot(s.perp);
+    for (int side = 0; side < 2; ++side) {
+      std::vector<float>& out = by_theta[side][ti];
+      const double sign = side == 0 ? -1.0 : 1.0;
+      for (int j = 0; j <= m; ++j) {
+        const double a = j * ca, b0 = j * cb - b_min;
+        const int ia = static_cast<int>(std::floor(a));
+        const float fa = static_cast<float>(a - ia);
+        if (ia < 0 || ia + 1 >= R.rows) continue;
+        const float* r0 = R.ptr<float>(ia);
+        const float* r1 = R.ptr<float>(ia + 1);
+        if (integral_step) {
+          const int step = static_cast<int>(std::lround(lam)) * static_cast<int>(sign);
+          const int ib = static_cast<int>(std::floor(b0));
+          const float fb = static_cast<float>(b0 - ib);
+          const float w00 = (1 - fa) * (1 - fb), w01 = (1 - fa) * fb, w10 = fa * (1 - fb), w11 = fa * fb;
+          // Shifts whose column stays inside R (the frame was sized for all of them).
+          int k0 = 0, k1 = n_shift;
+          while (k0 < k1 && (ib + step * k0 < 0 || ib + step * k0 + 1 >= R.cols)) ++k0;
+          while (k1 > k0 && (ib + step * (k1 - 1) < 0 || ib + step * (k1 - 1) + 1 >= R.cols)) --k1;
+          float* acc = out.data();
+          for (int k = k0; k < k1; ++k) {
+            const int c = ib + step * k;
+            acc[k] += w00 * r0[c] + w01 * r0[c + 1] + w10 * r1[c] + w11 * r1[c + 1];
+          }
+        } else {
+          for (int k = 0; k < n_shift; ++k) {
+            const double bk = b0 + sign * k * lam;
+            const int c = static_cast<int>(std::floor(bk));
+            const float fb = static_cast<float>(bk - c);
+            if (c < 0 || c + 1 >= R.cols) continue;
+            out[k] += (1 - fa) * ((1 - fb) * r0[c] + fb * r0[c + 1]) + fa * ((1 - fb) * r1[c] + fb * r1[c + 1]);
+          }
+        }
+      }
+    }
+  }
+  // Same order as the other implementations: side, shift, tilt.
+  for (int side = 0; side < 2; ++side) {
+    for (int k = 0; k < n_shift; ++k) {
+      for (size_t ti = 0; ti < s.thetas.size(); ++ti) {
+        const cv::Point2d& x_tip = s.tips[side][k];
+        segs[side].push_back({x_tip, x_tip + L * cv::Point2d(std::cos(s.thetas[ti]), std::sin(s.thetas[ti]))});
+        score[side].push_back(by_theta[side][ti][k] / (m + 1));
+      }
+    }
+  }
+}
+
 }  // namespace
 
 double EdgeIntensity(const cv::Mat& edges, const cv::Point2d& x) { return IdwSum(edges, x.x, x.y, false); }
@@ -193,6 +323,8 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
       score[side].assign(s_segment_intensity.begin() + side * c_segments,
                          s_segment_intensity.begin() + (side + 1) * c_segments);
     }
+  } else if (o_.impl == EdgeSearchImpl::kMap) {
+    ScoreByMap(f_prime, s, o_, segs, score);
   } else {
     // Integral image of edge presence: a window with no edge pixel scores 0.
     cv::Mat bin, integral;

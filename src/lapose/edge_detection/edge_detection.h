@@ -17,7 +17,15 @@
 // - kFast scores segments on the fly, and skips a sample whose window holds
 //   no edge pixel (found with an integral image): its intensity is exactly 0.
 //   Other samples are summed in the same order, so the scores, and the lines,
-//   are bit-identical (tested).
+//   are bit-identical (tested);
+// - kMap evaluates the intensity formula once per pixel centre (splatting each
+//   edge pixel's inverse-distance weights), resamples that map once into the
+//   search's frame (rows along the initial line, columns across it), and
+//   scores all shifts of one tilt together: for a given tilt and sample index
+//   every shift shares the same interpolation weights, so a segment's score is
+//   a sum of contiguous, vectorisable rows. It approximates the formula between
+//   pixel centres (bilinearly, instead of its spikes near edge pixels), so its
+//   lines are close to, not identical with, the others' (tested: within 1 px).
 // Beyond the paper, `subpixel_refine` fits each line to the sub-pixel
 // positions of the grey image's strongest dark-to-bright step across it
 // (depth comes from the apparent width, so tenths of a pixel matter).
@@ -34,7 +42,7 @@
 
 namespace lapose {
 
-enum class EdgeSearchImpl { kLiteral, kFast };
+enum class EdgeSearchImpl { kLiteral, kFast, kMap };
 
 struct EdgeSearchOptions {
   // Full range of tilts searched around θ_initial (deg) and its step (deg).

@@ -116,6 +116,35 @@ TEST(EdgeDetection, FindsBothEdgesOfARenderedShaftAndRefinesThemBelowAPixel) {
   EXPECT_LT(sum_refined, sum_search);
 }
 
+TEST(EdgeDetection, MapImplementationFindsTheLiteralLines) {
+  CameraModel cam;
+  double worst = 0;
+  int n = 0;
+  for (const TestFrame& frame : CleanTestFrames(4, 6, &cam)) {
+    std::vector<cv::Point2d> pts;
+    for (const auto& p : frame.gt.points) pts.emplace_back(p.u_px, p.v_px);
+    const ContourResult contour = ContourDetector(ContourOptions{}).Process(frame.bgr, pts);
+    EdgeSearchOptions o;
+    o.subpixel_refine = false;
+    o.pair_by_symmetry = false;
+    o.impl = EdgeSearchImpl::kLiteral;
+    const EdgeSearchResult lit = EdgeDetector(o).Process(contour.edges, pts, cv::Mat());
+    o.impl = EdgeSearchImpl::kMap;
+    const EdgeSearchResult map = EdgeDetector(o).Process(contour.edges, pts, cv::Mat());
+    ASSERT_TRUE(lit.ok && map.ok);
+    EXPECT_EQ(lit.segments_scored, map.segments_scored);
+    for (const auto& [a, b] : {std::pair{lit.left, map.left}, std::pair{lit.right, map.right}}) {
+      worst = std::max({worst, LineDistance(b.tip_px, a), LineDistance(b.base_px, a)});
+      ++n;
+    }
+  }
+  ASSERT_GE(n, 4);
+  RecordProperty("worst_map_vs_literal_px", std::to_string(worst));
+  // Near-ties between neighbouring shifts can resolve differently: one
+  // λ-step (1 px) plus the interpolation's share.
+  EXPECT_LT(worst, 1.5);
+}
+
 TEST(EdgeDetection, IntensityFollowsThePapersFormula) {
   cv::Mat e(20, 20, CV_8U, cv::Scalar(0));
   e.at<uint8_t>(10, 10) = 255;

@@ -225,7 +225,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   s["stage_ms"] = {{"detect", Stats(t_det)}, {"contour", Stats(t_con)}, {"edges", Stats(t_edg)}, {"tip", Stats(t_tip)},
                    {"pose", Stats(t_pose)}};
   s["pipeline"] = {{"contour", ContourVariantName(pipe.contour.variant)},
-                   {"edges_impl", pipe.edges.impl == EdgeSearchImpl::kFast ? "fast" : "literal"},
+                   {"edges_impl", pipe.edges.impl == EdgeSearchImpl::kFast ? "fast" : pipe.edges.impl == EdgeSearchImpl::kMap ? "map" : "literal"},
                    {"theta_rotate_deg", pipe.edges.theta_rotate_deg},
                    {"theta_rotate_step_deg", pipe.edges.theta_rotate_step_deg},
                    {"lambda_shift_px", pipe.edges.lambda_shift_px},
