@@ -46,7 +46,7 @@ enum class EdgeSearchImpl { kLiteral, kFast, kMap };
 
 struct EdgeSearchOptions {
   // Full range of tilts searched around θ_initial (deg) and its step (deg).
-  double theta_rotate_deg = 12.0;
+  double theta_rotate_deg = 6.0;
   double theta_rotate_step_deg = 0.5;
   // Sideways search on each side of X1 (px) and its step (px).
   double lambda_shift_px = 75.0;
