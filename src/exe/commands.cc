@@ -226,7 +226,7 @@ int RunEval(int argc, char** argv) {
   CLI::App app("Run contour, edge, tip and pose modules over a dataset with ground truth; write per_frame.csv and "
                "summary.json (and the paper's Table 1 sweep with --sweep).",
                "lapose eval");
-  std::string data, out, contour = "canny_fast", impl = "fast";
+  std::string data, out, contour = "canny_chroma", impl = "map";
   EvalOptions e;
   GeometryPipelineOptions p;
   bool sweep = false, no_refine = false, quiet = false;
@@ -238,7 +238,7 @@ int RunEval(int argc, char** argv) {
   app.add_option("--seed", e.seed, "oracle noise seed")->capture_default_str();
   app.add_option("--max-frames", e.max_frames, "evaluate at most N frames, spread over the dataset (0: all)")->capture_default_str();
   app.add_option("--camera", e.camera, "only this scope (-1: all)")->capture_default_str();
-  app.add_option("--contour", contour, "canny_paper, canny_fast, or mask (the dataset's shaft masks: a perfect segmentation)")->capture_default_str();
+  app.add_option("--contour", contour, "canny_paper, canny_fast, canny_chroma, or mask (the dataset's shaft masks: a perfect segmentation)")->capture_default_str();
   app.add_option("--edges", impl, "Algorithm 1 implementation: literal, fast (bit-identical) or map (approximate, fastest)")->capture_default_str();
   app.add_option("--theta-rotate-deg", p.edges.theta_rotate_deg, "θ_rotate (deg)")->capture_default_str();
   app.add_option("--theta-step-deg", p.edges.theta_rotate_step_deg, "θ_rotate-step (deg)")->capture_default_str();
@@ -260,6 +260,9 @@ int RunEval(int argc, char** argv) {
   p.edges.impl = impl == "fast" ? EdgeSearchImpl::kFast : impl == "map" ? EdgeSearchImpl::kMap : EdgeSearchImpl::kLiteral;
   p.edges.subpixel_refine = !no_refine && !paper_edges;
   p.ApplyContourDefaults();
+  // On a clean outline a finer tilt step pays (benchmark: orientation 1.5° at
+  // 0.5°, 0.65° at 0.1°); on cluttered Canny edges it only finds more clutter.
+  if (p.contour.variant == ContourVariant::kMask && !app.count("--theta-step-deg")) p.edges.theta_rotate_step_deg = 0.1;
   if (no_pairing) p.edges.pair_by_symmetry = false;
   if (no_mirror) p.edges.weak_side_ratio = 0;
   if (paper_edges) {

@@ -12,6 +12,7 @@ const char* ContourVariantName(ContourVariant v) {
     case ContourVariant::kCannyPaper: return "canny_paper";
     case ContourVariant::kCannyFast: return "canny_fast";
     case ContourVariant::kMask: return "mask";
+    case ContourVariant::kCannyChroma: return "canny_chroma";
   }
   return "?";
 }
@@ -20,7 +21,8 @@ ContourVariant ParseContourVariant(const std::string& name) {
   if (name == "canny_paper") return ContourVariant::kCannyPaper;
   if (name == "canny_fast") return ContourVariant::kCannyFast;
   if (name == "mask") return ContourVariant::kMask;
-  throw InputError("unknown contour variant '" + name + "' (use canny_paper, canny_fast or mask)");
+  if (name == "canny_chroma") return ContourVariant::kCannyChroma;
+  throw InputError("unknown contour variant '" + name + "' (use canny_paper, canny_fast, canny_chroma or mask)");
 }
 
 void ContourOptions::Check() const {
@@ -81,6 +83,31 @@ ContourResult ContourDetector::Process(const cv::Mat& bgr, const std::vector<cv:
   const int pad = o_.median_ksize / 2 + 2;
   const cv::Rect padded = cv::Rect(roi.tl() - cv::Point(pad, pad), roi.br() + cv::Point(pad, pad)) & frame;
   cv::Mat grey, blur, low, high, e1, e2;
+  if (o_.variant == ContourVariant::kCannyChroma) {
+    cv::Mat lab, chroma(padded.size(), CV_8U);
+    cv::cvtColor(bgr(padded), lab, cv::COLOR_BGR2Lab);
+    int hist[256] = {0};
+    for (int y = 0; y < lab.rows; ++y) {
+      const cv::Vec3b* l = lab.ptr<cv::Vec3b>(y);
+      uint8_t* c = chroma.ptr<uint8_t>(y);
+      for (int x = 0; x < lab.cols; ++x) {
+        const int raw = std::abs(l[x][1] - 128) + std::abs(l[x][2] - 128);
+        ++hist[std::min(raw, 255)];
+        c[x] = cv::saturate_cast<uint8_t>(o_.chroma_gain * raw);
+      }
+    }
+    int median = 0;
+    for (int acc = 0; median < 255 && (acc += hist[median]) < lab.rows * lab.cols / 2;) ++median;
+    if (median >= o_.min_median_chroma) {
+      cv::medianBlur(chroma, blur, o_.median_ksize);
+      cv::Canny(blur, e1, o_.chroma_canny_low, o_.chroma_canny_high);
+      const cv::Rect inner(roi.tl() - padded.tl(), roi.size());
+      e1(inner).copyTo(out.edges(roi));
+      out.roi = roi;
+      return out;
+    }
+    // Grey surroundings: no colour to go by; brightness edges as kCannyFast.
+  }
   cv::cvtColor(bgr(padded), grey, cv::COLOR_BGR2GRAY);
   cv::medianBlur(grey, blur, o_.median_ksize);
   blur.convertTo(low, -1, o_.blend_low, 0);

@@ -26,12 +26,17 @@ namespace lapose {
 // kMask: F' = the outline of a given shaft mask (a segmentation: the ground
 // truth's in evaluation, a learned one later) — the paper's segmentation
 // variant, with the mask supplied instead of computed.
-enum class ContourVariant { kCannyPaper, kCannyFast, kMask };
+// kCannyChroma (beyond the paper): Canny on the colourfulness (Lab chroma)
+// instead of the brightness. The shaft and its specular stripe are both
+// achromatic, so the stripe leaves no edge; tissue stays coloured in the
+// tool's shadow, so the shaft's outline survives where brightness cannot tell
+// shaft from shadow. Needs coloured surroundings (not a grey or black screen).
+enum class ContourVariant { kCannyPaper, kCannyFast, kMask, kCannyChroma };
 const char* ContourVariantName(ContourVariant v);
 ContourVariant ParseContourVariant(const std::string& name);  // throws InputError
 
 struct ContourOptions {
-  ContourVariant variant = ContourVariant::kCannyFast;
+  ContourVariant variant = ContourVariant::kCannyChroma;
   int median_ksize = 25;       // odd, px
   double blend_low = 1.2;      // first brightness gain
   double blend_high = 3.0;     // second, brighter copy (robustness to lighting)
@@ -40,6 +45,13 @@ struct ContourOptions {
   // kCannyFast: margin around the shaft points' bounding box (px). Must cover
   // the edge search: at least its λ_shift plus the 5-px intensity kernel.
   double roi_margin_px = 90.0;
+  // kCannyChroma: gain on the chroma |a| + |b| before Canny, and its thresholds.
+  double chroma_gain = 3.0;
+  double chroma_canny_low = 40.0;
+  double chroma_canny_high = 80.0;
+  // Below this median chroma (|a| + |b|, Lab units) in the box the
+  // surroundings are grey or black and kCannyChroma uses kCannyFast's edges.
+  double min_median_chroma = 6.0;
   void Check() const;
 };
 

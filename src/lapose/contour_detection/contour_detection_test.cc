@@ -43,6 +43,24 @@ TEST(ContourDetection, FastVariantFindsThePaperVariantsEdgesInItsBox) {
   EXPECT_GT(static_cast<double>(matched) / total, 0.95) << matched << " of " << total;
 }
 
+TEST(ContourDetection, ChromaVariantIgnoresTheSpecularStripe) {
+  // A dark achromatic shaft with a bright stripe along its middle, on red tissue.
+  cv::Mat img(600, 800, CV_8UC3, cv::Scalar(40, 40, 170));
+  cv::rectangle(img, cv::Rect(0, 250, 800, 100), cv::Scalar(25, 25, 25), cv::FILLED);
+  cv::rectangle(img, cv::Rect(0, 290, 800, 20), cv::Scalar(235, 235, 235), cv::FILLED);
+  const std::vector<cv::Point2d> pts = {{200, 300}, {600, 300}};
+  ContourOptions o;
+  o.variant = ContourVariant::kCannyFast;
+  const cv::Mat fast = ContourDetector(o).Process(img, pts).edges;
+  o.variant = ContourVariant::kCannyChroma;
+  const cv::Mat chroma = ContourDetector(o).Process(img, pts).edges;
+  auto rows_with_edges = [](const cv::Mat& e, int y0, int y1) { return cv::countNonZero(e.rowRange(y0, y1).colRange(300, 500)); };
+  EXPECT_GT(rows_with_edges(fast, 280, 320), 100);   // brightness sees the stripe
+  EXPECT_EQ(rows_with_edges(chroma, 280, 320), 0);   // colour does not
+  EXPECT_GT(rows_with_edges(chroma, 245, 255), 100); // but finds the shaft's outline
+  EXPECT_GT(rows_with_edges(chroma, 345, 355), 100);
+}
+
 TEST(ContourDetection, OptionsAreChecked) {
   ContourOptions o;
   o.median_ksize = 24;

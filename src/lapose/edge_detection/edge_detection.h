@@ -51,7 +51,7 @@ struct EdgeSearchOptions {
   // Sideways search on each side of X1 (px) and its step (px).
   double lambda_shift_px = 75.0;
   double lambda_shift_step_px = 1.0;
-  EdgeSearchImpl impl = EdgeSearchImpl::kFast;
+  EdgeSearchImpl impl = EdgeSearchImpl::kMap;
   // Segments shorter than this are not searched (px).
   double min_length_px = 30.0;
   // A side whose best score is below this has no edge (fraction of full intensity).
