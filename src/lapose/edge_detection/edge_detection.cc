@@ -363,14 +363,29 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
     auto offset = [&](const cv::Point2d& q) { return (q - s.line_point).dot(s.perp); };
     std::vector<int> cand[2];
     const double best[2] = {out.left_score, out.right_score};
+    // Candidates: distinct edges, i.e. the shifts whose best tilt scores a
+    // local maximum over the shifts (segments are ordered shift-major).
+    const int n_theta = static_cast<int>(s.thetas.size());
     for (int side = 0; side < 2; ++side) {
-      for (size_t i = 0; i < segs[side].size(); ++i)
-        if (score[side][i] >= o_.pair_min_relative_score * best[side]) cand[side].push_back(static_cast<int>(i));
+      const int n_k = static_cast<int>(segs[side].size()) / n_theta;
+      std::vector<int> arg(n_k);
+      std::vector<double> prof(n_k);
+      for (int k = 0; k < n_k; ++k) {
+        int bt = 0;
+        for (int t = 1; t < n_theta; ++t)
+          if (score[side][k * n_theta + t] > score[side][k * n_theta + bt]) bt = t;
+        arg[k] = k * n_theta + bt;
+        prof[k] = score[side][arg[k]];
+      }
+      for (int k = 0; k < n_k; ++k) {
+        const bool peak = (k == 0 || prof[k] >= prof[k - 1]) && (k + 1 == n_k || prof[k] > prof[k + 1]);
+        if (peak && prof[k] >= std::max(o_.min_score, o_.pair_min_relative_score * best[side])) cand[side].push_back(arg[k]);
+      }
       std::stable_sort(cand[side].begin(), cand[side].end(), [&](int a, int b) { return score[side][a] > score[side][b]; });
-      if (cand[side].size() > 200) cand[side].resize(200);
+      if (cand[side].size() > 40) cand[side].resize(40);
     }
     double best_cost = 1e18;
-    int bl = cand[0][0], br = cand[1][0];
+    int bl = -1, br = -1;
     for (int l : cand[0]) {
       for (int r : cand[1]) {
         const double w_tip = offset(segs[1][r].tip) - offset(segs[0][l].tip);
@@ -387,7 +402,7 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
       }
     }
     // Each side: the best five segments around the chosen one (within 2 px at both ends).
-    for (int side = 0; side < 2; ++side) {
+    for (int side = 0; side < 2 && bl >= 0; ++side) {
       const Segment& chosen = segs[side][side == 0 ? bl : br];
       std::vector<Segment> near;
       std::vector<double> near_score;

@@ -68,10 +68,11 @@ struct EdgeSearchOptions {
   // tissue edge next to the shaft is strong but breaks the symmetry. Off: each
   // side takes its own five best segments, as in the paper.
   bool pair_by_symmetry = true;
-  // Candidates per side: segments scoring at least this fraction of the side's best.
-  double pair_min_relative_score = 0.3;
+  // Candidates per side: distinct edges (local maxima over the shifts) scoring
+  // at least this fraction of the side's best.
+  double pair_min_relative_score = 0.1;
   // Cost of a pair = asymmetry (px) + pair_score_weight_px × (1 − relative score), per side.
-  double pair_score_weight_px = 10.0;
+  double pair_score_weight_px = 30.0;
   // When one side's best score is below this fraction of the other's (a dark
   // shaft against dark, shadowed tissue leaves almost no edge), that side
   // starts from the strong side's mirror image about the points' line and is
