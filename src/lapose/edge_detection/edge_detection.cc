@@ -6,6 +6,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "lapose/util/error.h"
+#include "lapose/util/image.h"
 
 namespace lapose {
 namespace {
@@ -459,10 +460,7 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
             inside = false;
             break;
           }
-          const int x0 = static_cast<int>(q.x), y0 = static_cast<int>(q.y);
-          const float fx = static_cast<float>(q.x - x0), fy = static_cast<float>(q.y - y0);
-          prof[i] = (1 - fx) * (1 - fy) * grey.at<uint8_t>(y0, x0) + fx * (1 - fy) * grey.at<uint8_t>(y0, x0 + 1) +
-                    (1 - fx) * fy * grey.at<uint8_t>(y0 + 1, x0) + fx * fy * grey.at<uint8_t>(y0 + 1, x0 + 1);
+          prof[i] = SampleGrey(grey, q);
         }
         if (!inside) continue;
         // Among the dark-to-bright steps at least half as strong as the

@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "lapose/util/error.h"
+#include "lapose/util/image.h"
 
 namespace lapose {
 
@@ -47,10 +48,7 @@ TipDetectionResult TipDetector::Process(const cv::Mat& grey, const ImageSegment&
     for (double o = -hw; o <= hw + 1e-9; o += 1.0) {
       const cv::Point2d q = c + o * v;
       if (q.x < 0 || q.y < 0 || q.x > grey.cols - 2 || q.y > grey.rows - 2) continue;
-      const int x0 = static_cast<int>(q.x), y0 = static_cast<int>(q.y);
-      const float fx = static_cast<float>(q.x - x0), fy = static_cast<float>(q.y - y0);
-      across.push_back((1 - fx) * (1 - fy) * grey.at<uint8_t>(y0, x0) + fx * (1 - fy) * grey.at<uint8_t>(y0, x0 + 1) +
-                       (1 - fx) * fy * grey.at<uint8_t>(y0 + 1, x0) + fx * fy * grey.at<uint8_t>(y0 + 1, x0 + 1));
+      across.push_back(SampleGrey(grey, q));
     }
     if (across.size() < 3) continue;
     std::nth_element(across.begin(), across.begin() + across.size() / 2, across.end());
