@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <numeric>
+#include <tuple>
 #include <opencv2/imgproc.hpp>
 
 #include "lapose/util/error.h"
@@ -387,6 +388,7 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
     }
     double best_cost = 1e18;
     int bl = -1, br = -1;
+    std::vector<std::tuple<double, int, int>> pairs;
     for (int l : cand[0]) {
       for (int r : cand[1]) {
         const double w_tip = offset(segs[1][r].tip) - offset(segs[0][l].tip);
@@ -395,6 +397,7 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
         const double asym = std::abs(offset(segs[0][l].tip) + offset(segs[1][r].tip)) +
                             std::abs(offset(segs[0][l].base) + offset(segs[1][r].base));
         const double cost = asym + o_.pair_score_weight_px * ((1 - score[0][l] / best[0]) + (1 - score[1][r] / best[1]));
+        pairs.emplace_back(cost, l, r);
         if (cost < best_cost) {
           best_cost = cost;
           bl = l;
@@ -403,8 +406,8 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
       }
     }
     // Each side: the best five segments around the chosen one (within 2 px at both ends).
-    for (int side = 0; side < 2 && bl >= 0; ++side) {
-      const Segment& chosen = segs[side][side == 0 ? bl : br];
+    auto around = [&](int side, int chosen_index, double* sc) {
+      const Segment& chosen = segs[side][chosen_index];
       std::vector<Segment> near;
       std::vector<double> near_score;
       for (size_t i = 0; i < segs[side].size(); ++i) {
@@ -413,9 +416,17 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
           near_score.push_back(score[side][i]);
         }
       }
-      double sc;
-      (side == 0 ? out.left : out.right) = BestFit(near, near_score, &sc);
-      (side == 0 ? out.left_score : out.right_score) = sc;
+      return BestFit(near, near_score, sc);
+    };
+    if (bl >= 0) {
+      out.left = around(0, bl, &out.left_score);
+      out.right = around(1, br, &out.right_score);
+    }
+    // Runners-up, for a caller that can check pairs against more evidence.
+    std::sort(pairs.begin(), pairs.end());
+    for (size_t i = 1; i < pairs.size() && static_cast<int>(out.alternatives.size()) < o_.max_alternatives; ++i) {
+      double s0, s1;
+      out.alternatives.push_back({around(0, std::get<1>(pairs[i]), &s0), around(1, std::get<2>(pairs[i]), &s1)});
     }
   }
   if (o_.weak_side_ratio > 0 && o_.subpixel_refine && !grey.empty()) {
@@ -435,20 +446,20 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
                  std::to_string(out.right_score) + ")";
     return out;
   }
-  if (o_.subpixel_refine && !grey.empty()) {
+  auto refine = [&](ImageSegment& left_seg, ImageSegment& right_seg, int mirrored_side) {
     // For each side: along the line every 3 px, the strongest dark-to-bright
     // step going outward (the shaft is the dark side), located by a parabola
     // through the derivative's peak; then a robust line through those points.
     for (int side = 0; side < 2; ++side) {
-      ImageSegment& seg = side == 0 ? out.left : out.right;
+      ImageSegment& seg = side == 0 ? left_seg : right_seg;
       const cv::Point2d u = (seg.base_px - seg.tip_px) * (1.0 / cv::norm(seg.base_px - seg.tip_px));
       cv::Point2d outward(-u.y, u.x);
-      const cv::Point2d mid_other = side == 0 ? 0.5 * (out.right.tip_px + out.right.base_px)
-                                              : 0.5 * (out.left.tip_px + out.left.base_px);
+      const cv::Point2d mid_other = side == 0 ? 0.5 * (right_seg.tip_px + right_seg.base_px)
+                                              : 0.5 * (left_seg.tip_px + left_seg.base_px);
       if ((0.5 * (seg.tip_px + seg.base_px) - mid_other).dot(outward) < 0) outward = -outward;
       const double len = cv::norm(seg.base_px - seg.tip_px);
       std::vector<cv::Point2f> found;
-      const double step = 0.25, band = out.mirrored_side == side ? o_.refine_band_mirrored_px : o_.refine_band_px;
+      const double step = 0.25, band = mirrored_side == side ? o_.refine_band_mirrored_px : o_.refine_band_px;
       const int nprof = static_cast<int>(2 * band / step) + 1;
       std::vector<float> prof(nprof);
       for (double a = 6; a < len - 6; a += 3) {
@@ -498,6 +509,10 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
       seg.tip_px = nt;
       seg.base_px = nb;
     }
+  };
+  if (o_.subpixel_refine && !grey.empty()) {
+    refine(out.left, out.right, out.mirrored_side);
+    for (auto& alt : out.alternatives) refine(alt.first, alt.second, -1);
   }
   out.ok = true;
   return out;

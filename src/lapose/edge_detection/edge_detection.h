@@ -73,6 +73,8 @@ struct EdgeSearchOptions {
   double pair_min_relative_score = 0.1;
   // Cost of a pair = asymmetry (px) + pair_score_weight_px × (1 − relative score), per side.
   double pair_score_weight_px = 30.0;
+  // How many runner-up pairs to return (EdgeSearchResult::alternatives).
+  int max_alternatives = 15;
   // When one side's best score is below this fraction of the other's (a dark
   // shaft against dark, shadowed tissue leaves almost no edge), that side
   // starts from the strong side's mirror image about the points' line and is
@@ -96,6 +98,8 @@ struct EdgeSearchResult {
   double left_score = 0, right_score = 0;
   int segments_scored = 0;
   int mirrored_side = -1;  // 0 left, 1 right: that side came from the mirror rule
+  // With pairing: the next-best pairs (left, right), best first.
+  std::vector<std::pair<ImageSegment, ImageSegment>> alternatives;
 };
 
 class EdgeDetector {

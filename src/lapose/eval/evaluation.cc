@@ -100,17 +100,55 @@ GeometryResult RunGeometry(const cv::Mat& bgr, const std::vector<cv::Point2d>& p
     r.reason = r.edges.reason;
     return r;
   }
-  r.tip = TipDetector(o.tip).Process(grey, r.edges.left, r.edges.right);
+  const TipDetector tip_detector(o.tip);
+  const PoseEstimator pose_estimator(o.pose);
+  // Tip and pose for one edge pair; `residual_px` = RMS distance between the
+  // detected points and the pose's projection of points k·spacing along the axis.
+  auto solve = [&](const ImageSegment& left, const ImageSegment& right, TipDetectionResult* tip, PoseEstimate* pose,
+                   double* residual_px) {
+    *tip = tip_detector.Process(grey, left, right);
+    if (!tip->ok) return false;
+    *pose = pose_estimator.Process({left, right, tip->junction_px}, camera);
+    if (!pose->ok) return false;
+    *residual_px = 0;
+    if (spacing_mm > 0) {
+      double sum = 0;
+      for (size_t i = 0; i < points.size(); ++i) {
+        const int k = point_index.empty() ? static_cast<int>(i) : point_index[i];
+        const Eigen::Vector3d P = pose->tip_in_cam_mm + (k * spacing_mm) * pose->axis_in_cam;
+        if (P.z() <= 1) return false;
+        const cv::Point2d q = camera.Project(P);
+        sum += (q.x - points[i].x) * (q.x - points[i].x) + (q.y - points[i].y) * (q.y - points[i].y);
+      }
+      *residual_px = std::sqrt(sum / points.size());
+    }
+    return true;
+  };
+  double residual = 0;
+  const bool primary_ok = solve(r.edges.left, r.edges.right, &r.tip, &r.pose, &residual);
   auto t3 = Clock::now();
   r.tip_ms = Ms(t2, t3);
+  if (o.choose_pair_by_points && spacing_mm > 0 && !r.edges.alternatives.empty()) {
+    double best = primary_ok ? residual : 1e18;
+    for (const auto& alt : r.edges.alternatives) {
+      TipDetectionResult tip;
+      PoseEstimate pose;
+      double res;
+      if (solve(alt.first, alt.second, &tip, &pose, &res) && res < best) {
+        best = res;
+        r.edges.left = alt.first;
+        r.edges.right = alt.second;
+        r.tip = tip;
+        r.pose = pose;
+      }
+    }
+  }
+  r.pose_ms = Ms(t3, Clock::now());
   if (!r.tip.ok) {
     r.failed_stage = "tip";
     r.reason = r.tip.reason;
     return r;
   }
-  PoseEstimationInput in{r.edges.left, r.edges.right, r.tip.junction_px};
-  r.pose = PoseEstimator(o.pose).Process(in, camera);
-  r.pose_ms = Ms(t3, Clock::now());
   if (!r.pose.ok) {
     r.failed_stage = "pose";
     r.reason = r.pose.reason;

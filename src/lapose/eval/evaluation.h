@@ -21,6 +21,10 @@
 namespace lapose {
 
 struct GeometryPipelineOptions {
+  // Beyond the paper: when the edge search offers several edge pairs, keep the
+  // one whose pose best reprojects the detected shaft points at their known
+  // spacing (a wrong width means a wrong depth, and so a wrong point spacing).
+  bool choose_pair_by_points = true;
   ContourOptions contour;
   EdgeSearchOptions edges;
   TipDetectionOptions tip;
