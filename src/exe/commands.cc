@@ -250,6 +250,9 @@ int RunEval(int argc, char** argv) {
   app.add_flag("--no-pairing", no_pairing, "choose each side's edge on its own (no symmetric pairing)");
   app.add_flag("--no-mirror", no_mirror, "no mirror rule for a weak side");
   app.add_flag("--paper-edges", paper_edges, "Algorithm 1 exactly as the paper: no pairing, no mirror rule, no refinement");
+  app.add_option("--max-point-residual-px", p.max_point_residual_px,
+                 "refuse poses that reproject the shaft points worse than this RMS (px; 0: keep all)")
+      ->capture_default_str();
   app.add_flag("--sweep", sweep, "the paper's Table 1: λ_shift-step × θ_rotate-step × contour variant");
   app.add_flag("--quiet", quiet, "no progress line");
   bool exit_now;

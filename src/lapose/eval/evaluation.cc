@@ -124,8 +124,9 @@ GeometryResult RunGeometry(const cv::Mat& bgr, const std::vector<cv::Point2d>& p
     }
     return true;
   };
-  double residual = 0;
+  double residual = -1;
   const bool primary_ok = solve(r.edges.left, r.edges.right, &r.tip, &r.pose, &residual);
+  if (primary_ok && spacing_mm > 0) r.point_residual_px = residual;
   auto t3 = Clock::now();
   r.tip_ms = Ms(t2, t3);
   if (o.choose_pair_by_points && spacing_mm > 0 && !r.edges.alternatives.empty()) {
@@ -140,6 +141,7 @@ GeometryResult RunGeometry(const cv::Mat& bgr, const std::vector<cv::Point2d>& p
         r.edges.right = alt.second;
         r.tip = tip;
         r.pose = pose;
+        r.point_residual_px = res;
       }
     }
   }
@@ -152,6 +154,12 @@ GeometryResult RunGeometry(const cv::Mat& bgr, const std::vector<cv::Point2d>& p
   if (!r.pose.ok) {
     r.failed_stage = "pose";
     r.reason = r.pose.reason;
+    return r;
+  }
+  if (o.max_point_residual_px > 0 && r.point_residual_px > o.max_point_residual_px) {
+    r.failed_stage = "pose";
+    r.reason = "pose inconsistent with the shaft points (reprojection " + std::to_string(r.point_residual_px) + " px)";
+    r.pose.ok = false;
     return r;
   }
   r.ok = true;
@@ -177,7 +185,8 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   if (rows.empty()) throw InputError("no frames to evaluate (check --camera)");
   std::ostringstream csv;
   csv << "frame,camera,background,path,fully_visible,status,failed_stage,reason,gt_x_mm,gt_y_mm,gt_z_mm,est_x_mm,est_y_mm,"
-         "est_z_mm,err_x_mm,err_y_mm,err_z_mm,err_mm,orientation_err_deg,detect_ms,contour_ms,edges_ms,tip_ms,pose_ms\n";
+         "est_z_mm,err_x_mm,err_y_mm,err_z_mm,err_mm,orientation_err_deg,point_residual_px,detect_ms,contour_ms,edges_ms,tip_ms,"
+         "pose_ms\n";
   std::vector<double> ex, ey, ez, ee, eo, t_det, t_con, t_edg, t_tip, t_pose;
   int with_pose = 0, fully_visible = 0, fully_visible_with_pose = 0;
   std::map<std::string, int> failures;
@@ -226,10 +235,10 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
       ee.push_back(d.norm());
       eo.push_back(o);
       csv << ',' << r.pose.tip_in_cam_mm.x() << ',' << r.pose.tip_in_cam_mm.y() << ',' << r.pose.tip_in_cam_mm.z() << ','
-          << d.x() << ',' << d.y() << ',' << d.z() << ',' << d.norm() << ',' << o;
+          << d.x() << ',' << d.y() << ',' << d.z() << ',' << d.norm() << ',' << o << ',' << r.point_residual_px;
     } else {
       ++failures[r.failed_stage];
-      csv << ",,,,,,,,";
+      csv << ",,,,,,,,," << r.point_residual_px;
     }
     csv << ',' << det_ms << ',' << r.contour_ms << ',' << r.edges_ms << ',' << r.tip_ms << ',' << r.pose_ms << '\n';
     if (gt.camera == traj_cam && gt.sequence == traj_seq) {

@@ -25,6 +25,10 @@ struct GeometryPipelineOptions {
   // one whose pose best reprojects the detected shaft points at their known
   // spacing (a wrong width means a wrong depth, and so a wrong point spacing).
   bool choose_pair_by_points = true;
+  // Refuse a pose whose reprojection of the shaft points is off by more than
+  // this RMS (px): its edges were wrong, and no pose beats a made-up one.
+  // 0 disables. Needs the point spacing.
+  double max_point_residual_px = 0.0;
   ContourOptions contour;
   EdgeSearchOptions edges;
   TipDetectionOptions tip;
@@ -45,6 +49,7 @@ struct GeometryResult {
   TipDetectionResult tip;
   PoseEstimate pose;
   double contour_ms = 0, edges_ms = 0, tip_ms = 0, pose_ms = 0;
+  double point_residual_px = -1;  // RMS reprojection error of the points (-1: not computed)
 };
 
 // One frame through contour → edges → tip → pose.
