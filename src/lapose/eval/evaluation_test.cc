@@ -35,6 +35,28 @@ TEST(Geometry, CleanFramesGiveAccurateTipAndAxis) {
   EXPECT_LT(max_deg, 1.5);
 }
 
+TEST(Geometry, PointReprojectionResidualFlagsInconsistentPoses) {
+  CameraModel cam;
+  const auto frames = CleanTestFrames(4, 4, &cam);
+  ASSERT_GE(frames.size(), 2u);
+  GeometryPipelineOptions o;
+  o.max_point_residual_px = 5;
+  for (const TestFrame& f : frames) {
+    std::vector<cv::Point2d> pts;
+    for (const auto& p : f.gt.points) pts.emplace_back(p.u_px, p.v_px);
+    const std::vector<int> idx = {0, 1, 2, 3, 4};
+    // The right spacing: the pose explains the points to a pixel or two.
+    const GeometryResult good = RunGeometry(f.bgr, pts, cam, o, idx, 10.0);
+    ASSERT_TRUE(good.ok) << good.reason;
+    EXPECT_LT(good.point_residual_px, 2.0);
+    // Claiming twice the spacing: no edge pair can explain the points; refused.
+    const GeometryResult bad = RunGeometry(f.bgr, pts, cam, o, idx, 20.0);
+    EXPECT_FALSE(bad.ok);
+    EXPECT_GT(bad.point_residual_px, 5.0);
+    EXPECT_NE(bad.reason.find("inconsistent"), std::string::npos);
+  }
+}
+
 TEST(Geometry, NoPointsOrNoToolGiveNoPoseWithAReason) {
   CameraModel cam = CameraModel::FromHorizontalFov(1920, 1080, 70);
   cv::Mat blank(1080, 1920, CV_8UC3, cv::Scalar(120, 120, 120));
