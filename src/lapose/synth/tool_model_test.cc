@@ -40,7 +40,6 @@ TEST(ToolModel, TangentPlanesTouchTheCylinderAndContainTheCamera) {
 TEST(ToolModel, RayCastHitsTheShaftSurfaceExactly) {
   ToolGeometry tool{ToolGeometryOptions{}};
   Rng rng(5);
-  int hits = 0;
   for (int i = 0; i < 300; ++i) {
     const ToolPose p = RandomPose(rng);
     const auto f = tool.MakeFrame(p);
@@ -52,14 +51,14 @@ TEST(ToolModel, RayCastHitsTheShaftSurfaceExactly) {
     EXPECT_EQ(hit->part, ToolPart::kShaft);
     EXPECT_NEAR(DistanceToAxis(p, hit->t * dir), 2.5, 1e-9);
     EXPECT_LT(hit->t, on_axis.norm());
-    ++hits;
     // A ray that passes 3 mm beside the shaft misses it (well away from the head).
     const Eigen::Vector3d side = p.axis_in_cam.cross(dir).normalized();
     const Eigen::Vector3d miss = (on_axis + 3.2 * side).normalized();
     const auto m = tool.Intersect(f, Eigen::Vector3d::Zero(), miss);
-    if (m) EXPECT_NE(m->part, ToolPart::kShaft);
+    if (m) {
+      EXPECT_NE(m->part, ToolPart::kShaft);
+    }
   }
-  EXPECT_EQ(hits, 300);
 }
 
 TEST(ToolModel, HeadIsNarrowerThanTheShaftAndJawsOpen) {
