@@ -335,7 +335,8 @@ Json Sweep(const Dataset& data, const EvalOptions& eval, const GeometryPipelineO
   // Curves against θ_rotate-step, one per (variant, λ_shift-step), as the paper's Figs. 7-9.
   std::vector<PlotSeries> pos, ori, tim;
   const bool masks = !data.rows().empty() && !data.rows().front().mask.empty();
-  std::vector<ContourVariant> variants = {ContourVariant::kCannyPaper, ContourVariant::kCannyFast};
+  std::vector<ContourVariant> variants = {ContourVariant::kCannyPaper, ContourVariant::kCannyFast,
+                                         ContourVariant::kCannyChroma};
   if (masks) variants.push_back(ContourVariant::kMask);  // our stand-in for the paper's segmentation variant
   for (ContourVariant cv : variants) {
     for (double ls : {1.0, 2.0, 3.0}) {
