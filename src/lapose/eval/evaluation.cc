@@ -104,11 +104,16 @@ GeometryResult RunGeometry(const cv::Mat& bgr, const std::vector<cv::Point2d>& p
   const PoseEstimator pose_estimator(o.pose);
   // Tip and pose for one edge pair; `residual_px` = RMS distance between the
   // detected points and the pose's projection of points k·spacing along the axis.
+  // Stage times add up over all the pairs tried.
   auto solve = [&](const ImageSegment& left, const ImageSegment& right, TipDetectionResult* tip, PoseEstimate* pose,
                    double* residual_px) {
+    const auto a = Clock::now();
     *tip = tip_detector.Process(grey, left, right);
+    const auto b = Clock::now();
+    r.tip_ms += Ms(a, b);
     if (!tip->ok) return false;
     *pose = pose_estimator.Process({left, right, tip->junction_px}, camera);
+    r.pose_ms += Ms(b, Clock::now());
     if (!pose->ok) return false;
     *residual_px = 0;
     if (spacing_mm > 0) {
@@ -127,8 +132,6 @@ GeometryResult RunGeometry(const cv::Mat& bgr, const std::vector<cv::Point2d>& p
   double residual = -1;
   const bool primary_ok = solve(r.edges.left, r.edges.right, &r.tip, &r.pose, &residual);
   if (primary_ok && spacing_mm > 0) r.point_residual_px = residual;
-  auto t3 = Clock::now();
-  r.tip_ms = Ms(t2, t3);
   if (o.choose_pair_by_points && spacing_mm > 0 && !r.edges.alternatives.empty()) {
     double best = primary_ok ? residual : 1e18;
     for (const auto& alt : r.edges.alternatives) {
@@ -145,7 +148,6 @@ GeometryResult RunGeometry(const cv::Mat& bgr, const std::vector<cv::Point2d>& p
       }
     }
   }
-  r.pose_ms = Ms(t3, Clock::now());
   if (!r.tip.ok) {
     r.failed_stage = "tip";
     r.reason = r.tip.reason;
