@@ -10,19 +10,23 @@ namespace {
 
 constexpr double kDegToRad = M_PI / 180.0;
 
+// std::hypot guards against overflow and is several times slower than this;
+// the head's distance field calls it millions of times a frame with small values.
+inline double Norm2(double a, double b) { return std::sqrt(a * a + b * b); }
+
 // Signed distance to a z-aligned capped cylinder of radius `rad`, z in [z0, z1].
 double CappedCylinderZ(const Eigen::Vector3d& p, double rad, double z0, double z1) {
-  const double dr = std::hypot(p.x(), p.y()) - rad;
+  const double dr = Norm2(p.x(), p.y()) - rad;
   const double zc = 0.5 * (z0 + z1), hz = 0.5 * (z1 - z0);
   const double dz = std::abs(p.z() - zc) - hz;
-  const double outside = std::hypot(std::max(dr, 0.0), std::max(dz, 0.0));
+  const double outside = Norm2(std::max(dr, 0.0), std::max(dz, 0.0));
   return std::min(std::max(dr, dz), 0.0) + outside;
 }
 
 double CappedCylinderX(const Eigen::Vector3d& p, double rad, double half_len) {
-  const double dr = std::hypot(p.y(), p.z()) - rad;
+  const double dr = Norm2(p.y(), p.z()) - rad;
   const double dx = std::abs(p.x()) - half_len;
-  return std::min(std::max(dr, dx), 0.0) + std::hypot(std::max(dr, 0.0), std::max(dx, 0.0));
+  return std::min(std::max(dr, dx), 0.0) + Norm2(std::max(dr, 0.0), std::max(dx, 0.0));
 }
 
 // Closest points between segments p0-p1 and q0-q1: returns (s, t) in [0,1].
@@ -112,7 +116,7 @@ double ToolGeometry::HeadDistance(const Eigen::Vector3d& p, double jaw_cos, doub
     // Rounded nose in plan view over the last 15 %.
     if (u > 0.85) hx *= std::sqrt(std::max(1e-3, 1.0 - std::pow((u - 0.85) / 0.15, 2)));
     const double yc = side * hy;
-    const double e = std::hypot(q.x() / hx, (yj - yc) / hy);
+    const double e = Norm2(q.x() / hx, (yj - yc) / hy);
     const double d_cross = (e - 1.0) * std::min(hx, hy);
     const double d_len = std::max(-w - 0.5, w - o_.jaw_length_mm);
     take(std::max(d_cross, d_len), ToolPart::kJaw);
