@@ -49,7 +49,8 @@ ContourResult ContourDetector::ProcessMask(const cv::Mat& shaft_mask) const {
   return out;
 }
 
-ContourResult ContourDetector::Process(const cv::Mat& bgr, const std::vector<cv::Point2d>& points) const {
+ContourResult ContourDetector::Process(const cv::Mat& bgr, const std::vector<cv::Point2d>& points,
+                                       const cv::Mat& grey_frame) const {
   if (bgr.empty() || bgr.type() != CV_8UC3) throw std::invalid_argument("ContourDetector: expected an 8-bit BGR frame");
   ContourResult out;
   const cv::Rect frame(0, 0, bgr.cols, bgr.rows);
@@ -108,7 +109,10 @@ ContourResult ContourDetector::Process(const cv::Mat& bgr, const std::vector<cv:
     }
     // Grey surroundings: no colour to go by; brightness edges as kCannyFast.
   }
-  cv::cvtColor(bgr(padded), grey, cv::COLOR_BGR2GRAY);
+  if (!grey_frame.empty())
+    grey = grey_frame(padded);
+  else
+    cv::cvtColor(bgr(padded), grey, cv::COLOR_BGR2GRAY);
   cv::medianBlur(grey, blur, o_.median_ksize);
   blur.convertTo(low, -1, o_.blend_low, 0);
   blur.convertTo(high, -1, o_.blend_high, 0);

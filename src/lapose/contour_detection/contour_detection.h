@@ -64,7 +64,10 @@ class ContourDetector {
  public:
   explicit ContourDetector(const ContourOptions& options);
   // `points`: the present shaft points (px); kCannyFast needs at least one.
-  ContourResult Process(const cv::Mat& bgr, const std::vector<cv::Point2d>& points) const;
+  // `grey` (optional): the frame already in grey levels, so the fast variant
+  // does not convert it again.
+  ContourResult Process(const cv::Mat& bgr, const std::vector<cv::Point2d>& points,
+                        const cv::Mat& grey = cv::Mat()) const;
   // kMask: `shaft_mask` non-zero on the shaft (CV_8U, frame size).
   ContourResult ProcessMask(const cv::Mat& shaft_mask) const;
   const ContourOptions& options() const { return o_; }

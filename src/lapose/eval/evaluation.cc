@@ -75,11 +75,12 @@ GeometryResult RunGeometry(const cv::Mat& bgr, const std::vector<cv::Point2d>& p
     r.reason = "the mask contour variant needs a shaft mask";
     return r;
   }
-  const ContourDetector contour_detector(o.contour);
-  const ContourResult contour = o.contour.variant == ContourVariant::kMask ? contour_detector.ProcessMask(shaft_mask)
-                                                                           : contour_detector.Process(bgr, points);
+  // One grey conversion serves the contour, the edge refinement and the tip search.
   cv::Mat grey;
   cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
+  const ContourDetector contour_detector(o.contour);
+  const ContourResult contour = o.contour.variant == ContourVariant::kMask ? contour_detector.ProcessMask(shaft_mask)
+                                                                           : contour_detector.Process(bgr, points, grey);
   auto t1 = Clock::now();
   r.contour_ms = Ms(t0, t1);
   double min_width_px = 0;
