@@ -14,7 +14,7 @@ option(LAPOSE_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(LAPOSE_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
 
 # Every dependency comes from Debian 12 (see scripts/install-deps.sh).
-find_package(OpenCV 4.6 REQUIRED COMPONENTS core imgproc imgcodecs videoio calib3d)
+find_package(OpenCV 4.6 REQUIRED COMPONENTS core imgproc imgcodecs videoio calib3d dnn highgui)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json 3.11 REQUIRED)

@@ -5,7 +5,10 @@ set -euo pipefail
 export DEBIAN_FRONTEND=noninteractive
 pkgs=(build-essential cmake pkg-config
       libopencv-dev libeigen3-dev libcli11-dev nlohmann-json3-dev
-      libgtest-dev libgmock-dev libbenchmark-dev ffmpeg)
+      libgtest-dev libgmock-dev libbenchmark-dev ffmpeg
+      # detector training and its CI smoke run (Debian's PyTorch, no pip);
+      # OpenBLAS: PyTorch on Debian falls back to reference BLAS without it
+      python3-torch python3-onnx python3-opencv python3-numpy libopenblas0-pthread)
 missing=()
 for p in "${pkgs[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
 if [ ${#missing[@]} -gt 0 ]; then

@@ -1,7 +1,9 @@
 #include "exe/commands.h"
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
@@ -18,6 +20,7 @@
 #include "lapose/synth/generator.h"
 #include "lapose/util/config.h"
 #include "lapose/util/error.h"
+#include "lapose/util/progress.h"
 
 namespace lapose {
 namespace {
@@ -232,13 +235,25 @@ int RunEval(int argc, char** argv) {
   bool sweep = false, no_refine = false, quiet = false;
   app.add_option("--data", data, "dataset folder (lapose generate / annotate)")->required();
   app.add_option("--out", out, "output folder")->required();
-  app.add_option("--detector", e.detector, "where the five points come from: oracle")->capture_default_str();
+  app.add_option("--detector", e.detector,
+                 "where the five points come from: oracle (ground truth + noise), model (the shipped "
+                 "models/lapose-detector.onnx) or PATH.onnx")
+      ->capture_default_str();
+  app.add_option("--detector-format", e.detector_options.format, "auto, heatmap (lapose) or yolo")->capture_default_str();
+  app.add_option("--confidence-threshold", e.detector_options.confidence_threshold,
+                 "minimum point confidence (0: the model's own default)")
+      ->capture_default_str();
+  app.add_option("--detector-threads", e.detector_options.threads, "OpenCV threads for inference (0: OpenCV's default)")
+      ->capture_default_str();
   app.add_option("--oracle-noise-px", e.oracle_noise_px, "oracle: Gaussian noise on each point (px)")->capture_default_str();
   app.add_option("--oracle-dropout", e.oracle_dropout, "oracle: probability of dropping each of points 3-5")->capture_default_str();
   app.add_option("--seed", e.seed, "oracle noise seed")->capture_default_str();
   app.add_option("--max-frames", e.max_frames, "evaluate at most N frames, spread over the dataset (0: all)")->capture_default_str();
   app.add_option("--camera", e.camera, "only this scope (-1: all)")->capture_default_str();
-  app.add_option("--contour", contour, "canny_paper, canny_fast, canny_chroma, or mask (the dataset's shaft masks: a perfect segmentation)")->capture_default_str();
+  app.add_option("--contour", contour,
+                 "canny_paper, canny_fast, canny_chroma, segmentation (the learned detector's shaft mask; the default "
+                 "with a learned detector) or mask (the dataset's shaft masks: a perfect segmentation)")
+      ->capture_default_str();
   app.add_option("--edges", impl, "Algorithm 1 implementation: literal, fast (bit-identical) or map (approximate, fastest)")->capture_default_str();
   app.add_option("--theta-rotate-deg", p.edges.theta_rotate_deg, "θ_rotate (deg)")->capture_default_str();
   app.add_option("--theta-step-deg", p.edges.theta_rotate_step_deg, "θ_rotate-step (deg)")->capture_default_str();
@@ -258,6 +273,7 @@ int RunEval(int argc, char** argv) {
   bool exit_now;
   const int rc = ParseOrExit(app, argc, argv, &exit_now);
   if (exit_now) return rc;
+  if (e.detector != "oracle" && !app.count("--contour")) contour = "segmentation";
   p.contour.variant = ParseContourVariant(contour);
   if (impl != "fast" && impl != "literal" && impl != "map") throw InputError("--edges must be 'literal', 'fast' or 'map'");
   p.edges.impl = impl == "fast" ? EdgeSearchImpl::kFast : impl == "map" ? EdgeSearchImpl::kMap : EdgeSearchImpl::kLiteral;
@@ -286,6 +302,75 @@ int RunEval(int argc, char** argv) {
   const Json s = Evaluate(ds, e, p, out, !quiet);
   std::cout << FormatSummary(s) << "wrote " << out << "/per_frame.csv and summary.json\n";
   return 0;
+}
+
+}  // namespace lapose
+
+namespace lapose {
+
+int RunDetect(int argc, char** argv) {
+  CLI::App app("Run the pixel detector (module 1) over a dataset or an image folder and write the five points per frame "
+               "as CSV (frame,image,p1_u,p1_v,p1_conf,...,p5_conf; absent points have confidence 0).",
+               "lapose detect");
+  std::string input, out;
+  DetectorOptions d;
+  int max_frames = 0;
+  bool quiet = false;
+  app.add_option("--input", input, "a lapose dataset folder or a folder of .png/.jpg frames")->required();
+  app.add_option("--out", out, "output CSV file")->required();
+  app.add_option("--detector", d.model, "model: 'model' (the shipped one) or PATH.onnx")->capture_default_str();
+  app.add_option("--detector-format", d.format, "auto, heatmap (lapose) or yolo")->capture_default_str();
+  app.add_option("--confidence-threshold", d.confidence_threshold, "minimum point confidence (0: the model's default)")
+      ->capture_default_str();
+  app.add_option("--detector-threads", d.threads, "OpenCV threads (0: OpenCV's default)")->capture_default_str();
+  app.add_option("--max-frames", max_frames, "at most N frames (0: all)")->capture_default_str();
+  app.add_flag("--quiet", quiet, "no progress line");
+  bool exit_now;
+  const int rc = ParseOrExit(app, argc, argv, &exit_now);
+  if (exit_now) return rc;
+  d.compute_mask = false;
+  namespace fs = std::filesystem;
+  if (!fs::is_directory(input)) throw InputError("--input '" + input + "': not a folder");
+  std::vector<std::string> images;
+  if (fs::exists(fs::path(input) / "manifest.json")) {
+    const Dataset ds = Dataset::Open(input);
+    for (const auto& r : ds.rows()) images.push_back((fs::path(input) / r.image).string());
+  } else {
+    for (const auto& e : fs::directory_iterator(input)) {
+      std::string ext = e.path().extension().string();
+      std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);
+      if (ext == ".png" || ext == ".jpg" || ext == ".jpeg" || ext == ".bmp") images.push_back(e.path().string());
+    }
+    std::sort(images.begin(), images.end());
+  }
+  if (images.empty()) throw InputError("--input '" + input + "': no frames (.png/.jpg) and no dataset manifest");
+  if (max_frames > 0 && static_cast<int>(images.size()) > max_frames) images.resize(max_frames);
+  auto detector = MakePixelDetector(d);
+  if (!quiet) std::cerr << "detect: " << detector->Describe() << "\n";
+  std::ostringstream csv;
+  csv << "frame,image";
+  for (int k = 1; k <= 5; ++k) csv << ",p" << k << "_u,p" << k << "_v,p" << k << "_conf";
+  csv << ",detect_ms\n";
+  csv.precision(10);
+  Progress progress("detect", static_cast<int64_t>(images.size()), !quiet);
+  std::vector<double> ms;
+  std::signal(SIGINT, OnSignal);
+  for (size_t i = 0; i < images.size() && !g_cancel; ++i) {
+    const cv::Mat bgr = cv::imread(images[i], cv::IMREAD_COLOR);
+    if (bgr.empty()) throw InputError("cannot read frame '" + images[i] + "'");
+    const auto t0 = std::chrono::steady_clock::now();
+    const PixelDetection det = detector->Detect(bgr);
+    ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    csv << i << ',' << fs::relative(images[i], input).string();
+    for (const auto& p : det.points) csv << ',' << p.px.x << ',' << p.px.y << ',' << (p.present ? p.confidence : 0.0);
+    csv << ',' << ms.back() << '\n';
+    progress.Update(static_cast<int64_t>(i + 1));
+  }
+  WriteFileAtomically(out, csv.str());
+  std::sort(ms.begin(), ms.end());
+  if (!quiet)
+    std::cerr << "detect: " << ms.size() << " frames, median " << ms[ms.size() / 2] << " ms per frame -> " << out << "\n";
+  return g_cancel ? 130 : 0;
 }
 
 }  // namespace lapose

@@ -9,5 +9,6 @@ int RunDemo(int argc, char** argv);
 int RunCalibrate(int argc, char** argv);
 int RunAnnotate(int argc, char** argv);
 int RunEval(int argc, char** argv);
+int RunDetect(int argc, char** argv);
 
 }  // namespace lapose

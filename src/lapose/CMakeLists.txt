@@ -11,6 +11,7 @@ set(LAPOSE_SOURCES
   dataset/dataset.cc
   calibrate/calibrate.cc
   annotate/annotate.cc
+  pixel_detection/pixel_detection.cc
   pose_estimation/pose_estimation.cc
   contour_detection/contour_detection.cc
   edge_detection/edge_detection.cc
@@ -21,7 +22,8 @@ set(LAPOSE_SOURCES
 add_library(lapose_lib ${LAPOSE_SOURCES})
 target_include_directories(lapose_lib PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(lapose_lib PUBLIC ${OpenCV_LIBS} Eigen3::Eigen nlohmann_json::nlohmann_json Threads::Threads)
-target_compile_definitions(lapose_lib PUBLIC LAPOSE_VERSION="${PROJECT_VERSION}")
+target_compile_definitions(lapose_lib PUBLIC LAPOSE_VERSION="${PROJECT_VERSION}"
+                           PRIVATE LAPOSE_MODEL_DIR="${PROJECT_SOURCE_DIR}/models")
 set_target_properties(lapose_lib PROPERTIES OUTPUT_NAME lapose)
 
 if(LAPOSE_BUILD_TESTS)
@@ -39,6 +41,7 @@ if(LAPOSE_BUILD_TESTS)
     contour_detection/contour_detection_test.cc
     edge_detection/edge_detection_test.cc
     eval/evaluation_test.cc
+    pixel_detection/pixel_detection_test.cc
   )
   add_executable(lapose_tests ${LAPOSE_TESTS})
   target_link_libraries(lapose_tests PRIVATE lapose_lib GTest::gtest_main)

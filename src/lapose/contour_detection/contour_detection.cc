@@ -13,6 +13,7 @@ const char* ContourVariantName(ContourVariant v) {
     case ContourVariant::kCannyFast: return "canny_fast";
     case ContourVariant::kMask: return "mask";
     case ContourVariant::kCannyChroma: return "canny_chroma";
+    case ContourVariant::kSegmentation: return "segmentation";
   }
   return "?";
 }
@@ -22,7 +23,9 @@ ContourVariant ParseContourVariant(const std::string& name) {
   if (name == "canny_fast") return ContourVariant::kCannyFast;
   if (name == "mask") return ContourVariant::kMask;
   if (name == "canny_chroma") return ContourVariant::kCannyChroma;
-  throw InputError("unknown contour variant '" + name + "' (use canny_paper, canny_fast, canny_chroma or mask)");
+  if (name == "segmentation") return ContourVariant::kSegmentation;
+  throw InputError("unknown contour variant '" + name +
+                   "' (use canny_paper, canny_fast, canny_chroma, segmentation or mask)");
 }
 
 void ContourOptions::Check() const {

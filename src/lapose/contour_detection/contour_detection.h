@@ -31,7 +31,13 @@ namespace lapose {
 // achromatic, so the stripe leaves no edge; tissue stays coloured in the
 // tool's shadow, so the shaft's outline survives where brightness cannot tell
 // shaft from shadow. Needs coloured surroundings (not a grey or black screen).
-enum class ContourVariant { kCannyPaper, kCannyFast, kMask, kCannyChroma };
+// kSegmentation: the outline of the learned detector's shaft mask (the
+// paper's FasterSAM segmentation variant, from our own network): the same
+// computation as kMask, but the mask is a network's estimate (≈ 1-2 px off
+// at 1080p), so the edge search keeps its grey-level refinement.
+enum class ContourVariant { kCannyPaper, kCannyFast, kMask, kCannyChroma, kSegmentation };
+// kMask and kSegmentation take a mask instead of the frame.
+inline bool UsesMask(ContourVariant v) { return v == ContourVariant::kMask || v == ContourVariant::kSegmentation; }
 const char* ContourVariantName(ContourVariant v);
 ContourVariant ParseContourVariant(const std::string& name);  // throws InputError
 
@@ -68,7 +74,7 @@ class ContourDetector {
   // does not convert it again.
   ContourResult Process(const cv::Mat& bgr, const std::vector<cv::Point2d>& points,
                         const cv::Mat& grey = cv::Mat()) const;
-  // kMask: `shaft_mask` non-zero on the shaft (CV_8U, frame size).
+  // kMask, kSegmentation: `shaft_mask` non-zero on the shaft (CV_8U, frame size).
   ContourResult ProcessMask(const cv::Mat& shaft_mask) const;
   const ContourOptions& options() const { return o_; }
 

@@ -53,8 +53,8 @@ void GeometryPipelineOptions::ApplyContourDefaults() {
 }
 
 void EvalOptions::Check() const {
-  if (detector != "oracle")
-    throw InputError("--detector '" + detector + "': only 'oracle' exists so far (the learned detector is to come)");
+  if (detector.empty()) throw InputError("--detector: give oracle, model or PATH.onnx");
+  if (detector != "oracle") detector_options.Check();
   if (!(oracle_noise_px >= 0)) throw InputError("--oracle-noise-px must be >= 0");
   if (!(oracle_dropout >= 0 && oracle_dropout <= 1)) throw InputError("--oracle-dropout must be in [0, 1]");
   if (max_frames < 0) throw InputError("--max-frames must be >= 0");
@@ -70,17 +70,17 @@ GeometryResult RunGeometry(const cv::Mat& bgr, const std::vector<cv::Point2d>& p
     r.reason = bgr.empty() ? "empty frame" : "fewer than two shaft points detected";
     return r;
   }
-  if (o.contour.variant == ContourVariant::kMask && shaft_mask.empty()) {
+  if (UsesMask(o.contour.variant) && shaft_mask.empty()) {
     r.failed_stage = "contour";
-    r.reason = "the mask contour variant needs a shaft mask";
+    r.reason = std::string("the ") + ContourVariantName(o.contour.variant) + " contour variant needs a shaft mask";
     return r;
   }
   // One grey conversion serves the contour, the edge refinement and the tip search.
   cv::Mat grey;
   cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
   const ContourDetector contour_detector(o.contour);
-  const ContourResult contour = o.contour.variant == ContourVariant::kMask ? contour_detector.ProcessMask(shaft_mask)
-                                                                           : contour_detector.Process(bgr, points, grey);
+  const ContourResult contour = UsesMask(o.contour.variant) ? contour_detector.ProcessMask(shaft_mask)
+                                                            : contour_detector.Process(bgr, points, grey);
   auto t1 = Clock::now();
   r.contour_ms = Ms(t0, t1);
   double min_width_px = 0;
@@ -186,10 +186,25 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     rows = sub;
   }
   if (rows.empty()) throw InputError("no frames to evaluate (check --camera)");
+  std::unique_ptr<PixelDetector> detector;
+  if (eval.detector != "oracle") {
+    DetectorOptions d = eval.detector_options;
+    d.model = eval.detector;
+    d.compute_mask = pipe.contour.variant == ContourVariant::kSegmentation;
+    detector = MakePixelDetector(d);
+  } else if (pipe.contour.variant == ContourVariant::kSegmentation) {
+    throw InputError("--contour segmentation needs a learned detector's mask (--detector model or PATH.onnx); "
+                     "with the oracle use --contour mask");
+  }
+  // Table 2 (pixel error per point) and Table 3 (detection rate per
+  // background x path) of the paper, and false positives on tool-free frames.
+  std::vector<double> point_err[5];
+  std::map<std::string, std::pair<int, int>> detected_by_layout;  // "background/path" -> (detected, with tool)
+  int frames_with_tool = 0, frames_detected = 0, frames_tool_free = 0, false_positives = 0;
   std::ostringstream csv;
   csv << "frame,camera,background,path,fully_visible,status,failed_stage,reason,gt_x_mm,gt_y_mm,gt_z_mm,est_x_mm,est_y_mm,"
          "est_z_mm,err_x_mm,err_y_mm,err_z_mm,err_mm,orientation_err_deg,point_residual_px,detect_ms,contour_ms,edges_ms,tip_ms,"
-         "pose_ms\n";
+         "pose_ms,points_found,p1_err_px,p2_err_px,p3_err_px,p4_err_px,p5_err_px\n";
   std::vector<double> ex, ey, ez, ee, eo, t_det, t_con, t_edg, t_tip, t_pose;
   int with_pose = 0, fully_visible = 0, fully_visible_with_pose = 0;
   std::map<std::string, int> failures;
@@ -202,19 +217,27 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     const cv::Mat bgr = cv::imread((fs::path(data.dir()) / gt.image).string(), cv::IMREAD_COLOR);
     if (bgr.empty()) throw InputError("cannot read frame '" + gt.image + "' of dataset '" + data.dir() + "'");
     const auto td0 = Clock::now();
-    Rng rng(MixSeed(eval.seed, gt.frame, gt.camera, 0x0AC1E));
     std::vector<cv::Point2d> pts;
     std::vector<int> idx;
-    for (int k = 0; k < 5; ++k) {
-      const double nx = eval.oracle_noise_px * rng.Normal(), ny = eval.oracle_noise_px * rng.Normal();
-      const bool drop = k >= 2 && rng.Chance(eval.oracle_dropout);
-      if (!gt.points[k].present || drop) continue;
-      if (k > 0 && pts.empty()) break;  // point 1 absent: the oracle reports nothing usable
-      pts.emplace_back(gt.points[k].u_px + nx, gt.points[k].v_px + ny);
-      idx.push_back(k);
+    PixelDetection det;
+    if (detector) {
+      det = detector->Detect(bgr);
+      det.PresentPoints(&pts, &idx);
+    } else {
+      Rng rng(MixSeed(eval.seed, gt.frame, gt.camera, 0x0AC1E));
+      for (int k = 0; k < 5; ++k) {
+        const double nx = eval.oracle_noise_px * rng.Normal(), ny = eval.oracle_noise_px * rng.Normal();
+        const bool drop = k >= 2 && rng.Chance(eval.oracle_dropout);
+        if (!gt.points[k].present || drop) continue;
+        if (k > 0 && pts.empty()) break;  // point 1 absent: the oracle reports nothing usable
+        det.points[k] = {{gt.points[k].u_px + nx, gt.points[k].v_px + ny}, 1.0, true};
+        pts.push_back(det.points[k].px);
+        idx.push_back(k);
+      }
     }
     const double det_ms = Ms(td0, Clock::now());
     cv::Mat mask;
+    if (pipe.contour.variant == ContourVariant::kSegmentation) mask = det.shaft_mask;
     if (pipe.contour.variant == ContourVariant::kMask) {
       if (gt.mask.empty()) throw InputError("--contour mask: dataset '" + data.dir() + "' has no masks");
       mask = cv::imread((fs::path(data.dir()) / gt.mask).string(), cv::IMREAD_UNCHANGED);
@@ -243,7 +266,29 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
       ++failures[r.failed_stage];
       csv << ",,,,,,,,," << r.point_residual_px;
     }
-    csv << ',' << det_ms << ',' << r.contour_ms << ',' << r.edges_ms << ',' << r.tip_ms << ',' << r.pose_ms << '\n';
+    csv << ',' << det_ms << ',' << r.contour_ms << ',' << r.edges_ms << ',' << r.tip_ms << ',' << r.pose_ms << ','
+        << det.NumPresent();
+    for (int k = 0; k < 5; ++k) {
+      csv << ',';
+      if (gt.points[k].present && det.points[k].present) {
+        const double e = std::hypot(det.points[k].px.x - gt.points[k].u_px, det.points[k].px.y - gt.points[k].v_px);
+        point_err[k].push_back(e);
+        csv << e;
+      }
+    }
+    csv << '\n';
+    const int gt_points = gt.NumPointsPresent();
+    if (gt_points >= 2) {
+      ++frames_with_tool;
+      const bool found = det.NumPresent() >= 2;
+      frames_detected += found;
+      auto& cell = detected_by_layout[gt.background + "/" + gt.path];
+      cell.first += found;
+      ++cell.second;
+    } else if (gt_points == 0 && !gt.visible) {
+      ++frames_tool_free;
+      false_positives += det.NumPresent() > 0;
+    }
     if (gt.camera == traj_cam && gt.sequence == traj_seq) {
       traj_t.push_back(gt.time_s);
       for (int k = 0; k < 3; ++k) {
@@ -261,7 +306,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   progress.Finish();
   Json s;
   s["dataset"] = data.dir();
-  s["detector"] = eval.detector;
+  s["detector"] = detector ? detector->Describe() : std::string("oracle");
   s["oracle_noise_px"] = eval.oracle_noise_px;
   s["oracle_dropout"] = eval.oracle_dropout;
   s["frames"] = rows.size();
@@ -270,6 +315,25 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   s["frames_fully_visible"] = fully_visible;
   s["pose_rate_fully_visible"] = fully_visible ? static_cast<double>(fully_visible_with_pose) / fully_visible : 0.0;
   s["failures_by_stage"] = failures;
+  {
+    Json pe;
+    std::vector<double> all;
+    for (int k = 0; k < 5; ++k) {
+      pe["p" + std::to_string(k + 1)] = Stats(point_err[k]);
+      all.insert(all.end(), point_err[k].begin(), point_err[k].end());
+    }
+    pe["all"] = Stats(all);
+    s["point_error_px"] = pe;
+    s["frames_with_tool"] = frames_with_tool;
+    s["point_detection_rate"] = frames_with_tool ? static_cast<double>(frames_detected) / frames_with_tool : 0.0;
+    Json layout;
+    for (const auto& [key, cell] : detected_by_layout)
+      layout[key] = {{"detected", cell.first}, {"frames", cell.second},
+                     {"rate", static_cast<double>(cell.first) / cell.second}};
+    s["point_detection_by_background_path"] = layout;
+    s["frames_tool_free"] = frames_tool_free;
+    s["false_positive_rate"] = frames_tool_free ? static_cast<double>(false_positives) / frames_tool_free : 0.0;
+  }
   s["error_mm"] = {{"x", Stats(ex)}, {"y", Stats(ey)}, {"z", Stats(ez)}, {"euclid", Stats(ee)}};
   s["orientation_error_deg"] = Stats(eo);
   s["stage_ms"] = {{"detect", Stats(t_det)}, {"contour", Stats(t_con)}, {"edges", Stats(t_edg)}, {"tip", Stats(t_tip)},
@@ -310,6 +374,29 @@ std::string FormatSummary(const Json& s) {
                 s["frames"].get<int>(), s["frames_with_pose"].get<int>(), 100 * s["detection_rate"].get<double>(),
                 s["frames_fully_visible"].get<int>(), 100 * s["pose_rate_fully_visible"].get<double>());
   os << buf;
+  if (s.contains("point_error_px")) {
+    const Json& pe = s["point_error_px"];
+    std::snprintf(buf, sizeof(buf), "detector: %s\npoints: detection (>= 2 of 5) %.1f %% of %d frames with a tool",
+                  s["detector"].get<std::string>().c_str(), 100 * s["point_detection_rate"].get<double>(),
+                  s["frames_with_tool"].get<int>());
+    os << buf;
+    if (s["frames_tool_free"].get<int>() > 0) {
+      std::snprintf(buf, sizeof(buf), ", false positives %.1f %% of %d tool-free frames",
+                    100 * s["false_positive_rate"].get<double>(), s["frames_tool_free"].get<int>());
+      os << buf;
+    }
+    os << "\npixel error (px)  p1      p2      p3      p4      p5      all\n  mean         ";
+    for (const char* k : {"p1", "p2", "p3", "p4", "p5", "all"}) {
+      std::snprintf(buf, sizeof(buf), " %7.2f", num(pe[k]["mean"]));
+      os << buf;
+    }
+    os << "\n  median       ";
+    for (const char* k : {"p1", "p2", "p3", "p4", "p5", "all"}) {
+      std::snprintf(buf, sizeof(buf), " %7.2f", num(pe[k]["median"]));
+      os << buf;
+    }
+    os << "\n";
+  }
   os << "                 mean      std      p95\n";
   for (const char* k : {"x", "y", "z", "euclid"}) {
     const Json& e = s["error_mm"][k];

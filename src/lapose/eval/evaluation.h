@@ -2,9 +2,9 @@
 // way the reference paper's Table 1 is (per-axis and Euclidean tip error,
 // orientation error, per-stage time), plus the paper's parameter sweep.
 //
-// Until the learned detector exists the five points come from an oracle: the
-// ground-truth points with Gaussian noise (oracle_noise_px) and random
-// dropouts of points 3-5. Frames are processed one after another on one thread
+// The five points come from a learned detector (pixel_detection/) or from an
+// oracle: the ground-truth points with Gaussian noise (oracle_noise_px) and
+// random dropouts of points 3-5, which isolates modules 2-5. Frames are processed one after another on one thread
 // (offline mode); per-stage times are wall-clock per frame.
 #pragma once
 
@@ -14,6 +14,7 @@
 #include "lapose/contour_detection/contour_detection.h"
 #include "lapose/dataset/dataset.h"
 #include "lapose/edge_detection/edge_detection.h"
+#include "lapose/pixel_detection/pixel_detection.h"
 #include "lapose/pose_estimation/pose_estimation.h"
 #include "lapose/tip_detection/tip_detection.h"
 #include "lapose/util/config.h"
@@ -61,7 +62,10 @@ GeometryResult RunGeometry(const cv::Mat& bgr, const std::vector<cv::Point2d>& p
                            double point_spacing_mm = 0.0, const cv::Mat& shaft_mask = cv::Mat());
 
 struct EvalOptions {
+  // "oracle" (ground truth + noise), or a learned detector: "model" (the
+  // shipped one) or PATH.onnx, loaded with detector_options.
   std::string detector = "oracle";
+  DetectorOptions detector_options;
   double oracle_noise_px = 2.0;
   // Probability that each of points 3, 4, 5 is dropped.
   double oracle_dropout = 0.1;

@@ -91,8 +91,15 @@ TEST(Evaluate, WritesPerFrameAndSummaryWithTheDocumentedKeys) {
   EXPECT_TRUE(std::filesystem::exists(std::filesystem::path(out) / "per_frame.csv"));
   EXPECT_FALSE(FormatSummary(s).empty());
   EvalOptions bad;
-  bad.detector = "yolo";
+  bad.detector = "";
   EXPECT_THROW(bad.Check(), InputError);
+  // A learned detector that is not there: refused before any frame is read.
+  EvalOptions missing;
+  missing.detector = (std::filesystem::path(out) / "no-such-model.onnx").string();
+  EXPECT_THROW(Evaluate(Dataset::Open(data), missing, GeometryPipelineOptions(), out, false), InputError);
+  GeometryPipelineOptions seg;
+  seg.contour.variant = ContourVariant::kSegmentation;
+  EXPECT_THROW(Evaluate(Dataset::Open(data), EvalOptions(), seg, out, false), InputError);  // the oracle has no mask
 }
 
 }  // namespace

@@ -1,0 +1,352 @@
+#include "lapose/pixel_detection/pixel_detection.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <opencv2/dnn.hpp>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+
+#include "lapose/util/error.h"
+
+namespace lapose {
+namespace fs = std::filesystem;
+
+int PixelDetection::NumPresent() const {
+  int n = 0;
+  for (const auto& p : points) n += p.present;
+  return n;
+}
+
+void PixelDetection::PresentPoints(std::vector<cv::Point2d>* pts, std::vector<int>* index) const {
+  pts->clear();
+  index->clear();
+  if (!points[0].present) return;  // no tip, no usable ordering
+  for (int k = 0; k < 5; ++k) {
+    if (!points[k].present) continue;
+    pts->push_back(points[k].px);
+    index->push_back(k);
+  }
+}
+
+void DetectorOptions::Check() const {
+  if (model.empty()) throw InputError("--detector: empty model path");
+  if (format != "auto" && format != "heatmap" && format != "yolo")
+    throw InputError("--detector-format '" + format + "': use auto, heatmap or yolo");
+  if (!(confidence_threshold < 1.0)) throw InputError("--confidence-threshold must be < 1");
+  if (threads < 0) throw InputError("--detector-threads must be >= 0");
+  if (yolo_input_width < 32 || yolo_input_height < 32 || yolo_input_width % 32 || yolo_input_height % 32)
+    throw InputError("--yolo-input must be multiples of 32 px, at least 32");
+  if (!(yolo_point_spacing_mm > 0)) throw InputError("--yolo-point-spacing-mm must be > 0");
+}
+
+std::string ResolveModelPath(const std::string& model) {
+  if (model != "model") return model;
+  if (const char* env = std::getenv("LAPOSE_MODEL_DIR")) return (fs::path(env) / "lapose-detector.onnx").string();
+#ifdef LAPOSE_MODEL_DIR
+  return (fs::path(LAPOSE_MODEL_DIR) / "lapose-detector.onnx").string();
+#else
+  return "models/lapose-detector.onnx";
+#endif
+}
+
+namespace {
+
+// Protobuf wire format: just enough to walk top-level fields.
+bool ReadVarint(const std::string& b, size_t* pos, uint64_t* v) {
+  *v = 0;
+  for (int shift = 0; shift < 64; shift += 7) {
+    if (*pos >= b.size()) return false;
+    const uint8_t c = static_cast<uint8_t>(b[(*pos)++]);
+    *v |= static_cast<uint64_t>(c & 0x7f) << shift;
+    if (!(c & 0x80)) return true;
+  }
+  return false;
+}
+
+// Calls on_field(field, wire_type, payload) for length-delimited fields and
+// skips the others; false on malformed input.
+template <typename F>
+bool WalkFields(const std::string& b, F on_field) {
+  size_t pos = 0;
+  while (pos < b.size()) {
+    uint64_t key = 0, v = 0;
+    if (!ReadVarint(b, &pos, &key)) return false;
+    const int field = static_cast<int>(key >> 3), wire = static_cast<int>(key & 7);
+    switch (wire) {
+      case 0:
+        if (!ReadVarint(b, &pos, &v)) return false;
+        break;
+      case 1:
+        pos += 8;
+        break;
+      case 5:
+        pos += 4;
+        break;
+      case 2:
+        if (!ReadVarint(b, &pos, &v) || v > b.size() - pos) return false;
+        on_field(field, b.substr(pos, v));
+        pos += v;
+        break;
+      default:
+        return false;
+    }
+    if (pos > b.size()) return false;
+  }
+  return true;
+}
+
+double Sigmoid(double x) { return 1.0 / (1.0 + std::exp(-x)); }
+
+std::string Need(const std::map<std::string, std::string>& meta, const std::string& key, const std::string& path) {
+  auto it = meta.find(key);
+  if (it == meta.end())
+    throw InputError("model '" + path + "': metadata has no '" + key + "' (re-export it with train/train_detector.py)");
+  return it->second;
+}
+
+cv::dnn::Net LoadNet(const std::string& path) {
+  if (!fs::is_regular_file(path))
+    throw InputError("model '" + path + "' not found (give --detector PATH.onnx, or 'model' for the shipped one)");
+  try {
+    cv::dnn::Net net = cv::dnn::readNetFromONNX(path);
+    net.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
+    net.setPreferableTarget(cv::dnn::DNN_TARGET_CPU);
+    return net;
+  } catch (const cv::Exception& e) {
+    throw InputError("model '" + path + "': OpenCV DNN cannot load it: " + e.msg);
+  }
+}
+
+class HeatmapDetector final : public PixelDetector {
+ public:
+  HeatmapDetector(const DetectorOptions& o, const std::string& path, const std::map<std::string, std::string>& meta)
+      : o_(o), path_(path) {
+    if (Need(meta, "lapose_format", path) != "lapose-heatmap-v1")
+      throw InputError("model '" + path + "': unknown lapose_format '" + meta.at("lapose_format") + "'");
+    in_w_ = std::stoi(Need(meta, "input_width", path));
+    in_h_ = std::stoi(Need(meta, "input_height", path));
+    stride_ = std::stoi(Need(meta, "stride", path));
+    spacing_mm_ = std::stod(Need(meta, "point_spacing_mm", path));
+    radius_ = meta.count("softargmax_radius") ? std::stoi(meta.at("softargmax_radius")) : 2;
+    const std::string classes = Need(meta, "classes", path);
+    if (classes != "p1,p2,p3,p4,p5")
+      throw InputError("model '" + path + "': classes '" + classes + "', expected p1,p2,p3,p4,p5 (tip first)");
+    threshold_ = o.confidence_threshold > 0          ? o.confidence_threshold
+                 : meta.count("confidence_threshold") ? std::stod(meta.at("confidence_threshold"))
+                                                      : 0.3;
+    net_ = LoadNet(path);
+    canvas_ = cv::Mat::zeros(in_h_, in_w_, CV_8UC3);
+  }
+
+  double point_spacing_mm() const override { return spacing_mm_; }
+  std::string Describe() const override {
+    std::ostringstream s;
+    s << "lapose heatmap model " << path_ << " (" << in_w_ << "x" << in_h_ << ", stride " << stride_ << ", threshold "
+      << threshold_ << ")";
+    return s.str();
+  }
+
+  PixelDetection Detect(const cv::Mat& bgr) override {
+    if (bgr.empty() || bgr.type() != CV_8UC3) throw std::invalid_argument("Detect: expected a non-empty CV_8UC3 frame");
+    if (o_.threads > 0) cv::setNumThreads(o_.threads);
+    const double s = std::min(static_cast<double>(in_w_) / bgr.cols, static_cast<double>(in_h_) / bgr.rows);
+    const int nw = std::clamp(static_cast<int>(std::lround(bgr.cols * s)), 1, in_w_);
+    const int nh = std::clamp(static_cast<int>(std::lround(bgr.rows * s)), 1, in_h_);
+    canvas_.setTo(cv::Scalar::all(0));
+    cv::resize(bgr, canvas_(cv::Rect(0, 0, nw, nh)), cv::Size(nw, nh), 0, 0, cv::INTER_AREA);
+    cv::dnn::blobFromImage(canvas_, blob_, 1.0 / 255.0, cv::Size(), cv::Scalar(), /*swapRB=*/false, /*crop=*/false);
+    net_.setInput(blob_);
+    std::vector<cv::Mat> outs;
+    net_.forward(outs, net_.getUnconnectedOutLayersNames());
+    const cv::Mat* heat = nullptr;
+    const cv::Mat* mask = nullptr;
+    for (const auto& m : outs) {
+      if (m.dims != 4) continue;
+      if (m.size[1] == 5) heat = &m;
+      if (m.size[1] == 2) mask = &m;
+    }
+    if (!heat) throw std::runtime_error("model '" + path_ + "' gave no [1,5,H,W] heatmap output");
+    const int oh = heat->size[2], ow = heat->size[3];
+    PixelDetection det;
+    for (int k = 0; k < 5; ++k) {
+      cv::Mat map(oh, ow, CV_32F, const_cast<float*>(heat->ptr<float>(0, k)));
+      ShaftPoint p = DecodeHeatmap(map, radius_, threshold_);
+      if (!p.present) continue;
+      const double u_in = (p.px.x + 0.5) * stride_ - 0.5, v_in = (p.px.y + 0.5) * stride_ - 0.5;
+      p.px = {(u_in + 0.5) / s - 0.5, (v_in + 0.5) / s - 0.5};
+      // A peak in the letterbox padding is not a point of this frame.
+      p.present = p.px.x >= -0.5 && p.px.y >= -0.5 && p.px.x <= bgr.cols - 0.5 && p.px.y <= bgr.rows - 0.5;
+      if (p.present) det.points[k] = p;
+    }
+    if (o_.compute_mask && mask) det.shaft_mask = UpsampleMask(*mask, s, nw, nh, bgr.size());
+    return det;
+  }
+
+ private:
+  // Bilinear upsampling of the shaft logits, thresholded at 0 (p = 0.5),
+  // only over the cells that might be shaft (logit > -2) plus a border.
+  cv::Mat UpsampleMask(const cv::Mat& mask_blob, double s, int nw, int nh, cv::Size frame) const {
+    const int oh = mask_blob.size[2], ow = mask_blob.size[3];
+    cv::Mat logits(oh, ow, CV_32F, const_cast<float*>(mask_blob.ptr<float>(0, 0)));
+    const int cw = std::min(ow, (nw + stride_ - 1) / stride_), ch = std::min(oh, (nh + stride_ - 1) / stride_);
+    cv::Mat content = logits(cv::Rect(0, 0, cw, ch));
+    cv::Mat out = cv::Mat::zeros(frame, CV_8U);
+    std::vector<cv::Point> cells;
+    cv::findNonZero(content > -2.0f, cells);
+    if (cells.empty()) return out;
+    cv::Rect box = cv::boundingRect(cells);
+    // Cell x covers frame pixels around ((x + 0.5)·stride)/s − 0.5.
+    auto to_frame = [&](double cell) { return ((cell + 0.5) * stride_) / s - 0.5; };
+    const double half = stride_ / s;
+    cv::Rect roi(cv::Point(static_cast<int>(std::floor(to_frame(box.x) - half)),
+                           static_cast<int>(std::floor(to_frame(box.y) - half))),
+                 cv::Point(static_cast<int>(std::ceil(to_frame(box.x + box.width - 1) + half)) + 1,
+                           static_cast<int>(std::ceil(to_frame(box.y + box.height - 1) + half)) + 1));
+    roi &= cv::Rect(0, 0, frame.width, frame.height);
+    if (roi.empty()) return out;
+    // Inverse map frame pixel (u, v) → cell ((u + 0.5)·s)/stride − 0.5.
+    const double a = s / stride_;
+    cv::Mat m = (cv::Mat_<double>(2, 3) << a, 0, (roi.x + 0.5) * a - 0.5, 0, a, (roi.y + 0.5) * a - 0.5);
+    cv::Mat up;
+    cv::warpAffine(content, up, m, roi.size(), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP, cv::BORDER_REPLICATE);
+    out(roi).setTo(255, up > 0.0f);
+    return out;
+  }
+
+  DetectorOptions o_;
+  std::string path_;
+  int in_w_ = 0, in_h_ = 0, stride_ = 2, radius_ = 2;
+  double spacing_mm_ = 10.0, threshold_ = 0.3;
+  cv::dnn::Net net_;
+  cv::Mat canvas_, blob_;
+};
+
+// YOLO contract (docs/detector.md): input NCHW RGB/255, letterboxed at the
+// centre with grey 114 (as YOLOv5/v7/v8 train); one output, either
+// [1, N, 10] = (cx, cy, w, h, objectness, 5 class scores) or
+// [1, 9, N] = (cx, cy, w, h, 5 class scores), in input pixels.
+class YoloDetector final : public PixelDetector {
+ public:
+  YoloDetector(const DetectorOptions& o, const std::string& path) : o_(o), path_(path) {
+    threshold_ = o.confidence_threshold > 0 ? o.confidence_threshold : 0.25;
+    net_ = LoadNet(path);
+  }
+  double point_spacing_mm() const override { return o_.yolo_point_spacing_mm; }
+  std::string Describe() const override {
+    std::ostringstream s;
+    s << "YOLO five-class model " << path_ << " (" << o_.yolo_input_width << "x" << o_.yolo_input_height << ")";
+    return s.str();
+  }
+  PixelDetection Detect(const cv::Mat& bgr) override {
+    if (bgr.empty() || bgr.type() != CV_8UC3) throw std::invalid_argument("Detect: expected a non-empty CV_8UC3 frame");
+    if (o_.threads > 0) cv::setNumThreads(o_.threads);
+    const int iw = o_.yolo_input_width, ih = o_.yolo_input_height;
+    const double s = std::min(static_cast<double>(iw) / bgr.cols, static_cast<double>(ih) / bgr.rows);
+    const int nw = static_cast<int>(std::lround(bgr.cols * s)), nh = static_cast<int>(std::lround(bgr.rows * s));
+    const int px = (iw - nw) / 2, py = (ih - nh) / 2;
+    cv::Mat canvas(ih, iw, CV_8UC3, cv::Scalar::all(114));
+    cv::resize(bgr, canvas(cv::Rect(px, py, nw, nh)), cv::Size(nw, nh), 0, 0, cv::INTER_LINEAR);
+    cv::Mat blob = cv::dnn::blobFromImage(canvas, 1.0 / 255.0, cv::Size(), cv::Scalar(), /*swapRB=*/true, false);
+    net_.setInput(blob);
+    cv::Mat out = net_.forward();
+    if (out.dims != 3) throw std::runtime_error("YOLO model '" + path_ + "': expected a 3-D output [1,N,10] or [1,9,N]");
+    const bool v5 = out.size[2] == 10, v8 = !v5 && out.size[1] == 9;
+    if (!v5 && !v8) {
+      std::ostringstream s;
+      s << "YOLO model '" << path_ << "': output shape [" << out.size[0] << "," << out.size[1] << "," << out.size[2]
+        << "] is neither [1,N,10] nor [1,9,N] (five classes, docs/detector.md)";
+      throw std::runtime_error(s.str());
+    }
+    const int n = v5 ? out.size[1] : out.size[2];
+    const float* d = out.ptr<float>();
+    auto at = [&](int box, int field) { return v5 ? d[box * 10 + field] : d[field * n + box]; };
+    PixelDetection det;
+    for (int k = 0; k < 5; ++k) {
+      double best = threshold_;
+      int best_i = -1;
+      for (int i = 0; i < n; ++i) {
+        const double score = v5 ? at(i, 4) * at(i, 5 + k) : at(i, 4 + k);
+        if (score > best) best = score, best_i = i;
+      }
+      if (best_i < 0) continue;
+      // Box coordinates are continuous (0 = left edge of pixel 0).
+      const cv::Point2d p((at(best_i, 0) - px) / s - 0.5, (at(best_i, 1) - py) / s - 0.5);
+      if (p.x < -0.5 || p.y < -0.5 || p.x > bgr.cols - 0.5 || p.y > bgr.rows - 0.5) continue;
+      det.points[k] = {p, best, true};
+    }
+    return det;
+  }
+
+ private:
+  DetectorOptions o_;
+  std::string path_;
+  double threshold_ = 0.25;
+  cv::dnn::Net net_;
+};
+
+}  // namespace
+
+std::map<std::string, std::string> ReadOnnxMetadata(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  if (!f) throw InputError("model '" + path + "': cannot open");
+  std::stringstream ss;
+  ss << f.rdbuf();
+  const std::string bytes = ss.str();
+  std::map<std::string, std::string> meta;
+  const bool ok = WalkFields(bytes, [&](int field, const std::string& payload) {
+    if (field != 14) return;  // ModelProto.metadata_props
+    std::string key, value;
+    WalkFields(payload, [&](int f2, const std::string& p2) {
+      if (f2 == 1) key = p2;
+      if (f2 == 2) value = p2;
+    });
+    meta[key] = value;
+  });
+  if (!ok) throw InputError("model '" + path + "': not an ONNX file (malformed protobuf)");
+  return meta;
+}
+
+ShaftPoint DecodeHeatmap(const cv::Mat& heat, int r, double threshold) {
+  CV_Assert(heat.type() == CV_32F && !heat.empty());
+  double max_v = 0;
+  cv::Point max_p;
+  cv::minMaxLoc(heat, nullptr, &max_v, nullptr, &max_p);
+  ShaftPoint p;
+  p.confidence = Sigmoid(max_v);
+  if (p.confidence < threshold) {
+    p.confidence = 0;
+    return p;
+  }
+  // Soft-argmax of the logits in the (2r+1)² window, clipped at the border:
+  // the decoding the training loss optimises (train/lapose_detector.py).
+  const int x0 = std::max(max_p.x - r, 0), x1 = std::min(max_p.x + r, heat.cols - 1);
+  const int y0 = std::max(max_p.y - r, 0), y1 = std::min(max_p.y + r, heat.rows - 1);
+  double sum = 0, sx = 0, sy = 0;
+  for (int y = y0; y <= y1; ++y)
+    for (int x = x0; x <= x1; ++x) {
+      const double w = std::exp(heat.at<float>(y, x) - max_v);
+      sum += w;
+      sx += w * x;
+      sy += w * y;
+    }
+  p.px = {sx / sum, sy / sum};
+  p.present = true;
+  return p;
+}
+
+std::unique_ptr<PixelDetector> MakePixelDetector(const DetectorOptions& o) {
+  o.Check();
+  const std::string path = ResolveModelPath(o.model);
+  if (!fs::is_regular_file(path))
+    throw InputError("model '" + path + "' not found (give --detector PATH.onnx, or 'model' for the shipped one)");
+  const auto meta = ReadOnnxMetadata(path);
+  std::string format = o.format;
+  if (format == "auto") format = meta.count("lapose_format") ? "heatmap" : "yolo";
+  if (format == "heatmap") return std::make_unique<HeatmapDetector>(o, path, meta);
+  return std::make_unique<YoloDetector>(o, path);
+}
+
+}  // namespace lapose

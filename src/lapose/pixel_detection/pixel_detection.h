@@ -1,0 +1,90 @@
+// Module 1 of the reference paper (Sec. III-B1): the five ordered shaft points
+// (point 1 = the tip, conventions.md) and, for the contour module's
+// segmentation variant, a shaft mask.
+//
+// Two network formats run through OpenCV DNN (cv::dnn::readNetFromONNX):
+//  * lapose heatmap models (train/train_detector.py; the shipped one is
+//    models/lapose-detector.onnx): five point heatmaps and two mask logits at
+//    half the input resolution; a point is the arg-max cell refined by a
+//    soft-argmax over the 5×5 logits around it. Input size, stride, class
+//    order and point spacing come from the model's ONNX metadata.
+//  * YOLO-style five-class box detectors (the paper's formulation, for users
+//    who trained one on their own rig): the point is the centre of the best
+//    box of each class. Output contract in docs/detector.md.
+//
+// Not thread-safe (cv::dnn::Net keeps state); one detector per thread.
+#pragma once
+
+#include <array>
+#include <map>
+#include <memory>
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+namespace lapose {
+
+struct ShaftPoint {
+  cv::Point2d px;           // distorted image pixels (OpenCV convention)
+  double confidence = 0.0;  // 0..1; 0 when absent
+  bool present = false;
+};
+
+struct PixelDetection {
+  std::array<ShaftPoint, 5> points;
+  // Frame-size CV_8U, 255 on the shaft; empty when the model has no mask
+  // head or none was asked for. Only the region around the shaft is
+  // upsampled (the rest is 0), which is what keeps it cheap at 1080p.
+  cv::Mat shaft_mask;
+  int NumPresent() const;
+  // The present points in order, and their numbers (0-4) among the five.
+  // Stops at the first gap after point 1 is missing (a point list must
+  // start at the tip to be usable by the edge search).
+  void PresentPoints(std::vector<cv::Point2d>* points, std::vector<int>* index) const;
+};
+
+struct DetectorOptions {
+  // Path of an .onnx file, or "model" for the shipped models/lapose-detector.onnx
+  // (looked up next to the executable's source tree; see ResolveModelPath).
+  std::string model = "model";
+  // "auto" (lapose metadata present → heatmap, else yolo), "heatmap", "yolo".
+  std::string format = "auto";
+  // Minimum confidence of a point (heatmap peak probability / YOLO score);
+  // <= 0 takes the model's own default from its metadata (0.3 if none).
+  double confidence_threshold = 0.0;
+  // OpenCV's thread count for inference; 0 leaves OpenCV's default.
+  int threads = 0;
+  bool compute_mask = true;
+  // YOLO models carry no metadata: their input size and point spacing.
+  int yolo_input_width = 640;
+  int yolo_input_height = 640;
+  double yolo_point_spacing_mm = 10.0;
+  void Check() const;
+};
+
+class PixelDetector {
+ public:
+  virtual ~PixelDetector() = default;
+  virtual PixelDetection Detect(const cv::Mat& bgr) = 0;
+  // Axial spacing of the five points (mm) that the model was trained with.
+  virtual double point_spacing_mm() const = 0;
+  virtual std::string Describe() const = 0;
+};
+
+// Loads a model; throws InputError naming the file and what is wrong.
+std::unique_ptr<PixelDetector> MakePixelDetector(const DetectorOptions& options);
+
+// "model" → the shipped model's path (LAPOSE_MODEL_DIR at build time, or
+// $LAPOSE_MODEL_DIR); anything else is returned as is.
+std::string ResolveModelPath(const std::string& model);
+
+// The key/value metadata of an ONNX file (ModelProto.metadata_props).
+// OpenCV's importer does not expose it, and the ONNX protobuf schema is not
+// needed to read one top-level repeated field, so this walks the wire format.
+std::map<std::string, std::string> ReadOnnxMetadata(const std::string& path);
+
+// Heatmap decoding, exposed for tests: `heat` is one CV_32F logit map; the
+// result is in map cells (sub-cell), confidence = sigmoid(peak logit).
+ShaftPoint DecodeHeatmap(const cv::Mat& heat, int softargmax_radius, double threshold);
+
+}  // namespace lapose

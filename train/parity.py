@@ -1,0 +1,84 @@
+#!/usr/bin/python3
+"""PyTorch-vs-C++ parity of the detector: the same frames through the
+PyTorch model (from its checkpoint) and through `lapose detect` (OpenCV DNN on
+the exported ONNX); every point found by both must agree to --tolerance-px.
+
+  ./build/lapose detect --input DATA --detector runs/detector/model.onnx --out cpp.csv --max-frames 50
+  /usr/bin/python3 train/parity.py --checkpoint runs/detector/checkpoint.pt --input DATA --cpp cpp.csv
+
+The paper lost 1.5-2 px between PyTorch and ONNX (its Table 2); we require
+< 0.1 px. Exit status 1 when any point differs by more, or when the two
+disagree about which points are present.
+"""
+import argparse
+import csv
+import json
+import math
+import os
+import sys
+
+import cv2
+import numpy as np
+import torch
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import lapose_detector as ld  # noqa: E402
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--checkpoint", required=True)
+    ap.add_argument("--input", required=True, help="the dataset or image folder given to lapose detect")
+    ap.add_argument("--cpp", required=True, help="CSV written by lapose detect")
+    ap.add_argument("--tolerance-px", type=float, default=0.1)
+    ap.add_argument("--threshold", type=float, default=0.3)
+    ap.add_argument("--out", default="", help="optional JSON report")
+    args = ap.parse_args()
+    torch.set_num_threads(2)
+    ck = torch.load(args.checkpoint)
+    model = ld.ShaftNet(ck["args"].get("width", 1.0))
+    model.load_state_dict(ck["model"])
+    model.eval()
+    diffs, mismatched, compared = [], 0, 0
+    with open(args.cpp) as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        raise SystemExit(f"{args.cpp}: no frames")
+    with torch.no_grad():
+        for r in rows:
+            img = cv2.imread(os.path.join(args.input, r["image"]), cv2.IMREAD_COLOR)
+            if img is None:
+                raise SystemExit(f"cannot read {r['image']} under {args.input}")
+            lb, s = ld.letterbox(img)
+            x = torch.from_numpy(lb.astype(np.float32) / 255.0).permute(2, 0, 1)[None]
+            heat, _ = model(x)
+            dec = ld.decode(heat[0].numpy(), args.threshold)
+            for k in range(5):
+                u_in, v_in, conf = dec[k]
+                py_present = conf > 0
+                u, v = ld.from_input(u_in, s), ld.from_input(v_in, s)
+                if py_present:
+                    py_present = -0.5 <= u <= img.shape[1] - 0.5 and -0.5 <= v <= img.shape[0] - 0.5
+                cpp_present = float(r[f"p{k + 1}_conf"]) > 0
+                if py_present != cpp_present:
+                    # A confidence right at the threshold may fall either way.
+                    if abs(conf - args.threshold) > 1e-3 and abs(float(r[f"p{k + 1}_conf"]) - args.threshold) > 1e-3:
+                        mismatched += 1
+                    continue
+                if py_present:
+                    compared += 1
+                    diffs.append(math.hypot(u - float(r[f"p{k + 1}_u"]), v - float(r[f"p{k + 1}_v"])))
+    d = np.array(diffs) if diffs else np.zeros(1)
+    rep = dict(frames=len(rows), points_compared=compared, presence_mismatches=mismatched,
+               max_px=float(d.max()), mean_px=float(d.mean()), median_px=float(np.median(d)),
+               tolerance_px=args.tolerance_px)
+    print(json.dumps(rep, indent=2))
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump(rep, f, indent=2)
+    ok = compared > 0 and mismatched == 0 and rep["max_px"] < args.tolerance_px
+    sys.exit(0 if ok else 1)
+
+
+if __name__ == "__main__":
+    main()

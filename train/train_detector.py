@@ -1,0 +1,334 @@
+#!/usr/bin/python3
+"""Trains the lapose pixel detector on lapose datasets and exports it to ONNX.
+
+  /usr/bin/python3 train/train_detector.py --data data/train-a --data data/train-b \
+      --out runs/detector --steps 12000 --seed 7
+  (resumes from runs/detector/checkpoint.pt when it exists)
+
+Writes into --out: checkpoint.pt (every --checkpoint-every steps and at the
+end; training resumes from it), train_log.csv, curves.png (loss and
+validation pixel error), model.onnx (with metadata), validation.json.
+The end-to-end recipe (data, training, export, evaluation) is
+scripts/train-detector.sh; docs/detector.md explains the choices.
+"""
+import argparse
+import csv
+import json
+import math
+import os
+import signal
+import sys
+import time
+
+import cv2
+import numpy as np
+import torch
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import lapose_detector as ld  # noqa: E402
+
+
+def log(msg):
+    print(time.strftime("%H:%M:%S"), msg, flush=True)
+
+
+def split_frames(cache, val_every):
+    """Validation = every val_every-th sequence, so that no validation frame
+    has a near-duplicate neighbour in training."""
+    seq = np.array(cache["meta"]["sequence"])
+    val = (seq % val_every) == (val_every - 1)
+    free = cache["present"].sum(1) == 0
+    labels_any = None  # tool-free = no points present (labels may be absent too)
+    del labels_any
+    return np.where(~val)[0], np.where(val)[0], np.where(~val & free)[0]
+
+
+def batch_tensors(samples):
+    imgs = np.stack([s[0] for s in samples]).astype(np.float32) / 255.0
+    x = torch.from_numpy(imgs).permute(0, 3, 1, 2).contiguous()
+    labels = torch.from_numpy(np.stack([s[1] for s in samples]).astype(np.int64))
+    pts = torch.from_numpy(np.stack([s[2] for s in samples]).astype(np.float32))
+    pres = torch.from_numpy(np.stack([s[3] for s in samples]).astype(np.uint8))
+    heat = torch.from_numpy(np.stack([ld.heatmap_targets(s[2], s[3]) for s in samples]))
+    return x, labels, pts, pres, heat
+
+
+def evaluate(model, caches, val_sets, max_frames, threshold=0.3):
+    """Pixel error of the decoded points on un-augmented validation frames, in
+    1920-wide pixels (the paper's Table 2 unit), and detection rates."""
+    model.eval()
+    errs = [[] for _ in range(ld.NUM_POINTS)]
+    detected = frames_with_tool = false_pos = frames_free = 0
+    aug = ld.Augmenter(np.random.default_rng(0), strong=False)
+    with torch.no_grad():
+        for ci, idx in enumerate(val_sets):
+            cache = caches[ci]
+            step = max(1, len(idx) // max(1, max_frames // len(val_sets)))
+            for i in idx[::step]:
+                img, _, pts, pres = ld.render_sample(cache, i, aug)
+                x = torch.from_numpy(img.astype(np.float32) / 255.0).permute(2, 0, 1)[None]
+                heat, _ = model(x)
+                dec = ld.decode(heat[0].numpy(), threshold)
+                ch, cw = cache["images"].shape[1:3]
+                base = min(ld.INPUT_W / cw, ld.INPUT_H / ch)
+                to_1080 = 1920.0 / (cw * base)  # input px -> px of a 1920-wide frame
+                found = sum(1 for d in dec if d[2] > 0)
+                if pres.sum() >= 2:
+                    frames_with_tool += 1
+                    detected += found >= 2
+                elif pres.sum() == 0:
+                    frames_free += 1
+                    false_pos += found > 0
+                for k in range(ld.NUM_POINTS):
+                    if pres[k] and dec[k][2] > 0:
+                        errs[k].append(math.hypot(dec[k][0] - pts[k, 0], dec[k][1] - pts[k, 1]) * to_1080)
+    model.train()
+    mean = [float(np.mean(e)) if e else float("nan") for e in errs]
+    med = [float(np.median(e)) if e else float("nan") for e in errs]
+    return dict(mean_px=mean, median_px=med, mean_px_all=float(np.mean(np.concatenate(errs))) if any(errs) else float("nan"),
+                detection_rate=detected / max(1, frames_with_tool),
+                false_positive_rate=false_pos / max(1, frames_free), frames_with_tool=frames_with_tool,
+                frames_free=frames_free)
+
+
+def plot_curves(log_rows, path):
+    """Loss and validation error over steps, drawn with OpenCV (no plotting
+    library in Debian's base Python)."""
+    w, h, pad = 900, 360, 50
+    img = np.full((h * 2, w, 3), 255, np.uint8)
+
+    def panel(y0, series, title, logy):
+        cv2.putText(img, title, (pad, y0 + 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
+        pts_all = [(x, y) for _, _, s in series for x, y in s if y == y and y > 0]
+        if len(pts_all) < 2:
+            return
+        xs = [p[0] for p in pts_all]
+        ys = [math.log10(p[1]) if logy else p[1] for p in pts_all]
+        x0, x1, ya, yb = min(xs), max(xs), min(ys), max(ys)
+        if x1 == x0:
+            x1 = x0 + 1
+        if yb == ya:
+            yb = ya + 1
+        cv2.rectangle(img, (pad, y0 + pad), (w - pad, y0 + h - pad), (0, 0, 0), 1)
+        for frac in (0, 0.5, 1):
+            v = ya + frac * (yb - ya)
+            lab = f"{10 ** v:.3g}" if logy else f"{v:.3g}"
+            yy = int(y0 + h - pad - frac * (h - 2 * pad))
+            cv2.putText(img, lab, (2, yy + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (80, 80, 80), 1, cv2.LINE_AA)
+        cv2.putText(img, f"step {x0:.0f}..{x1:.0f}", (w - 220, y0 + h - 15), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
+                    (80, 80, 80), 1, cv2.LINE_AA)
+        for li, (name, color, s) in enumerate(series):
+            prev = None
+            for x, y in s:
+                if not (y == y and y > 0):
+                    continue
+                yv = math.log10(y) if logy else y
+                p = (int(pad + (x - x0) / (x1 - x0) * (w - 2 * pad)),
+                     int(y0 + h - pad - (yv - ya) / (yb - ya) * (h - 2 * pad)))
+                if prev:
+                    cv2.line(img, prev, p, color, 2, cv2.LINE_AA)
+                prev = p
+            cv2.putText(img, name, (w - 220, y0 + 40 + 18 * li), cv2.FONT_HERSHEY_SIMPLEX, 0.5, color, 1,
+                        cv2.LINE_AA)
+
+    tr = [r for r in log_rows if r["kind"] == "train"]
+    va = [r for r in log_rows if r["kind"] == "val"]
+    panel(0, [("loss", (200, 60, 0), [(r["step"], r["loss"]) for r in tr]),
+              ("heatmap", (0, 140, 0), [(r["step"], r["heat"]) for r in tr]),
+              ("sub-cell L1", (0, 0, 200), [(r["step"], r["soft"]) for r in tr]),
+              ("mask", (150, 0, 150), [(r["step"], r["mask"]) for r in tr])], "training loss (log)", True)
+    panel(h, [("val mean px (1920 wide)", (0, 0, 200), [(r["step"], r["val_px"]) for r in va])],
+          "validation pixel error (log)", True)
+    cv2.imwrite(path, img)
+
+
+def export_onnx(model, path, point_spacing_mm, extra):
+    import onnx
+    model.eval()
+    model = model.to(memory_format=torch.contiguous_format)
+    x = torch.zeros(1, 3, ld.INPUT_H, ld.INPUT_W)
+    torch.onnx.export(model, x, path, input_names=["image"], output_names=["heatmaps", "mask"], opset_version=11,
+                      do_constant_folding=True)
+    m = onnx.load(path)
+    meta = {
+        "lapose_format": "lapose-heatmap-v1",
+        "input_width": str(ld.INPUT_W), "input_height": str(ld.INPUT_H),
+        "input_layout": "NCHW BGR, pixel/255, letterboxed at the top-left, zero padding",
+        "stride": str(ld.STRIDE), "classes": ",".join(ld.CLASSES), "mask_channels": ",".join(ld.MASK_CHANNELS),
+        "point_spacing_mm": str(point_spacing_mm), "softargmax_radius": str(ld.SOFTARGMAX_RADIUS),
+        "confidence_threshold": "0.3",
+    }
+    meta.update({k: str(v) for k, v in extra.items()})
+    for k, v in meta.items():
+        e = m.metadata_props.add()
+        e.key, e.value = k, v
+    onnx.checker.check_model(m)
+    onnx.save(m, path)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", action="append", required=True, help="lapose dataset folder (repeatable)")
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--cache", default="", help="cache folder (default OUT/cache)")
+    ap.add_argument("--steps", type=int, default=12000)
+    ap.add_argument("--batch", type=int, default=24)
+    ap.add_argument("--lr", type=float, default=2e-3)
+    ap.add_argument("--width", type=float, default=1.0, help="channel width multiplier")
+    ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--val-every-seq", type=int, default=10, help="every N-th sequence is validation")
+    ap.add_argument("--val-frames", type=int, default=300)
+    ap.add_argument("--eval-every", type=int, default=1000)
+    ap.add_argument("--checkpoint-every", type=int, default=200)
+    ap.add_argument("--log-every", type=int, default=50)
+    ap.add_argument("--export-only", action="store_true",
+                    help="export OUT/checkpoint.pt to OUT/model.onnx (e.g. mid-training) and stop")
+    args = ap.parse_args()
+
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+    os.makedirs(args.out, exist_ok=True)
+    cache_root = args.cache or os.path.join(args.out, "cache")
+    caches = []
+    for d in args.data:
+        if not os.path.isdir(d):
+            raise SystemExit(f"--data {d}: no such folder (generate it with lapose generate)")
+        caches.append(ld.build_cache(d, os.path.join(cache_root, os.path.basename(os.path.normpath(d))), log))
+    spacing = caches[0]["meta"]["point_spacing_mm"]
+    for c, d in zip(caches, args.data):
+        if abs(c["meta"]["point_spacing_mm"] - spacing) > 1e-9:
+            raise SystemExit(f"{d}: point spacing {c['meta']['point_spacing_mm']} mm differs from {spacing} mm")
+    splits = [split_frames(c, args.val_every_seq) for c in caches]
+    train_sets = [s[0] for s in splits]
+    val_sets = [s[1] for s in splits]
+    free_sets = [s[2] for s in splits]
+    n_train = sum(len(t) for t in train_sets)
+    log(f"{n_train} training frames, {sum(len(v) for v in val_sets)} validation frames, "
+        f"{sum(len(f) for f in free_sets)} tool-free training frames")
+
+    # channels_last: oneDNN's depthwise convolutions are ~3.5x faster in
+    # NHWC on this CPU (measured: 0.23 -> 0.066 s per sample, fwd + bwd).
+    model = ld.ShaftNet(args.width).to(memory_format=torch.channels_last)
+    opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=1e-4)
+    warmup = min(300, args.steps // 10)
+
+    def lr_at(step):
+        if step < warmup:
+            return args.lr * (step + 1) / warmup
+        return args.lr * 0.5 * (1 + math.cos(math.pi * (step - warmup) / max(1, args.steps - warmup)))
+
+    ckpt_path = os.path.join(args.out, "checkpoint.pt")
+    step = 0
+    rng = np.random.default_rng(args.seed)
+    log_rows = []
+    if os.path.exists(ckpt_path):
+        ck = torch.load(ckpt_path)
+        model.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["optimizer"])
+        step = ck["step"]
+        rng = np.random.default_rng([args.seed, step])  # fresh stream, reproducible per resume point
+        torch.manual_seed(args.seed + step)
+        log_rows = ck.get("log", [])
+        log(f"resumed from {ckpt_path} at step {step}")
+
+    if args.export_only:
+        if not os.path.exists(ckpt_path):
+            raise SystemExit(f"--export-only: no checkpoint at {ckpt_path}")
+        export_onnx(model, os.path.join(args.out, "model.onnx"), spacing,
+                    dict(training_steps=step, training_seed=args.seed, training_data=";".join(args.data),
+                         width_multiplier=args.width))
+        log(f"exported {os.path.join(args.out, 'model.onnx')} from step {step}")
+        return
+
+    def save_checkpoint():
+        tmp = ckpt_path + ".tmp"
+        torch.save(dict(model=model.state_dict(), optimizer=opt.state_dict(), step=step, log=log_rows,
+                        args=vars(args)), tmp)
+        os.replace(tmp, ckpt_path)  # atomic: an interrupt never leaves half a checkpoint
+
+    stop = {"flag": False}
+
+    def on_signal(signum, frame):
+        stop["flag"] = True
+        log("interrupt: saving checkpoint and stopping (run again to resume)")
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+
+    weights = np.array([len(t) for t in train_sets], np.float64)
+    weights /= weights.sum()
+    has_free = all(len(f) for f in free_sets)
+
+    def pick():
+        ci = int(rng.choice(len(caches), p=weights))
+        return ci, int(rng.choice(train_sets[ci]))
+
+    def pick_free():
+        ci = int(rng.integers(0, len(caches)))
+        return ci, int(rng.choice(free_sets[ci]))
+
+    aug = ld.Augmenter(rng, strong=True)
+    model.train()
+    t_start = time.time()
+    acc = dict(loss=0.0, heat=0.0, soft=0.0, mask=0.0, n=0)
+    while step < args.steps and not stop["flag"]:
+        for g in opt.param_groups:
+            g["lr"] = lr_at(step)
+        samples = [ld.make_sample(caches, pick, pick_free if has_free else None, aug, rng) for _ in range(args.batch)]
+        x, labels, pts, pres, heat_t = batch_tensors(samples)
+        x = x.to(memory_format=torch.channels_last)
+        heat, mask = model(x)
+        l_heat = ld.focal_heatmap_loss(heat, heat_t)
+        l_soft = ld.softargmax_loss(heat, pts, pres)
+        l_mask = ld.mask_loss(mask, labels)
+        loss = l_heat + l_soft + l_mask
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        step += 1
+        for k, v in (("loss", loss), ("heat", l_heat), ("soft", l_soft), ("mask", l_mask)):
+            acc[k] += float(v)
+        acc["n"] += 1
+        if step % args.log_every == 0:
+            row = dict(kind="train", step=step, time_s=time.time() - t_start, lr=lr_at(step),
+                       **{k: acc[k] / acc["n"] for k in ("loss", "heat", "soft", "mask")})
+            log_rows.append(row)
+            acc = dict(loss=0.0, heat=0.0, soft=0.0, mask=0.0, n=0)
+            rate = args.log_every * args.batch / max(1e-9, time.time() - t_start) if step == args.log_every else None
+            log(f"step {step}/{args.steps} loss {row['loss']:.4f} (heat {row['heat']:.4f} sub-cell "
+                f"{row['soft']:.4f} mask {row['mask']:.4f}) lr {row['lr']:.2e}"
+                + (f"  {rate:.1f} samples/s" if rate else ""))
+        if step % args.eval_every == 0 or step == args.steps:
+            v = evaluate(model, caches, val_sets, args.val_frames)
+            log_rows.append(dict(kind="val", step=step, val_px=v["mean_px_all"], det=v["detection_rate"],
+                                 fp=v["false_positive_rate"]))
+            log(f"validation @ {step}: mean {v['mean_px_all']:.2f} px (1920 wide), per point "
+                + " ".join(f"{e:.2f}" for e in v["mean_px"])
+                + f", detection {100 * v['detection_rate']:.1f} %, false positives {100 * v['false_positive_rate']:.1f} %")
+            plot_curves(log_rows, os.path.join(args.out, "curves.png"))
+        if step % args.checkpoint_every == 0:
+            save_checkpoint()
+    save_checkpoint()
+    with open(os.path.join(args.out, "train_log.csv"), "w", newline="") as f:
+        keys = ["kind", "step", "time_s", "lr", "loss", "heat", "soft", "mask", "val_px", "det", "fp"]
+        wr = csv.DictWriter(f, keys)
+        wr.writeheader()
+        for r in log_rows:
+            wr.writerow({k: r.get(k, "") for k in keys})
+    plot_curves(log_rows, os.path.join(args.out, "curves.png"))
+    if stop["flag"]:
+        log(f"stopped at step {step}; run the same command again to resume")
+        sys.exit(130)
+    v = evaluate(model, caches, val_sets, 10 ** 9)
+    with open(os.path.join(args.out, "validation.json"), "w") as f:
+        json.dump(v, f, indent=2)
+    export_onnx(model, os.path.join(args.out, "model.onnx"), spacing,
+                dict(training_steps=step, training_seed=args.seed, training_data=";".join(args.data),
+                     width_multiplier=args.width))
+    log(f"exported {os.path.join(args.out, 'model.onnx')}; validation mean {v['mean_px_all']:.2f} px, "
+        f"detection {100 * v['detection_rate']:.1f} %")
+
+
+if __name__ == "__main__":
+    main()
