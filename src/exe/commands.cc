@@ -1,5 +1,7 @@
 #include "exe/commands.h"
 
+#include "exe/cli.h"
+
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <atomic>
@@ -25,20 +27,8 @@
 namespace lapose {
 namespace {
 
-std::atomic<bool> g_cancel{false};
+std::atomic<bool>& g_cancel = CancelFlag();
 void OnSignal(int) { g_cancel = true; }
-
-// CLI11 prints its own message for bad flags; map to our exit codes.
-int ParseOrExit(CLI::App& app, int argc, char** argv, bool* exit_now) {
-  *exit_now = false;
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    *exit_now = true;
-    return app.exit(e);
-  }
-  return 0;
-}
 
 GeneratorOptions LoadGeneratorOptions(const std::string& config) {
   GeneratorOptions o;
@@ -130,42 +120,6 @@ int RunGenerate(int argc, char** argv) {
     return 130;
   }
   PrintReport(r, out);
-  return 0;
-}
-
-int RunDemo(int argc, char** argv) {
-  CLI::App app("Generate a short synthetic box-trainer video with ground truth and an annotated preview.",
-               "lapose demo");
-  std::string out = "lapose-demo";
-  int frames = 90;
-  app.add_option("--out", out, "output folder")->capture_default_str();
-  app.add_option("--frames", frames, "frames")->capture_default_str();
-  bool exit_now;
-  const int rc = ParseOrExit(app, argc, argv, &exit_now);
-  if (exit_now) return rc;
-  GeneratorOptions o;
-  o.frames = frames;
-  o.sequence_frames = std::max(1, frames / 3);
-  o.scopes.resize(1);
-  o.output.write_video = true;
-  const std::string data = (std::filesystem::path(out) / "dataset").string();
-  std::signal(SIGINT, OnSignal);
-  const GenerateReport r = GenerateDataset(o, data, true, true, &g_cancel);
-  if (!r.complete) return 130;
-  PrintReport(r, data);
-  // Preview: the rendered frames with the ground truth drawn on them.
-  const Dataset ds = Dataset::Open(data);
-  const std::string preview = (std::filesystem::path(out) / "preview.mp4").string();
-  cv::VideoWriter vw(preview, cv::VideoWriter::fourcc('m', 'p', '4', 'v'), o.fps,
-                     cv::Size(o.image_width, o.image_height));
-  if (!vw.isOpened()) throw InputError("cannot write '" + preview + "'");
-  for (const auto& row : ds.rows()) {
-    cv::Mat img = cv::imread((std::filesystem::path(data) / row.image).string());
-    DrawGroundTruth(img, row);
-    vw.write(img);
-  }
-  std::printf("preview with ground truth: %s\nframes, masks, labels, ground truth: %s\n", preview.c_str(), data.c_str());
-  std::printf("(the tracker itself arrives with the pipeline issues; see README)\n");
   return 0;
 }
 

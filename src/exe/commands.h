@@ -10,5 +10,7 @@ int RunCalibrate(int argc, char** argv);
 int RunAnnotate(int argc, char** argv);
 int RunEval(int argc, char** argv);
 int RunDetect(int argc, char** argv);
+int RunTrack(int argc, char** argv);
+int RunBench(int argc, char** argv);
 
 }  // namespace lapose

@@ -16,7 +16,9 @@ struct Command {
 };
 
 const Command kCommands[] = {
-    {"demo", lapose::RunDemo, "generate a short synthetic box-trainer video with ground truth and a preview"},
+    {"demo", lapose::RunDemo, "generate a short box-trainer video, track it live, compare with the ground truth"},
+    {"track", lapose::RunTrack, "track the tooltip in 3D: video file, camera, image folder or dataset"},
+    {"bench", lapose::RunBench, "fps and latency of the tracker, paper-faithful vs default (bench.json)"},
     {"generate", lapose::RunGenerate, "render a synthetic dataset with exact 3D ground truth"},
     {"calibrate", lapose::RunCalibrate, "scope intrinsics from chessboard images or a video"},
     {"eval", lapose::RunEval, "run the geometric pipeline over a dataset and measure it (Table 1, --sweep)"},

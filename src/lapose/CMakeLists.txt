@@ -17,6 +17,9 @@ set(LAPOSE_SOURCES
   edge_detection/edge_detection.cc
   tip_detection/tip_detection.cc
   eval/evaluation.cc
+  tracker/frame_source.cc
+  tracker/tracker.cc
+  tracker/outputs.cc
   eval/plots.cc
 )
 add_library(lapose_lib ${LAPOSE_SOURCES})

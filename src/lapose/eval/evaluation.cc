@@ -60,47 +60,60 @@ void EvalOptions::Check() const {
   if (max_frames < 0) throw InputError("--max-frames must be >= 0");
 }
 
-GeometryResult RunGeometry(const cv::Mat& bgr, const std::vector<cv::Point2d>& points, const CameraModel& camera,
-                           const GeometryPipelineOptions& o, const std::vector<int>& point_index, double spacing_mm,
-                           const cv::Mat& shaft_mask) {
-  GeometryResult r;
+bool GeometryContourStage(const cv::Mat& bgr, const cv::Mat& shaft_mask, const GeometryPipelineOptions& o,
+                          GeometryWork* w) {
+  GeometryResult& r = w->result;
   auto t0 = Clock::now();
-  if (points.size() < 2 || bgr.empty()) {
+  if (w->points.size() < 2 || bgr.empty()) {
     r.failed_stage = "detect";
     r.reason = bgr.empty() ? "empty frame" : "fewer than two shaft points detected";
-    return r;
+    return false;
   }
   if (UsesMask(o.contour.variant) && shaft_mask.empty()) {
     r.failed_stage = "contour";
     r.reason = std::string("the ") + ContourVariantName(o.contour.variant) + " contour variant needs a shaft mask";
-    return r;
+    return false;
   }
   // One grey conversion serves the contour, the edge refinement and the tip search.
-  cv::Mat grey;
-  cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
+  cv::cvtColor(bgr, w->grey, cv::COLOR_BGR2GRAY);
   const ContourDetector contour_detector(o.contour);
-  const ContourResult contour = UsesMask(o.contour.variant) ? contour_detector.ProcessMask(shaft_mask)
-                                                            : contour_detector.Process(bgr, points, grey);
+  w->contour = UsesMask(o.contour.variant) ? contour_detector.ProcessMask(shaft_mask)
+                                           : contour_detector.Process(bgr, w->points, w->grey);
+  r.contour_ms = Ms(t0, Clock::now());
+  return true;
+}
+
+bool GeometryEdgeStage(const GeometryPipelineOptions& o, GeometryWork* w) {
+  GeometryResult& r = w->result;
+  const auto& points = w->points;
+  const auto& point_index = w->point_index;
   auto t1 = Clock::now();
-  r.contour_ms = Ms(t0, t1);
   double min_width_px = 0;
-  if (spacing_mm > 0) {
+  if (w->spacing_mm > 0) {
     const int last = point_index.empty() ? static_cast<int>(points.size()) - 1 : point_index.back();
     const int first = point_index.empty() ? 0 : point_index.front();
     if (last > first) {
       const double px_per_step = cv::norm(points.back() - points.front()) / (last - first);
       // 0.8: perspective makes the spacing vary along the shaft.
-      min_width_px = 0.8 * 2 * o.pose.shaft_radius_mm * px_per_step / spacing_mm;
+      min_width_px = 0.8 * 2 * o.pose.shaft_radius_mm * px_per_step / w->spacing_mm;
     }
   }
-  r.edges = EdgeDetector(o.edges).Process(contour.edges, points, grey, min_width_px);
-  auto t2 = Clock::now();
-  r.edges_ms = Ms(t1, t2);
+  r.edges = EdgeDetector(o.edges).Process(w->contour.edges, points, w->grey, min_width_px);
+  r.edges_ms = Ms(t1, Clock::now());
   if (!r.edges.ok) {
     r.failed_stage = "edges";
     r.reason = r.edges.reason;
-    return r;
+    return false;
   }
+  return true;
+}
+
+bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptions& o, GeometryWork* w) {
+  GeometryResult& r = w->result;
+  const auto& points = w->points;
+  const auto& point_index = w->point_index;
+  const double spacing_mm = w->spacing_mm;
+  const cv::Mat& grey = w->grey;
   const TipDetector tip_detector(o.tip);
   const PoseEstimator pose_estimator(o.pose);
   // Tip and pose for one edge pair; `residual_px` = RMS distance between the
@@ -152,21 +165,32 @@ GeometryResult RunGeometry(const cv::Mat& bgr, const std::vector<cv::Point2d>& p
   if (!r.tip.ok) {
     r.failed_stage = "tip";
     r.reason = r.tip.reason;
-    return r;
+    return false;
   }
   if (!r.pose.ok) {
     r.failed_stage = "pose";
     r.reason = r.pose.reason;
-    return r;
+    return false;
   }
   if (o.max_point_residual_px > 0 && r.point_residual_px > o.max_point_residual_px) {
     r.failed_stage = "pose";
     r.reason = "pose inconsistent with the shaft points (reprojection " + std::to_string(r.point_residual_px) + " px)";
     r.pose.ok = false;
-    return r;
+    return false;
   }
   r.ok = true;
-  return r;
+  return true;
+}
+
+GeometryResult RunGeometry(const cv::Mat& bgr, const std::vector<cv::Point2d>& points, const CameraModel& camera,
+                           const GeometryPipelineOptions& o, const std::vector<int>& point_index, double spacing_mm,
+                           const cv::Mat& shaft_mask) {
+  GeometryWork w;
+  w.points = points;
+  w.point_index = point_index;
+  w.spacing_mm = spacing_mm;
+  if (GeometryContourStage(bgr, shaft_mask, o, &w) && GeometryEdgeStage(o, &w)) GeometryTipPoseStage(camera, o, &w);
+  return w.result;
 }
 
 Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipelineOptions& pipe, const std::string& out_dir,

@@ -61,6 +61,23 @@ GeometryResult RunGeometry(const cv::Mat& bgr, const std::vector<cv::Point2d>& p
                            const GeometryPipelineOptions& options, const std::vector<int>& point_index = {},
                            double point_spacing_mm = 0.0, const cv::Mat& shaft_mask = cv::Mat());
 
+// The same computation split at the module boundaries, so that the tracker
+// can run each module on its own thread (tracker/) and still give exactly
+// RunGeometry's result. Each stage returns false when the frame failed
+// (result.failed_stage / reason say why) and later stages must be skipped.
+struct GeometryWork {
+  std::vector<cv::Point2d> points;  // present shaft points, tip first
+  std::vector<int> point_index;     // their numbers 0-4
+  double spacing_mm = 0.0;
+  cv::Mat grey;
+  ContourResult contour;
+  GeometryResult result;
+};
+bool GeometryContourStage(const cv::Mat& bgr, const cv::Mat& shaft_mask, const GeometryPipelineOptions& options,
+                          GeometryWork* work);
+bool GeometryEdgeStage(const GeometryPipelineOptions& options, GeometryWork* work);
+bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptions& options, GeometryWork* work);
+
 struct EvalOptions {
   // "oracle" (ground truth + noise), or a learned detector: "model" (the
   // shipped one) or PATH.onnx, loaded with detector_options.

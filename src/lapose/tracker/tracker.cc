@@ -1,0 +1,396 @@
+#include "lapose/tracker/tracker.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <exception>
+#include <memory>
+#include <mutex>
+#include <thread>
+
+#include "lapose/tracker/bounded_queue.h"
+#include "lapose/util/error.h"
+
+namespace lapose {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+struct Work {
+  SourceFrame frame;
+  int64_t frame_id = 0, capture_us = 0;
+  PixelDetection detection;
+  GeometryWork geo;
+  bool failed = false;
+  std::string reason, failed_stage;
+  std::array<int64_t, 4> start_us{}, end_us{};
+};
+using WorkPtr = std::unique_ptr<Work>;
+using Queue = BoundedQueue<WorkPtr>;
+
+// One-Euro low-pass with a speed-adaptive cutoff (Casiez, Roussel, Vogel,
+// CHI 2012): little lag when the tool moves, little jitter when it rests.
+class OneEuro {
+ public:
+  OneEuro(double min_cutoff, double beta, double d_cutoff) : mc_(min_cutoff), beta_(beta), dc_(d_cutoff) {}
+  Eigen::Vector3d Filter(const Eigen::Vector3d& x, double t_s) {
+    if (!init_ || !(t_s > t_)) {
+      init_ = true;
+      x_ = x;
+      dx_.setZero();
+      t_ = t_s;
+      return x;
+    }
+    const double dt = t_s - t_;
+    t_ = t_s;
+    const Eigen::Vector3d dx = (x - x_) / dt;
+    dx_ += Alpha(dc_, dt) * (dx - dx_);
+    const double cutoff = mc_ + beta_ * dx_.norm();
+    x_ += Alpha(cutoff, dt) * (x - x_);
+    return x_;
+  }
+  void Reset() { init_ = false; }
+
+ private:
+  static double Alpha(double cutoff_hz, double dt) {
+    const double tau = 1.0 / (2 * M_PI * cutoff_hz);
+    return 1.0 / (1.0 + tau / dt);
+  }
+  double mc_, beta_, dc_;
+  bool init_ = false;
+  double t_ = 0;
+  Eigen::Vector3d x_, dx_;
+};
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  return v[v.size() / 2];
+}
+double Quantile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<size_t>(std::floor(q * (v.size() - 1) + 0.5)))];
+}
+
+}  // namespace
+
+void TrackerOptions::Check() const {
+  if (mode != "live" && mode != "offline") throw InputError("--mode '" + mode + "': use live or offline");
+  if (queue_capacity < 1 || queue_capacity > 64) throw InputError("--queue-capacity must be in 1..64");
+  if (!(pace_fps >= 0)) throw InputError("--pace-fps must be >= 0");
+  if (hold_last_good_frames < 0) throw InputError("--hold-frames must be >= 0");
+  if (!(filter_min_cutoff_hz > 0 && filter_beta >= 0 && filter_d_cutoff_hz > 0))
+    throw InputError("filter: need min_cutoff_hz > 0, beta >= 0, d_cutoff_hz > 0");
+  detector.Check();
+  geometry.Check();
+}
+
+Json TrackerOptions::ToJson() const {
+  return {{"mode", mode},
+          {"queue_capacity", queue_capacity},
+          {"pace_fps", pace_fps},
+          {"hold_last_good_frames", hold_last_good_frames},
+          {"filter", {{"enabled", filter}, {"min_cutoff_hz", filter_min_cutoff_hz}, {"beta", filter_beta},
+                      {"d_cutoff_hz", filter_d_cutoff_hz}}},
+          {"detector", {{"model", detector.model}, {"format", detector.format},
+                        {"confidence_threshold", detector.confidence_threshold}, {"threads", detector.threads}}},
+          {"contour", ContourVariantName(geometry.contour.variant)},
+          {"edges", {{"theta_rotate_deg", geometry.edges.theta_rotate_deg},
+                     {"theta_rotate_step_deg", geometry.edges.theta_rotate_step_deg},
+                     {"lambda_shift_px", geometry.edges.lambda_shift_px},
+                     {"lambda_shift_step_px", geometry.edges.lambda_shift_step_px},
+                     {"subpixel_refine", geometry.edges.subpixel_refine}}},
+          {"max_point_residual_px", geometry.max_point_residual_px},
+          {"shaft_radius_mm", geometry.pose.shaft_radius_mm}};
+}
+
+void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
+  JsonFields f(j, where);
+  f.Get("mode", &mode);
+  f.Get("queue_capacity", &queue_capacity);
+  f.Get("pace_fps", &pace_fps);
+  f.Get("hold_last_good_frames", &hold_last_good_frames);
+  f.GetObject("filter", [&](const Json& s, const std::string& w) {
+    JsonFields g(s, w);
+    g.Get("enabled", &filter);
+    g.Get("min_cutoff_hz", &filter_min_cutoff_hz);
+    g.Get("beta", &filter_beta);
+    g.Get("d_cutoff_hz", &filter_d_cutoff_hz);
+    g.Finish();
+  });
+  f.GetObject("detector", [&](const Json& s, const std::string& w) {
+    JsonFields g(s, w);
+    g.Get("model", &detector.model);
+    g.Get("format", &detector.format);
+    g.Get("confidence_threshold", &detector.confidence_threshold);
+    g.Get("threads", &detector.threads);
+    g.Finish();
+  });
+  std::string contour = ContourVariantName(geometry.contour.variant);
+  f.Get("contour", &contour);
+  geometry.contour.variant = ParseContourVariant(contour);
+  f.GetObject("edges", [&](const Json& s, const std::string& w) {
+    JsonFields g(s, w);
+    g.Get("theta_rotate_deg", &geometry.edges.theta_rotate_deg);
+    g.Get("theta_rotate_step_deg", &geometry.edges.theta_rotate_step_deg);
+    g.Get("lambda_shift_px", &geometry.edges.lambda_shift_px);
+    g.Get("lambda_shift_step_px", &geometry.edges.lambda_shift_step_px);
+    g.Get("subpixel_refine", &geometry.edges.subpixel_refine);
+    g.Finish();
+  });
+  f.Get("max_point_residual_px", &geometry.max_point_residual_px);
+  f.Get("shaft_radius_mm", &geometry.pose.shaft_radius_mm);
+  f.Finish();
+}
+
+Json TrackSummary::ToJson() const {
+  return {{"frames_read", frames_read},
+          {"frames_processed", frames_processed},
+          {"frames_dropped", frames_dropped},
+          {"dropped_per_queue", dropped_per_queue},
+          {"frames_with_pose", frames_with_pose},
+          {"frames_held", frames_held},
+          {"unreadable_frames", unreadable_frames},
+          {"elapsed_s", elapsed_s},
+          {"fps", fps},
+          {"latency_ms", {{"p50", latency_p50_ms}, {"p95", latency_p95_ms}}},
+          {"stage_ms", {{"detect", detect_ms}, {"contour", contour_ms}, {"edges", edges_ms}, {"tip_pose", tip_pose_ms}}},
+          {"end_reason", end_reason}};
+}
+
+struct Tracker::Impl {
+  TrackerOptions o;
+  CameraModel camera;
+  std::unique_ptr<PixelDetector> detector;
+};
+
+Tracker::Tracker(const TrackerOptions& options, const CameraModel& camera) : impl_(new Impl) {
+  options.Check();
+  impl_->o = options;
+  impl_->camera = camera;
+  DetectorOptions d = options.detector;
+  d.compute_mask = options.geometry.contour.variant == ContourVariant::kSegmentation;
+  if (options.geometry.contour.variant == ContourVariant::kMask)
+    throw InputError("the tracker has no ground-truth masks: use --contour segmentation (the detector's mask) or a "
+                     "Canny variant");
+  impl_->detector = MakePixelDetector(d);
+}
+
+Tracker::~Tracker() { delete impl_; }
+
+double Tracker::point_spacing_mm() const { return impl_->detector->point_spacing_mm(); }
+
+TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atomic<bool>* cancel) {
+  const TrackerOptions& o = impl_->o;
+  const bool live = o.mode == "live";
+  const auto policy = live ? Queue::Policy::kKeepNewest : Queue::Policy::kBlock;
+  Queue q_detect(o.queue_capacity, policy), q_contour(o.queue_capacity, policy), q_edges(o.queue_capacity, policy),
+      q_pose(o.queue_capacity, policy);
+  const Clock::time_point t0 = Clock::now();
+  auto now_us = [&] { return std::chrono::duration_cast<std::chrono::microseconds>(Clock::now() - t0).count(); };
+  std::mutex err_mu;
+  std::exception_ptr error;
+  std::atomic<bool> stop{false};
+  auto fail = [&](std::exception_ptr e) {
+    {
+      std::lock_guard<std::mutex> lock(err_mu);
+      if (!error) error = e;
+    }
+    stop = true;
+    for (Queue* q : {&q_detect, &q_contour, &q_edges, &q_pose}) q->Close();
+  };
+  int64_t frames_read = 0;
+  const double spacing = impl_->detector->point_spacing_mm();
+  const cv::Size calib_size(impl_->camera.width(), impl_->camera.height());
+
+  // Runs `body` on each item of `in`, then passes it to `out`. A throwing
+  // body marks the frame failed (it is reported, not lost) and the run goes on.
+  auto stage = [&](Queue& in, Queue* out, int slot, const char* name, bool run_on_failed, auto body) {
+    return std::thread([&, out, slot, name, run_on_failed, body] {
+      try {
+        WorkPtr w;
+        while (in.Pop(&w)) {
+          w->start_us[slot] = now_us();
+          if (!w->failed || run_on_failed) {
+            try {
+              body(*w);
+            } catch (const std::exception& e) {
+              w->failed = true;
+              w->failed_stage = name;
+              w->reason = std::string(name) + " failed: " + e.what();
+            }
+          }
+          w->end_us[slot] = now_us();
+          if (out && !out->Push(std::move(w))) break;
+        }
+        if (out) out->Close();
+      } catch (...) {
+        fail(std::current_exception());
+      }
+    });
+  };
+
+  std::thread capture([&] {
+    try {
+      const double pace = o.pace_fps;
+      SourceFrame f;
+      while (!stop && !(cancel && *cancel)) {
+        if (!source.Read(&f)) break;
+        if (pace > 0) {
+          // Deliver frame n at n / pace seconds, as a camera would.
+          const auto due = t0 + std::chrono::microseconds(static_cast<int64_t>(1e6 * frames_read / pace));
+          std::this_thread::sleep_until(due);
+        }
+        auto w = std::make_unique<Work>();
+        w->frame = f;
+        w->frame_id = frames_read++;
+        w->capture_us = now_us();
+        if (!q_detect.Push(std::move(w))) break;
+      }
+      q_detect.Close();
+    } catch (...) {
+      fail(std::current_exception());
+    }
+  });
+
+  std::thread detect = stage(q_detect, &q_contour, 0, "detect", false, [&](Work& w) {
+    w.detection = impl_->detector->Detect(w.frame.bgr);
+    w.detection.PresentPoints(&w.geo.points, &w.geo.point_index);
+    w.geo.spacing_mm = spacing;
+    if (w.detection.NumPresent() == 0) {
+      w.failed = true;
+      w.failed_stage = "detect";
+      w.reason = "no instrument detected";
+    } else if (w.frame.bgr.size() != calib_size) {
+      w.failed = true;
+      w.failed_stage = "detect";
+      w.reason = "frame size " + std::to_string(w.frame.bgr.cols) + "x" + std::to_string(w.frame.bgr.rows) +
+                 " differs from the calibration's " + std::to_string(calib_size.width) + "x" +
+                 std::to_string(calib_size.height);
+    }
+  });
+  std::thread contour = stage(q_contour, &q_edges, 1, "contour", false, [&](Work& w) {
+    if (!GeometryContourStage(w.frame.bgr, w.detection.shaft_mask, o.geometry, &w.geo)) {
+      w.failed = true;
+      w.failed_stage = w.geo.result.failed_stage;
+      w.reason = w.geo.result.reason;
+    }
+  });
+  std::thread edges = stage(q_edges, &q_pose, 2, "edges", false, [&](Work& w) {
+    if (!GeometryEdgeStage(o.geometry, &w.geo)) {
+      w.failed = true;
+      w.failed_stage = w.geo.result.failed_stage;
+      w.reason = w.geo.result.reason;
+    }
+  });
+
+  // Last stage: tip + pose, then the temporal rules and the sink, in order.
+  TrackSummary summary;
+  std::vector<double> latency, t_det, t_con, t_edg, t_pose;
+  OneEuro tip_filter(o.filter_min_cutoff_hz, o.filter_beta, o.filter_d_cutoff_hz);
+  OneEuro axis_filter(o.filter_min_cutoff_hz, 0.0, o.filter_d_cutoff_hz);
+  TrackRecord last_good;
+  bool have_last_good = false;
+  int64_t since_good = 0;
+  std::thread pose = stage(q_pose, nullptr, 3, "pose", true, [&](Work& w) {
+    if (!w.failed && !GeometryTipPoseStage(impl_->camera, o.geometry, &w.geo)) {
+      w.failed = true;
+      w.failed_stage = w.geo.result.failed_stage;
+      w.reason = w.geo.result.reason;
+    }
+    w.end_us[3] = now_us();
+    TrackRecord r;
+    r.frame_id = w.frame_id;
+    r.input_index = w.frame.index;
+    r.capture_us = w.capture_us;
+    r.input_time_s = w.frame.time_s;
+    r.points = w.detection.points;
+    r.start_us = w.start_us;
+    r.end_us = w.end_us;
+    const GeometryResult& g = w.geo.result;
+    r.detect_ms = (w.end_us[0] - w.start_us[0]) / 1000.0;
+    r.contour_ms = g.contour_ms;
+    r.edges_ms = g.edges_ms;
+    r.tip_pose_ms = g.tip_ms + g.pose_ms;
+    r.point_residual_px = g.point_residual_px;
+    if (g.edges.ok) {
+      r.has_edges = true;
+      r.left = g.edges.left;
+      r.right = g.edges.right;
+    }
+    if (!w.failed && g.ok) {
+      r.status = "ok";
+      r.has_pose = true;
+      r.tip_in_cam_mm = g.pose.tip_in_cam_mm;
+      r.axis_in_cam = g.pose.axis_in_cam;
+      r.junction_px = g.tip.junction_px;
+      double c = 0;
+      int n = 0;
+      for (const auto& p : w.detection.points)
+        if (p.present) c += p.confidence, ++n;
+      r.confidence = n ? c / n : 0;
+      if (o.filter) {
+        const double t = w.frame.time_s > 0 || w.frame.index == 0 ? w.frame.time_s : w.capture_us * 1e-6;
+        r.tip_in_cam_mm = tip_filter.Filter(r.tip_in_cam_mm, t);
+        r.axis_in_cam = axis_filter.Filter(r.axis_in_cam, t).normalized();
+      }
+      last_good = r;
+      have_last_good = true;
+      since_good = 0;
+    } else {
+      r.status = w.failed_stage == "detect" && w.detection.NumPresent() == 0 ? "no_tool" : "no_pose";
+      r.reason = w.reason.empty() ? g.reason : w.reason;
+      ++since_good;
+      if (have_last_good && since_good <= o.hold_last_good_frames) {
+        r.status = "held";
+        r.has_pose = true;
+        r.tip_in_cam_mm = last_good.tip_in_cam_mm;
+        r.axis_in_cam = last_good.axis_in_cam;
+        r.reason += " (holding the pose of frame " + std::to_string(last_good.frame_id) + ")";
+      } else if (o.filter) {
+        tip_filter.Reset();
+        axis_filter.Reset();
+      }
+    }
+    r.latency_ms = (now_us() - w.capture_us) / 1000.0;
+    ++summary.frames_processed;
+    summary.frames_with_pose += r.status == "ok";
+    summary.frames_held += r.status == "held";
+    latency.push_back(r.latency_ms);
+    t_det.push_back(r.detect_ms);
+    if (r.contour_ms > 0) t_con.push_back(r.contour_ms);
+    if (r.edges_ms > 0) t_edg.push_back(r.edges_ms);
+    if (r.tip_pose_ms > 0) t_pose.push_back(r.tip_pose_ms);
+    if (sink) {
+      try {
+        sink(r, w.frame.bgr);
+      } catch (...) {
+        fail(std::current_exception());
+      }
+    }
+  });
+
+  capture.join();
+  detect.join();
+  contour.join();
+  edges.join();
+  pose.join();
+  if (error) std::rethrow_exception(error);
+  summary.elapsed_s = std::chrono::duration<double>(Clock::now() - t0).count();
+  summary.frames_read = frames_read;
+  summary.dropped_per_queue = {q_detect.drops(), q_contour.drops(), q_edges.drops(), q_pose.drops()};
+  for (int64_t d : summary.dropped_per_queue) summary.frames_dropped += d;
+  summary.unreadable_frames = source.unreadable_frames();
+  summary.end_reason = (cancel && *cancel) ? "interrupted" : source.end_reason();
+  summary.fps = summary.elapsed_s > 0 ? summary.frames_processed / summary.elapsed_s : 0;
+  summary.latency_p50_ms = Quantile(latency, 0.5);
+  summary.latency_p95_ms = Quantile(latency, 0.95);
+  summary.detect_ms = Median(t_det);
+  summary.contour_ms = Median(t_con);
+  summary.edges_ms = Median(t_edg);
+  summary.tip_pose_ms = Median(t_pose);
+  return summary;
+}
+
+}  // namespace lapose

@@ -1,0 +1,106 @@
+// The real-time tracker: the five modules as pipeline stages, each on its own
+// thread, joined by bounded queues (the reference paper's Sec. III-C, Fig. 6):
+//
+//   capture → [q] → pixel detection → [q] → contour → [q] → edges → [q] → tip + pose → sink
+//
+// Live mode: keep-newest queues; a stage that falls behind makes the queue
+// before it drop its oldest frame, so the output stays current (every drop
+// counted). Offline mode: blocking queues; every frame is processed, in
+// order, the stages overlapping on all cores.
+// Every frame is stamped at capture (frame_id, capture_us); per-stage times
+// and the end-to-end latency travel with it. The modules are the same
+// single-threaded code that `lapose eval` runs (GeometryContourStage, ...), so
+// a frame gets the same pose in live mode, in offline mode and in eval.
+// This is the only place in lapose that starts threads.
+#pragma once
+
+#include <Eigen/Core>
+#include <atomic>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "lapose/camera/camera.h"
+#include "lapose/eval/evaluation.h"
+#include "lapose/pixel_detection/pixel_detection.h"
+#include "lapose/tracker/frame_source.h"
+#include "lapose/util/config.h"
+
+namespace lapose {
+
+struct TrackerOptions {
+  std::string mode = "live";  // live or offline
+  int queue_capacity = 2;     // frames per queue between two stages
+  // Replay a file at this rate (frames/s) as a camera would deliver it; 0:
+  // as fast as frames can be read. Live mode from a file defaults to the
+  // file's own fps (set by the caller); cameras pace themselves.
+  double pace_fps = 0.0;
+  // A frame without a pose repeats the last good pose for up to this many
+  // frames, flagged status "held" (the paper's Sec. IV-C); 0: never.
+  int hold_last_good_frames = 0;
+  // One-Euro filter on the tip and axis (Casiez et al. 2012); off by default
+  // and off for evaluation, which must see raw per-frame poses.
+  bool filter = false;
+  double filter_min_cutoff_hz = 1.0;
+  double filter_beta = 0.05;  // cutoff gain per mm/s of tip speed
+  double filter_d_cutoff_hz = 1.0;
+  DetectorOptions detector;
+  GeometryPipelineOptions geometry;
+  void Check() const;
+  Json ToJson() const;
+  void UpdateFromJson(const Json& j, const std::string& where);
+};
+
+// One output row per processed frame.
+struct TrackRecord {
+  int64_t frame_id = 0;     // order of capture (0, 1, 2, ... over frames read)
+  int64_t input_index = 0;  // position in the input
+  int64_t capture_us = 0;   // steady clock at capture, relative to the run's start
+  double input_time_s = 0;
+  std::string status;       // ok, held, no_pose, no_tool
+  std::string reason;       // why not ok
+  bool has_pose = false;    // tip/axis below are meaningful (ok or held)
+  Eigen::Vector3d tip_in_cam_mm = Eigen::Vector3d::Zero();
+  Eigen::Vector3d axis_in_cam = Eigen::Vector3d::Zero();
+  double confidence = 0;    // mean confidence of the detected points when ok
+  double point_residual_px = -1;
+  std::array<ShaftPoint, 5> points;
+  bool has_edges = false;
+  ImageSegment left, right;
+  cv::Point2d junction_px;
+  // Per-stage wall time (ms) and the end-to-end latency: capture → pose.
+  double detect_ms = 0, contour_ms = 0, edges_ms = 0, tip_pose_ms = 0, latency_ms = 0;
+  // Stage start/end times (µs from the run's start) for timeline plots:
+  // detect, contour, edges, pose.
+  std::array<int64_t, 4> start_us{}, end_us{};
+};
+
+struct TrackSummary {
+  int64_t frames_read = 0, frames_processed = 0, frames_dropped = 0, frames_with_pose = 0, frames_held = 0;
+  int64_t unreadable_frames = 0;
+  std::vector<int64_t> dropped_per_queue;  // before detect, contour, edges, pose
+  double elapsed_s = 0, fps = 0;
+  double latency_p50_ms = 0, latency_p95_ms = 0;
+  double detect_ms = 0, contour_ms = 0, edges_ms = 0, tip_pose_ms = 0;  // medians
+  std::string end_reason;
+  Json ToJson() const;
+};
+
+class Tracker {
+ public:
+  // Loads the detector (throws InputError on a bad model or options).
+  Tracker(const TrackerOptions& options, const CameraModel& camera);
+  ~Tracker();
+  // Called on the last stage's thread, in frame order, for every processed
+  // frame. An exception from the sink stops the run and is rethrown by Run.
+  using Sink = std::function<void(const TrackRecord& record, const cv::Mat& bgr)>;
+  // Runs until the input ends or *cancel becomes true; outputs flushed.
+  TrackSummary Run(FrameSource& source, const Sink& sink, const std::atomic<bool>* cancel = nullptr);
+  double point_spacing_mm() const;
+
+ private:
+  struct Impl;
+  Impl* impl_;
+};
+
+}  // namespace lapose
