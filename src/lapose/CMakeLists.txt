@@ -45,6 +45,7 @@ if(LAPOSE_BUILD_TESTS)
     edge_detection/edge_detection_test.cc
     eval/evaluation_test.cc
     pixel_detection/pixel_detection_test.cc
+    tracker/tracker_test.cc
   )
   add_executable(lapose_tests ${LAPOSE_TESTS})
   target_link_libraries(lapose_tests PRIVATE lapose_lib GTest::gtest_main)

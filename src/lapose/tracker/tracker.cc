@@ -165,17 +165,23 @@ struct Tracker::Impl {
   std::unique_ptr<PixelDetector> detector;
 };
 
-Tracker::Tracker(const TrackerOptions& options, const CameraModel& camera) : impl_(new Impl) {
+Tracker::Tracker(const TrackerOptions& options, const CameraModel& camera, std::unique_ptr<PixelDetector> detector)
+    : impl_(new Impl) {
   options.Check();
-  impl_->o = options;
-  impl_->camera = camera;
-  DetectorOptions d = options.detector;
-  d.compute_mask = options.geometry.contour.variant == ContourVariant::kSegmentation;
   if (options.geometry.contour.variant == ContourVariant::kMask)
     throw InputError("the tracker has no ground-truth masks: use --contour segmentation (the detector's mask) or a "
                      "Canny variant");
-  impl_->detector = MakePixelDetector(d);
+  impl_->o = options;
+  impl_->camera = camera;
+  if (!detector) {
+    DetectorOptions d = options.detector;
+    d.compute_mask = options.geometry.contour.variant == ContourVariant::kSegmentation;
+    detector = MakePixelDetector(d);
+  }
+  impl_->detector = std::move(detector);
 }
+
+Tracker::Tracker(const TrackerOptions& options, const CameraModel& camera) : Tracker(options, camera, nullptr) {}
 
 Tracker::~Tracker() { delete impl_; }
 

@@ -17,6 +17,7 @@
 #include <Eigen/Core>
 #include <atomic>
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -90,6 +91,8 @@ class Tracker {
  public:
   // Loads the detector (throws InputError on a bad model or options).
   Tracker(const TrackerOptions& options, const CameraModel& camera);
+  // With a detector of the caller's (tests; options.detector is ignored).
+  Tracker(const TrackerOptions& options, const CameraModel& camera, std::unique_ptr<PixelDetector> detector);
   ~Tracker();
   // Called on the last stage's thread, in frame order, for every processed
   // frame. An exception from the sink stops the run and is rethrown by Run.

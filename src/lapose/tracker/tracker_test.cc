@@ -1,0 +1,258 @@
+#include "lapose/tracker/tracker.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
+#include <thread>
+
+#include "lapose/synth/test_scene.h"
+#include "lapose/tracker/bounded_queue.h"
+#include "lapose/tracker/outputs.h"
+#include "lapose/util/error.h"
+
+namespace lapose {
+namespace {
+namespace fs = std::filesystem;
+
+TEST(BoundedQueue, KeepNewestDropsTheOldestAndCountsIt) {
+  BoundedQueue<int> q(2, BoundedQueue<int>::Policy::kKeepNewest);
+  std::optional<int> dropped;
+  EXPECT_TRUE(q.Push(1));
+  EXPECT_TRUE(q.Push(2));
+  EXPECT_TRUE(q.Push(3, &dropped));
+  EXPECT_EQ(dropped.value_or(-1), 1);
+  EXPECT_EQ(q.drops(), 1);
+  int v = 0;
+  ASSERT_TRUE(q.Pop(&v));
+  EXPECT_EQ(v, 2);
+  q.Close();
+  ASSERT_TRUE(q.Pop(&v));  // drains what is left after Close
+  EXPECT_EQ(v, 3);
+  EXPECT_FALSE(q.Pop(&v));
+  EXPECT_FALSE(q.Push(4));
+}
+
+TEST(BoundedQueue, BlockingPolicyLosesNothing) {
+  BoundedQueue<int> q(1, BoundedQueue<int>::Policy::kBlock);
+  std::thread producer([&] {
+    for (int i = 0; i < 500; ++i) q.Push(i);
+    q.Close();
+  });
+  int v = 0, expected = 0;
+  while (q.Pop(&v)) EXPECT_EQ(v, expected++);
+  producer.join();
+  EXPECT_EQ(expected, 500);
+  EXPECT_EQ(q.drops(), 0);
+}
+
+// Ground-truth points looked up by the frame's content, so that the
+// detector is right whichever frames the live mode drops.
+class LookupDetector final : public PixelDetector {
+ public:
+  void Add(const cv::Mat& bgr, const GroundTruthRow& gt) {
+    PixelDetection d;
+    for (int k = 0; k < 5; ++k)
+      if (gt.points[k].present) d.points[k] = {{gt.points[k].u_px, gt.points[k].v_px}, 0.9, true};
+    table_[Key(bgr)] = d;
+  }
+  PixelDetection Detect(const cv::Mat& bgr) override {
+    auto it = table_.find(Key(bgr));
+    return it == table_.end() ? PixelDetection() : it->second;
+  }
+  double point_spacing_mm() const override { return 10.0; }
+  std::string Describe() const override { return "lookup"; }
+
+ private:
+  static uint64_t Key(const cv::Mat& m) {
+    uint64_t h = 1469598103934665603ull ^ (static_cast<uint64_t>(m.cols) << 20 | m.rows);
+    for (int y = 0; y < m.rows; y += 7) {
+      const uint8_t* p = m.ptr<uint8_t>(y);
+      for (int x = 0; x < m.cols * 3; x += 13) h = (h ^ p[x]) * 1099511628211ull;
+    }
+    return h;
+  }
+  std::map<uint64_t, PixelDetection> table_;
+};
+
+struct Scene {
+  std::vector<TestFrame> frames;
+  CameraModel camera;
+};
+const Scene& TestScene() {
+  static Scene s = [] {
+    Scene sc;
+    sc.frames = CleanTestFrames(14, 77, &sc.camera);
+    return sc;
+  }();
+  return s;
+}
+
+TrackerOptions TestOptions(const std::string& mode) {
+  TrackerOptions o;
+  o.mode = mode;
+  o.geometry.contour.variant = ContourVariant::kCannyChroma;
+  o.geometry.edges.impl = EdgeSearchImpl::kMap;
+  return o;
+}
+
+std::vector<TrackRecord> RunOn(const TrackerOptions& o, const std::vector<cv::Mat>& frames, TrackSummary* summary) {
+  auto det = std::make_unique<LookupDetector>();
+  const Scene& sc = TestScene();
+  for (const auto& f : sc.frames) det->Add(f.bgr, f.gt);
+  Tracker t(o, sc.camera, std::move(det));
+  auto src = MemoryFrameSource(frames, 30.0);
+  std::vector<TrackRecord> out;
+  *summary = t.Run(*src, [&](const TrackRecord& r, const cv::Mat&) { out.push_back(r); });
+  return out;
+}
+
+TEST(Tracker, OfflineProcessesEveryFrameInOrderWithAccuratePoses) {
+  const Scene& sc = TestScene();
+  ASSERT_GE(sc.frames.size(), 8u);
+  std::vector<cv::Mat> frames;
+  for (const auto& f : sc.frames) frames.push_back(f.bgr);
+  TrackSummary s;
+  const auto recs = RunOn(TestOptions("offline"), frames, &s);
+  ASSERT_EQ(recs.size(), frames.size());
+  EXPECT_EQ(s.frames_dropped, 0);
+  int ok = 0;
+  for (size_t i = 0; i < recs.size(); ++i) {
+    EXPECT_EQ(recs[i].frame_id, static_cast<int64_t>(i));
+    EXPECT_GE(recs[i].latency_ms, recs[i].detect_ms);
+    if (recs[i].status != "ok") continue;
+    ++ok;
+    EXPECT_LT((recs[i].tip_in_cam_mm - sc.frames[i].gt.tip_in_cam_mm).norm(), 3.0) << i;
+  }
+  EXPECT_GE(ok, static_cast<int>(recs.size()) - 1);
+  EXPECT_EQ(s.frames_with_pose, ok);
+}
+
+TEST(Tracker, LiveModeGivesTheOfflinePoseForEveryFrameItProcesses) {
+  const Scene& sc = TestScene();
+  std::vector<cv::Mat> frames;
+  for (int loop = 0; loop < 3; ++loop)
+    for (const auto& f : sc.frames) frames.push_back(f.bgr);
+  TrackSummary off_s, live_s;
+  const auto off = RunOn(TestOptions("offline"), frames, &off_s);
+  TrackerOptions live = TestOptions("live");
+  live.queue_capacity = 1;  // unpaced source, small queues: frames will be dropped
+  const auto on = RunOn(live, frames, &live_s);
+  EXPECT_EQ(live_s.frames_read, static_cast<int64_t>(frames.size()));
+  EXPECT_EQ(live_s.frames_processed + live_s.frames_dropped, live_s.frames_read);
+  ASSERT_FALSE(on.empty());
+  int64_t prev = -1;
+  for (const auto& r : on) {
+    EXPECT_GT(r.frame_id, prev);  // in order, each at most once
+    prev = r.frame_id;
+    const auto& ref = off[r.frame_id];
+    EXPECT_EQ(r.status, ref.status);
+    if (r.has_pose && ref.has_pose) EXPECT_EQ((r.tip_in_cam_mm - ref.tip_in_cam_mm).norm(), 0.0) << r.frame_id;
+  }
+}
+
+TEST(Tracker, ReportsFramesWithoutToolOrWithAnotherSizeAndHoldsTheLastPose) {
+  const Scene& sc = TestScene();
+  cv::Mat empty(sc.frames[0].bgr.size(), CV_8UC3, cv::Scalar(90, 120, 90));
+  cv::Mat small;
+  cv::resize(sc.frames[1].bgr, small, cv::Size(), 0.5, 0.5);
+  TrackerOptions o = TestOptions("offline");
+  o.hold_last_good_frames = 1;
+  TrackSummary s;
+  const auto recs = RunOn(o, {sc.frames[0].bgr, empty, empty, small}, &s);
+  ASSERT_EQ(recs.size(), 4u);
+  EXPECT_EQ(recs[0].status, "ok");
+  EXPECT_EQ(recs[1].status, "held");  // within the hold: last good pose, flagged
+  EXPECT_EQ((recs[1].tip_in_cam_mm - recs[0].tip_in_cam_mm).norm(), 0.0);
+  EXPECT_EQ(recs[2].status, "no_tool");
+  EXPECT_FALSE(recs[2].has_pose);
+  EXPECT_EQ(recs[3].status, "no_tool");  // the lookup has no entry for a resized frame
+  EXPECT_EQ(s.frames_held, 1);
+}
+
+TEST(Tracker, SinkErrorsStopTheRunAndReachTheCaller) {
+  const Scene& sc = TestScene();
+  auto det = std::make_unique<LookupDetector>();
+  Tracker t(TestOptions("offline"), sc.camera, std::move(det));
+  std::vector<cv::Mat> frames(20, sc.frames[0].bgr);
+  auto src = MemoryFrameSource(frames, 30.0);
+  EXPECT_THROW(t.Run(*src, [](const TrackRecord&, const cv::Mat&) { throw std::runtime_error("disk full"); }),
+               std::runtime_error);
+}
+
+TEST(FrameSource, RefusesWhatItCannotOpenAndSurvivesATruncatedVideo) {
+  const fs::path dir = fs::temp_directory_path() / "lapose_source_test";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  EXPECT_THROW(OpenFrameSource((dir / "nope.mp4").string()), InputError);
+  std::ofstream((dir / "garbage.mp4").string()) << "this is not a video";
+  EXPECT_THROW(OpenFrameSource((dir / "garbage.mp4").string()), InputError);
+  EXPECT_THROW(OpenFrameSource(dir.string()), InputError);  // a folder without images
+  // A 40-frame video cut to half its bytes: frames until the cut, then the end.
+  const std::string video = (dir / "clip.mp4").string();
+  {
+    cv::VideoWriter w(video, cv::VideoWriter::fourcc('m', 'p', '4', 'v'), 30, cv::Size(320, 240));
+    ASSERT_TRUE(w.isOpened());
+    for (int i = 0; i < 40; ++i) {
+      cv::Mat m(240, 320, CV_8UC3, cv::Scalar(i * 5, 100, 200 - i * 3));
+      cv::circle(m, cv::Point(20 + 7 * i, 120), 15, cv::Scalar(255, 255, 255), -1);
+      w.write(m);
+    }
+  }
+  const auto size = fs::file_size(video);
+  fs::resize_file(video, size / 2);
+  try {
+    auto src = OpenFrameSource(video);
+    SourceFrame f;
+    int n = 0;
+    while (src->Read(&f)) {
+      ASSERT_FALSE(f.bgr.empty());
+      ++n;
+    }
+    EXPECT_LT(n, 40);
+  } catch (const InputError&) {
+    // Also acceptable: FFmpeg may refuse a file whose index (moov) was cut off.
+  }
+  fs::remove_all(dir);
+}
+
+TEST(TrackWriter, WritesCsvAndJsonLinesWithoutInventingPoses) {
+  const fs::path dir = fs::temp_directory_path() / "lapose_writer_test";
+  fs::create_directories(dir);
+  TrackRecord ok;
+  ok.status = "ok";
+  ok.has_pose = true;
+  ok.tip_in_cam_mm = {1, 2, 90};
+  ok.axis_in_cam = {0, 0.6, 0.8};
+  TrackRecord lost;
+  lost.frame_id = 1;
+  lost.status = "no_pose";
+  lost.reason = "edges: \"no pair\"";
+  {
+    TrackWriter csv((dir / "p.csv").string(), "auto"), js((dir / "p.jsonl").string(), "auto");
+    for (const auto* r : {&ok, &lost}) {
+      csv.Write(*r);
+      js.Write(*r);
+    }
+  }
+  std::ifstream c((dir / "p.csv").string()), j((dir / "p.jsonl").string());
+  std::string header, row0, row1, l0, l1;
+  std::getline(c, header);
+  std::getline(c, row0);
+  std::getline(c, row1);
+  EXPECT_EQ(header + "\n", TrackCsvHeader());
+  EXPECT_NE(row0.find(",ok,1.0000,2.0000,90.0000,"), std::string::npos) << row0;
+  EXPECT_NE(row1.find(",no_pose,,,,,,,"), std::string::npos) << row1;  // no numbers for a frame without pose
+  std::getline(j, l0);
+  std::getline(j, l1);
+  EXPECT_DOUBLE_EQ(Json::parse(l0)["tip_in_cam_mm"][2].get<double>(), 90.0);
+  EXPECT_FALSE(Json::parse(l1).contains("tip_in_cam_mm"));
+  EXPECT_THROW(TrackWriter((dir / "no" / "such" / "dir.csv").string(), "csv"), InputError);
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace lapose
