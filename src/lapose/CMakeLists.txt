@@ -52,3 +52,11 @@ if(LAPOSE_BUILD_TESTS)
   gtest_discover_tests(lapose_tests DISCOVERY_TIMEOUT 60
                        PROPERTIES ENVIRONMENT "OPENCV_LOG_LEVEL=ERROR")
 endif()
+
+if(LAPOSE_BUILD_TESTS)
+  # The trainer, ONNX export and PyTorch-vs-C++ parity, end to end (needs
+  # Debian's python3-torch and python3-onnx; scripts/install-deps.sh).
+  add_test(NAME DetectorTrainingSmokeAndParity
+           COMMAND bash ${PROJECT_SOURCE_DIR}/train/smoke_test.sh $<TARGET_FILE:lapose>)
+  set_tests_properties(DetectorTrainingSmokeAndParity PROPERTIES TIMEOUT 900 ENVIRONMENT "OPENCV_LOG_LEVEL=ERROR")
+endif()

@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# CI smoke run of the detector tool chain (not of the shipped model's
+# quality): a tiny generated dataset, a few training steps, ONNX export,
+# C++ inference through OpenCV DNN, and PyTorch-vs-C++ parity (< 0.1 px).
+# Usage: train/smoke_test.sh PATH/TO/lapose
+set -euo pipefail
+lapose=${1:?usage: smoke_test.sh PATH/TO/lapose}
+here=$(cd "$(dirname "$0")" && pwd)
+work=$(mktemp -d /tmp/lapose-train-smoke.XXXXXX)
+trap 'rm -rf "$work"' EXIT
+"$lapose" generate --out "$work/data" --frames 16 --width 480 --height 270 --sequence-frames 4 --seed 5 --quiet
+/usr/bin/python3 "$here/train_detector.py" --data "$work/data" --out "$work/run" --steps 6 --batch 2 \
+  --eval-every 3 --checkpoint-every 3 --log-every 1 --val-every-seq 2 --val-frames 8 --seed 1
+test -s "$work/run/model.onnx" && test -s "$work/run/curves.png" && test -s "$work/run/train_log.csv"
+# Resume: a second call continues from the checkpoint instead of starting over.
+/usr/bin/python3 "$here/train_detector.py" --data "$work/data" --out "$work/run" --steps 8 --batch 2 \
+  --eval-every 100 --log-every 1 --val-every-seq 2 --val-frames 8 --seed 1 | tee "$work/resume.log"
+grep -q "resumed from .* at step 6" "$work/resume.log"
+# An untrained net has low peaks: a low threshold makes points to compare.
+"$lapose" detect --input "$work/data" --detector "$work/run/model.onnx" --out "$work/cpp.csv" \
+  --confidence-threshold 0.01 --max-frames 12 --quiet
+/usr/bin/python3 "$here/parity.py" --checkpoint "$work/run/checkpoint.pt" --input "$work/data" \
+  --cpp "$work/cpp.csv" --threshold 0.01 --tolerance-px 0.1
+echo "smoke test passed"
