@@ -19,6 +19,8 @@ find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json 3.11 REQUIRED)
 find_package(Threads REQUIRED)
+# Debian's libopenigtlink-dev installs its CMake package outside the default prefix path.
+find_package(OpenIGTLink REQUIRED NO_MODULE PATHS /usr/lib/openigtlink)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 

@@ -20,6 +20,7 @@
 #include "lapose/eval/plots.h"
 #include "lapose/synth/generator.h"
 #include "lapose/tracker/frame_source.h"
+#include "lapose/tracker/igtl_server.h"
 #include "lapose/tracker/outputs.h"
 #include "lapose/tracker/tracker.h"
 #include "lapose/util/config.h"
@@ -32,6 +33,8 @@ namespace {
 struct TrackOutputs {
   std::string csv, jsonl, overlay;
   bool show = false;
+  int igtl_port = -1;  // -1: no OpenIGTLink server
+  std::string igtl_bind = "127.0.0.1";
 };
 
 // Everything the sink does per record: files, overlay video, preview window.
@@ -42,6 +45,14 @@ class OutputSink {
     if (!o.csv.empty()) csv_ = std::make_unique<TrackWriter>(o.csv, "csv");
     if (!o.jsonl.empty()) jsonl_ = std::make_unique<TrackWriter>(o.jsonl, "jsonl");
     overlay_path_ = o.overlay;
+    if (o.igtl_port >= 0) {
+      IgtlServerOptions io;
+      io.port = o.igtl_port;
+      io.bind_address = o.igtl_bind;
+      igtl_ = std::make_unique<IgtlServer>(io);
+      std::fprintf(stderr, "track: OpenIGTLink TRANSFORM '%s' on %s:%d\n", io.device_name.c_str(), io.bind_address.c_str(),
+                   igtl_->port());
+    }
     if (show_ && !std::getenv("DISPLAY") && !std::getenv("WAYLAND_DISPLAY")) {
       std::fprintf(stderr, "track: --show ignored: no display (DISPLAY is not set)\n");
       show_ = false;
@@ -50,6 +61,8 @@ class OutputSink {
   void operator()(const TrackRecord& r, const cv::Mat& bgr) {
     if (csv_) csv_->Write(r);
     if (jsonl_) jsonl_->Write(r);
+    // Only poses computed for this frame are streamed (not held ones).
+    if (igtl_ && r.status == "ok") igtl_->SendPose(r.tip_in_cam_mm, r.axis_in_cam, r.capture_us * 1e-6);
     // Output rate over the last second, for the HUD.
     times_.push_back(r.capture_us);
     while (times_.size() > 1 && times_.back() - times_.front() > 1000000) times_.erase(times_.begin());
@@ -82,6 +95,7 @@ class OutputSink {
   double fps_, radius_;
   bool show_;
   std::unique_ptr<TrackWriter> csv_, jsonl_;
+  std::unique_ptr<IgtlServer> igtl_;
   std::string overlay_path_;
   cv::VideoWriter video_;
   cv::Size size_;
@@ -170,6 +184,9 @@ int RunTrack(int argc, char** argv) {
       ->capture_default_str();
   app.add_flag("--filter", o.filter, "One-Euro filter on tip and axis (off by default)");
   app.add_flag("--show", out.show, "live preview window (needs a display)");
+  app.add_option("--igtl-port", out.igtl_port,
+                 "stream TRANSFORM messages over OpenIGTLink on this port (18944 is the usual; 3D Slicer, PLUS)");
+  app.add_option("--igtl-bind", out.igtl_bind, "address to listen on (0.0.0.0: every interface)")->capture_default_str();
   app.add_flag("--quiet", quiet, "no summary on stderr");
   AddModuleFlags(app, &o, &contour);
   bool exit_now;

@@ -20,11 +20,15 @@ set(LAPOSE_SOURCES
   tracker/frame_source.cc
   tracker/tracker.cc
   tracker/outputs.cc
+  tracker/igtl_server.cc
   eval/plots.cc
 )
 add_library(lapose_lib ${LAPOSE_SOURCES})
 target_include_directories(lapose_lib PUBLIC ${PROJECT_SOURCE_DIR}/src)
-target_link_libraries(lapose_lib PUBLIC ${OpenCV_LIBS} Eigen3::Eigen nlohmann_json::nlohmann_json Threads::Threads)
+target_include_directories(lapose_lib SYSTEM PUBLIC ${OpenIGTLink_INCLUDE_DIRS})
+target_link_directories(lapose_lib PUBLIC ${OpenIGTLink_LIBRARY_DIRS})
+target_link_libraries(lapose_lib PUBLIC ${OpenCV_LIBS} Eigen3::Eigen nlohmann_json::nlohmann_json Threads::Threads
+                      ${OpenIGTLink_LIBRARIES})
 target_compile_definitions(lapose_lib PUBLIC LAPOSE_VERSION="${PROJECT_VERSION}"
                            PRIVATE LAPOSE_MODEL_DIR="${PROJECT_SOURCE_DIR}/models")
 set_target_properties(lapose_lib PROPERTIES OUTPUT_NAME lapose)
@@ -46,6 +50,7 @@ if(LAPOSE_BUILD_TESTS)
     eval/evaluation_test.cc
     pixel_detection/pixel_detection_test.cc
     tracker/tracker_test.cc
+    tracker/igtl_server_test.cc
   )
   add_executable(lapose_tests ${LAPOSE_TESTS})
   target_link_libraries(lapose_tests PRIVATE lapose_lib GTest::gtest_main)
