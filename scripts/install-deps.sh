@@ -5,7 +5,9 @@ set -euo pipefail
 export DEBIAN_FRONTEND=noninteractive
 pkgs=(build-essential cmake pkg-config
       libopencv-dev libeigen3-dev libcli11-dev nlohmann-json3-dev
-      libgtest-dev libgmock-dev libbenchmark-dev ffmpeg libopenigtlink-dev
+      libgtest-dev libgmock-dev libbenchmark-dev ffmpeg libopenigtlink-dev libqhull-dev
+      # the report test renders the HTML in a real browser
+      chromium
       # detector training and its CI smoke run (Debian's PyTorch, no pip);
       # OpenBLAS: PyTorch on Debian falls back to reference BLAS without it
       python3-torch python3-onnx python3-opencv python3-numpy libopenblas0-pthread)

@@ -12,5 +12,6 @@ int RunEval(int argc, char** argv);
 int RunDetect(int argc, char** argv);
 int RunTrack(int argc, char** argv);
 int RunBench(int argc, char** argv);
+int RunMetrics(int argc, char** argv);
 
 }  // namespace lapose

@@ -21,6 +21,7 @@ const Command kCommands[] = {
     {"bench", lapose::RunBench, "fps and latency of the tracker, paper-faithful vs default (bench.json)"},
     {"generate", lapose::RunGenerate, "render a synthetic dataset with exact 3D ground truth"},
     {"calibrate", lapose::RunCalibrate, "scope intrinsics from chessboard images or a video"},
+    {"metrics", lapose::RunMetrics, "skill metrics and an HTML session report from pose files"},
     {"eval", lapose::RunEval, "run the geometric pipeline over a dataset and measure it (Table 1, --sweep)"},
     {"detect", lapose::RunDetect, "the pixel detector alone: five shaft points per frame, as CSV"},
     {"annotate", lapose::RunAnnotate, "labels for real video from a per-frame pose CSV (marker, robot, EM)"},

@@ -21,6 +21,8 @@ set(LAPOSE_SOURCES
   tracker/tracker.cc
   tracker/outputs.cc
   tracker/igtl_server.cc
+  metrics/metrics.cc
+  metrics/report.cc
   eval/plots.cc
 )
 add_library(lapose_lib ${LAPOSE_SOURCES})
@@ -28,7 +30,7 @@ target_include_directories(lapose_lib PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_include_directories(lapose_lib SYSTEM PUBLIC ${OpenIGTLink_INCLUDE_DIRS})
 target_link_directories(lapose_lib PUBLIC ${OpenIGTLink_LIBRARY_DIRS})
 target_link_libraries(lapose_lib PUBLIC ${OpenCV_LIBS} Eigen3::Eigen nlohmann_json::nlohmann_json Threads::Threads
-                      ${OpenIGTLink_LIBRARIES})
+                      ${OpenIGTLink_LIBRARIES} qhull_r)
 target_compile_definitions(lapose_lib PUBLIC LAPOSE_VERSION="${PROJECT_VERSION}"
                            PRIVATE LAPOSE_MODEL_DIR="${PROJECT_SOURCE_DIR}/models")
 set_target_properties(lapose_lib PROPERTIES OUTPUT_NAME lapose)
@@ -51,6 +53,7 @@ if(LAPOSE_BUILD_TESTS)
     pixel_detection/pixel_detection_test.cc
     tracker/tracker_test.cc
     tracker/igtl_server_test.cc
+    metrics/metrics_test.cc
   )
   add_executable(lapose_tests ${LAPOSE_TESTS})
   target_link_libraries(lapose_tests PRIVATE lapose_lib GTest::gtest_main)
@@ -64,4 +67,12 @@ if(LAPOSE_BUILD_TESTS)
   add_test(NAME DetectorTrainingSmokeAndParity
            COMMAND bash ${PROJECT_SOURCE_DIR}/train/smoke_test.sh $<TARGET_FILE:lapose>)
   set_tests_properties(DetectorTrainingSmokeAndParity PROPERTIES TIMEOUT 900 ENVIRONMENT "OPENCV_LOG_LEVEL=ERROR")
+endif()
+
+if(LAPOSE_BUILD_TESTS)
+  # report.html rendered by headless Chromium; screenshots land in build/report_screenshots/.
+  add_test(NAME ReportRendersInChromium
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/metrics/report_browser_test.sh $<TARGET_FILE:lapose>
+                   ${PROJECT_BINARY_DIR}/report_screenshots)
+  set_tests_properties(ReportRendersInChromium PROPERTIES TIMEOUT 600)
 endif()

@@ -1,0 +1,85 @@
+// `lapose metrics`: motion metrics of surgical skill from tooltip
+// trajectories (time, path length, depth perception, economy of motion,
+// speed, acceleration, smoothness as mean jerk / LDLJ / SPARC, idle time,
+// movements, working volume; with two instruments handedness, inter-tool
+// distance, bimanual dexterity). Definitions, units and sources:
+// docs/metrics.md.
+//
+// Before differentiating, every trajectory is cut into segments at pose gaps
+// longer than max_gap_s, each segment is resampled to a uniform rate and
+// low-passed (zero-phase Gaussian, smoothing_cutoff_hz): differentiating raw
+// tracked positions three times (jerk) would mostly measure the tracker's
+// jitter.
+#pragma once
+
+#include <Eigen/Core>
+#include <string>
+#include <vector>
+
+#include "lapose/util/config.h"
+
+namespace lapose {
+
+struct Trajectory {
+  std::string name;  // instrument (file stem, or the `instrument` column)
+  std::vector<double> t_s;
+  std::vector<Eigen::Vector3d> tip_mm;
+  std::vector<Eigen::Vector3d> axis;
+  std::vector<char> has_pose;
+  std::vector<std::string> status;
+  std::vector<int64_t> frame;  // input frame index (to match ground truth)
+};
+
+// A pose file of `lapose track` (CSV or JSON Lines); one trajectory per value
+// of an `instrument` column, else one named after the file. Throws
+// InputError (file, line, what is wrong) on malformed input.
+std::vector<Trajectory> LoadPoseFile(const std::string& path);
+// A lapose dataset's ground truth, one scope.
+Trajectory LoadGroundTruthTrajectory(const std::string& dataset_dir, int camera = 0);
+
+struct MetricsOptions {
+  double max_gap_s = 0.25;            // longer gaps split the trajectory
+  double resample_hz = 0.0;           // 0: the input's median frame rate
+  // Gaussian low-pass (−3 dB here) before differentiation. 3 Hz keeps hand
+  // motion (mostly below 2 Hz in box-trainer tasks) and removes most tracker
+  // jitter, which jerk amplifies by (2πf)³.
+  double smoothing_cutoff_hz = 3.0;
+  double idle_speed_mm_s = 5.0;       // slower = idle
+  double movement_speed_mm_s = 10.0;  // a movement: faster than this ...
+  double min_movement_s = 0.2;        // ... for at least this long
+  double reference_path_mm = 0.0;     // economy of motion reference; 0: straight line first → last position
+  double sparc_cutoff_hz = 10.0;      // SPARC defaults of Balasubramanian et al. 2015
+  double sparc_amplitude_threshold = 0.05;
+  void Check() const;
+};
+
+// A uniformly resampled, smoothed piece of trajectory with its derivatives.
+struct Segment {
+  double t0_s = 0, dt_s = 0;
+  std::vector<Eigen::Vector3d> p, v, a, j, axis;
+  double duration_s() const { return p.empty() ? 0 : (p.size() - 1) * dt_s; }
+};
+std::vector<Segment> Segments(const Trajectory& t, const MetricsOptions& o);
+
+// Metrics of one instrument (snake_case keys with units).
+Json ComputeMetrics(const Trajectory& t, const MetricsOptions& o);
+// Two instruments over their common time.
+Json ComputeBimanualMetrics(const Trajectory& a, const Trajectory& b, const MetricsOptions& o);
+
+// Smoothness of one speed profile (samples at `dt_s`).
+double LogDimensionlessJerk(const Segment& s);
+double Sparc(const std::vector<double>& speed, double dt_s, double cutoff_hz, double amplitude_threshold);
+
+struct Session {
+  std::string label;  // e.g. the file name, or "trainee" / "expert"
+  std::vector<Trajectory> instruments;
+  Json metrics;        // as written to metrics.json
+  Trajectory ground_truth;  // empty when none
+};
+
+// metrics.json / metrics.csv content and the self-contained HTML report.
+Json SessionsToJson(const std::vector<Session>& sessions, const MetricsOptions& o);
+std::string SessionsToCsv(const std::vector<Session>& sessions);
+std::string RenderReport(const std::vector<Session>& sessions, const MetricsOptions& o);
+
+}  // namespace lapose
