@@ -6,25 +6,11 @@
 #include <fstream>
 #include <sstream>
 
+#include "lapose/util/csv.h"
 #include "lapose/util/error.h"
 
 namespace lapose {
 namespace {
-
-std::vector<std::string> SplitCsv(const std::string& line) {
-  std::vector<std::string> out;
-  std::string cur;
-  for (char c : line) {
-    if (c == ',') {
-      out.push_back(cur);
-      cur.clear();
-    } else if (c != '\r') {
-      cur += c;
-    }
-  }
-  out.push_back(cur);
-  return out;
-}
 
 std::string Num(double v, int digits) {
   char buf[64];
@@ -76,7 +62,7 @@ std::vector<GroundTruthRow> ReadGroundTruthCsv(const std::string& path) {
   if (!in) throw InputError("cannot open ground truth '" + path + "'");
   std::string line;
   if (!std::getline(in, line)) throw InputError("ground truth '" + path + "' is empty");
-  const auto header = SplitCsv(line);
+  const auto header = SplitCsvLine(line);
   if (header.size() != kNumColumns || header[0] != "frame")
     throw InputError("ground truth '" + path + "': unexpected header (expected " + std::to_string(kNumColumns) +
                      " columns starting with 'frame'); was it written by another lapose version?");
@@ -85,7 +71,7 @@ std::vector<GroundTruthRow> ReadGroundTruthCsv(const std::string& path) {
   while (std::getline(in, line)) {
     ++line_no;
     if (line.empty()) continue;
-    const auto f = SplitCsv(line);
+    const auto f = SplitCsvLine(line);
     if (f.size() != kNumColumns)
       throw InputError("ground truth '" + path + "' line " + std::to_string(line_no) + ": " + std::to_string(f.size()) +
                        " fields, expected " + std::to_string(kNumColumns));

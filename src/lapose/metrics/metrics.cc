@@ -14,6 +14,7 @@ extern "C" {
 }
 
 #include "lapose/dataset/dataset.h"
+#include "lapose/util/csv.h"
 #include "lapose/util/error.h"
 
 namespace lapose {
@@ -31,29 +32,6 @@ void MetricsOptions::Check() const {
 }
 
 namespace {
-
-std::vector<std::string> SplitCsvLine(const std::string& line) {
-  std::vector<std::string> out;
-  std::string cur;
-  bool quoted = false;
-  for (size_t i = 0; i < line.size(); ++i) {
-    const char c = line[i];
-    if (quoted) {
-      if (c == '"' && i + 1 < line.size() && line[i + 1] == '"') cur += '"', ++i;
-      else if (c == '"') quoted = false;
-      else cur += c;
-    } else if (c == '"') {
-      quoted = true;
-    } else if (c == ',') {
-      out.push_back(cur);
-      cur.clear();
-    } else if (c != '\r') {
-      cur += c;
-    }
-  }
-  out.push_back(cur);
-  return out;
-}
 
 double ParseNumber(const std::string& s, const std::string& where) {
   try {
