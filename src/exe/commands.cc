@@ -222,6 +222,12 @@ int RunEval(int argc, char** argv) {
   app.add_option("--max-point-residual-px", p.max_point_residual_px,
                  "refuse poses that reproject the shaft points worse than this RMS (px; 0: keep all)")
       ->capture_default_str();
+  app.add_option("--segmentation-band-px", p.contour.segmentation_band_px,
+                 "segmentation contour: keep image edges this close to the learned outline (0: the outline alone)")
+      ->capture_default_str();
+  bool no_spacing = false;
+  app.add_flag("--no-point-spacing", no_spacing,
+               "do not use the points' axial spacing (width bound, pair choice by reprojection)");
   app.add_flag("--sweep", sweep, "the paper's Table 1: λ_shift-step × θ_rotate-step × contour variant");
   app.add_flag("--quiet", quiet, "no progress line");
   bool exit_now;
@@ -237,6 +243,7 @@ int RunEval(int argc, char** argv) {
   // 0.5°, 0.65° at 0.1°); on cluttered Canny edges it only finds more clutter.
   if (p.contour.variant == ContourVariant::kMask && !app.count("--theta-step-deg")) p.edges.theta_rotate_step_deg = 0.1;
   if (no_pairing) p.edges.pair_by_symmetry = false;
+  if (no_spacing) p.use_point_spacing = false;
   if (no_mirror) p.edges.weak_side_ratio = 0;
   if (paper_edges) {
     p.edges.pair_by_symmetry = false;

@@ -40,15 +40,51 @@ ContourDetector::ContourDetector(const ContourOptions& options) : o_(options) { 
 ContourResult ContourDetector::ProcessMask(const cv::Mat& shaft_mask) const {
   if (shaft_mask.empty() || shaft_mask.type() != CV_8U) throw std::invalid_argument("ProcessMask: expected a CV_8U mask");
   ContourResult out;
-  cv::Mat bin = shaft_mask != 0;
+  out.edges = cv::Mat::zeros(shaft_mask.size(), CV_8U);
+  // Only the mask's box (+2 px) is filtered: the morphology of a whole 1080p
+  // frame costs milliseconds for a shaft that covers a few percent of it.
+  const cv::Rect frame(0, 0, shaft_mask.cols, shaft_mask.rows);
+  const cv::Rect box = cv::boundingRect(shaft_mask);
+  if (box.area() == 0) return out;
+  out.roi = cv::Rect(box.tl() - cv::Point(2, 2), box.br() + cv::Point(2, 2)) & frame;
+  cv::Mat bin = shaft_mask(out.roi) != 0;
   // Outline: the last pixels inside and the first outside (a 2-px band whose
   // centre line is the mask's boundary). The inner ring alone would sit half
   // a pixel inside each edge: a shaft 1 px too narrow, ~2 mm too deep.
   cv::Mat eroded, dilated;
-  cv::erode(bin, eroded, cv::Mat::ones(3, 3, CV_8U));
-  cv::dilate(bin, dilated, cv::Mat::ones(3, 3, CV_8U));
-  out.edges = dilated & ~eroded;
-  out.roi = cv::Rect(0, 0, bin.cols, bin.rows);
+  cv::erode(bin, eroded, cv::Mat::ones(3, 3, CV_8U), cv::Point(-1, -1), 1, cv::BORDER_CONSTANT, 0);
+  cv::dilate(bin, dilated, cv::Mat::ones(3, 3, CV_8U), cv::Point(-1, -1), 1, cv::BORDER_CONSTANT, 0);
+  out.edges(out.roi).setTo(255, dilated & ~eroded);
+  return out;
+}
+
+ContourResult ContourDetector::ProcessSegmentation(const cv::Mat& bgr, const cv::Mat& shaft_mask,
+                                                   const std::vector<cv::Point2d>& points,
+                                                   const cv::Mat& grey_frame) const {
+  const ContourResult outline = ProcessMask(shaft_mask);
+  if (outline.roi.area() == 0) return Process(bgr, points, grey_frame);  // no mask: the Canny variant alone
+  if (o_.segmentation_band_px <= 0) return outline;                       // the learned outline alone
+  // The image's own edges (chroma Canny, or brightness Canny on grey
+  // surroundings) where the learned outline says the shaft's border is: the
+  // mask removes the stripe and shadow edges, the image gives the sub-pixel
+  // position that a mask upsampled from the network's half resolution lacks.
+  const int band = std::max(1, static_cast<int>(std::lround(o_.segmentation_band_px)));
+  const cv::Rect frame(0, 0, bgr.cols, bgr.rows);
+  const cv::Rect roi =
+      cv::Rect(outline.roi.tl() - cv::Point(band, band), outline.roi.br() + cv::Point(band, band)) & frame;
+  ContourResult canny = CannyInRoi(bgr, roi, grey_frame);
+  cv::Mat near_outline;
+  cv::dilate(outline.edges(roi), near_outline, cv::Mat::ones(2 * band + 1, 2 * band + 1, CV_8U));
+  ContourResult out;
+  out.edges = cv::Mat::zeros(bgr.size(), CV_8U);
+  out.roi = roi;
+  cv::Mat gated = canny.edges(roi) & near_outline;
+  // Too few image edges along the outline (a shaft edge without contrast):
+  // the outline itself is the better evidence.
+  if (cv::countNonZero(gated) < o_.segmentation_min_edge_fraction * cv::countNonZero(outline.edges(roi)) / 2)
+    outline.edges(roi).copyTo(out.edges(roi));
+  else
+    gated.copyTo(out.edges(roi));
   return out;
 }
 
@@ -82,6 +118,13 @@ ContourResult ContourDetector::Process(const cv::Mat& bgr, const std::vector<cv:
   const double m = o_.roi_margin_px;
   const cv::Rect roi = cv::Rect(cv::Point(cvFloor(x0 - m), cvFloor(y0 - m)), cv::Point(cvCeil(x1 + m) + 1, cvCeil(y1 + m) + 1)) & frame;
   if (roi.area() == 0) return out;
+  return CannyInRoi(bgr, roi, grey_frame);
+}
+
+ContourResult ContourDetector::CannyInRoi(const cv::Mat& bgr, const cv::Rect& roi, const cv::Mat& grey_frame) const {
+  ContourResult out;
+  out.edges = cv::Mat(bgr.size(), CV_8U, cv::Scalar(0));
+  const cv::Rect frame(0, 0, bgr.cols, bgr.rows);
   // Padding by the median's radius (and Canny's 3×3 Sobel) so that the box's
   // pixels are filtered from the same neighbourhood as in the full frame.
   const int pad = o_.median_ksize / 2 + 2;

@@ -31,10 +31,10 @@ namespace lapose {
 // achromatic, so the stripe leaves no edge; tissue stays coloured in the
 // tool's shadow, so the shaft's outline survives where brightness cannot tell
 // shaft from shadow. Needs coloured surroundings (not a grey or black screen).
-// kSegmentation: the outline of the learned detector's shaft mask (the
-// paper's FasterSAM segmentation variant, from our own network): the same
-// computation as kMask, but the mask is a network's estimate (≈ 1-2 px off
-// at 1080p), so the edge search keeps its grey-level refinement.
+// kSegmentation: the paper's FasterSAM segmentation variant, with our own
+// network's shaft mask: the frame's Canny edges kept only near the mask's
+// outline (the mask, from a half-resolution map, is a few px off at 1080p;
+// the image edges are not), the outline itself where the image has none.
 enum class ContourVariant { kCannyPaper, kCannyFast, kMask, kCannyChroma, kSegmentation };
 // kMask and kSegmentation take a mask instead of the frame.
 inline bool UsesMask(ContourVariant v) { return v == ContourVariant::kMask || v == ContourVariant::kSegmentation; }
@@ -58,6 +58,13 @@ struct ContourOptions {
   // Below this median chroma (|a| + |b|, Lab units) in the box the
   // surroundings are grey or black and kCannyChroma uses kCannyFast's edges.
   double min_median_chroma = 6.0;
+  // kSegmentation: image edges count within this distance of the learned
+  // mask's outline (px; the mask comes from a half-resolution map, 10 px
+  // cells at 1080p, and misses dark shaft sides in shadow by up to ~15 px) ...
+  double segmentation_band_px = 20.0;
+  // ... unless fewer than this fraction of the outline has image edges near
+  // it; then the outline itself is used.
+  double segmentation_min_edge_fraction = 0.3;
   void Check() const;
 };
 
@@ -74,11 +81,16 @@ class ContourDetector {
   // does not convert it again.
   ContourResult Process(const cv::Mat& bgr, const std::vector<cv::Point2d>& points,
                         const cv::Mat& grey = cv::Mat()) const;
-  // kMask, kSegmentation: `shaft_mask` non-zero on the shaft (CV_8U, frame size).
+  // kMask: the outline of `shaft_mask` (non-zero on the shaft, CV_8U, frame size).
   ContourResult ProcessMask(const cv::Mat& shaft_mask) const;
+  // kSegmentation: the Canny edges of the frame near the outline of the
+  // learned mask (see segmentation_band_px).
+  ContourResult ProcessSegmentation(const cv::Mat& bgr, const cv::Mat& shaft_mask,
+                                    const std::vector<cv::Point2d>& points, const cv::Mat& grey = cv::Mat()) const;
   const ContourOptions& options() const { return o_; }
 
  private:
+  ContourResult CannyInRoi(const cv::Mat& bgr, const cv::Rect& roi, const cv::Mat& grey) const;
   ContourOptions o_;
 };
 

@@ -77,8 +77,14 @@ bool GeometryContourStage(const cv::Mat& bgr, const cv::Mat& shaft_mask, const G
   // One grey conversion serves the contour, the edge refinement and the tip search.
   cv::cvtColor(bgr, w->grey, cv::COLOR_BGR2GRAY);
   const ContourDetector contour_detector(o.contour);
-  w->contour = UsesMask(o.contour.variant) ? contour_detector.ProcessMask(shaft_mask)
-                                           : contour_detector.Process(bgr, w->points, w->grey);
+  if (o.contour.variant == ContourVariant::kSegmentation) {
+    w->contour = contour_detector.ProcessSegmentation(bgr, shaft_mask, w->points, w->grey);
+    w->shaft_mask = shaft_mask;
+  }
+  else if (o.contour.variant == ContourVariant::kMask)
+    w->contour = contour_detector.ProcessMask(shaft_mask);
+  else
+    w->contour = contour_detector.Process(bgr, w->points, w->grey);
   r.contour_ms = Ms(t0, Clock::now());
   return true;
 }
@@ -107,6 +113,33 @@ bool GeometryEdgeStage(const GeometryPipelineOptions& o, GeometryWork* w) {
   }
   return true;
 }
+
+namespace {
+// How well the strip between two edge lines matches the learned shaft mask:
+// F1 of the strip against the mask inside a slab three widths wide around it.
+// A pair on the stripe or on a shadow edge covers half the shaft, or shaft
+// and shadow; the true pair covers the mask and nothing else.
+double MaskAgreement(const ImageSegment& l, const ImageSegment& r, const cv::Mat& mask) {
+  const std::vector<cv::Point2d> quad = {l.tip_px, l.base_px, r.base_px, r.tip_px};
+  const std::vector<cv::Point2d> slab = {l.tip_px + (l.tip_px - r.tip_px), l.base_px + (l.base_px - r.base_px),
+                                         r.base_px + (r.base_px - l.base_px), r.tip_px + (r.tip_px - l.tip_px)};
+  std::vector<cv::Point> q, sl;
+  for (const auto& p : quad) q.emplace_back(cvRound(p.x), cvRound(p.y));
+  for (const auto& p : slab) sl.emplace_back(cvRound(p.x), cvRound(p.y));
+  const cv::Rect box = cv::boundingRect(sl) & cv::Rect(0, 0, mask.cols, mask.rows);
+  if (box.area() == 0) return 0;
+  cv::Mat qm = cv::Mat::zeros(box.size(), CV_8U), sm = cv::Mat::zeros(box.size(), CV_8U);
+  for (auto& p : q) p -= box.tl();
+  for (auto& p : sl) p -= box.tl();
+  cv::fillConvexPoly(qm, q, cv::Scalar(255));
+  cv::fillConvexPoly(sm, sl, cv::Scalar(255));
+  const cv::Mat m = mask(box) != 0;
+  const double inter = cv::countNonZero(qm & m), strip = cv::countNonZero(qm), in_slab = cv::countNonZero(sm & m);
+  if (strip <= 0 || in_slab <= 0) return 0;
+  const double precision = inter / strip, recall = inter / in_slab;
+  return precision + recall > 0 ? 2 * precision * recall / (precision + recall) : 0;
+}
+}  // namespace
 
 bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptions& o, GeometryWork* w) {
   GeometryResult& r = w->result;
@@ -146,7 +179,25 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
   double residual = -1;
   const bool primary_ok = solve(r.edges.left, r.edges.right, &r.tip, &r.pose, &residual);
   if (primary_ok && spacing_mm > 0) r.point_residual_px = residual;
-  if (o.choose_pair_by_points && spacing_mm > 0 && !r.edges.alternatives.empty()) {
+  if (!w->shaft_mask.empty() && !r.edges.alternatives.empty()) {
+    // With a learned mask, the pair that agrees with it best.
+    double best = primary_ok ? MaskAgreement(r.edges.left, r.edges.right, w->shaft_mask) : -1;
+    for (const auto& alt : r.edges.alternatives) {
+      const double score = MaskAgreement(alt.first, alt.second, w->shaft_mask);
+      if (score <= best) continue;
+      TipDetectionResult tip;
+      PoseEstimate pose;
+      double res;
+      if (solve(alt.first, alt.second, &tip, &pose, &res)) {
+        best = score;
+        r.edges.left = alt.first;
+        r.edges.right = alt.second;
+        r.tip = tip;
+        r.pose = pose;
+        r.point_residual_px = spacing_mm > 0 ? res : -1;
+      }
+    }
+  } else if (o.choose_pair_by_points && spacing_mm > 0 && !r.edges.alternatives.empty()) {
     double best = primary_ok ? residual : 1e18;
     for (const auto& alt : r.edges.alternatives) {
       TipDetectionResult tip;
@@ -268,7 +319,8 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
       if (mask.empty()) throw InputError("cannot read mask '" + gt.mask + "'");
       mask = mask == 1;  // the shaft only: its outline is the edge evidence
     }
-    const GeometryResult r = RunGeometry(bgr, pts, data.cameras()[gt.camera], pipe, idx, data.point_spacing_mm(), mask);
+    const GeometryResult r = RunGeometry(bgr, pts, data.cameras()[gt.camera], pipe, idx,
+                                         pipe.use_point_spacing ? data.point_spacing_mm() : 0.0, mask);
     const bool full = gt.NumPointsPresent() == 5 && gt.edges_valid;
     fully_visible += full;
     csv << gt.frame << ',' << gt.camera << ',' << gt.background << ',' << gt.path << ',' << int(full) << ','
@@ -369,6 +421,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
                    {"lambda_shift_px", pipe.edges.lambda_shift_px},
                    {"lambda_shift_step_px", pipe.edges.lambda_shift_step_px},
                    {"subpixel_refine", pipe.edges.subpixel_refine},
+                   {"use_point_spacing", pipe.use_point_spacing},
                    {"shaft_radius_mm", pipe.pose.shaft_radius_mm}};
   {
     std::vector<cv::Mat> panels;

@@ -30,6 +30,10 @@ struct GeometryPipelineOptions {
   // this RMS (px): its edges were wrong, and no pose beats a made-up one.
   // 0 disables. Needs the point spacing.
   double max_point_residual_px = 0.0;
+  // Use the points' known axial spacing (width bound, pair choice, residual
+  // check). Off when the detector places points 2-5 on the midline but not
+  // at their true distances along it (measured: docs/detector.md).
+  bool use_point_spacing = true;
   ContourOptions contour;
   EdgeSearchOptions edges;
   TipDetectionOptions tip;
@@ -70,6 +74,7 @@ struct GeometryWork {
   std::vector<int> point_index;     // their numbers 0-4
   double spacing_mm = 0.0;
   cv::Mat grey;
+  cv::Mat shaft_mask;  // the learned mask (kSegmentation), for choosing among edge pairs
   ContourResult contour;
   GeometryResult result;
 };

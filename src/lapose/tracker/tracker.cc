@@ -102,6 +102,7 @@ Json TrackerOptions::ToJson() const {
                      {"lambda_shift_step_px", geometry.edges.lambda_shift_step_px},
                      {"subpixel_refine", geometry.edges.subpixel_refine}}},
           {"max_point_residual_px", geometry.max_point_residual_px},
+          {"use_point_spacing", geometry.use_point_spacing},
           {"shaft_radius_mm", geometry.pose.shaft_radius_mm}};
 }
 
@@ -140,6 +141,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
     g.Finish();
   });
   f.Get("max_point_residual_px", &geometry.max_point_residual_px);
+  f.Get("use_point_spacing", &geometry.use_point_spacing);
   f.Get("shaft_radius_mm", &geometry.pose.shaft_radius_mm);
   f.Finish();
 }
@@ -207,7 +209,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
     for (Queue* q : {&q_detect, &q_contour, &q_edges, &q_pose}) q->Close();
   };
   int64_t frames_read = 0;
-  const double spacing = impl_->detector->point_spacing_mm();
+  const double spacing = o.geometry.use_point_spacing ? impl_->detector->point_spacing_mm() : 0.0;
   const cv::Size calib_size(impl_->camera.width(), impl_->camera.height());
 
   // Runs `body` on each item of `in`, then passes it to `out`. A throwing
