@@ -12,6 +12,14 @@ endif()
 
 option(LAPOSE_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(LAPOSE_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
+# -DLAPOSE_SANITIZE=thread (or address): the tracker's tests under ThreadSanitizer, e.g.
+#   cmake -S . -B build-tsan -DLAPOSE_SANITIZE=thread -DCMAKE_BUILD_TYPE=RelWithDebInfo -DLAPOSE_BUILD_BENCHMARKS=OFF
+#   cmake --build build-tsan --target lapose_tests && build-tsan/src/lapose/lapose_tests --gtest_filter='Tracker*:BoundedQueue*:Igtl*'
+set(LAPOSE_SANITIZE "" CACHE STRING "Build with -fsanitize=<value> (thread, address)")
+if(LAPOSE_SANITIZE)
+  add_compile_options(-fsanitize=${LAPOSE_SANITIZE} -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=${LAPOSE_SANITIZE})
+endif()
 
 # Every dependency comes from Debian 12 (see scripts/install-deps.sh).
 find_package(OpenCV 4.6 REQUIRED COMPONENTS core imgproc imgcodecs videoio calib3d dnn highgui)

@@ -142,7 +142,7 @@ def plot_curves(log_rows, path):
     cv2.imwrite(path, img)
 
 
-def export_onnx(model, path, point_spacing_mm, extra):
+def export_onnx(model, path, point_spacing_mm, extra, threshold=0.3):
     import onnx
     model.eval()
     model = model.to(memory_format=torch.contiguous_format)
@@ -156,7 +156,7 @@ def export_onnx(model, path, point_spacing_mm, extra):
         "input_layout": "NCHW BGR, pixel/255, letterboxed at the top-left, zero padding",
         "stride": str(ld.STRIDE), "classes": ",".join(ld.CLASSES), "mask_channels": ",".join(ld.MASK_CHANNELS),
         "point_spacing_mm": str(point_spacing_mm), "softargmax_radius": str(ld.SOFTARGMAX_RADIUS),
-        "confidence_threshold": "0.3",
+        "confidence_threshold": str(threshold),
     }
     meta.update({k: str(v) for k, v in extra.items()})
     for k, v in meta.items():
@@ -182,6 +182,8 @@ def main():
     ap.add_argument("--eval-every", type=int, default=1000)
     ap.add_argument("--checkpoint-every", type=int, default=200)
     ap.add_argument("--log-every", type=int, default=50)
+    ap.add_argument("--confidence-threshold", type=float, default=0.3,
+                    help="default point threshold written into the model (choose it on tool-free frames)")
     ap.add_argument("--export-only", action="store_true",
                     help="export OUT/checkpoint.pt to OUT/model.onnx (e.g. mid-training) and stop")
     args = ap.parse_args()
@@ -237,7 +239,7 @@ def main():
             raise SystemExit(f"--export-only: no checkpoint at {ckpt_path}")
         export_onnx(model, os.path.join(args.out, "model.onnx"), spacing,
                     dict(training_steps=step, training_seed=args.seed, training_data=";".join(args.data),
-                         width_multiplier=args.width))
+                         width_multiplier=args.width), args.confidence_threshold)
         log(f"exported {os.path.join(args.out, 'model.onnx')} from step {step}")
         return
 
@@ -325,7 +327,7 @@ def main():
         json.dump(v, f, indent=2)
     export_onnx(model, os.path.join(args.out, "model.onnx"), spacing,
                 dict(training_steps=step, training_seed=args.seed, training_data=";".join(args.data),
-                     width_multiplier=args.width))
+                     width_multiplier=args.width), args.confidence_threshold)
     log(f"exported {os.path.join(args.out, 'model.onnx')}; validation mean {v['mean_px_all']:.2f} px, "
         f"detection {100 * v['detection_rate']:.1f} %")
 

@@ -225,15 +225,18 @@ int RunEval(int argc, char** argv) {
   app.add_option("--segmentation-band-px", p.contour.segmentation_band_px,
                  "segmentation contour: keep image edges this close to the learned outline (0: the outline alone)")
       ->capture_default_str();
-  bool no_spacing = false;
+  bool no_spacing = false, use_spacing = false;
   app.add_flag("--no-point-spacing", no_spacing,
                "do not use the points' axial spacing (width bound, pair choice by reprojection)");
+  app.add_flag("--use-point-spacing", use_spacing, "use it even with a learned detector (off by default there)");
   app.add_flag("--sweep", sweep, "the paper's Table 1: λ_shift-step × θ_rotate-step × contour variant");
   app.add_flag("--quiet", quiet, "no progress line");
   bool exit_now;
   const int rc = ParseOrExit(app, argc, argv, &exit_now);
   if (exit_now) return rc;
-  if (e.detector != "oracle" && !app.count("--contour")) contour = "segmentation";
+  // A learned detector: its points 2-5 are not at their true axial
+  // distances (models/README.md), so their spacing is not used by default.
+  if (e.detector != "oracle" && !app.count("--use-point-spacing")) p.use_point_spacing = false;
   p.contour.variant = ParseContourVariant(contour);
   if (impl != "fast" && impl != "literal" && impl != "map") throw InputError("--edges must be 'literal', 'fast' or 'map'");
   p.edges.impl = impl == "fast" ? EdgeSearchImpl::kFast : impl == "map" ? EdgeSearchImpl::kMap : EdgeSearchImpl::kLiteral;
@@ -244,6 +247,7 @@ int RunEval(int argc, char** argv) {
   if (p.contour.variant == ContourVariant::kMask && !app.count("--theta-step-deg")) p.edges.theta_rotate_step_deg = 0.1;
   if (no_pairing) p.edges.pair_by_symmetry = false;
   if (no_spacing) p.use_point_spacing = false;
+  if (use_spacing) p.use_point_spacing = true;
   if (no_mirror) p.edges.weak_side_ratio = 0;
   if (paper_edges) {
     p.edges.pair_by_symmetry = false;

@@ -121,21 +121,27 @@ void AddModuleFlags(CLI::App& app, TrackerOptions* o, std::string* contour) {
   app.add_option("--confidence-threshold", o->detector.confidence_threshold,
                  "minimum point confidence (0: the model's default)")
       ->capture_default_str();
-  app.add_option("--contour", *contour, "segmentation (the detector's mask), canny_chroma, canny_fast or canny_paper")
+  app.add_option("--contour", *contour, "canny_chroma, segmentation (the detector's mask), canny_fast or canny_paper")
       ->capture_default_str();
   app.add_option("--theta-step-deg", o->geometry.edges.theta_rotate_step_deg, "Algorithm 1 θ_rotate-step (deg)")
       ->capture_default_str();
   app.add_option("--lambda-step-px", o->geometry.edges.lambda_shift_step_px, "Algorithm 1 λ_shift-step (px)")
       ->capture_default_str();
   app.add_option("--shaft-radius-mm", o->geometry.pose.shaft_radius_mm, "shaft radius (mm)")->capture_default_str();
+  app.add_flag("--use-point-spacing", o->geometry.use_point_spacing,
+               "use the points' axial spacing (for a detector that places points 2-5 at their true distances)");
 }
 
-// The default tracker: learned detector and its mask for the contour, the
-// fast approximate Algorithm 1 with sub-pixel refinement.
+// The default tracker: the learned detector's points, the chroma Canny
+// contour, the fast approximate Algorithm 1 with sub-pixel refinement. The
+// shipped model's points 2-5 sit on the midline but not at their true axial
+// distances, so their spacing is not used; and its mask is not yet precise
+// enough for the segmentation contour (measured: models/README.md).
 TrackerOptions DefaultTrackerOptions() {
   TrackerOptions o;
-  o.geometry.contour.variant = ContourVariant::kSegmentation;
+  o.geometry.contour.variant = ContourVariant::kCannyChroma;
   o.geometry.edges.impl = EdgeSearchImpl::kMap;
+  o.geometry.use_point_spacing = false;
   return o;
 }
 
@@ -161,7 +167,7 @@ int RunTrack(int argc, char** argv) {
                "an overlay video, and prints a summary (docs/tracker.md).",
                "lapose track");
   TrackerOptions o = DefaultTrackerOptions();
-  std::string input, camera_yaml, config, print_config, summary_path, contour = "segmentation";
+  std::string input, camera_yaml, config, print_config, summary_path, contour = "canny_chroma";
   TrackOutputs out;
   int dataset_camera = 0;
   bool quiet = false;
@@ -332,7 +338,7 @@ int RunBench(int argc, char** argv) {
   int frames = 120, paper_frames = 20;
   double live_fps = 30.0;
   TrackerOptions custom = DefaultTrackerOptions();
-  std::string contour = "segmentation";
+  std::string contour = "canny_chroma";
   app.add_option("--out", out, "output folder")->capture_default_str();
   app.add_option("--frames", frames, "frames per run for the default configuration")->capture_default_str();
   app.add_option("--paper-frames", paper_frames, "frames for the (slow) paper configuration")->capture_default_str();

@@ -52,6 +52,7 @@ if(LAPOSE_BUILD_TESTS)
     eval/evaluation_test.cc
     pixel_detection/pixel_detection_test.cc
     tracker/tracker_test.cc
+    pixel_detection/shipped_model_test.cc
     tracker/igtl_server_test.cc
     metrics/metrics_test.cc
   )
