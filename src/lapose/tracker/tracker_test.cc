@@ -150,7 +150,9 @@ TEST(Tracker, LiveModeGivesTheOfflinePoseForEveryFrameItProcesses) {
     prev = r.frame_id;
     const auto& ref = off[r.frame_id];
     EXPECT_EQ(r.status, ref.status);
-    if (r.has_pose && ref.has_pose) EXPECT_EQ((r.tip_in_cam_mm - ref.tip_in_cam_mm).norm(), 0.0) << r.frame_id;
+    if (r.has_pose && ref.has_pose) {
+      EXPECT_EQ((r.tip_in_cam_mm - ref.tip_in_cam_mm).norm(), 0.0) << r.frame_id;
+    }
   }
 }
 
