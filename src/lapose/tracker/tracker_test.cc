@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 #include <thread>
@@ -254,6 +255,58 @@ TEST(TrackWriter, WritesCsvAndJsonLinesWithoutInventingPoses) {
   EXPECT_FALSE(Json::parse(l1).contains("tip_in_cam_mm"));
   EXPECT_THROW(TrackWriter((dir / "no" / "such" / "dir.csv").string(), "csv"), InputError);
   fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace lapose
+
+namespace lapose {
+namespace {
+
+// Small drawn frames (a dark bar on grey) so that the threaded runner can be
+// exercised many times, fast enough for ThreadSanitizer (the rendered
+// fixture above is too slow under it). Poses are not checked here, only the
+// runner's bookkeeping under both queue policies.
+TEST(Tracker, ThreadedRunnerBookkeepingOnManySmallFrames) {
+  // OpenCV's own worker pool is not instrumented for ThreadSanitizer, whose
+  // reports inside cv::Canny would hide ours: run OpenCV's loops inline here.
+  const int opencv_threads = cv::getNumThreads();
+  cv::setNumThreads(0);
+  const CameraModel cam = CameraModel::FromHorizontalFov(320, 180, 70);
+  auto det = std::make_unique<LookupDetector>();
+  std::vector<cv::Mat> frames;
+  for (int i = 0; i < 40; ++i) {
+    cv::Mat m(180, 320, CV_8UC3, cv::Scalar(140, 150, 160));
+    const cv::Point a(60 + i, 120), b(260, 30 + i);
+    cv::line(m, a, b, cv::Scalar(30, 30, 30), 14, cv::LINE_AA);
+    GroundTruthRow gt;
+    for (int k = 0; k < 5; ++k) {
+      gt.points[k].present = true;
+      gt.points[k].u_px = a.x + (b.x - a.x) * 0.2 * k;
+      gt.points[k].v_px = a.y + (b.y - a.y) * 0.2 * k;
+    }
+    det->Add(m, gt);
+    frames.push_back(m);
+  }
+  for (const char* mode : {"offline", "live"}) {
+    TrackerOptions o = TestOptions(mode);
+    o.queue_capacity = 1;
+    o.geometry.use_point_spacing = false;
+    auto d = std::make_unique<LookupDetector>(*det);
+    Tracker t(o, cam, std::move(d));
+    auto src = MemoryFrameSource(frames, 30.0, 5);
+    int64_t n = 0, last = -1;
+    const TrackSummary s = t.Run(*src, [&](const TrackRecord& r, const cv::Mat&) {
+      EXPECT_GT(r.frame_id, last);
+      last = r.frame_id;
+      ++n;
+    });
+    EXPECT_EQ(s.frames_read, 200) << mode;
+    EXPECT_EQ(s.frames_processed, n) << mode;
+    EXPECT_EQ(s.frames_processed + s.frames_dropped, s.frames_read) << mode;
+    if (std::string(mode) == "offline") EXPECT_EQ(s.frames_dropped, 0);
+  }
+  cv::setNumThreads(opencv_threads);
 }
 
 }  // namespace
