@@ -22,7 +22,8 @@
 #include "lapose/synth/generator.h"
 #include "lapose/util/config.h"
 #include "lapose/util/error.h"
-#include "lapose/util/progress.h"
+#include "lapose/util/stats.h"
+#include "lapose/tracker/frame_source.h"
 
 namespace lapose {
 namespace {
@@ -39,26 +40,6 @@ GeneratorOptions LoadGeneratorOptions(const std::string& config) {
 void PrintReport(const GenerateReport& r, const std::string& out) {
   std::printf("%s: %d frames, %d images in %.1f s (%.2f images/s), %.1f MB\n", out.c_str(), r.frames, r.images,
               r.seconds, r.images_per_s, r.bytes / 1e6);
-}
-
-// Draws the ground truth on a frame: points, edge lines, tip.
-void DrawGroundTruth(cv::Mat& img, const GroundTruthRow& r) {
-  if (r.edges_valid) {
-    for (const EdgeLine2d* e : {&r.edge_left, &r.edge_right})
-      cv::line(img, cv::Point2d(e->u0_px, e->v0_px), cv::Point2d(e->u1_px, e->v1_px), cv::Scalar(255, 200, 0), 1,
-               cv::LINE_AA);
-  }
-  for (int k = 0; k < 5; ++k) {
-    if (!r.points[k].present) continue;
-    const cv::Point2d p(r.points[k].u_px, r.points[k].v_px);
-    cv::circle(img, p, k == 0 ? 7 : 5, k == 0 ? cv::Scalar(0, 0, 255) : cv::Scalar(0, 255, 255), 2, cv::LINE_AA);
-    cv::putText(img, std::to_string(k + 1), p + cv::Point2d(8, -8), cv::FONT_HERSHEY_SIMPLEX, 0.6,
-                cv::Scalar(0, 255, 255), 1, cv::LINE_AA);
-  }
-  char buf[160];
-  std::snprintf(buf, sizeof(buf), "frame %d cam %d  tip (%.1f, %.1f, %.1f) mm  %s / %s", r.frame, r.camera,
-                r.tip_in_cam_mm.x(), r.tip_in_cam_mm.y(), r.tip_in_cam_mm.z(), r.background.c_str(), r.path.c_str());
-  cv::putText(img, buf, cv::Point(20, 40), cv::FONT_HERSHEY_SIMPLEX, 0.9, cv::Scalar(255, 255, 255), 2, cv::LINE_AA);
 }
 
 }  // namespace
@@ -289,52 +270,41 @@ int RunDetect(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--detector-threads", d.threads, "OpenCV threads (0: OpenCV's default)")->capture_default_str();
   app.add_option("--max-frames", max_frames, "at most N frames (0: all)")->capture_default_str();
+  int dataset_camera = 0;
+  app.add_option("--dataset-camera", dataset_camera, "scope of a dataset input")->capture_default_str();
   app.add_flag("--quiet", quiet, "no progress line");
   bool exit_now;
   const int rc = ParseOrExit(app, argc, argv, &exit_now);
   if (exit_now) return rc;
   d.compute_mask = false;
-  namespace fs = std::filesystem;
-  if (!fs::is_directory(input)) throw InputError("--input '" + input + "': not a folder");
-  std::vector<std::string> images;
-  if (fs::exists(fs::path(input) / "manifest.json")) {
-    const Dataset ds = Dataset::Open(input);
-    for (const auto& r : ds.rows()) images.push_back((fs::path(input) / r.image).string());
-  } else {
-    for (const auto& e : fs::directory_iterator(input)) {
-      std::string ext = e.path().extension().string();
-      std::transform(ext.begin(), ext.end(), ext.begin(), ::tolower);
-      if (ext == ".png" || ext == ".jpg" || ext == ".jpeg" || ext == ".bmp") images.push_back(e.path().string());
-    }
-    std::sort(images.begin(), images.end());
-  }
-  if (images.empty()) throw InputError("--input '" + input + "': no frames (.png/.jpg) and no dataset manifest");
-  if (max_frames > 0 && static_cast<int>(images.size()) > max_frames) images.resize(max_frames);
+  if (!std::filesystem::is_directory(input))
+    throw InputError("--input '" + input + "': not a folder (a dataset or a folder of frames)");
+  auto source = OpenFrameSource(input, dataset_camera);  // unreadable frames are skipped and counted
   auto detector = MakePixelDetector(d);
-  if (!quiet) std::cerr << "detect: " << detector->Describe() << "\n";
+  if (!quiet) std::cerr << "detect: " << detector->Describe() << " on " << source->Describe() << "\n";
   std::ostringstream csv;
   csv << "frame,image";
   for (int k = 1; k <= 5; ++k) csv << ",p" << k << "_u,p" << k << "_v,p" << k << "_conf";
   csv << ",detect_ms\n";
   csv.precision(10);
-  Progress progress("detect", static_cast<int64_t>(images.size()), !quiet);
   std::vector<double> ms;
   std::signal(SIGINT, OnSignal);
-  for (size_t i = 0; i < images.size() && !g_cancel; ++i) {
-    const cv::Mat bgr = cv::imread(images[i], cv::IMREAD_COLOR);
-    if (bgr.empty()) throw InputError("cannot read frame '" + images[i] + "'");
+  SourceFrame f;
+  int64_t n = 0;
+  while (!g_cancel && (max_frames <= 0 || n < max_frames) && source->Read(&f)) {
     const auto t0 = std::chrono::steady_clock::now();
-    const PixelDetection det = detector->Detect(bgr);
+    const PixelDetection det = detector->Detect(f.bgr);
     ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
-    csv << i << ',' << fs::relative(images[i], input).string();
+    csv << n++ << ',' << f.name;
     for (const auto& p : det.points) csv << ',' << p.px.x << ',' << p.px.y << ',' << (p.present ? p.confidence : 0.0);
     csv << ',' << ms.back() << '\n';
-    progress.Update(static_cast<int64_t>(i + 1));
+    if (!quiet && n % 20 == 0) std::cerr << "\rdetect " << n << " frames" << std::flush;
   }
+  if (!quiet) std::cerr << "\n";
+  if (source->unreadable_frames() > 0)
+    std::cerr << "detect: skipped " << source->unreadable_frames() << " unreadable frames\n";
   WriteFileAtomically(out, csv.str());
-  std::sort(ms.begin(), ms.end());
-  if (!quiet)
-    std::cerr << "detect: " << ms.size() << " frames, median " << ms[ms.size() / 2] << " ms per frame -> " << out << "\n";
+  if (!quiet) std::cerr << "detect: " << ms.size() << " frames, median " << Median(ms) << " ms per frame -> " << out << "\n";
   return g_cancel ? 130 : 0;
 }
 

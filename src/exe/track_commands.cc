@@ -25,6 +25,7 @@
 #include "lapose/tracker/tracker.h"
 #include "lapose/util/config.h"
 #include "lapose/util/error.h"
+#include "lapose/util/stats.h"
 
 namespace lapose {
 namespace fs = std::filesystem;
@@ -299,29 +300,19 @@ int RunDemo(int argc, char** argv) {
     ez.push_back(d.z());
     eo.push_back(std::acos(std::clamp(r.axis_in_cam.dot(gt[r.input_index]->axis_in_cam), -1.0, 1.0)) * 180 / M_PI);
   }
-  auto median = [](std::vector<double> v) {
-    if (v.empty()) return std::nan("");
-    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-    return v[v.size() / 2];
-  };
-  auto mean = [](const std::vector<double>& v) {
-    double m = 0;
-    for (double x : v) m += x;
-    return v.empty() ? std::nan("") : m / v.size();
-  };
   Json summary = s.ToJson();
   summary["video"] = video;
   summary["frames_compared"] = ex.size();
-  summary["error_mm"] = {{"x", {{"mean", mean(ex)}, {"median", median(ex)}}},
-                         {"y", {{"mean", mean(ey)}, {"median", median(ey)}}},
-                         {"z", {{"mean", mean(ez)}, {"median", median(ez)}}}};
-  summary["orientation_error_deg"] = {{"mean", mean(eo)}, {"median", median(eo)}};
+  summary["error_mm"] = {{"x", {{"mean", Mean(ex)}, {"median", Median(ex)}}},
+                         {"y", {{"mean", Mean(ey)}, {"median", Median(ey)}}},
+                         {"z", {{"mean", Mean(ez)}, {"median", Median(ez)}}}};
+  summary["orientation_error_deg"] = {{"mean", Mean(eo)}, {"median", Median(eo)}};
   WriteFileAtomically((fs::path(out) / "summary.json").string(), summary.dump(2) + "\n");
   std::printf("\nlapose demo: %zu of %lld processed frames with a pose compared with the ground truth\n", ex.size(),
               static_cast<long long>(s.frames_processed));
-  std::printf("  tip error (mm)     X %.2f  Y %.2f  Z %.2f   (mean; medians %.2f / %.2f / %.2f)\n", mean(ex), mean(ey),
-              mean(ez), median(ex), median(ey), median(ez));
-  std::printf("  axis error (deg)   %.2f mean, %.2f median\n", mean(eo), median(eo));
+  std::printf("  tip error (mm)     X %.2f  Y %.2f  Z %.2f   (mean; medians %.2f / %.2f / %.2f)\n", Mean(ex), Mean(ey),
+              Mean(ez), Median(ex), Median(ey), Median(ez));
+  std::printf("  axis error (deg)   %.2f mean, %.2f median\n", Mean(eo), Median(eo));
   std::printf("  speed              %.1f fps, latency p50 %.1f ms / p95 %.1f ms, %lld frames dropped (live mode)\n",
               s.fps, s.latency_p50_ms, s.latency_p95_ms, static_cast<long long>(s.frames_dropped));
   std::printf("outputs in %s: overlay.mp4, poses.csv, summary.json, dataset/ (frames + ground truth)\n", out.c_str());

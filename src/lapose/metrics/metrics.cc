@@ -16,6 +16,7 @@ extern "C" {
 #include "lapose/dataset/dataset.h"
 #include "lapose/util/csv.h"
 #include "lapose/util/error.h"
+#include "lapose/util/stats.h"
 
 namespace lapose {
 namespace fs = std::filesystem;
@@ -50,12 +51,6 @@ void CheckTimes(const Trajectory& t, const std::string& path) {
       throw InputError(path + ": time stamps go backwards or repeat at frame " + std::to_string(t.frame[i]) + " (" +
                        std::to_string(t.t_s[i - 1]) + " s then " + std::to_string(t.t_s[i]) +
                        " s); metrics need increasing time");
-}
-
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-  return v[v.size() / 2];
 }
 
 // Zero-phase Gaussian low-pass, edges mirrored.
@@ -230,7 +225,7 @@ Trajectory LoadGroundTruthTrajectory(const std::string& dir, int camera) {
 std::vector<Segment> Segments(const Trajectory& t, const MetricsOptions& o) {
   std::vector<double> dts;
   for (size_t i = 1; i < t.t_s.size(); ++i) dts.push_back(t.t_s[i] - t.t_s[i - 1]);
-  const double fs = o.resample_hz > 0 ? o.resample_hz : (dts.empty() ? 30.0 : 1.0 / Median(dts));
+  const double fs = o.resample_hz > 0 ? o.resample_hz : (dts.empty() ? 30.0 : 1.0 / Median(dts, 1.0 / 30));
   const double dt = 1.0 / fs;
   std::vector<Segment> out;
   size_t i = 0;
@@ -325,7 +320,7 @@ Json ComputeMetrics(const Trajectory& t, const MetricsOptions& o) {
   }
   std::vector<double> dts;
   for (size_t i = 1; i < t.t_s.size(); ++i) dts.push_back(t.t_s[i] - t.t_s[i - 1]);
-  const double frame_dt = Median(dts);
+  const double frame_dt = Median(dts, 0.0);
   const double task_time = t.t_s.back() - t.t_s.front() + frame_dt;
   m["task_time_s"] = task_time;
   m["visible_time_s"] = with_pose * frame_dt;
@@ -425,10 +420,13 @@ Json ComputeBimanualMetrics(const Trajectory& a, const Trajectory& b, const Metr
   Json m;
   m["instruments"] = {a.name, b.name};
   m["common_time_s"] = sa.empty() ? 0.0 : va.size() * sa[0].dt_s;
-  double pa = 0, pb = 0;
-  for (const auto* segs : {&sa, &sb})
-    for (const auto& s : *segs)
-      for (size_t i = 1; i < s.p.size(); ++i) (segs == &sa ? pa : pb) += (s.p[i] - s.p[i - 1]).norm();
+  auto path_length = [](const std::vector<Segment>& segs) {
+    double len = 0;
+    for (const auto& s : segs)
+      for (size_t i = 1; i < s.p.size(); ++i) len += (s.p[i] - s.p[i - 1]).norm();
+    return len;
+  };
+  const double pa = path_length(sa), pb = path_length(sb);
   m["handedness_ratio"] = pa + pb > 0 ? pa / (pa + pb) : std::nan("");
   if (va.size() < 3) {
     m["error"] = "the two instruments are tracked together for fewer than 3 samples";
@@ -436,8 +434,7 @@ Json ComputeBimanualMetrics(const Trajectory& a, const Trajectory& b, const Metr
   }
   // Pearson correlation of the speed profiles over the common time. (Not the
   // correlation of positions, nor a covariance left unnormalised.)
-  const double ma = std::accumulate(va.begin(), va.end(), 0.0) / va.size();
-  const double mb = std::accumulate(vb.begin(), vb.end(), 0.0) / vb.size();
+  const double ma = Mean(va), mb = Mean(vb);
   double sab = 0, saa = 0, sbb = 0;
   for (size_t i = 0; i < va.size(); ++i) {
     sab += (va[i] - ma) * (vb[i] - mb);
@@ -445,7 +442,7 @@ Json ComputeBimanualMetrics(const Trajectory& a, const Trajectory& b, const Metr
     sbb += (vb[i] - mb) * (vb[i] - mb);
   }
   m["bimanual_dexterity"] = saa > 0 && sbb > 0 ? sab / std::sqrt(saa * sbb) : std::nan("");
-  m["inter_tool_distance_mean_mm"] = std::accumulate(dist.begin(), dist.end(), 0.0) / dist.size();
+  m["inter_tool_distance_mean_mm"] = Mean(dist);
   m["inter_tool_distance_min_mm"] = *std::min_element(dist.begin(), dist.end());
   return m;
 }

@@ -107,9 +107,8 @@ std::string Need(const std::map<std::string, std::string>& meta, const std::stri
   return it->second;
 }
 
+// `path` exists (MakePixelDetector checked it).
 cv::dnn::Net LoadNet(const std::string& path) {
-  if (!fs::is_regular_file(path))
-    throw InputError("model '" + path + "' not found (give --detector PATH.onnx, or 'model' for the shipped one)");
   try {
     cv::dnn::Net net = cv::dnn::readNetFromONNX(path);
     net.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
@@ -151,7 +150,6 @@ class HeatmapDetector final : public PixelDetector {
 
   PixelDetection Detect(const cv::Mat& bgr) override {
     if (bgr.empty() || bgr.type() != CV_8UC3) throw std::invalid_argument("Detect: expected a non-empty CV_8UC3 frame");
-    if (o_.threads > 0) cv::setNumThreads(o_.threads);
     const double s = std::min(static_cast<double>(in_w_) / bgr.cols, static_cast<double>(in_h_) / bgr.rows);
     const int nw = std::clamp(static_cast<int>(std::lround(bgr.cols * s)), 1, in_w_);
     const int nh = std::clamp(static_cast<int>(std::lround(bgr.rows * s)), 1, in_h_);
@@ -242,7 +240,6 @@ class YoloDetector final : public PixelDetector {
   }
   PixelDetection Detect(const cv::Mat& bgr) override {
     if (bgr.empty() || bgr.type() != CV_8UC3) throw std::invalid_argument("Detect: expected a non-empty CV_8UC3 frame");
-    if (o_.threads > 0) cv::setNumThreads(o_.threads);
     const int iw = o_.yolo_input_width, ih = o_.yolo_input_height;
     const double s = std::min(static_cast<double>(iw) / bgr.cols, static_cast<double>(ih) / bgr.rows);
     const int nw = static_cast<int>(std::lround(bgr.cols * s)), nh = static_cast<int>(std::lround(bgr.rows * s));
@@ -342,6 +339,8 @@ std::unique_ptr<PixelDetector> MakePixelDetector(const DetectorOptions& o) {
   const std::string path = ResolveModelPath(o.model);
   if (!fs::is_regular_file(path))
     throw InputError("model '" + path + "' not found (give --detector PATH.onnx, or 'model' for the shipped one)");
+  // OpenCV's thread count is process-wide: set once here, not per frame.
+  if (o.threads > 0) cv::setNumThreads(o.threads);
   const auto meta = ReadOnnxMetadata(path);
   std::string format = o.format;
   if (format == "auto") format = meta.count("lapose_format") ? "heatmap" : "yolo";

@@ -52,7 +52,8 @@ struct DetectorOptions {
   // Minimum confidence of a point (heatmap peak probability / YOLO score);
   // <= 0 takes the model's own default from its metadata (0.3 if none).
   double confidence_threshold = 0.0;
-  // OpenCV's thread count for inference; 0 leaves OpenCV's default.
+  // OpenCV's thread count (process-wide, set when the detector is made);
+  // 0 leaves OpenCV's default.
   int threads = 0;
   bool compute_mask = true;
   // YOLO models carry no metadata: their input size and point spacing.

@@ -2,14 +2,10 @@
 
 #include <gtest/gtest.h>
 
-#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
-#include <opencv2/imgcodecs.hpp>
 
-#include "lapose/dataset/dataset.h"
-#include "lapose/synth/generator.h"
 #include "lapose/util/error.h"
 
 namespace lapose {

@@ -10,6 +10,7 @@
 
 #include "lapose/tracker/bounded_queue.h"
 #include "lapose/util/error.h"
+#include "lapose/util/stats.h"
 
 namespace lapose {
 namespace {
@@ -61,17 +62,6 @@ class OneEuro {
   double t_ = 0;
   Eigen::Vector3d x_, dx_;
 };
-
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-  return v[v.size() / 2];
-}
-double Quantile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, static_cast<size_t>(std::floor(q * (v.size() - 1) + 0.5)))];
-}
 
 }  // namespace
 
@@ -392,12 +382,12 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
   summary.unreadable_frames = source.unreadable_frames();
   summary.end_reason = (cancel && *cancel) ? "interrupted" : source.end_reason();
   summary.fps = summary.elapsed_s > 0 ? summary.frames_processed / summary.elapsed_s : 0;
-  summary.latency_p50_ms = Quantile(latency, 0.5);
-  summary.latency_p95_ms = Quantile(latency, 0.95);
-  summary.detect_ms = Median(t_det);
-  summary.contour_ms = Median(t_con);
-  summary.edges_ms = Median(t_edg);
-  summary.tip_pose_ms = Median(t_pose);
+  summary.latency_p50_ms = Quantile(latency, 0.5, 0.0);
+  summary.latency_p95_ms = Quantile(latency, 0.95, 0.0);
+  summary.detect_ms = Median(t_det, 0.0);
+  summary.contour_ms = Median(t_con, 0.0);
+  summary.edges_ms = Median(t_edg, 0.0);
+  summary.tip_pose_ms = Median(t_pose, 0.0);
   return summary;
 }
 

@@ -304,7 +304,9 @@ TEST(Tracker, ThreadedRunnerBookkeepingOnManySmallFrames) {
     EXPECT_EQ(s.frames_read, 200) << mode;
     EXPECT_EQ(s.frames_processed, n) << mode;
     EXPECT_EQ(s.frames_processed + s.frames_dropped, s.frames_read) << mode;
-    if (std::string(mode) == "offline") EXPECT_EQ(s.frames_dropped, 0);
+    if (std::string(mode) == "offline") {
+      EXPECT_EQ(s.frames_dropped, 0);
+    }
   }
   cv::setNumThreads(opencv_threads);
 }
