@@ -185,6 +185,11 @@ int RunEval(int argc, char** argv) {
   app.add_option("--seed", e.seed, "oracle noise seed")->capture_default_str();
   app.add_option("--max-frames", e.max_frames, "evaluate at most N frames, spread over the dataset (0: all)")->capture_default_str();
   app.add_option("--camera", e.camera, "only this scope (-1: all)")->capture_default_str();
+  app.add_option("--debug-error-mm", e.debug_error_mm,
+                 "write DIR/debug/FRAME_CAMERA.jpg (contour edges, true and estimated edge lines) for frames whose tip "
+                 "is off by more than this or has no pose (mm; 0: none)")
+      ->capture_default_str();
+  app.add_option("--debug-max-frames", e.debug_max_frames, "at most this many debug pictures")->capture_default_str();
   app.add_option("--contour", contour,
                  "canny_paper, canny_fast, canny_chroma, segmentation (the learned detector's shaft mask; the default "
                  "with a learned detector) or mask (the dataset's shaft masks: a perfect segmentation)")

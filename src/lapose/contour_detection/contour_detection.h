@@ -26,11 +26,14 @@ namespace lapose {
 // kMask: F' = the outline of a given shaft mask (a segmentation: the ground
 // truth's in evaluation, a learned one later) — the paper's segmentation
 // variant, with the mask supplied instead of computed.
-// kCannyChroma (beyond the paper): Canny on the colourfulness (Lab chroma)
-// instead of the brightness. The shaft and its specular stripe are both
-// achromatic, so the stripe leaves no edge; tissue stays coloured in the
-// tool's shadow, so the shaft's outline survives where brightness cannot tell
-// shaft from shadow. Needs coloured surroundings (not a grey or black screen).
+// kCannyChroma (beyond the paper): Canny on the colourfulness (Lab chroma,
+// and saturation = chroma relative to lightness) instead of the brightness.
+// The shaft and its specular stripe are both achromatic, so the stripe
+// leaves no edge; tissue stays coloured in the tool's shadow, so the shaft's
+// outline survives where brightness cannot tell shaft from shadow. Needs
+// coloured surroundings: on a grey or black screen it uses brightness edges,
+// and where the shaft passes over an achromatic part of the scene the edge
+// stage adds them (AddBrightnessEdges).
 // kSegmentation: the paper's FasterSAM segmentation variant, with our own
 // network's shaft mask: the frame's Canny edges kept only near the mask's
 // outline (the mask, from a half-resolution map, is a few px off at 1080p;
@@ -55,6 +58,9 @@ struct ContourOptions {
   double chroma_gain = 3.0;
   double chroma_canny_low = 40.0;
   double chroma_canny_high = 80.0;
+  // Saturation map = chroma · 100 / (L + saturation_eps), L in 0..255: eps
+  // (grey levels) keeps the ratio from exploding in near-black pixels.
+  double saturation_eps = 20.0;
   // Below this median chroma (|a| + |b|, Lab units) in the box the
   // surroundings are grey or black and kCannyChroma uses kCannyFast's edges.
   double min_median_chroma = 6.0;
@@ -71,6 +77,7 @@ struct ContourOptions {
 struct ContourResult {
   cv::Mat edges;  // CV_8U, 255 on edges, same size as the frame
   cv::Rect roi;   // the area that was filtered (the whole frame for kCannyPaper)
+  bool brightness_added = false;  // AddBrightnessEdges ran
 };
 
 class ContourDetector {
@@ -87,6 +94,12 @@ class ContourDetector {
   // learned mask (see segmentation_band_px).
   ContourResult ProcessSegmentation(const cv::Mat& bgr, const cv::Mat& shaft_mask,
                                     const std::vector<cv::Point2d>& points, const cv::Mat& grey = cv::Mat()) const;
+  // kCannyChroma's second chance: OR kCannyFast's brightness edges, over the
+  // same box, into `contour` (from the grey frame alone). The edge stage calls
+  // it when the chroma edges hold no shaft-wide pair: a grey shaft against
+  // an achromatic part of the scene (the dark box floor, a grey wall) has a
+  // brightness edge and no chroma edge there.
+  void AddBrightnessEdges(const cv::Mat& grey, ContourResult* contour) const;
   const ContourOptions& options() const { return o_; }
 
  private:

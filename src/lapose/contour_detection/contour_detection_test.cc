@@ -61,6 +61,49 @@ TEST(ContourDetection, ChromaVariantIgnoresTheSpecularStripe) {
   EXPECT_GT(rows_with_edges(chroma, 345, 355), 100);
 }
 
+TEST(ContourDetection, ChromaVariantSeesTheShaftsBorderInsideItsShadow) {
+  // Pink tissue; the tool's shadow (same hue, a tenth of the light) runs
+  // beside the shaft, touching its upper side: rows 170-250 shadow, shaft 250-350.
+  cv::Mat img(600, 800, CV_8UC3, cv::Scalar(150, 160, 225));
+  cv::rectangle(img, cv::Rect(0, 170, 800, 80), cv::Scalar(12, 13, 21), cv::FILLED);
+  cv::rectangle(img, cv::Rect(0, 250, 800, 100), cv::Scalar(30, 30, 30), cv::FILLED);
+  const std::vector<cv::Point2d> pts = {{200, 300}, {600, 300}};
+  ContourOptions o;
+  o.variant = ContourVariant::kCannyChroma;
+  o.roi_margin_px = 200;  // mostly tissue in the box: the colour maps are used
+  const cv::Mat chroma = ContourDetector(o).Process(img, pts).edges;
+  auto edges_in = [&](int y0, int y1) { return cv::countNonZero(chroma.rowRange(y0, y1).colRange(300, 500)); };
+  // The shaft's border inside the shadow: chroma drops with the light, the
+  // saturation map does not (Lab chroma alone: no edge at rows 245-256, the
+  // shadow's outer border instead), and it does not change at the shaft's edge.
+  EXPECT_GT(edges_in(245, 256), 150);
+  EXPECT_GT(edges_in(345, 356), 150);
+}
+
+TEST(ContourDetection, BrightnessEdgesAreAddedOnRequest) {
+  // A grey shaft over the dark, achromatic box floor next to red tissue: no
+  // chroma edge on the floor side, a brightness edge there.
+  cv::Mat img(600, 800, CV_8UC3, cv::Scalar(40, 40, 170));
+  cv::rectangle(img, cv::Rect(0, 180, 800, 70), cv::Scalar(8, 8, 8), cv::FILLED);
+  cv::rectangle(img, cv::Rect(0, 250, 800, 100), cv::Scalar(70, 70, 70), cv::FILLED);
+  const std::vector<cv::Point2d> pts = {{200, 300}, {600, 300}};
+  ContourOptions o;
+  o.variant = ContourVariant::kCannyChroma;
+  o.roi_margin_px = 200;  // mostly tissue in the box: the chroma edges are used
+  const ContourDetector detector(o);
+  ContourResult c = detector.Process(img, pts);
+  auto edges_in = [&](int y0, int y1) { return cv::countNonZero(c.edges.rowRange(y0, y1).colRange(300, 500)); };
+  EXPECT_EQ(edges_in(240, 260), 0);
+  EXPECT_GT(edges_in(345, 356), 150);
+  cv::Mat grey;
+  cv::cvtColor(img, grey, cv::COLOR_BGR2GRAY);
+  detector.AddBrightnessEdges(grey, &c);
+  EXPECT_TRUE(c.brightness_added);
+  EXPECT_GT(edges_in(245, 256), 150);
+  EXPECT_GT(edges_in(345, 356), 150);  // the chroma edges stay
+  EXPECT_EQ(cv::countNonZero(c.edges.rowRange(260, 345)), 0);  // nothing on the shaft
+}
+
 TEST(ContourDetection, OptionsAreChecked) {
   ContourOptions o;
   o.median_ksize = 24;

@@ -421,6 +421,14 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
     if (bl >= 0) {
       out.left = around(0, bl, &out.left_score);
       out.right = around(1, br, &out.right_score);
+    } else if (min_width_px > 0 && !cand[0].empty() && !cand[1].empty()) {
+      // Every candidate pair is narrower than the shaft can appear: the edges
+      // found are the specular stripe's (or clutter on the shaft), and the
+      // sides' own best lines would be a pair the width bound just ruled out.
+      out.reason = "no edge pair at least " + std::to_string(static_cast<int>(std::lround(min_width_px))) +
+                   " px wide (the narrowest the shaft can appear here)";
+      out.no_wide_pair = true;
+      return out;
     }
     // Runners-up, for a caller that can check pairs against more evidence.
     std::sort(pairs.begin(), pairs.end());

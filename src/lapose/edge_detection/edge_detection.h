@@ -98,6 +98,8 @@ struct EdgeSearchResult {
   double left_score = 0, right_score = 0;
   int segments_scored = 0;
   int mirrored_side = -1;  // 0 left, 1 right: that side came from the mirror rule
+  // Not ok because every candidate pair was narrower than min_width_px.
+  bool no_wide_pair = false;
   // With pairing: the next-best pairs (left, right), best first.
   std::vector<std::pair<ImageSegment, ImageSegment>> alternatives;
 };

@@ -157,6 +157,26 @@ TEST(EdgeDetection, IntensityFollowsThePapersFormula) {
   EXPECT_EQ(EdgeIntensity(e, {2, 2}), 0.0);  // window 2-4..2+5 misses (10, 10)
 }
 
+TEST(EdgeDetection, APairNarrowerThanTheWidthFloorIsRefusedNotReturned) {
+  // Only the specular stripe's two edges (20 px apart) in F'; the shaft's
+  // own edges (60 px apart) have no evidence. With the width floor of the
+  // points' spacing the search must say so instead of returning the stripe.
+  cv::Mat edges(400, 800, CV_8U, cv::Scalar(0));
+  cv::line(edges, {0, 190}, {799, 190}, cv::Scalar(255));
+  cv::line(edges, {0, 210}, {799, 210}, cv::Scalar(255));
+  const std::vector<cv::Point2d> pts = {{200, 200}, {300, 200}, {400, 200}, {500, 200}, {600, 200}};
+  EdgeSearchOptions o;
+  o.subpixel_refine = false;
+  const EdgeDetector detector(o);
+  const EdgeSearchResult free = detector.Process(edges, pts, cv::Mat());
+  ASSERT_TRUE(free.ok);
+  EXPECT_NEAR(LineDistance({400, 190}, free.left) + LineDistance({400, 210}, free.right), 0, 1.5);
+  const EdgeSearchResult floored = detector.Process(edges, pts, cv::Mat(), 45.0);
+  EXPECT_FALSE(floored.ok);
+  EXPECT_TRUE(floored.no_wide_pair);
+  EXPECT_NE(floored.reason.find("45 px wide"), std::string::npos) << floored.reason;
+}
+
 TEST(EdgeDetection, NoEdgesOrNoPointsMeansNoLines) {
   cv::Mat blank(200, 200, CV_8U, cv::Scalar(0));
   EdgeSearchOptions o;

@@ -33,6 +33,34 @@ Json Stats(std::vector<double> v) {
   return {{"mean", mean}, {"std", std::sqrt(var / v.size())}, {"p95", q(0.95)}, {"median", q(0.5)}};
 }
 
+// The diagnostic picture of one frame (EvalOptions::debug_error_mm), cropped
+// to the shaft's surroundings: contour edges in blue, true edge lines in
+// green, estimated ones in red, the junction in magenta, points in yellow.
+cv::Mat DebugPicture(const cv::Mat& bgr, const GroundTruthRow& gt, const std::vector<cv::Point2d>& pts,
+                     const GeometryWork& w) {
+  cv::Mat img = bgr.clone();
+  const cv::Mat& edges = w.contour.edges;
+  if (!edges.empty() && edges.size() == img.size()) img.setTo(cv::Scalar(255, 80, 0), edges);
+  auto line = [&](cv::Point2d a, cv::Point2d b, cv::Scalar c) { cv::line(img, a, b, c, 1, cv::LINE_AA); };
+  if (gt.edges_valid)
+    for (const auto* e : {&gt.edge_left, &gt.edge_right}) line({e->u0_px, e->v0_px}, {e->u1_px, e->v1_px}, {0, 220, 0});
+  const GeometryResult& r = w.result;
+  for (const auto& alt : r.edges.alternatives)
+    for (const auto* e : {&alt.first, &alt.second}) line(e->tip_px, e->base_px, {0, 140, 255});
+  if (r.edges.ok)
+    for (const auto* e : {&r.edges.left, &r.edges.right}) line(e->tip_px, e->base_px, {0, 0, 255});
+  if (r.tip.ok) cv::circle(img, r.tip.junction_px, 5, {255, 0, 255}, 1, cv::LINE_AA);
+  for (const auto& p : pts) cv::circle(img, p, 4, {0, 255, 255}, 1, cv::LINE_AA);
+  cv::Rect box;
+  for (const auto& p : pts) box |= cv::Rect(cvRound(p.x) - 150, cvRound(p.y) - 150, 300, 300);
+  box &= cv::Rect(0, 0, img.cols, img.rows);
+  cv::Mat out = box.area() > 0 ? img(box).clone() : img;
+  char text[200];
+  std::snprintf(text, sizeof(text), "frame %d cam %d %s", gt.frame, gt.camera, r.ok ? "pose" : r.reason.c_str());
+  cv::putText(out, text, {5, 18}, cv::FONT_HERSHEY_SIMPLEX, 0.5, {255, 255, 255}, 1, cv::LINE_AA);
+  return out;
+}
+
 }  // namespace
 
 void GeometryPipelineOptions::Check() const {
@@ -58,6 +86,8 @@ void EvalOptions::Check() const {
   if (!(oracle_noise_px >= 0)) throw InputError("--oracle-noise-px must be >= 0");
   if (!(oracle_dropout >= 0 && oracle_dropout <= 1)) throw InputError("--oracle-dropout must be in [0, 1]");
   if (max_frames < 0) throw InputError("--max-frames must be >= 0");
+  if (!(debug_error_mm >= 0)) throw InputError("--debug-error-mm must be >= 0");
+  if (debug_max_frames < 0) throw InputError("--debug-max-frames must be >= 0");
 }
 
 bool GeometryContourStage(const cv::Mat& bgr, const cv::Mat& shaft_mask, const GeometryPipelineOptions& o,
@@ -104,7 +134,14 @@ bool GeometryEdgeStage(const GeometryPipelineOptions& o, GeometryWork* w) {
       min_width_px = 0.8 * 2 * o.pose.shaft_radius_mm * px_per_step / w->spacing_mm;
     }
   }
-  r.edges = EdgeDetector(o.edges).Process(w->contour.edges, points, w->grey, min_width_px);
+  const EdgeDetector edge_detector(o.edges);
+  r.edges = edge_detector.Process(w->contour.edges, points, w->grey, min_width_px);
+  if (!r.edges.ok && o.contour.variant == ContourVariant::kCannyChroma && !w->contour.brightness_added) {
+    // No shaft-wide pair in the chroma edges: try again with brightness edges
+    // added (the contour module's second chance, see AddBrightnessEdges).
+    ContourDetector(o.contour).AddBrightnessEdges(w->grey, &w->contour);
+    r.edges = edge_detector.Process(w->contour.edges, points, w->grey, min_width_px);
+  }
   r.edges_ms = Ms(t1, Clock::now());
   if (!r.edges.ok) {
     r.failed_stage = "edges";
@@ -233,14 +270,22 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
   return true;
 }
 
+namespace {
+void RunGeometryInto(const cv::Mat& bgr, const std::vector<cv::Point2d>& points, const CameraModel& camera,
+                     const GeometryPipelineOptions& o, const std::vector<int>& point_index, double spacing_mm,
+                     const cv::Mat& shaft_mask, GeometryWork* w) {
+  w->points = points;
+  w->point_index = point_index;
+  w->spacing_mm = spacing_mm;
+  if (GeometryContourStage(bgr, shaft_mask, o, w) && GeometryEdgeStage(o, w)) GeometryTipPoseStage(camera, o, w);
+}
+}  // namespace
+
 GeometryResult RunGeometry(const cv::Mat& bgr, const std::vector<cv::Point2d>& points, const CameraModel& camera,
                            const GeometryPipelineOptions& o, const std::vector<int>& point_index, double spacing_mm,
                            const cv::Mat& shaft_mask) {
   GeometryWork w;
-  w.points = points;
-  w.point_index = point_index;
-  w.spacing_mm = spacing_mm;
-  if (GeometryContourStage(bgr, shaft_mask, o, &w) && GeometryEdgeStage(o, &w)) GeometryTipPoseStage(camera, o, &w);
+  RunGeometryInto(bgr, points, camera, o, point_index, spacing_mm, shaft_mask, &w);
   return w.result;
 }
 
@@ -286,6 +331,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   // Trajectory of the first sequence seen (one scope): ground truth and estimate.
   std::vector<double> traj_t, traj_gt[3], traj_est[3];
   const int traj_cam = rows.front()->camera, traj_seq = rows.front()->sequence;
+  int debug_written = 0;
   Progress progress("eval", static_cast<int64_t>(rows.size()), show_progress);
   for (size_t i = 0; i < rows.size(); ++i) {
     const GroundTruthRow& gt = *rows[i];
@@ -319,8 +365,19 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
       if (mask.empty()) throw InputError("cannot read mask '" + gt.mask + "'");
       mask = mask == 1;  // the shaft only: its outline is the edge evidence
     }
-    const GeometryResult r = RunGeometry(bgr, pts, data.cameras()[gt.camera], pipe, idx,
-                                         pipe.use_point_spacing ? data.point_spacing_mm() : 0.0, mask);
+    GeometryWork work;
+    RunGeometryInto(bgr, pts, data.cameras()[gt.camera], pipe, idx, pipe.use_point_spacing ? data.point_spacing_mm() : 0.0,
+                    mask, &work);
+    const GeometryResult& r = work.result;
+    if (eval.debug_error_mm > 0 && debug_written < eval.debug_max_frames && gt.NumPointsPresent() >= 2 &&
+        (!r.ok || (r.pose.tip_in_cam_mm - gt.tip_in_cam_mm).norm() > eval.debug_error_mm)) {
+      const fs::path dir = fs::path(out_dir) / "debug";
+      fs::create_directories(dir, ec);
+      const std::string name = std::to_string(gt.frame) + "_" + std::to_string(gt.camera) + ".jpg";
+      if (!cv::imwrite((dir / name).string(), DebugPicture(bgr, gt, pts, work)))
+        throw InputError("cannot write '" + (dir / name).string() + "'");
+      ++debug_written;
+    }
     const bool full = gt.NumPointsPresent() == 5 && gt.edges_valid;
     fully_visible += full;
     csv << gt.frame << ',' << gt.camera << ',' << gt.background << ',' << gt.path << ',' << int(full) << ','

@@ -94,6 +94,12 @@ struct EvalOptions {
   uint64_t seed = 1;
   int max_frames = 0;  // 0: all
   int camera = -1;     // -1: all scopes
+  // Diagnostics: write DIR/debug/<frame>_<camera>.jpg for frames whose tip is
+  // off by more than this (mm; no pose counts as off), at most debug_max_frames
+  // of them. The picture shows the contour's edges, the true edge lines, the
+  // estimated ones and the points, so a user sees which edge the search took.
+  double debug_error_mm = 0.0;  // 0: none
+  int debug_max_frames = 50;
   void Check() const;
 };
 
