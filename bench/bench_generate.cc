@@ -4,7 +4,10 @@
 #include <benchmark/benchmark.h>
 
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
+#include "lapose/contour_detection/contour_detection.h"
+#include "lapose/edge_detection/edge_detection.h"
 #include "lapose/synth/generator.h"
 
 namespace lapose {
@@ -85,6 +88,60 @@ void BM_FloorTexture(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_FloorTexture)->DenseRange(0, 3)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// Module 2 on one rendered 1080p abdomen frame, points from its ground truth.
+// arg: 0 canny_paper (whole frame), 1 canny_fast, 2 canny_chroma,
+// 3 canny_chroma + AddBrightnessEdges (its second chance).
+struct ModuleFrame {
+  cv::Mat bgr, grey;
+  std::vector<cv::Point2d> points;
+  ModuleFrame() {
+    const Scene& s = TheScene();
+    ToolGeometry tool(s.o.tool);
+    SceneRenderer r(s.cam, tool, s.o.render);
+    r.SetBackground(s.tex);
+    const FrameRequest q = s.Request(40);
+    const RenderedFrame f = r.Render(q, ToolAppearance{});
+    bgr = f.bgr;
+    cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
+    const GroundTruthRow gt = MakeGroundTruth(s.cam, q.pose, true, s.o.tool.shaft_radius_mm, 10.0, f.labels);
+    for (const auto& p : gt.points)
+      if (p.present) points.emplace_back(p.u_px, p.v_px);
+  }
+};
+const ModuleFrame& TheModuleFrame() {
+  static const ModuleFrame f;
+  return f;
+}
+
+void BM_Contour1080p(benchmark::State& state) {
+  const ModuleFrame& f = TheModuleFrame();
+  ContourOptions o;
+  const int v = static_cast<int>(state.range(0));
+  o.variant = v == 0 ? ContourVariant::kCannyPaper : v == 1 ? ContourVariant::kCannyFast : ContourVariant::kCannyChroma;
+  const ContourDetector d(o);
+  for (auto _ : state) {
+    ContourResult c = d.Process(f.bgr, f.points, f.grey);
+    if (v == 3) d.AddBrightnessEdges(f.grey, &c);
+    benchmark::DoNotOptimize(c.edges.data);
+  }
+  state.counters["points"] = static_cast<double>(f.points.size());
+}
+BENCHMARK(BM_Contour1080p)->DenseRange(0, 3)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// Module 3 on the chroma contour of the same frame. arg: 0 literal, 1 fast, 2 map.
+void BM_EdgeSearch1080p(benchmark::State& state) {
+  const ModuleFrame& f = TheModuleFrame();
+  const ContourResult c = ContourDetector(ContourOptions{}).Process(f.bgr, f.points, f.grey);
+  EdgeSearchOptions o;
+  o.impl = state.range(0) == 0 ? EdgeSearchImpl::kLiteral : state.range(0) == 1 ? EdgeSearchImpl::kFast : EdgeSearchImpl::kMap;
+  const EdgeDetector d(o);
+  for (auto _ : state) {
+    EdgeSearchResult r = d.Process(c.edges, f.points, f.grey);
+    benchmark::DoNotOptimize(r.left_score);
+  }
+}
+BENCHMARK(BM_EdgeSearch1080p)->DenseRange(0, 2)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 }  // namespace
 }  // namespace lapose

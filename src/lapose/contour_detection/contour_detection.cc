@@ -162,8 +162,16 @@ ContourResult ContourDetector::CannyInRoi(const cv::Mat& bgr, const cv::Rect& ro
     // its own; the edges are OR-ed (measured on the standard benchmark, 300
     // frames: depth error mean 2.0 mm with both, 2.2 with saturation alone,
     // 4.9 with chroma alone).
-    cv::Mat lab, chroma(padded.size(), CV_8U), saturation(padded.size(), CV_8U);
-    cv::cvtColor(bgr(padded), lab, cv::COLOR_BGR2Lab);
+    // Speed: the two 25-px medians of a 1080p shaft's box cost ~35 ms on
+    // two cores. With chroma_half_resolution the maps are made from the box
+    // at half size (area average) and filtered there by repeated 5×5 medians
+    // with the same footprint (three passes of radius 2 at half size reach
+    // 12 px, the 25-px median's radius), then brought back to full size
+    // (bilinear) for Canny, so edges keep full-resolution positions.
+    cv::Mat src = bgr(padded);
+    if (o_.chroma_half_resolution) cv::resize(src, src, cv::Size((padded.width + 1) / 2, (padded.height + 1) / 2), 0, 0, cv::INTER_AREA);
+    cv::Mat lab, chroma(src.size(), CV_8U), saturation(src.size(), CV_8U);
+    cv::cvtColor(src, lab, cv::COLOR_BGR2Lab);
     int hist[256] = {0};
     for (int y = 0; y < lab.rows; ++y) {
       const cv::Vec3b* l = lab.ptr<cv::Vec3b>(y);
@@ -181,10 +189,19 @@ ContourResult ContourDetector::CannyInRoi(const cv::Mat& bgr, const cv::Rect& ro
     int median = 0;
     for (int acc = 0; median < 255 && (acc += hist[median]) < lab.rows * lab.cols / 2;) ++median;
     if (median >= o_.min_median_chroma) {
-      cv::medianBlur(chroma, blur, o_.median_ksize);
-      cv::Canny(blur, e1, o_.chroma_canny_low, o_.chroma_canny_high);
-      cv::medianBlur(saturation, blur, o_.median_ksize);
-      cv::Canny(blur, e2, o_.chroma_canny_low, o_.chroma_canny_high);
+      auto filter = [&](const cv::Mat& map, cv::Mat* edges) {
+        cv::Mat f;
+        if (o_.chroma_half_resolution) {
+          f = map;
+          for (int radius = 0; radius < o_.median_ksize / 2; radius += 4) cv::medianBlur(f, f, 5);
+          cv::resize(f, f, padded.size(), 0, 0, cv::INTER_LINEAR);
+        } else {
+          cv::medianBlur(map, f, o_.median_ksize);
+        }
+        cv::Canny(f, *edges, o_.chroma_canny_low, o_.chroma_canny_high);
+      };
+      filter(chroma, &e1);
+      filter(saturation, &e2);
       cv::bitwise_or(e1, e2, e1);
       e1(inner).copyTo(out.edges(roi));
       out.roi = roi;

@@ -61,6 +61,9 @@ struct ContourOptions {
   // Saturation map = chroma · 100 / (L + saturation_eps), L in 0..255: eps
   // (grey levels) keeps the ratio from exploding in near-black pixels.
   double saturation_eps = 20.0;
+  // Filter the colour maps at half size (see contour_detection.cc): 6× faster,
+  // same pose accuracy on the standard benchmark (docs/geometry-pipeline.md).
+  bool chroma_half_resolution = true;
   // Below this median chroma (|a| + |b|, Lab units) in the box the
   // surroundings are grey or black and kCannyChroma uses kCannyFast's edges.
   double min_median_chroma = 6.0;
