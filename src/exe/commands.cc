@@ -208,6 +208,10 @@ int RunEval(int argc, char** argv) {
   app.add_option("--max-point-residual-px", p.max_point_residual_px,
                  "refuse poses that reproject the shaft points worse than this RMS (px; 0: keep all)")
       ->capture_default_str();
+  app.add_option("--mask-width-floor", p.mask_width_floor,
+                 "without the point spacing: refuse edge pairs narrower than this fraction of the learned mask's width "
+                 "(0: off)")
+      ->capture_default_str();
   app.add_option("--segmentation-band-px", p.contour.segmentation_band_px,
                  "segmentation contour: keep image edges this close to the learned outline (0: the outline alone)")
       ->capture_default_str();

@@ -64,6 +64,8 @@ cv::Mat DebugPicture(const cv::Mat& bgr, const GroundTruthRow& gt, const std::ve
 }  // namespace
 
 void GeometryPipelineOptions::Check() const {
+  if (!(mask_width_floor >= 0 && mask_width_floor < 1))
+    throw InputError("mask_width_floor must be in [0, 1) (a fraction of the learned mask's width)");
   contour.Check();
   edges.Check();
   tip.Check();
@@ -90,6 +92,33 @@ void EvalOptions::Check() const {
   if (debug_max_frames < 0) throw InputError("--debug-max-frames must be >= 0");
 }
 
+namespace {
+// Median run of mask pixels across the line through the first and last point,
+// sampled every 4 px between them (px; 0 when the mask is empty there).
+double MaskWidthAcross(const cv::Mat& mask, const std::vector<cv::Point2d>& pts) {
+  const cv::Point2d a = pts.front(), b = pts.back();
+  const double len = cv::norm(b - a);
+  if (mask.empty() || len < 8) return 0;
+  const cv::Point2d u = (b - a) * (1.0 / len), n(-u.y, u.x);
+  auto on = [&](const cv::Point2d& q) {
+    const int x = cvRound(q.x), y = cvRound(q.y);
+    return x >= 0 && y >= 0 && x < mask.cols && y < mask.rows && mask.at<uint8_t>(y, x) != 0;
+  };
+  std::vector<double> widths;
+  for (double t = 0; t <= len; t += 4) {
+    const cv::Point2d c = a + t * u;
+    if (!on(c)) continue;
+    double lo = 0, hi = 0;
+    while (lo < 400 && on(c - (lo + 1) * n)) ++lo;
+    while (hi < 400 && on(c + (hi + 1) * n)) ++hi;
+    widths.push_back(lo + hi + 1);
+  }
+  if (widths.empty()) return 0;
+  std::nth_element(widths.begin(), widths.begin() + widths.size() / 2, widths.end());
+  return widths[widths.size() / 2];
+}
+}  // namespace
+
 bool GeometryContourStage(const cv::Mat& bgr, const cv::Mat& shaft_mask, const GeometryPipelineOptions& o,
                           GeometryWork* w) {
   GeometryResult& r = w->result;
@@ -115,6 +144,8 @@ bool GeometryContourStage(const cv::Mat& bgr, const cv::Mat& shaft_mask, const G
     w->contour = contour_detector.ProcessMask(shaft_mask);
   else
     w->contour = contour_detector.Process(bgr, w->points, w->grey);
+  if (o.contour.variant != ContourVariant::kMask && o.mask_width_floor > 0 && !shaft_mask.empty())
+    w->mask_width_px = MaskWidthAcross(shaft_mask, w->points);
   r.contour_ms = Ms(t0, Clock::now());
   return true;
 }
@@ -134,6 +165,7 @@ bool GeometryEdgeStage(const GeometryPipelineOptions& o, GeometryWork* w) {
       min_width_px = 0.8 * 2 * o.pose.shaft_radius_mm * px_per_step / w->spacing_mm;
     }
   }
+  if (min_width_px <= 0 && w->mask_width_px > 0) min_width_px = o.mask_width_floor * w->mask_width_px;
   const EdgeDetector edge_detector(o.edges);
   r.edges = edge_detector.Process(w->contour.edges, points, w->grey, min_width_px);
   if (!r.edges.ok && o.contour.variant == ContourVariant::kCannyChroma && !w->contour.brightness_added) {
@@ -310,7 +342,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   if (eval.detector != "oracle") {
     DetectorOptions d = eval.detector_options;
     d.model = eval.detector;
-    d.compute_mask = pipe.contour.variant == ContourVariant::kSegmentation;
+    d.compute_mask = pipe.contour.variant == ContourVariant::kSegmentation || pipe.mask_width_floor > 0;
     detector = MakePixelDetector(d);
   } else if (pipe.contour.variant == ContourVariant::kSegmentation) {
     throw InputError("--contour segmentation needs a learned detector's mask (--detector model or PATH.onnx); "
@@ -358,7 +390,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     }
     const double det_ms = Ms(td0, Clock::now());
     cv::Mat mask;
-    if (pipe.contour.variant == ContourVariant::kSegmentation) mask = det.shaft_mask;
+    if (pipe.contour.variant == ContourVariant::kSegmentation || pipe.mask_width_floor > 0) mask = det.shaft_mask;
     if (pipe.contour.variant == ContourVariant::kMask) {
       if (gt.mask.empty()) throw InputError("--contour mask: dataset '" + data.dir() + "' has no masks");
       mask = cv::imread((fs::path(data.dir()) / gt.mask).string(), cv::IMREAD_UNCHANGED);

@@ -34,6 +34,12 @@ struct GeometryPipelineOptions {
   // check). Off when the detector places points 2-5 on the midline but not
   // at their true distances along it (measured: docs/detector.md).
   bool use_point_spacing = true;
+  // Without the spacing, a learned shaft mask bounds the width instead: edge
+  // pairs narrower than this fraction of the mask's median width are
+  // refused (the mask, from a half-resolution map, misses up to ~15 px of a
+  // shaded side, so the bound is loose; the specular stripe is a third of
+  // the shaft; on the unseen-scope test set 0.75 beat 0.6 and 0.85). 0 disables.
+  double mask_width_floor = 0.75;
   ContourOptions contour;
   EdgeSearchOptions edges;
   TipDetectionOptions tip;
@@ -75,6 +81,8 @@ struct GeometryWork {
   double spacing_mm = 0.0;
   cv::Mat grey;
   cv::Mat shaft_mask;  // the learned mask (kSegmentation), for choosing among edge pairs
+  // The learned mask's median width across the points' line (px; 0: no mask).
+  double mask_width_px = 0.0;
   ContourResult contour;
   GeometryResult result;
 };

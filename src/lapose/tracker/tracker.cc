@@ -93,6 +93,7 @@ Json TrackerOptions::ToJson() const {
                      {"subpixel_refine", geometry.edges.subpixel_refine}}},
           {"max_point_residual_px", geometry.max_point_residual_px},
           {"use_point_spacing", geometry.use_point_spacing},
+          {"mask_width_floor", geometry.mask_width_floor},
           {"shaft_radius_mm", geometry.pose.shaft_radius_mm}};
 }
 
@@ -132,6 +133,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
   });
   f.Get("max_point_residual_px", &geometry.max_point_residual_px);
   f.Get("use_point_spacing", &geometry.use_point_spacing);
+  f.Get("mask_width_floor", &geometry.mask_width_floor);
   f.Get("shaft_radius_mm", &geometry.pose.shaft_radius_mm);
   f.Finish();
 }
@@ -167,7 +169,7 @@ Tracker::Tracker(const TrackerOptions& options, const CameraModel& camera, std::
   impl_->camera = camera;
   if (!detector) {
     DetectorOptions d = options.detector;
-    d.compute_mask = options.geometry.contour.variant == ContourVariant::kSegmentation;
+    d.compute_mask = options.geometry.contour.variant == ContourVariant::kSegmentation || options.geometry.mask_width_floor > 0;
     detector = MakePixelDetector(d);
   }
   impl_->detector = std::move(detector);
