@@ -129,19 +129,22 @@ void BM_Contour1080p(benchmark::State& state) {
 }
 BENCHMARK(BM_Contour1080p)->DenseRange(0, 3)->Unit(benchmark::kMillisecond)->UseRealTime();
 
-// Module 3 on the chroma contour of the same frame. arg: 0 literal, 1 fast, 2 map.
+// Module 3 on the chroma contour of the same frame. arg: 0 literal, 1 fast,
+// 2 map, 3 map without runner-up pairs (what the tracker runs without the
+// point spacing: nothing judges runners-up there).
 void BM_EdgeSearch1080p(benchmark::State& state) {
   const ModuleFrame& f = TheModuleFrame();
   const ContourResult c = ContourDetector(ContourOptions{}).Process(f.bgr, f.points, f.grey);
   EdgeSearchOptions o;
   o.impl = state.range(0) == 0 ? EdgeSearchImpl::kLiteral : state.range(0) == 1 ? EdgeSearchImpl::kFast : EdgeSearchImpl::kMap;
+  if (state.range(0) == 3) o.max_alternatives = 0;
   const EdgeDetector d(o);
   for (auto _ : state) {
     EdgeSearchResult r = d.Process(c.edges, f.points, f.grey);
     benchmark::DoNotOptimize(r.left_score);
   }
 }
-BENCHMARK(BM_EdgeSearch1080p)->DenseRange(0, 2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_EdgeSearch1080p)->DenseRange(0, 3)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 }  // namespace
 }  // namespace lapose

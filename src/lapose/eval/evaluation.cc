@@ -166,7 +166,13 @@ bool GeometryEdgeStage(const GeometryPipelineOptions& o, GeometryWork* w) {
     }
   }
   if (min_width_px <= 0 && w->mask_width_px > 0) min_width_px = o.mask_width_floor * w->mask_width_px;
-  const EdgeDetector edge_detector(o.edges);
+  // Runner-up pairs are only worth refining when the last stage can judge
+  // them: by the points' reprojection (needs the spacing) or by agreement
+  // with a learned mask (segmentation contour).
+  EdgeSearchOptions edge_options = o.edges;
+  const bool pairs_judged = (o.choose_pair_by_points && w->spacing_mm > 0) || !w->shaft_mask.empty();
+  if (!pairs_judged) edge_options.max_alternatives = 0;
+  const EdgeDetector edge_detector(edge_options);
   r.edges = edge_detector.Process(w->contour.edges, points, w->grey, min_width_px);
   if (!r.edges.ok && o.contour.variant == ContourVariant::kCannyChroma && !w->contour.brightness_added) {
     // No shaft-wide pair in the chroma edges: try again with brightness edges
