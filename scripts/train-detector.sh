@@ -22,6 +22,6 @@ done
 cp runs/detector/model.onnx models/lapose-detector.onnx
 "$lapose" eval --data data/detector-test --detector model --out results/detector-test
 "$lapose" eval --data data/detector-negatives --detector model --out results/detector-negatives
-"$lapose" detect --input data/detector-test --detector model --out results/detector-test/points.csv --max-frames 100
+"$lapose" detect --input data/detector-test --detector model --out results/detector-test/points.csv --max-frames 100 --max-instruments 1
 /usr/bin/python3 train/parity.py --checkpoint runs/detector/checkpoint.pt --input data/detector-test \
   --cpp results/detector-test/points.csv --out results/detector-test/parity.json

@@ -17,8 +17,9 @@ test -s "$work/run/model.onnx" && test -s "$work/run/curves.png" && test -s "$wo
   --eval-every 100 --log-every 1 --val-every-seq 2 --val-frames 8 --seed 1 | tee "$work/resume.log"
 grep -q "resumed from .* at step 6" "$work/resume.log"
 # An untrained net has low peaks: a low threshold makes points to compare.
+# One instrument: the arg-max decoding that parity.py reproduces.
 "$lapose" detect --input "$work/data" --detector "$work/run/model.onnx" --out "$work/cpp.csv" \
-  --confidence-threshold 0.01 --max-frames 12 --quiet
+  --confidence-threshold 0.01 --max-frames 12 --max-instruments 1 --quiet
 /usr/bin/python3 "$here/parity.py" --checkpoint "$work/run/checkpoint.pt" --input "$work/data" \
   --cpp "$work/cpp.csv" --threshold 0.01 --tolerance-px 0.1
 echo "smoke test passed"

@@ -279,6 +279,9 @@ int RunDetect(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--detector-threads", d.threads, "OpenCV threads (0: OpenCV's default)")->capture_default_str();
   app.add_option("--max-frames", max_frames, "at most N frames (0: all)")->capture_default_str();
+  app.add_option("--max-instruments", d.max_instruments,
+                 "instruments looked for; 1 = each heatmap's arg-max, the decoding PyTorch validates (train/parity.py)")
+      ->capture_default_str();
   int dataset_camera = 0;
   app.add_option("--dataset-camera", dataset_camera, "scope of a dataset input")->capture_default_str();
   app.add_flag("--quiet", quiet, "no progress line");

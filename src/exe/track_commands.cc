@@ -112,6 +112,10 @@ void PrintSummary(const TrackSummary& s, const char* who) {
                static_cast<long long>(s.frames_dropped), static_cast<long long>(s.frames_with_pose),
                static_cast<long long>(s.frames_held), static_cast<long long>(s.unreadable_frames), who, s.fps,
                s.elapsed_s, s.latency_p50_ms, s.latency_p95_ms, s.detect_ms, s.contour_ms, s.edges_ms, s.tip_pose_ms);
+  if (s.frames_with_several_instruments > 0)
+    std::fprintf(stderr, "%s: %lld frames had more than one instrument in view; each tracked the one with the most "
+                 "confident tip (see the reason column)\n",
+                 who, static_cast<long long>(s.frames_with_several_instruments));
   if (!s.end_reason.empty()) std::fprintf(stderr, "%s: input ended: %s\n", who, s.end_reason.c_str());
 }
 

@@ -358,7 +358,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   // background x path) of the paper, and false positives on tool-free frames.
   std::vector<double> point_err[5];
   std::map<std::string, std::pair<int, int>> detected_by_layout;  // "background/path" -> (detected, with tool)
-  int frames_with_tool = 0, frames_detected = 0, frames_tool_free = 0, false_positives = 0;
+  int frames_with_tool = 0, frames_detected = 0, frames_tool_free = 0, false_positives = 0, several_instruments = 0;
   std::ostringstream csv;
   csv << "frame,camera,background,path,fully_visible,status,failed_stage,reason,gt_x_mm,gt_y_mm,gt_z_mm,est_x_mm,est_y_mm,"
          "est_z_mm,err_x_mm,err_y_mm,err_z_mm,err_mm,orientation_err_deg,point_residual_px,detect_ms,contour_ms,edges_ms,tip_ms,"
@@ -382,6 +382,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     if (detector) {
       det = detector->Detect(bgr);
       det.PresentPoints(&pts, &idx);
+      several_instruments += det.NumInstruments() > 1;
     } else {
       Rng rng(MixSeed(eval.seed, gt.frame, gt.camera, 0x0AC1E));
       for (int k = 0; k < 5; ++k) {
@@ -504,6 +505,9 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     s["point_detection_by_background_path"] = layout;
     s["frames_tool_free"] = frames_tool_free;
     s["false_positive_rate"] = frames_tool_free ? static_cast<double>(false_positives) / frames_tool_free : 0.0;
+    // The generator renders one instrument: any frame reported with more is
+    // a false second instrument.
+    s["frames_with_several_instruments"] = several_instruments;
   }
   s["error_mm"] = {{"x", Stats(ex)}, {"y", Stats(ey)}, {"z", Stats(ez)}, {"euclid", Stats(ee)}};
   s["orientation_error_deg"] = Stats(eo);

@@ -40,6 +40,9 @@ void DetectorOptions::Check() const {
   if (yolo_input_width < 32 || yolo_input_height < 32 || yolo_input_width % 32 || yolo_input_height % 32)
     throw InputError("--yolo-input must be multiples of 32 px, at least 32");
   if (!(yolo_point_spacing_mm > 0)) throw InputError("--yolo-point-spacing-mm must be > 0");
+  if (!(min_instrument_separation_px > 0)) throw InputError("detector.min_instrument_separation_px must be > 0");
+  if (max_instruments < 1) throw InputError("detector.max_instruments must be >= 1");
+  if (!(min_instrument_offset_px > 0)) throw InputError("detector.min_instrument_offset_px must be > 0");
 }
 
 std::string ResolveModelPath(const std::string& model) {
@@ -169,15 +172,86 @@ class HeatmapDetector final : public PixelDetector {
     if (!heat) throw std::runtime_error("model '" + path_ + "' gave no [1,5,H,W] heatmap output");
     const int oh = heat->size[2], ow = heat->size[3];
     PixelDetection det;
-    for (int k = 0; k < 5; ++k) {
-      cv::Mat map(oh, ow, CV_32F, const_cast<float*>(heat->ptr<float>(0, k)));
-      ShaftPoint p = DecodeHeatmap(map, radius_, threshold_);
-      if (!p.present) continue;
+    // Heatmap cells → frame pixels; a peak in the letterbox padding is not a
+    // point of this frame.
+    auto to_frame = [&](ShaftPoint p) {
       const double u_in = (p.px.x + 0.5) * stride_ - 0.5, v_in = (p.px.y + 0.5) * stride_ - 0.5;
       p.px = {(u_in + 0.5) / s - 0.5, (v_in + 0.5) / s - 0.5};
-      // A peak in the letterbox padding is not a point of this frame.
       p.present = p.px.x >= -0.5 && p.px.y >= -0.5 && p.px.x <= bgr.cols - 0.5 && p.px.y <= bgr.rows - 0.5;
-      if (p.present) det.points[k] = p;
+      return p;
+    };
+    const double separation_cells = o_.min_instrument_separation_px * s / stride_;
+    auto peaks = [&](int k) {
+      cv::Mat map(oh, ow, CV_32F, const_cast<float*>(heat->ptr<float>(0, k)));
+      std::vector<ShaftPoint> found;
+      // One more candidate than instruments: a heatmap can also peak twice
+      // along one shaft (points 2-5 are ambiguous along the axis).
+      for (const ShaftPoint& p :
+           DecodeHeatmapPeaks(map, radius_, threshold_, separation_cells, o_.max_instruments > 1 ? o_.max_instruments + 1 : 1))
+        found.push_back(to_frame(p));
+      return found;  // may hold peaks outside the frame (present = false)
+    };
+    std::array<std::vector<ShaftPoint>, 5> cand;
+    for (int k = 0; k < 5; ++k) cand[k] = peaks(k);
+    // Each point: its heatmap's most confident peak that continues the
+    // instrument of point 1 — for point 2 the peak nearest point 1, for
+    // points 3-5 the most confident one near the line from point 1 through
+    // the last point taken. With one
+    // instrument in view this is the arg-max; with two, the points of the
+    // other shaft (often the arg-max of a heatmap) are not mixed in.
+    if (!cand[0].empty() && cand[0][0].present) det.points[0] = cand[0][0];
+    for (int k = 1; k < 5 && o_.max_instruments == 1; ++k)
+      if (!cand[k].empty() && cand[k][0].present) det.points[k] = cand[k][0];  // arg-max, as trained
+    for (int k = 1; k < 5 && o_.max_instruments > 1; ++k) {
+      const ShaftPoint* prev = nullptr;
+      for (int j = k - 1; j >= 1 && !prev; --j)
+        if (det.points[j].present) prev = &det.points[j];
+      const ShaftPoint* chosen = nullptr;
+      for (const ShaftPoint& c : cand[k]) {
+        if (!c.present) continue;
+        if (!det.points[0].present) {
+          chosen = &c;  // no tip: as trained
+          break;
+        }
+        if (!prev) {
+          if (!chosen || cv::norm(c.px - det.points[0].px) < cv::norm(chosen->px - det.points[0].px)) chosen = &c;
+          continue;
+        }
+        // Off the line by at most 20 px + 5 % of the distance along it: the
+        // line from point 1 through a point ~50 px away is a few degrees off.
+        const cv::Point2d d = prev->px - det.points[0].px;
+        const double len = cv::norm(d);
+        const cv::Point2d rel = c.px - det.points[0].px;
+        if (len < 1 || std::abs(rel.cross(d)) / len <= 20.0 + 0.05 * std::abs(rel.dot(d)) / len) {
+          chosen = &c;
+          break;
+        }
+      }
+      if (chosen) det.points[k] = *chosen;
+    }
+    // Further instruments: another tip peak counts only where the network's
+    // mask says shaft or head, and away from the tracked shaft's line (on the
+    // unseen-scope test set, single-instrument frames have secondary tip
+    // peaks of up to 0.62 confidence, all on or near the tracked shaft).
+    if (det.points[0].present && mask && cand[0].size() > 1) {
+      cv::Point2d mean(0, 0);
+      int n = 0;
+      for (int k = 1; k < 5; ++k)
+        if (det.points[k].present) mean += det.points[k].px, ++n;
+      const cv::Point2d a = det.points[0].px;
+      const cv::Point2d d = n ? mean * (1.0 / n) - a : cv::Point2d();
+      const double len = cv::norm(d);
+      auto on_mask = [&](const cv::Point2d& frame_px) {
+        const int x = static_cast<int>(((frame_px.x + 0.5) * s - 0.5 + 0.5) / stride_);
+        const int y = static_cast<int>(((frame_px.y + 0.5) * s - 0.5 + 0.5) / stride_);
+        if (x < 0 || y < 0 || x >= mask->size[3] || y >= mask->size[2]) return false;
+        return mask->ptr<float>(0, 0)[y * mask->size[3] + x] > 0 || mask->ptr<float>(0, 1)[y * mask->size[3] + x] > 0;
+      };
+      for (size_t i = 1; i < cand[0].size(); ++i) {
+        const ShaftPoint& q = cand[0][i];
+        if (!q.present || len < 1 || !on_mask(q.px)) continue;
+        if (std::abs((q.px - a).cross(d)) / len >= o_.min_instrument_offset_px) det.other_tips.push_back(q);
+      }
     }
     if (o_.compute_mask && mask) det.shaft_mask = UpsampleMask(*mask, s, nw, nh, bgr.size());
     return det;
@@ -306,11 +380,8 @@ std::map<std::string, std::string> ReadOnnxMetadata(const std::string& path) {
   return meta;
 }
 
-ShaftPoint DecodeHeatmap(const cv::Mat& heat, int r, double threshold) {
-  CV_Assert(heat.type() == CV_32F && !heat.empty());
-  double max_v = 0;
-  cv::Point max_p;
-  cv::minMaxLoc(heat, nullptr, &max_v, nullptr, &max_p);
+namespace {
+ShaftPoint DecodeAt(const cv::Mat& heat, int r, double threshold, double max_v, cv::Point max_p) {
   ShaftPoint p;
   p.confidence = Sigmoid(max_v);
   if (p.confidence < threshold) {
@@ -332,6 +403,34 @@ ShaftPoint DecodeHeatmap(const cv::Mat& heat, int r, double threshold) {
   p.px = {sx / sum, sy / sum};
   p.present = true;
   return p;
+}
+}  // namespace
+
+ShaftPoint DecodeHeatmap(const cv::Mat& heat, int r, double threshold) {
+  CV_Assert(heat.type() == CV_32F && !heat.empty());
+  double max_v = 0;
+  cv::Point max_p;
+  cv::minMaxLoc(heat, nullptr, &max_v, nullptr, &max_p);
+  return DecodeAt(heat, r, threshold, max_v, max_p);
+}
+
+std::vector<ShaftPoint> DecodeHeatmapPeaks(const cv::Mat& heat, int r, double threshold, double min_separation_cells,
+                                           int max_peaks) {
+  CV_Assert(heat.type() == CV_32F && !heat.empty());
+  std::vector<ShaftPoint> peaks;
+  cv::Mat allowed(heat.size(), CV_8U, cv::Scalar(255));
+  const int radius = std::max(1, static_cast<int>(std::ceil(min_separation_cells)));
+  while (static_cast<int>(peaks.size()) < max_peaks) {
+    double max_v = 0;
+    cv::Point max_p(-1, -1);
+    cv::minMaxLoc(heat, nullptr, &max_v, nullptr, &max_p, allowed);
+    if (max_p.x < 0) break;
+    const ShaftPoint p = DecodeAt(heat, r, threshold, max_v, max_p);
+    if (!p.present) break;
+    peaks.push_back(p);
+    cv::circle(allowed, max_p, radius, cv::Scalar(0), cv::FILLED);
+  }
+  return peaks;
 }
 
 std::unique_ptr<PixelDetector> MakePixelDetector(const DetectorOptions& o) {

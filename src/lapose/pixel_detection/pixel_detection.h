@@ -36,6 +36,13 @@ struct PixelDetection {
   // head or none was asked for. Only the region around the shaft is
   // upsampled (the rest is 0), which is what keeps it cheap at 1080p.
   cv::Mat shaft_mask;
+  // Tips of further instruments in view (heatmap models: other peaks of the
+  // tip heatmap above the threshold, at least min_instrument_separation_px
+  // from the tracked tip, on the network's shaft/head mask and at least
+  // min_instrument_offset_px from the tracked shaft's line), most confident
+  // first. `points` follow the most confident tip (see HeatmapDetector).
+  std::vector<ShaftPoint> other_tips;
+  int NumInstruments() const { return NumPresent() > 0 ? 1 + static_cast<int>(other_tips.size()) : 0; }
   int NumPresent() const;
   // The present points in order, and their numbers (0-4) among the five.
   // Stops at the first gap after point 1 is missing (a point list must
@@ -56,6 +63,12 @@ struct DetectorOptions {
   // 0 leaves OpenCV's default.
   int threads = 0;
   bool compute_mask = true;
+  // Two tip peaks closer than this (frame px) are one instrument.
+  double min_instrument_separation_px = 150.0;
+  // A further tip this close to the tracked shaft's line is the same instrument (px).
+  double min_instrument_offset_px = 60.0;
+  // At most this many instruments are looked for (1: no search for others).
+  int max_instruments = 2;
   // YOLO models carry no metadata: their input size and point spacing.
   int yolo_input_width = 640;
   int yolo_input_height = 640;
@@ -87,5 +100,10 @@ std::map<std::string, std::string> ReadOnnxMetadata(const std::string& path);
 // Heatmap decoding, exposed for tests: `heat` is one CV_32F logit map; the
 // result is in map cells (sub-cell), confidence = sigmoid(peak logit).
 ShaftPoint DecodeHeatmap(const cv::Mat& heat, int softargmax_radius, double threshold);
+// Up to max_peaks peaks above threshold, most confident first, each at least
+// min_separation_cells from those before it (greedy: the arg-max, then the
+// arg-max outside the discs already taken, ...), each decoded as above.
+std::vector<ShaftPoint> DecodeHeatmapPeaks(const cv::Mat& heat, int softargmax_radius, double threshold,
+                                           double min_separation_cells, int max_peaks);
 
 }  // namespace lapose

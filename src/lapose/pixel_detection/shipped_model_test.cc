@@ -43,13 +43,14 @@ TEST(ShippedModel, FindsTheShaftPointsOnFreshFrames) {
   DetectorOptions o;
   auto det = MakePixelDetector(o);
   EXPECT_DOUBLE_EQ(det->point_spacing_mm(), 10.0);
-  int with_tool = 0, detected = 0;
+  int with_tool = 0, detected = 0, several = 0;
   std::vector<double> err, perp;
   for (const auto& row : ds.rows()) {
     const cv::Mat bgr = cv::imread((dir / row.image).string());
     const PixelDetection d = det->Detect(bgr);
     if (row.NumPointsPresent() < 2) continue;
     ++with_tool;
+    several += d.NumInstruments() > 1;
     detected += d.NumPresent() >= 2;
     if (row.points[0].present && d.points[0].present)
       err.push_back(std::hypot(d.points[0].px.x - row.points[0].u_px, d.points[0].px.y - row.points[0].v_px));
@@ -71,6 +72,50 @@ TEST(ShippedModel, FindsTheShaftPointsOnFreshFrames) {
   EXPECT_GE(static_cast<double>(detected) / with_tool, 0.95);
   EXPECT_LE(err[err.size() / 2], 6.0);
   EXPECT_LE(perp[perp.size() / 2], 3.0);
+  EXPECT_EQ(several, 0);  // one instrument rendered: no second one reported
+
+  // Two instruments: each frame with the tool of a frame from the other
+  // sequence pasted in, mirrored left-right (its mask says where).
+  int pairs = 0, second_found = 0;
+  const auto& rows = ds.rows();
+  for (size_t n = 0; n < rows.size() / 2 * 4; ++n) {
+    const size_t i = n / 4, half = rows.size() / 2;
+    const GroundTruthRow& a = rows[i];
+    const GroundTruthRow& b = rows[half + (i + 3 * (n % 4)) % half];
+    if (a.NumPointsPresent() < 5 || b.NumPointsPresent() < 5) continue;
+    cv::Mat img = cv::imread((dir / a.image).string()), other = cv::imread((dir / b.image).string());
+    cv::Mat mask_a = cv::imread((dir / a.mask).string(), cv::IMREAD_UNCHANGED), mask_b = cv::imread((dir / b.mask).string(), cv::IMREAD_UNCHANGED);
+    cv::flip(other, other, 1);
+    cv::flip(mask_b, mask_b, 1);
+    const cv::Mat paste = (mask_b != 0) & (mask_a == 0);
+    if (cv::countNonZero(paste) < 2000 || cv::countNonZero(mask_b & mask_a) > 0) continue;  // tools apart
+    const cv::Point2d tip_a(a.points[0].u_px, a.points[0].v_px), tip_b(img.cols - 1 - b.points[0].u_px, b.points[0].v_px);
+    // Tips closer than the detector's instrument separation (150 px) are
+    // not told apart (documented limit).
+    if (cv::norm(tip_a - tip_b) < 250) continue;
+    other.copyTo(img, paste);
+    ++pairs;
+    const PixelDetection d = det->Detect(img);
+    ASSERT_TRUE(d.points[0].present);
+    const bool tracks_a = cv::norm(d.points[0].px - tip_a) < cv::norm(d.points[0].px - tip_b);
+    if (d.NumInstruments() > 1) {
+      ++second_found;
+      EXPECT_LT(cv::norm(d.other_tips[0].px - (tracks_a ? tip_b : tip_a)), 25.0);
+    }
+    // The tracked instrument's points stay on its own midline.
+    const cv::Point2d p1 = tracks_a ? tip_a : tip_b;
+    const cv::Point2d p2 = tracks_a ? cv::Point2d(a.points[1].u_px, a.points[1].v_px)
+                                    : cv::Point2d(img.cols - 1 - b.points[1].u_px, b.points[1].v_px);
+    const cv::Point2d u = (p2 - p1) / cv::norm(p2 - p1);
+    for (int k = 0; k < 5; ++k)
+      if (d.points[k].present) {
+        EXPECT_LT(std::abs((d.points[k].px - p1).cross(u)), 30.0) << "point " << k + 1 << " pair " << i;
+      }
+  }
+  RecordProperty("two_instrument_frames", pairs);
+  RecordProperty("second_instrument_found", second_found);
+  ASSERT_GE(pairs, 4);
+  EXPECT_GE(2 * second_found, pairs);  // measured: 9 of 11
   // Tool-free frame: a plain render of the same scene without the tool.
   g.appearance.tool_absent_probability = 1.0;
   g.frames = 6;

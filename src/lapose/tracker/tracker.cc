@@ -5,6 +5,7 @@
 #include <cmath>
 #include <exception>
 #include <memory>
+#include <cstdio>
 #include <mutex>
 #include <thread>
 
@@ -145,6 +146,7 @@ Json TrackSummary::ToJson() const {
           {"dropped_per_queue", dropped_per_queue},
           {"frames_with_pose", frames_with_pose},
           {"frames_held", frames_held},
+          {"frames_with_several_instruments", frames_with_several_instruments},
           {"unreadable_frames", unreadable_frames},
           {"elapsed_s", elapsed_s},
           {"fps", fps},
@@ -306,6 +308,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
     r.capture_us = w.capture_us;
     r.input_time_s = w.frame.time_s;
     r.points = w.detection.points;
+    r.instruments = w.detection.NumInstruments();
     r.start_us = w.start_us;
     r.end_us = w.end_us;
     const GeometryResult& g = w.geo.result;
@@ -352,6 +355,14 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
         tip_filter.Reset();
         axis_filter.Reset();
       }
+    }
+    if (r.instruments > 1) {
+      const cv::Point2d& q = w.detection.other_tips.front().px;
+      char note[160];
+      std::snprintf(note, sizeof(note), "%d instruments in view: tracking the one with the most confident tip (another tip at %.0f, %.0f px)",
+                    r.instruments, q.x, q.y);
+      r.reason = r.reason.empty() ? note : r.reason + "; " + note;
+      ++summary.frames_with_several_instruments;
     }
     r.latency_ms = (now_us() - w.capture_us) / 1000.0;
     ++summary.frames_processed;

@@ -64,6 +64,9 @@ struct TrackRecord {
   Eigen::Vector3d tip_in_cam_mm = Eigen::Vector3d::Zero();
   Eigen::Vector3d axis_in_cam = Eigen::Vector3d::Zero();
   double confidence = 0;    // mean confidence of the detected points when ok
+  // Instruments the detector saw (0, 1, 2, ...); with more than one the
+  // tracked one is that with the most confident tip, and `reason` says so.
+  int instruments = 0;
   double point_residual_px = -1;
   std::array<ShaftPoint, 5> points;
   bool has_edges = false;
@@ -78,6 +81,7 @@ struct TrackRecord {
 
 struct TrackSummary {
   int64_t frames_read = 0, frames_processed = 0, frames_dropped = 0, frames_with_pose = 0, frames_held = 0;
+  int64_t frames_with_several_instruments = 0;
   int64_t unreadable_frames = 0;
   std::vector<int64_t> dropped_per_queue;  // before detect, contour, edges, pose
   double elapsed_s = 0, fps = 0;

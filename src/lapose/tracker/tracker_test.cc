@@ -60,6 +60,8 @@ class LookupDetector final : public PixelDetector {
       if (gt.points[k].present) d.points[k] = {{gt.points[k].u_px, gt.points[k].v_px}, 0.9, true};
     table_[Key(bgr)] = d;
   }
+  // A second instrument's tip in this frame (the table entry must exist).
+  void AddOtherTip(const cv::Mat& bgr, const cv::Point2d& px) { table_.at(Key(bgr)).other_tips.push_back({px, 0.5, true}); }
   PixelDetection Detect(const cv::Mat& bgr) override {
     auto it = table_.find(Key(bgr));
     return it == table_.end() ? PixelDetection() : it->second;
@@ -174,6 +176,26 @@ TEST(Tracker, ReportsFramesWithoutToolOrWithAnotherSizeAndHoldsTheLastPose) {
   EXPECT_FALSE(recs[2].has_pose);
   EXPECT_EQ(recs[3].status, "no_tool");  // the lookup has no entry for a resized frame
   EXPECT_EQ(s.frames_held, 1);
+}
+
+TEST(Tracker, SaysSoWhenSeveralInstrumentsAreInView) {
+  const Scene& sc = TestScene();
+  auto det = std::make_unique<LookupDetector>();
+  for (const auto& f : sc.frames) det->Add(f.bgr, f.gt);
+  det->AddOtherTip(sc.frames[0].bgr, {300, 200});
+  Tracker t(TestOptions("offline"), sc.camera, std::move(det));
+  auto src = MemoryFrameSource({sc.frames[0].bgr, sc.frames[1].bgr}, 30.0);
+  std::vector<TrackRecord> recs;
+  const TrackSummary s = t.Run(*src, [&](const TrackRecord& r, const cv::Mat&) { recs.push_back(r); });
+  ASSERT_EQ(recs.size(), 2u);
+  EXPECT_EQ(recs[0].status, "ok");  // the tracked instrument still gets its pose
+  EXPECT_EQ(recs[0].instruments, 2);
+  EXPECT_NE(recs[0].reason.find("2 instruments in view"), std::string::npos) << recs[0].reason;
+  EXPECT_NE(recs[0].reason.find("300, 200"), std::string::npos) << recs[0].reason;
+  EXPECT_EQ(recs[1].instruments, 1);
+  EXPECT_TRUE(recs[1].reason.empty()) << recs[1].reason;
+  EXPECT_EQ(s.frames_with_several_instruments, 1);
+  EXPECT_NE(TrackCsvRow(recs[0]).find(",2,\""), std::string::npos) << TrackCsvRow(recs[0]);
 }
 
 TEST(Tracker, SinkErrorsStopTheRunAndReachTheCaller) {
