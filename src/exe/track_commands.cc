@@ -105,12 +105,12 @@ class OutputSink {
 
 void PrintSummary(const TrackSummary& s, const char* who) {
   std::fprintf(stderr,
-               "%s: frames read %lld, processed %lld, dropped %lld, with pose %lld (held %lld), unreadable %lld\n"
+               "%s: frames read %lld, processed %lld, dropped %lld, with pose %lld (tracked %lld), held %lld, unreadable %lld\n"
                "%s: %.1f fps over %.1f s; latency p50 %.1f ms, p95 %.1f ms; stage medians (ms): detect %.2f, "
                "contour %.2f, edges %.2f, tip+pose %.2f\n",
                who, static_cast<long long>(s.frames_read), static_cast<long long>(s.frames_processed),
                static_cast<long long>(s.frames_dropped), static_cast<long long>(s.frames_with_pose),
-               static_cast<long long>(s.frames_held), static_cast<long long>(s.unreadable_frames), who, s.fps,
+               static_cast<long long>(s.frames_tracked), static_cast<long long>(s.frames_held), static_cast<long long>(s.unreadable_frames), who, s.fps,
                s.elapsed_s, s.latency_p50_ms, s.latency_p95_ms, s.detect_ms, s.contour_ms, s.edges_ms, s.tip_pose_ms);
   if (s.frames_with_several_instruments > 0)
     std::fprintf(stderr, "%s: %lld frames had more than one instrument in view; each tracked the one with the most "
@@ -191,6 +191,10 @@ int RunTrack(int argc, char** argv) {
   app.add_option("--pace-fps", o.pace_fps,
                  "replay a file at this rate (live mode default: the file's fps; 0 = as fast as read)");
   app.add_option("--queue-capacity", o.queue_capacity, "frames per queue between stages")->capture_default_str();
+  app.add_option("--predict-frames", o.predict_from_last_pose_frames,
+                 "where the detector finds no instrument, predict its points from the last pose for up to N frames "
+                 "and measure the pose around them (status 'tracked'; 0: off)")
+      ->capture_default_str();
   app.add_option("--hold-frames", o.hold_last_good_frames, "repeat the last good pose (flagged 'held') for N frames")
       ->capture_default_str();
   app.add_flag("--filter", o.filter, "One-Euro filter on tip and axis (off by default)");

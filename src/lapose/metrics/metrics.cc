@@ -148,7 +148,7 @@ std::vector<Trajectory> LoadPoseFile(const std::string& path) {
       t.t_s.push_back(j["time_s"].get<double>());
       t.status.push_back(j["status"].get<std::string>());
       t.frame.push_back(j.value("input_index", static_cast<int64_t>(t.frame.size())));
-      const bool pose = t.status.back() == "ok" && j.contains("tip_in_cam_mm");
+      const bool pose = (t.status.back() == "ok" || t.status.back() == "tracked") && j.contains("tip_in_cam_mm");
       t.has_pose.push_back(pose);
       t.tip_mm.push_back(pose ? Eigen::Vector3d(j["tip_in_cam_mm"][0], j["tip_in_cam_mm"][1], j["tip_in_cam_mm"][2])
                               : Eigen::Vector3d::Zero());
@@ -183,7 +183,7 @@ std::vector<Trajectory> LoadPoseFile(const std::string& path) {
       t.status.push_back(v[col["status"]]);
       t.frame.push_back(col.count("input_index") ? static_cast<int64_t>(ParseNumber(v[col["input_index"]], where))
                                                  : static_cast<int64_t>(t.frame.size()));
-      const bool pose = t.status.back() == "ok" && !v[col["tip_x_mm"]].empty();
+      const bool pose = (t.status.back() == "ok" || t.status.back() == "tracked") && !v[col["tip_x_mm"]].empty();
       t.has_pose.push_back(pose);
       t.tip_mm.push_back(pose ? Eigen::Vector3d(ParseNumber(v[col["tip_x_mm"]], where + " tip_x_mm"),
                                                 ParseNumber(v[col["tip_y_mm"]], where + " tip_y_mm"),

@@ -132,7 +132,7 @@ std::string StatusStrip(const std::string& id, const Trajectory& t) {
   const size_t n = t.t_s.size();
   for (size_t i = 0; i < n; ++i) {
     const std::string& s = t.status[i];
-    const char* col = s == "ok" ? "#2ca02c" : s == "held" ? "#ffbf00" : s == "no_tool" ? "#aaaaaa" : "#d62728";
+    const char* col = s == "ok" || s == "tracked" ? "#2ca02c" : s == "held" ? "#ffbf00" : s == "no_tool" ? "#aaaaaa" : "#d62728";
     o << "<rect x=\"" << 4 + (w - 8.0) * i / n << "\" y=\"22\" width=\"" << std::max(1.0, (w - 8.0) / n) + 0.2
       << "\" height=\"30\" fill=\"" << col << "\"/>";
   }

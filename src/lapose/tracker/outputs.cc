@@ -115,7 +115,7 @@ void DrawTrackOverlay(cv::Mat& img, const TrackRecord& r, const CameraModel& cam
     // The estimated axis, projected: 40 mm from the tip toward the handle.
     const Eigen::Vector3d a = r.tip_in_cam_mm, b = r.tip_in_cam_mm + 40.0 * r.axis_in_cam;
     if (a.z() > 1 && b.z() > 1) {
-      const cv::Scalar colour = r.status == "ok" ? cv::Scalar(60, 60, 255) : cv::Scalar(160, 160, 160);
+      const cv::Scalar colour = r.status == "ok" || r.status == "tracked" ? cv::Scalar(60, 60, 255) : cv::Scalar(160, 160, 160);
       cv::line(img, P(camera.Project(a)), P(camera.Project(b)), colour, thick, cv::LINE_AA, 4);
       cv::circle(img, P(camera.Project(a)), static_cast<int>(9 * scale * 16), colour, thick, cv::LINE_AA, 4);
     }

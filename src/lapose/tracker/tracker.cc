@@ -71,6 +71,7 @@ void TrackerOptions::Check() const {
   if (queue_capacity < 1 || queue_capacity > 64) throw InputError("--queue-capacity must be in 1..64");
   if (!(pace_fps >= 0)) throw InputError("--pace-fps must be >= 0");
   if (hold_last_good_frames < 0) throw InputError("--hold-frames must be >= 0");
+  if (predict_from_last_pose_frames < 0) throw InputError("--predict-frames must be >= 0");
   if (!(filter_min_cutoff_hz > 0 && filter_beta >= 0 && filter_d_cutoff_hz > 0))
     throw InputError("filter: need min_cutoff_hz > 0, beta >= 0, d_cutoff_hz > 0");
   detector.Check();
@@ -82,6 +83,7 @@ Json TrackerOptions::ToJson() const {
           {"queue_capacity", queue_capacity},
           {"pace_fps", pace_fps},
           {"hold_last_good_frames", hold_last_good_frames},
+          {"predict_from_last_pose_frames", predict_from_last_pose_frames},
           {"filter", {{"enabled", filter}, {"min_cutoff_hz", filter_min_cutoff_hz}, {"beta", filter_beta},
                       {"d_cutoff_hz", filter_d_cutoff_hz}}},
           {"detector", {{"model", detector.model}, {"format", detector.format},
@@ -104,6 +106,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
   f.Get("queue_capacity", &queue_capacity);
   f.Get("pace_fps", &pace_fps);
   f.Get("hold_last_good_frames", &hold_last_good_frames);
+  f.Get("predict_from_last_pose_frames", &predict_from_last_pose_frames);
   f.GetObject("filter", [&](const Json& s, const std::string& w) {
     JsonFields g(s, w);
     g.Get("enabled", &filter);
@@ -146,6 +149,7 @@ Json TrackSummary::ToJson() const {
           {"dropped_per_queue", dropped_per_queue},
           {"frames_with_pose", frames_with_pose},
           {"frames_held", frames_held},
+          {"frames_tracked", frames_tracked},
           {"frames_with_several_instruments", frames_with_several_instruments},
           {"unreadable_frames", unreadable_frames},
           {"elapsed_s", elapsed_s},
@@ -295,11 +299,40 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
   TrackRecord last_good;
   bool have_last_good = false;
   int64_t since_good = 0;
+  // The last pose measured from detected points (unfiltered), for predicting
+  // the points of a frame where the detector finds none. Kept on this
+  // stage's thread, in frame order, so offline runs are deterministic.
+  bool have_measured = false;
+  int64_t measured_frame = 0;
+  Eigen::Vector3d measured_tip, measured_axis;
+  const double predict_spacing_mm = impl_->detector->point_spacing_mm();
   std::thread pose = stage(q_pose, nullptr, 3, "pose", true, [&](Work& w) {
     if (!w.failed && !GeometryTipPoseStage(impl_->camera, o.geometry, &w.geo)) {
       w.failed = true;
       w.failed_stage = w.geo.result.failed_stage;
       w.reason = w.geo.result.reason;
+    }
+    bool tracked = false;
+    if (w.failed && w.failed_stage == "detect" && w.detection.NumPresent() == 0 && w.frame.bgr.size() == calib_size &&
+        have_measured && w.frame_id - measured_frame <= o.predict_from_last_pose_frames) {
+      GeometryWork g;
+      for (int k = 0; k < 5; ++k) {
+        const Eigen::Vector3d p = measured_tip + (k * predict_spacing_mm) * measured_axis;
+        if (p.z() <= 1) break;
+        const cv::Point2d q = impl_->camera.Project(p);
+        if (q.x < 0 || q.y < 0 || q.x > calib_size.width - 1 || q.y > calib_size.height - 1) break;
+        g.points.push_back(q);
+        g.point_index.push_back(k);
+      }
+      // The predicted points are at the true spacing: the width bound and
+      // the pair choice by reprojection apply.
+      g.spacing_mm = predict_spacing_mm;
+      if (g.points.size() >= 2 && GeometryContourStage(w.frame.bgr, cv::Mat(), o.geometry, &g) &&
+          GeometryEdgeStage(o.geometry, &g) && GeometryTipPoseStage(impl_->camera, o.geometry, &g)) {
+        w.geo = std::move(g);
+        w.failed = false;
+        tracked = true;
+      }
     }
     w.end_us[3] = now_us();
     TrackRecord r;
@@ -323,7 +356,15 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
       r.right = g.edges.right;
     }
     if (!w.failed && g.ok) {
-      r.status = "ok";
+      r.status = tracked ? "tracked" : "ok";
+      if (tracked)
+        r.reason = "no instrument detected: points predicted from the pose of frame " + std::to_string(measured_frame);
+      else {
+        have_measured = true;
+        measured_frame = w.frame_id;
+        measured_tip = g.pose.tip_in_cam_mm;
+        measured_axis = g.pose.axis_in_cam;
+      }
       r.has_pose = true;
       r.tip_in_cam_mm = g.pose.tip_in_cam_mm;
       r.axis_in_cam = g.pose.axis_in_cam;
@@ -366,7 +407,8 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
     }
     r.latency_ms = (now_us() - w.capture_us) / 1000.0;
     ++summary.frames_processed;
-    summary.frames_with_pose += r.status == "ok";
+    summary.frames_with_pose += r.status == "ok" || r.status == "tracked";
+    summary.frames_tracked += r.status == "tracked";
     summary.frames_held += r.status == "held";
     latency.push_back(r.latency_ms);
     t_det.push_back(r.detect_ms);

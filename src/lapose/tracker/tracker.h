@@ -39,6 +39,13 @@ struct TrackerOptions {
   // A frame without a pose repeats the last good pose for up to this many
   // frames, flagged status "held" (the paper's Sec. IV-C); 0: never.
   int hold_last_good_frames = 0;
+  // Region of interest from the previous pose: when the detector finds no
+  // instrument in a frame, the points are predicted from the last pose
+  // measured from detected points (its axis projected at the point spacing),
+  // up to this many frames after it, and contour, edges, tip and pose run on
+  // this frame around them. A pose found so is measured from this frame's
+  // edges; status "tracked". 0: never (the detector alone decides).
+  int predict_from_last_pose_frames = 3;
   // One-Euro filter on the tip and axis (Casiez et al. 2012); off by default
   // and off for evaluation, which must see raw per-frame poses.
   bool filter = false;
@@ -58,7 +65,7 @@ struct TrackRecord {
   int64_t input_index = 0;  // position in the input
   int64_t capture_us = 0;   // steady clock at capture, relative to the run's start
   double input_time_s = 0;
-  std::string status;       // ok, held, no_pose, no_tool
+  std::string status;       // ok, tracked, held, no_pose, no_tool
   std::string reason;       // why not ok
   bool has_pose = false;    // tip/axis below are meaningful (ok or held)
   Eigen::Vector3d tip_in_cam_mm = Eigen::Vector3d::Zero();
@@ -82,6 +89,7 @@ struct TrackRecord {
 struct TrackSummary {
   int64_t frames_read = 0, frames_processed = 0, frames_dropped = 0, frames_with_pose = 0, frames_held = 0;
   int64_t frames_with_several_instruments = 0;
+  int64_t frames_tracked = 0;  // pose from points predicted by the previous pose (status "tracked")
   int64_t unreadable_frames = 0;
   std::vector<int64_t> dropped_per_queue;  // before detect, contour, edges, pose
   double elapsed_s = 0, fps = 0;

@@ -198,6 +198,34 @@ TEST(Tracker, SaysSoWhenSeveralInstrumentsAreInView) {
   EXPECT_NE(TrackCsvRow(recs[0]).find(",2,\""), std::string::npos) << TrackCsvRow(recs[0]);
 }
 
+TEST(Tracker, PredictsThePointsFromThePreviousPoseWhenTheDetectorMissesAFrame) {
+  const Scene& sc = TestScene();
+  // The same frame again with one pixel changed: the lookup detector finds
+  // nothing there, the tool has not moved.
+  cv::Mat missed = sc.frames[0].bgr.clone();
+  missed.at<cv::Vec3b>(0, 0)[0] ^= 1;
+  cv::Mat empty(sc.frames[0].bgr.size(), CV_8UC3, cv::Scalar(90, 120, 90));
+  for (int predict : {3, 0}) {
+    TrackerOptions o = TestOptions("offline");
+    o.predict_from_last_pose_frames = predict;
+    TrackSummary s;
+    const auto recs = RunOn(o, {sc.frames[0].bgr, missed, empty}, &s);
+    ASSERT_EQ(recs.size(), 3u);
+    ASSERT_EQ(recs[0].status, "ok");
+    EXPECT_EQ(recs[2].status, "no_tool");  // nothing there to measure: no pose is made up
+    if (predict == 0) {
+      EXPECT_EQ(recs[1].status, "no_tool");
+      continue;
+    }
+    ASSERT_EQ(recs[1].status, "tracked") << recs[1].reason;
+    EXPECT_NE(recs[1].reason.find("pose of frame 0"), std::string::npos) << recs[1].reason;
+    EXPECT_LT((recs[1].tip_in_cam_mm - sc.frames[0].gt.tip_in_cam_mm).norm(), 1.0);
+    EXPECT_LT(std::acos(std::min(1.0, recs[1].axis_in_cam.dot(sc.frames[0].gt.axis_in_cam))) * 180 / M_PI, 1.0);
+    EXPECT_EQ(s.frames_tracked, 1);
+    EXPECT_EQ(s.frames_with_pose, 2);
+  }
+}
+
 TEST(Tracker, SinkErrorsStopTheRunAndReachTheCaller) {
   const Scene& sc = TestScene();
   auto det = std::make_unique<LookupDetector>();
