@@ -34,6 +34,8 @@ void ContourOptions::Check() const {
   if (!(canny_low > 0 && canny_high >= canny_low)) throw InputError("contour: need 0 < canny_low <= canny_high");
   if (!(roi_margin_px >= 0)) throw InputError("contour.roi_margin_px must be >= 0");
   if (!(saturation_eps > 0)) throw InputError("contour.saturation_eps must be > 0 (grey levels)");
+  if (!(second_chance_canny_low > 0 && second_chance_canny_high >= second_chance_canny_low))
+    throw InputError("contour: need 0 < second_chance_canny_low <= second_chance_canny_high");
 }
 
 ContourDetector::ContourDetector(const ContourOptions& options) : o_(options) { o_.Check(); }
@@ -135,8 +137,8 @@ void ContourDetector::AddBrightnessEdges(const cv::Mat& grey, ContourResult* con
   cv::medianBlur(grey(padded), blur, o_.median_ksize);
   blur.convertTo(low, -1, o_.blend_low, 0);
   blur.convertTo(high, -1, o_.blend_high, 0);
-  cv::Canny(low, e1, o_.canny_low, o_.canny_high);
-  cv::Canny(high, e2, o_.canny_low, o_.canny_high);
+  cv::Canny(low, e1, o_.second_chance_canny_low, o_.second_chance_canny_high);
+  cv::Canny(high, e2, o_.second_chance_canny_low, o_.second_chance_canny_high);
   cv::bitwise_or(e1, e2, e1);
   cv::Mat dst = contour->edges(roi);
   cv::bitwise_or(dst, e1(cv::Rect(roi.tl() - padded.tl(), roi.size())), dst);

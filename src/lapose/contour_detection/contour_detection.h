@@ -64,6 +64,13 @@ struct ContourOptions {
   // Filter the colour maps at half size (see contour_detection.cc): 6× faster,
   // same pose accuracy on the standard benchmark (docs/geometry-pipeline.md).
   bool chroma_half_resolution = true;
+  // AddBrightnessEdges' Canny thresholds: lower than the paper's, because the
+  // edges it must find are faint (a grey shaft's shaded rim 10-20 grey levels
+  // above the black box floor). Benchmark, 300 frames: 30/60 gave a pose on
+  // every frame at mean depth error 1.92 mm; 120/130 on 95 % (1.94 mm);
+  // 60/120 2.09 mm; 15/30 1.96 mm.
+  double second_chance_canny_low = 30.0;
+  double second_chance_canny_high = 60.0;
   // Below this median chroma (|a| + |b|, Lab units) in the box the
   // surroundings are grey or black and kCannyChroma uses kCannyFast's edges.
   double min_median_chroma = 6.0;
@@ -97,8 +104,9 @@ class ContourDetector {
   // learned mask (see segmentation_band_px).
   ContourResult ProcessSegmentation(const cv::Mat& bgr, const cv::Mat& shaft_mask,
                                     const std::vector<cv::Point2d>& points, const cv::Mat& grey = cv::Mat()) const;
-  // kCannyChroma's second chance: OR kCannyFast's brightness edges, over the
-  // same box, into `contour` (from the grey frame alone). The edge stage calls
+  // kCannyChroma's second chance: OR brightness edges (kCannyFast's filtering,
+  // second_chance_canny_* thresholds), over the same box, into `contour`
+  // (from the grey frame alone). The edge stage calls
   // it when the chroma edges hold no shaft-wide pair: a grey shaft against
   // an achromatic part of the scene (the dark box floor, a grey wall) has a
   // brightness edge and no chroma edge there.

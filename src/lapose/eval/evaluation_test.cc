@@ -59,26 +59,35 @@ TEST(Geometry, PointReprojectionResidualFlagsInconsistentPoses) {
 }
 
 TEST(Geometry, LearnedMaskWidthRefusesTheSpecularStripesPair) {
-  // A dark grey shaft (60 px wide) against a slightly darker floor leaves no
-  // edge; its bright specular stripe (16 px) leaves two strong ones. Without
+  // A dark grey shaft (60 px wide) over a darker floor leaves weak edges or
+  // none; its bright specular stripe (16 px) leaves two strong ones. Without
   // the spacing, the only width bound is the learned mask's.
   CameraModel cam = CameraModel::FromHorizontalFov(1920, 1080, 70);
-  cv::Mat img(1080, 1920, CV_8UC3, cv::Scalar(8, 8, 8));
-  cv::rectangle(img, cv::Rect(0, 470, 1300, 60), cv::Scalar(16, 16, 16), cv::FILLED);
-  cv::rectangle(img, cv::Rect(0, 492, 1300, 16), cv::Scalar(230, 230, 230), cv::FILLED);
-  cv::Mat mask(img.size(), CV_8U, cv::Scalar(0));
+  cv::Mat mask(1080, 1920, CV_8U, cv::Scalar(0));
   cv::rectangle(mask, cv::Rect(0, 474, 1300, 52), cv::Scalar(255), cv::FILLED);  // a little narrow, as learned masks are
   const std::vector<cv::Point2d> pts = {{1200, 500}, {1000, 500}, {800, 500}, {600, 500}, {400, 500}};
-  GeometryPipelineOptions o;
-  o.mask_width_floor = 0;
-  const GeometryResult free = RunGeometry(img, pts, cam, o, {}, 0.0, mask);
-  ASSERT_TRUE(free.edges.ok);  // the stripe's pair: a shaft 16 px wide, far too deep
-  EXPECT_LT(std::abs(free.edges.left.tip_px.y - free.edges.right.tip_px.y), 25);
-  o.mask_width_floor = 0.75;
-  const GeometryResult floored = RunGeometry(img, pts, cam, o, {}, 0.0, mask);
-  EXPECT_FALSE(floored.ok);
-  EXPECT_EQ(floored.failed_stage, "edges");
-  EXPECT_NE(floored.reason.find("39 px wide"), std::string::npos) << floored.reason;  // 0.75 x 52 px
+  for (const int shaft_grey : {16, 9}) {
+    cv::Mat img(1080, 1920, CV_8UC3, cv::Scalar(8, 8, 8));
+    cv::rectangle(img, cv::Rect(0, 470, 1300, 60), cv::Scalar::all(shaft_grey), cv::FILLED);
+    cv::rectangle(img, cv::Rect(0, 492, 1300, 16), cv::Scalar(230, 230, 230), cv::FILLED);
+    GeometryPipelineOptions o;
+    o.mask_width_floor = 0;
+    const GeometryResult free = RunGeometry(img, pts, cam, o, {}, 0.0, mask);
+    ASSERT_TRUE(free.edges.ok);  // the stripe's pair: a shaft 16 px wide, far too deep
+    EXPECT_LT(std::abs(free.edges.left.tip_px.y - free.edges.right.tip_px.y), 25);
+    o.mask_width_floor = 0.75;
+    const GeometryResult floored = RunGeometry(img, pts, cam, o, {}, 0.0, mask);
+    if (shaft_grey == 16) {
+      // 8 grey levels above the floor: the brightness second chance finds the shaft's own edges.
+      ASSERT_TRUE(floored.edges.ok) << floored.reason;
+      EXPECT_NEAR(std::abs(floored.edges.left.tip_px.y - floored.edges.right.tip_px.y), 60, 3);
+    } else {
+      // 1 grey level: nothing to find; refused, not the stripe.
+      EXPECT_FALSE(floored.ok);
+      EXPECT_EQ(floored.failed_stage, "edges");
+      EXPECT_NE(floored.reason.find("39 px wide"), std::string::npos) << floored.reason;  // 0.75 x 52 px
+    }
+  }
 }
 
 TEST(Geometry, NoPointsOrNoToolGiveNoPoseWithAReason) {
