@@ -87,7 +87,10 @@ Json TrackerOptions::ToJson() const {
           {"filter", {{"enabled", filter}, {"min_cutoff_hz", filter_min_cutoff_hz}, {"beta", filter_beta},
                       {"d_cutoff_hz", filter_d_cutoff_hz}}},
           {"detector", {{"model", detector.model}, {"format", detector.format},
-                        {"confidence_threshold", detector.confidence_threshold}, {"threads", detector.threads}}},
+                        {"confidence_threshold", detector.confidence_threshold}, {"threads", detector.threads},
+                        {"max_instruments", detector.max_instruments},
+                        {"min_instrument_separation_px", detector.min_instrument_separation_px},
+                        {"min_instrument_offset_px", detector.min_instrument_offset_px}}},
           {"contour", ContourVariantName(geometry.contour.variant)},
           {"edges", {{"theta_rotate_deg", geometry.edges.theta_rotate_deg},
                      {"theta_rotate_step_deg", geometry.edges.theta_rotate_step_deg},
@@ -121,6 +124,9 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
     g.Get("format", &detector.format);
     g.Get("confidence_threshold", &detector.confidence_threshold);
     g.Get("threads", &detector.threads);
+    g.Get("max_instruments", &detector.max_instruments);
+    g.Get("min_instrument_separation_px", &detector.min_instrument_separation_px);
+    g.Get("min_instrument_offset_px", &detector.min_instrument_offset_px);
     g.Finish();
   });
   std::string contour = ContourVariantName(geometry.contour.variant);

@@ -226,6 +226,25 @@ TEST(Tracker, PredictsThePointsFromThePreviousPoseWhenTheDetectorMissesAFrame) {
   }
 }
 
+TEST(TrackerOptions, PrintedConfigReadsBackToTheSameOptions) {
+  TrackerOptions o;
+  o.mode = "offline";
+  o.predict_from_last_pose_frames = 7;
+  o.hold_last_good_frames = 2;
+  o.detector.max_instruments = 1;
+  o.detector.min_instrument_offset_px = 44;
+  o.geometry.mask_width_floor = 0.5;
+  TrackerOptions back;
+  back.UpdateFromJson(o.ToJson(), "test");
+  EXPECT_EQ(back.ToJson().dump(), o.ToJson().dump());
+  EXPECT_EQ(back.predict_from_last_pose_frames, 7);
+  EXPECT_EQ(back.detector.max_instruments, 1);
+  EXPECT_DOUBLE_EQ(back.geometry.mask_width_floor, 0.5);
+  Json bad = o.ToJson();
+  bad["predict_frames"] = 3;  // not a key: refused by name
+  EXPECT_THROW(back.UpdateFromJson(bad, "test"), InputError);
+}
+
 TEST(Tracker, SinkErrorsStopTheRunAndReachTheCaller) {
   const Scene& sc = TestScene();
   auto det = std::make_unique<LookupDetector>();
