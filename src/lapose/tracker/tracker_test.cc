@@ -87,6 +87,12 @@ struct Scene {
 };
 const Scene& TestScene() {
   static Scene s = [] {
+#if defined(__SANITIZE_THREAD__)
+    // OpenCV's worker pool (TBB) is not instrumented: ThreadSanitizer cannot
+    // see its synchronisation and reports races inside it. Run it inline, so
+    // that every access the tracker's own threads make is checked.
+    cv::setNumThreads(0);
+#endif
     Scene sc;
     sc.frames = CleanTestFrames(14, 77, &sc.camera);
     return sc;
