@@ -123,6 +123,11 @@ bool AllDigits(const std::string& s) {
 
 }  // namespace
 
+std::unique_ptr<FrameSource> CameraFrameSource(cv::VideoCapture capture, const std::string& what) {
+  if (!capture.isOpened()) throw InputError(what + ": the capture is not open");
+  return std::make_unique<VideoSource>(std::move(capture), what, true);
+}
+
 std::unique_ptr<FrameSource> OpenFrameSource(const std::string& spec, int dataset_camera) {
   if (spec.empty()) throw InputError("--input: empty");
   if (AllDigits(spec) || spec.rfind("/dev/video", 0) == 0) {
@@ -132,7 +137,7 @@ std::unique_ptr<FrameSource> OpenFrameSource(const std::string& spec, int datase
     if (!cap.isOpened())
       throw InputError("--input " + spec + ": cannot open the camera (V4L2); check that it exists (ls /dev/video*) "
                        "and that no other program holds it");
-    return std::make_unique<VideoSource>(std::move(cap), "camera " + spec, true);
+    return CameraFrameSource(std::move(cap), "camera " + spec);
   }
   if (!fs::exists(spec)) throw InputError("--input '" + spec + "': no such file or folder");
   if (fs::is_directory(spec)) {

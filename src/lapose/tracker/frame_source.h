@@ -5,6 +5,7 @@
 
 #include <memory>
 #include <opencv2/core.hpp>
+#include <opencv2/videoio.hpp>
 #include <string>
 #include <vector>
 
@@ -39,6 +40,13 @@ class FrameSource {
 // folder (then `dataset_camera` picks the scope). Throws InputError on
 // anything that cannot be opened, saying what was tried.
 std::unique_ptr<FrameSource> OpenFrameSource(const std::string& spec, int dataset_camera = 0);
+
+// An opened capture read as a live camera: empty grabs are counted and
+// retried, and a run of 30 of them (the camera was unplugged) ends the input
+// with the reason "the camera stopped delivering frames". OpenFrameSource
+// uses it for V4L2 devices; tests give it a video file, whose end looks to
+// it exactly like a camera that vanished.
+std::unique_ptr<FrameSource> CameraFrameSource(cv::VideoCapture capture, const std::string& what);
 
 // Frames in memory, replayed `loops` times (benchmarks).
 std::unique_ptr<FrameSource> MemoryFrameSource(std::vector<cv::Mat> frames, double fps, int loops = 1);

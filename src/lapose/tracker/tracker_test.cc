@@ -297,6 +297,36 @@ TEST(FrameSource, RefusesWhatItCannotOpenAndSurvivesATruncatedVideo) {
   fs::remove_all(dir);
 }
 
+TEST(Tracker, ACameraThatStopsDeliveringEndsTheRunWithTheReason) {
+  // A video file read as a camera: at its end every grab comes back empty,
+  // exactly as from an unplugged V4L2 device.
+  const fs::path dir = fs::temp_directory_path() / "lapose_camera_gone_test";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string video = (dir / "camera.avi").string();
+  {
+    cv::VideoWriter w(video, cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 30, cv::Size(320, 240));
+    ASSERT_TRUE(w.isOpened());
+    for (int i = 0; i < 12; ++i) w.write(cv::Mat(240, 320, CV_8UC3, cv::Scalar(i * 10, 90, 160)));
+  }
+  auto source = CameraFrameSource(cv::VideoCapture(video, cv::CAP_FFMPEG), "camera (test)");
+  EXPECT_TRUE(source->is_camera());
+  const Scene& sc = TestScene();
+  Tracker t(TestOptions("live"), sc.camera, std::make_unique<LookupDetector>());
+  int64_t records = 0;
+  const TrackSummary s = t.Run(*source, [&](const TrackRecord& r, const cv::Mat&) {
+    ++records;
+    EXPECT_FALSE(r.has_pose);  // 320x240 frames against a 1080p calibration: refused, not guessed
+  });
+  EXPECT_EQ(s.end_reason, "the camera stopped delivering frames");
+  EXPECT_EQ(s.frames_read, 12);
+  EXPECT_EQ(s.unreadable_frames, 30);  // the empty grabs it waited through
+  EXPECT_EQ(records, s.frames_processed);
+  EXPECT_EQ(s.frames_processed + s.frames_dropped, 12);
+  EXPECT_THROW(CameraFrameSource(cv::VideoCapture(), "camera (none)"), InputError);
+  fs::remove_all(dir);
+}
+
 TEST(TrackWriter, WritesCsvAndJsonLinesWithoutInventingPoses) {
   const fs::path dir = fs::temp_directory_path() / "lapose_writer_test";
   fs::create_directories(dir);
