@@ -133,15 +133,20 @@ void ContourDetector::AddBrightnessEdges(const cv::Mat& grey, ContourResult* con
   if (roi.area() == 0) return;
   const int pad = o_.median_ksize / 2 + 2;
   const cv::Rect padded = cv::Rect(roi.tl() - cv::Point(pad, pad), roi.br() + cv::Point(pad, pad)) & frame;
-  cv::Mat blur, low, high, e1, e2;
-  cv::medianBlur(grey(padded), blur, o_.median_ksize);
-  blur.convertTo(low, -1, o_.blend_low, 0);
-  blur.convertTo(high, -1, o_.blend_high, 0);
-  cv::Canny(low, e1, o_.second_chance_canny_low, o_.second_chance_canny_high);
-  cv::Canny(high, e2, o_.second_chance_canny_low, o_.second_chance_canny_high);
-  cv::bitwise_or(e1, e2, e1);
+  const cv::Mat e = BrightnessCanny(grey(padded), o_.second_chance_canny_low, o_.second_chance_canny_high);
   cv::Mat dst = contour->edges(roi);
-  cv::bitwise_or(dst, e1(cv::Rect(roi.tl() - padded.tl(), roi.size())), dst);
+  cv::bitwise_or(dst, e(cv::Rect(roi.tl() - padded.tl(), roi.size())), dst);
+}
+
+cv::Mat ContourDetector::BrightnessCanny(const cv::Mat& grey, double canny_low, double canny_high) const {
+  cv::Mat blur, low, high, e1, e2;
+  cv::medianBlur(grey, blur, o_.median_ksize);
+  blur.convertTo(low, -1, o_.blend_low, 0);  // linear blend with black: saturating gain
+  blur.convertTo(high, -1, o_.blend_high, 0);
+  cv::Canny(low, e1, canny_low, canny_high);
+  cv::Canny(high, e2, canny_low, canny_high);
+  cv::bitwise_or(e1, e2, e1);
+  return e1;
 }
 
 ContourResult ContourDetector::CannyInRoi(const cv::Mat& bgr, const cv::Rect& roi, const cv::Mat& grey_frame) const {
@@ -152,7 +157,7 @@ ContourResult ContourDetector::CannyInRoi(const cv::Mat& bgr, const cv::Rect& ro
   // pixels are filtered from the same neighbourhood as in the full frame.
   const int pad = o_.median_ksize / 2 + 2;
   const cv::Rect padded = cv::Rect(roi.tl() - cv::Point(pad, pad), roi.br() + cv::Point(pad, pad)) & frame;
-  cv::Mat grey, blur, low, high, e1, e2;
+  cv::Mat grey, blur, e1, e2;
   const cv::Rect inner(roi.tl() - padded.tl(), roi.size());
   if (o_.variant == ContourVariant::kCannyChroma) {
     // Two colour maps from one Lab conversion: chroma |a| + |b|, and
@@ -215,13 +220,7 @@ ContourResult ContourDetector::CannyInRoi(const cv::Mat& bgr, const cv::Rect& ro
     grey = grey_frame(padded);
   else
     cv::cvtColor(bgr(padded), grey, cv::COLOR_BGR2GRAY);
-  cv::medianBlur(grey, blur, o_.median_ksize);
-  blur.convertTo(low, -1, o_.blend_low, 0);
-  blur.convertTo(high, -1, o_.blend_high, 0);
-  cv::Canny(low, e1, o_.canny_low, o_.canny_high);
-  cv::Canny(high, e2, o_.canny_low, o_.canny_high);
-  cv::bitwise_or(e1, e2, e1);
-  e1(inner).copyTo(out.edges(roi));
+  BrightnessCanny(grey, o_.canny_low, o_.canny_high)(inner).copyTo(out.edges(roi));
   out.roi = roi;
   return out;
 }

@@ -115,6 +115,9 @@ class ContourDetector {
 
  private:
   ContourResult CannyInRoi(const cv::Mat& bgr, const cv::Rect& roi, const cv::Mat& grey) const;
+  // The paper's brightness steps on a grey patch: median, the two blends,
+  // Canny on each with these thresholds, OR-ed.
+  cv::Mat BrightnessCanny(const cv::Mat& grey, double canny_low, double canny_high) const;
   ContourOptions o_;
 };
 

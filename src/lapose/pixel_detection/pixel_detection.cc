@@ -242,8 +242,9 @@ class HeatmapDetector final : public PixelDetector {
       const cv::Point2d d = n ? mean * (1.0 / n) - a : cv::Point2d();
       const double len = cv::norm(d);
       auto on_mask = [&](const cv::Point2d& frame_px) {
-        const int x = static_cast<int>(((frame_px.x + 0.5) * s - 0.5 + 0.5) / stride_);
-        const int y = static_cast<int>(((frame_px.y + 0.5) * s - 0.5 + 0.5) / stride_);
+        // Frame pixel → input pixel edge coordinate (px + 0.5)·s → its cell.
+        const int x = static_cast<int>((frame_px.x + 0.5) * s / stride_);
+        const int y = static_cast<int>((frame_px.y + 0.5) * s / stride_);
         if (x < 0 || y < 0 || x >= mask->size[3] || y >= mask->size[2]) return false;
         return mask->ptr<float>(0, 0)[y * mask->size[3] + x] > 0 || mask->ptr<float>(0, 1)[y * mask->size[3] + x] > 0;
       };
