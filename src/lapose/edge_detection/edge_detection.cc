@@ -263,11 +263,60 @@ void EdgeSearchOptions::Check() const {
     throw InputError("edges: the search grid is too fine (over 2000 steps)");
   if (!(refine_band_px > 0.5 && refine_band_px < 20 && refine_band_mirrored_px > 0.5 && refine_band_mirrored_px < 20))
     throw InputError("edges.refine_band_px and refine_band_mirrored_px must be in (0.5, 20)");
+  if (!(refine_gamma >= 1 && refine_gamma <= 3))
+    throw InputError("edges.refine_gamma must be in [1, 3] (1: grey levels as they are; 2.2: sRGB video)");
   if (!(refine_min_relative_step > 0 && refine_min_relative_step <= 1))
     throw InputError("edges.refine_min_relative_step must be in (0, 1]");
 }
 
 EdgeDetector::EdgeDetector(const EdgeSearchOptions& options) : o_(options) { o_.Check(); }
+
+namespace {
+// The strongest step across a line at `centre`, as an offset along `outward`
+// (px), or NaN when there is none. The grey profile over ±band_px at 0.25 px
+// steps chooses it: the largest local maximum of the change over 1 px that
+// is at least `min_relative` × the profile's largest and over 5 grey levels
+// (grey levels keep dark edges above the noise). With `to_linear`, the
+// steepest change of lut[grey] within ±1 px of it then places it, by a
+// parabola through the peak; without, the grey profile's peak does.
+double FindStep(const cv::Mat& grey, const cv::Point2d& centre, const cv::Point2d& outward, double band_px,
+                float min_relative, const float* to_linear) {
+  constexpr double kStep = 0.25;
+  constexpr int kMax = 161;  // band_px < 20 (Check)
+  const int nprof = std::min(kMax, static_cast<int>(2 * band_px / kStep) + 1);
+  float prof[kMax], lin[kMax], dd[kMax] = {0}, dl[kMax] = {0};
+  for (int i = 0; i < nprof; ++i) {
+    const cv::Point2d q = centre + (-band_px + i * kStep) * outward;
+    if (q.x < 1 || q.y < 1 || q.x >= grey.cols - 2 || q.y >= grey.rows - 2) return std::nan("");
+    prof[i] = SampleGrey(grey, q);
+    if (to_linear) lin[i] = SampleGreyLut(grey, q, to_linear);
+  }
+  float max_d = 4.0f;  // grey levels over 1 px: ignore flat profiles
+  for (int i = 2; i + 2 < nprof; ++i) {
+    dd[i] = std::abs(prof[i + 2] - prof[i - 2]);
+    max_d = std::max(max_d, dd[i]);
+  }
+  int best = -1;
+  for (int i = 3; i + 3 < nprof; ++i) {
+    const float d = dd[i];
+    if (d < dd[i - 1] || d < dd[i + 1] || d < min_relative * max_d || d <= 5.0f) continue;
+    if (best < 0 || d > dd[best]) best = i;
+  }
+  if (best < 0) return std::nan("");
+  const float* peak_of = dd;
+  if (to_linear) {
+    for (int i = std::max(2, best - 6); i <= std::min(nprof - 3, best + 6); ++i) dl[i] = std::abs(lin[i + 2] - lin[i - 2]);
+    const int from = best;
+    for (int i = std::max(3, from - 4); i <= std::min(nprof - 4, from + 4); ++i)
+      if (dl[i] > dl[best]) best = i;
+    peak_of = dl;
+  }
+  const float dm = peak_of[best - 1], d0 = peak_of[best], dp = peak_of[best + 1];
+  const float den = dm - 2 * d0 + dp;
+  const double off = den < 0 ? 0.5 * (dm - dp) / den : 0.0;
+  return -band_px + (best + off) * kStep;
+}
+}  // namespace
 
 EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<cv::Point2d>& pts, const cv::Mat& grey,
                                        double min_width_px) const {
@@ -454,10 +503,23 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
                  std::to_string(out.right_score) + ")";
     return out;
   }
+  // Grey level -> linear light (×255): optics and motion blur act on light,
+  // so a blurred step is symmetric, with its steepest point on the true
+  // outline, only in linear values; in gamma-encoded grey levels the
+  // steepest point moves toward the darker side (a dark shaft then looks
+  // about 0.35 px narrower on the benchmark, 1 % in depth).
+  float lut_buf[256];
+  for (int v = 0; v < 256; ++v) lut_buf[v] = static_cast<float>(255.0 * std::pow(v / 255.0, o_.refine_gamma));
+  const float* lut = o_.refine_gamma != 1.0 ? lut_buf : nullptr;
   auto refine = [&](ImageSegment& left_seg, ImageSegment& right_seg, int mirrored_side) {
-    // For each side: along the line every 3 px, the strongest dark-to-bright
-    // step going outward (the shaft is the dark side), located by a parabola
+    // For each side: along the line every 3 px, the strongest step across it
+    // within the band (either polarity: next to a shadow darker than itself
+    // the shaft is the brighter side), located on linear light by a parabola
     // through the derivative's peak; then a robust line through those points.
+    // (Strongest rather than nearest the searched line: the search's line is
+    // often a pixel or two inside, on the shading ramp of the shaft's rim;
+    // on the benchmark this took the median orientation error from 2.45° to
+    // 1.84°.)
     for (int side = 0; side < 2; ++side) {
       ImageSegment& seg = side == 0 ? left_seg : right_seg;
       const cv::Point2d u = (seg.base_px - seg.tip_px) * (1.0 / cv::norm(seg.base_px - seg.tip_px));
@@ -466,45 +528,12 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
                                               : 0.5 * (left_seg.tip_px + left_seg.base_px);
       if ((0.5 * (seg.tip_px + seg.base_px) - mid_other).dot(outward) < 0) outward = -outward;
       const double len = cv::norm(seg.base_px - seg.tip_px);
+      const double band = mirrored_side == side ? o_.refine_band_mirrored_px : o_.refine_band_px;
       std::vector<cv::Point2f> found;
-      const double step = 0.25, band = mirrored_side == side ? o_.refine_band_mirrored_px : o_.refine_band_px;
-      const int nprof = static_cast<int>(2 * band / step) + 1;
-      std::vector<float> prof(nprof);
       for (double a = 6; a < len - 6; a += 3) {
         const cv::Point2d c = seg.tip_px + a * u;
-        bool inside = true;
-        for (int i = 0; i < nprof; ++i) {
-          const cv::Point2d q = c + (-band + i * step) * outward;
-          if (q.x < 1 || q.y < 1 || q.x >= grey.cols - 2 || q.y >= grey.rows - 2) {
-            inside = false;
-            break;
-          }
-          prof[i] = SampleGrey(grey, q);
-        }
-        if (!inside) continue;
-        // Among the dark-to-bright steps at least half as strong as the
-        // strongest, the one nearest the searched line: a shadow's outer edge
-        // a few pixels away is often the stronger step.
-        // Either polarity: next to a shadow darker than itself the shaft is
-        // the brighter side.
-        float max_d = 4.0f;  // grey levels over 1 px: ignore flat profiles
-        for (int i = 2; i + 2 < nprof; ++i) max_d = std::max(max_d, std::abs(prof[i + 2] - prof[i - 2]));
-        int best = -1;
-        float best_d = 0;
-        for (int i = 3; i + 3 < nprof; ++i) {
-          const float d = std::abs(prof[i + 2] - prof[i - 2]);
-          const bool peak = d >= std::abs(prof[i + 1] - prof[i - 3]) && d >= std::abs(prof[i + 3] - prof[i - 1]);
-          if (!peak || d < static_cast<float>(o_.refine_min_relative_step) * max_d || d <= 5.0f) continue;
-          if (best < 0 || std::abs(i - (nprof - 1) / 2) < std::abs(best - (nprof - 1) / 2)) {
-            best = i;
-            best_d = d;
-          }
-        }
-        if (best < 3 || best > nprof - 4) continue;
-        const float dm = std::abs(prof[best + 1] - prof[best - 3]), d0 = best_d, dp = std::abs(prof[best + 3] - prof[best - 1]);
-        const float den = dm - 2 * d0 + dp;
-        const double off = den < 0 ? 0.5 * (dm - dp) / den : 0.0;
-        found.emplace_back(c + (-band + (best + off) * step) * outward);
+        const double offset_px = FindStep(grey, c, outward, band, static_cast<float>(o_.refine_min_relative_step), lut);
+        if (!std::isnan(offset_px)) found.emplace_back(c + offset_px * outward);
       }
       if (found.size() < 6) continue;  // keep the search's line
       cv::Vec4f l;
@@ -512,10 +541,10 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
       const cv::Point2d p0(l[2], l[3]), d(l[0], l[1]);
       // Sanity: the refined line must stay close to the searched one.
       auto project = [&](const cv::Point2d& q) { return p0 + d * (q - p0).dot(d); };
-      const cv::Point2d nt = project(seg.tip_px), nb = project(seg.base_px);
-      if (cv::norm(nt - seg.tip_px) > band + 1 || cv::norm(nb - seg.base_px) > band + 1) continue;
-      seg.tip_px = nt;
-      seg.base_px = nb;
+      if (cv::norm(project(seg.tip_px) - seg.tip_px) > band + 1 || cv::norm(project(seg.base_px) - seg.base_px) > band + 1)
+        continue;
+      seg.tip_px = project(seg.tip_px);
+      seg.base_px = project(seg.base_px);
     }
   };
   if (o_.subpixel_refine && !grey.empty()) {

@@ -27,7 +27,7 @@
 //   pixel centres (bilinearly, instead of its spikes near edge pixels), so its
 //   lines are close to, not identical with, the others' (tested: within 1 px).
 // Beyond the paper, `subpixel_refine` fits each line to the sub-pixel
-// positions of the grey image's strongest dark-to-bright step across it
+// positions of the strongest step across it, located on linear light
 // (depth comes from the apparent width, so tenths of a pixel matter).
 //
 // Left/right: the viewer's left/right looking from point 1 toward the handle.
@@ -88,6 +88,12 @@ struct EdgeSearchOptions {
   double refine_band_mirrored_px = 6.0;
   // A step counts if it is at least this fraction of the band's strongest.
   double refine_min_relative_step = 0.15;
+  // The refinement locates each step on linear light, grey^refine_gamma
+  // (2.2: sRGB / BT.709 video; 1: the grey levels as they are). A blurred
+  // step is symmetric only in light; in gamma-encoded levels its steepest
+  // point moves toward the darker side (benchmark: the shaft came out
+  // 0.35 px too narrow, about 1 % in depth).
+  double refine_gamma = 2.2;
   void Check() const;
 };
 

@@ -116,6 +116,64 @@ TEST(EdgeDetection, FindsBothEdgesOfARenderedShaftAndRefinesThemBelowAPixel) {
   EXPECT_LT(sum_refined, sum_search);
 }
 
+// A camera blurs light, then encodes it (gamma): in the grey levels the
+// blurred outline's steepest point moves toward the dark side, so a dark
+// shaft looks narrower. Located on linear light (refine_gamma 2.2, the
+// encoding used here), the refined lines land on the true outline.
+TEST(EdgeDetection, RefinementOnLinearLightRemovesTheGammaBias) {
+  double signed_lin = 0, signed_grey = 0, abs_lin = 0;
+  int n = 0;
+  for (uint64_t seed = 11; seed <= 14; ++seed) {
+    ShaftImage s = MakeShaft(seed);
+    // Redraw the shaft in linear light: background 0.45, shaft 0.02, a
+    // Gaussian blur of 1.2 px, then 8-bit with gamma 1/2.2.
+    // Coverage by 8×8 supersampling (pixel (x, y) covers x ± 0.5, y ± 0.5).
+    constexpr int kSuper = 8;
+    cv::Mat cover_hi = cv::Mat::zeros(s.grey.size() * kSuper, CV_32F);
+    std::vector<cv::Point> poly;
+    for (const cv::Point2d& p : {s.left.tip_px, s.left.base_px, s.right.base_px, s.right.tip_px})
+      poly.emplace_back(cvRound((kSuper * (p.x + 0.5) - 0.5) * 16), cvRound((kSuper * (p.y + 0.5) - 0.5) * 16));
+    cv::fillConvexPoly(cover_hi, poly, cv::Scalar(1.0), cv::LINE_8, 4);
+    cv::Mat a;
+    cv::resize(cover_hi, a, s.grey.size(), 0, 0, cv::INTER_AREA);
+    cv::Mat light = 0.45 * (1 - a) + 0.02 * a;
+    cv::GaussianBlur(light, light, cv::Size(0, 0), 1.2);
+    cv::pow(light, 1 / 2.2, light);
+    light.convertTo(s.grey, CV_8U, 255);
+    cv::Canny(s.grey, s.edges, 60, 120);
+    for (const double gamma : {2.2, 1.0}) {
+      EdgeSearchOptions o;
+      o.refine_gamma = gamma;
+      const EdgeSearchResult r = EdgeDetector(o).Process(s.edges, s.points, s.grey);
+      ASSERT_TRUE(r.ok) << r.reason;
+      // Signed: + when the found line lies outside the true shaft.
+      for (const auto& [found, truth, other] : {std::make_tuple(r.left, s.left, s.right), std::make_tuple(r.right, s.right, s.left)}) {
+        const cv::Point2d d = truth.base_px - truth.tip_px;
+        cv::Point2d out(-d.y, d.x);
+        out *= 1.0 / cv::norm(out);
+        if ((other.tip_px - truth.tip_px).dot(out) > 0) out = -out;
+        for (const cv::Point2d& q : {found.tip_px, found.base_px, 0.5 * (found.tip_px + found.base_px)}) {
+          const double e = (q - truth.tip_px).dot(out);
+          if (gamma != 1.0) {
+            signed_lin += e;
+            abs_lin += std::abs(e);
+            ++n;
+          } else {
+            signed_grey += e;
+          }
+        }
+      }
+    }
+  }
+  ASSERT_GT(n, 0);
+  RecordProperty("mean_signed_linear_px", std::to_string(signed_lin / n));
+  RecordProperty("mean_signed_grey_px", std::to_string(signed_grey / n));
+  EXPECT_LT(std::abs(signed_lin / n), 0.08);
+  EXPECT_LT(abs_lin / n, 0.2);
+  // The bias the linear location removes: grey levels put the edge inside.
+  EXPECT_LT(signed_grey / n, -0.2);
+}
+
 TEST(EdgeDetection, MapImplementationFindsTheLiteralLines) {
   CameraModel cam;
   double worst = 0;

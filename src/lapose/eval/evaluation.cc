@@ -33,6 +33,25 @@ Json Stats(std::vector<double> v) {
   return {{"mean", mean}, {"std", std::sqrt(var / v.size())}, {"p95", q(0.95)}, {"median", q(0.5)}};
 }
 
+// Mean signed distance (px) of `found`'s two ends from the line `truth`,
+// positive on the side away from the shaft's other edge `other`.
+double SignedEdgeError(const ImageSegment& found, const EdgeLine2d& truth, const EdgeLine2d& other) {
+  const cv::Point2d a(truth.u0_px, truth.v0_px), b(truth.u1_px, truth.v1_px);
+  const double len = cv::norm(b - a);
+  if (len <= 0) return 0;
+  cv::Point2d n(-(b - a).y / len, (b - a).x / len);
+  const cv::Point2d other_mid(0.5 * (other.u0_px + other.u1_px), 0.5 * (other.v0_px + other.v1_px));
+  if ((other_mid - a).dot(n) > 0) n = -n;
+  return 0.5 * ((found.tip_px - a).dot(n) + (found.base_px - a).dot(n));
+}
+
+// Angle (deg) between `found` and the line `truth`.
+double EdgeAngleErrorDeg(const ImageSegment& found, const EdgeLine2d& truth) {
+  const cv::Point2d d = found.base_px - found.tip_px, t(truth.u1_px - truth.u0_px, truth.v1_px - truth.v0_px);
+  const double c = std::abs(d.dot(t)) / (cv::norm(d) * cv::norm(t) + 1e-12);
+  return std::acos(std::min(1.0, c)) * 180 / M_PI;
+}
+
 // The diagnostic picture of one frame (EvalOptions::debug_error_mm), cropped
 // to the shaft's surroundings: contour edges in blue, true edge lines in
 // green, estimated ones in red, the junction in magenta, points in yellow.
@@ -362,7 +381,8 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   std::ostringstream csv;
   csv << "frame,camera,background,path,fully_visible,status,failed_stage,reason,gt_x_mm,gt_y_mm,gt_z_mm,est_x_mm,est_y_mm,"
          "est_z_mm,err_x_mm,err_y_mm,err_z_mm,err_mm,orientation_err_deg,point_residual_px,detect_ms,contour_ms,edges_ms,tip_ms,"
-         "pose_ms,points_found,p1_err_px,p2_err_px,p3_err_px,p4_err_px,p5_err_px\n";
+         "pose_ms,points_found,p1_err_px,p2_err_px,p3_err_px,p4_err_px,p5_err_px,left_edge_err_px,right_edge_err_px,"
+         "edge_angle_err_deg,err_along_axis_mm\n";
   std::vector<double> ex, ey, ez, ee, eo, t_det, t_con, t_edg, t_tip, t_pose;
   int with_pose = 0, fully_visible = 0, fully_visible_with_pose = 0;
   std::map<std::string, int> failures;
@@ -448,6 +468,20 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
         csv << e;
       }
     }
+    // Where a pose error comes from: each found edge line's mean signed
+    // distance from the true one at the segment's two ends (positive: outside
+    // the true shaft, i.e. too wide), their mean angle to the true lines, and
+    // the tip's error along the true axis (+ toward the handle: the tip
+    // module's share of the error).
+    csv << ',';
+    if (r.edges.ok && gt.edges_valid) csv << SignedEdgeError(r.edges.left, gt.edge_left, gt.edge_right);
+    csv << ',';
+    if (r.edges.ok && gt.edges_valid) csv << SignedEdgeError(r.edges.right, gt.edge_right, gt.edge_left);
+    csv << ',';
+    if (r.edges.ok && gt.edges_valid)
+      csv << 0.5 * (EdgeAngleErrorDeg(r.edges.left, gt.edge_left) + EdgeAngleErrorDeg(r.edges.right, gt.edge_right));
+    csv << ',';
+    if (r.ok) csv << (r.pose.tip_in_cam_mm - gt.tip_in_cam_mm).dot(gt.axis_in_cam);
     csv << '\n';
     const int gt_points = gt.NumPointsPresent();
     if (gt_points >= 2) {

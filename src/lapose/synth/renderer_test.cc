@@ -33,6 +33,45 @@ double LinearGrey(const cv::Mat& lin, double u, double v) {
   return patch.at<float>(0, 0);
 }
 
+// Signed distance (px, + outward) of the rendered outline from the analytic
+// contour, sampled along both shaft edges: the 50 % crossing of the linear
+// intensity across each true contour (the projection of the 3D tangent line,
+// curved under distortion). Samples without contrast are skipped.
+std::vector<double> SilhouetteOffsets(const CameraSetup& cam, const ToolPose& pose, const cv::Mat& bgr) {
+  std::vector<double> out;
+  cv::Mat grey, lin;
+  cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
+  grey.convertTo(lin, CV_32F, 1.0 / 255);
+  cv::pow(lin, 2.2, lin);
+  const auto edges3d = *ShaftTangentEdges(pose, 2.5);
+  const Eigen::Vector3d mid3d = pose.tip_in_cam_mm + 20 * pose.axis_in_cam;
+  for (const auto& e : edges3d) {
+    for (double along = 8; along <= 36; along += 4) {
+      const Eigen::Vector3d P = e.point_at_tip_mm + along * pose.axis_in_cam;
+      const cv::Point2d c = cam.model.Project(P);
+      const cv::Point2d c2 = cam.model.Project(P + 0.5 * pose.axis_in_cam);
+      if (!cam.model.InImage(c, 10)) continue;
+      cv::Point2d n(-(c2.y - c.y), c2.x - c.x);
+      n *= 1.0 / std::hypot(n.x, n.y);
+      const cv::Point2d m = cam.model.Project(mid3d);
+      if ((c - m).dot(n) < 0) n = -n;  // n points out of the shaft
+      const double inner = LinearGrey(lin, c.x - 4.0 * n.x, c.y - 4.0 * n.y);
+      const double outer = LinearGrey(lin, c.x + 5.0 * n.x, c.y + 5.0 * n.y);
+      if (outer - inner < 0.05) continue;  // not enough contrast to measure
+      const double half = 0.5 * (inner + outer);
+      for (double d = -3.0; d <= 3.0; d += 0.02) {
+        const double a = LinearGrey(lin, c.x + d * n.x, c.y + d * n.y);
+        const double b = LinearGrey(lin, c.x + (d + 0.02) * n.x, c.y + (d + 0.02) * n.y);
+        if ((a - half) * (b - half) <= 0) {
+          out.push_back(d + 0.02 * (half - a) / (b - a + 1e-12));
+          break;
+        }
+      }
+    }
+  }
+  return out;
+}
+
 class RendererEdges : public ::testing::TestWithParam<bool> {};
 
 TEST_P(RendererEdges, SilhouetteLiesOnTheAnalyticContourAndPoint1OnTheJunction) {
@@ -54,41 +93,10 @@ TEST_P(RendererEdges, SilhouetteLiesOnTheAnalyticContourAndPoint1OnTheJunction) 
     const RenderedFrame img = r.Render(req, ToolAppearance{});
     const GroundTruthRow gt = MakeGroundTruth(cam, req.pose, true, 2.5, 10.0, img.labels);
     if (!gt.visible || !gt.edges_valid) continue;
-    cv::Mat grey, lin;
-    cv::cvtColor(img.bgr, grey, cv::COLOR_BGR2GRAY);
-    grey.convertTo(lin, CV_32F, 1.0 / 255);
-    cv::pow(lin, 2.2, lin);
-    // Edges: the 50 % crossing of the linear intensity across each true contour
-    // (the projection of the 3D tangent line, curved under distortion).
-    const auto edges3d = *ShaftTangentEdges(req.pose, 2.5);
-    const Eigen::Vector3d mid3d = req.pose.tip_in_cam_mm + 20 * req.pose.axis_in_cam;
-    for (const auto& e : edges3d) {
-      for (double along = 8; along <= 36; along += 4) {
-        const Eigen::Vector3d P = e.point_at_tip_mm + along * req.pose.axis_in_cam;
-        const cv::Point2d c = cam.model.Project(P);
-        const cv::Point2d c2 = cam.model.Project(P + 0.5 * req.pose.axis_in_cam);
-        if (!cam.model.InImage(c, 10)) continue;
-        cv::Point2d n(-(c2.y - c.y), c2.x - c.x);
-        n *= 1.0 / std::hypot(n.x, n.y);
-        const cv::Point2d m = cam.model.Project(mid3d);
-        if ((c - m).dot(n) < 0) n = -n;  // n points out of the shaft
-        const double inner = LinearGrey(lin, c.x - 2.5 * n.x, c.y - 2.5 * n.y);
-        const double outer = LinearGrey(lin, c.x + 4.0 * n.x, c.y + 4.0 * n.y);
-        if (outer - inner < 0.05) continue;  // not enough contrast to measure
-        const double half = 0.5 * (inner + outer);
-        double crossing = 99;
-        for (double d = -2.0; d <= 2.0; d += 0.02) {
-          const double a = LinearGrey(lin, c.x + d * n.x, c.y + d * n.y);
-          const double b = LinearGrey(lin, c.x + (d + 0.02) * n.x, c.y + (d + 0.02) * n.y);
-          if ((a - half) * (b - half) <= 0) {
-            crossing = d + 0.02 * (half - a) / (b - a + 1e-12);
-            break;
-          }
-        }
-        EXPECT_LT(std::abs(crossing), 0.5) << "edge off the analytic contour at along=" << along;
-        worst_px = std::max(worst_px, std::abs(crossing));
-        ++edges_checked;
-      }
+    for (const double offset_px : SilhouetteOffsets(cam, req.pose, img.bgr)) {
+      EXPECT_LT(std::abs(offset_px), 0.5) << "edge off the analytic contour";
+      worst_px = std::max(worst_px, std::abs(offset_px));
+      ++edges_checked;
     }
     // Junction: walking the projected axis from point 2 toward the tip, the
     // labels change from shaft to head where the near rim T − r·e1 projects.
@@ -121,6 +129,46 @@ TEST_P(RendererEdges, SilhouetteLiesOnTheAnalyticContourAndPoint1OnTheJunction) 
 }
 
 INSTANTIATE_TEST_SUITE_P(WithAndWithoutDistortion, RendererEdges, ::testing::Values(false, true));
+
+// Motion blur spreads the tool along its motion over the exposure, around the
+// mid-exposure pose that the labels describe: the blurred outline's 50 %
+// crossing stays on that pose's contour (a symmetric blur moves no edge).
+TEST(Renderer, MotionBlurIsCentredOnTheMidExposurePose) {
+  CleanScene s(false);
+  s.o.render.motion_blur = true;
+  s.o.render.exposure_time_s = 0.02;
+  const CameraSetup& cam = s.cams[0];
+  ToolGeometry tool(s.o.tool);
+  SceneRenderer r(cam, tool, s.o.render);
+  FloorTexture tex = MakeFloorTexture(BackgroundKind::kPlainScreen, {340, 280}, {0, 0}, 3);
+  tex.albedo.setTo(cv::Scalar::all(0.5));
+  tex.screen_albedo = cv::Vec3f(0.5f, 0.5f, 0.5f);
+  r.SetBackground(tex);
+  const ToolMotion motion = ToolMotion::Create(PathKind::kCircle, s.o.workspace, s.o.motion, 50, 5, 9);
+  int checked = 0;
+  double sum = 0, worst = 0;
+  for (int k = 0; k < 8; ++k) {
+    FrameRequest req;
+    req.pose = ToolPoseInCam(cam, motion.At(0.6 * k));
+    // Sideways motion of a few (non-integer) pixels across the shaft during the exposure.
+    const Eigen::Vector3d side = req.pose.axis_in_cam.cross(Eigen::Vector3d::UnitZ()).normalized();
+    const double shift_mm = (0.9 + 0.37 * k) * req.pose.tip_in_cam_mm.z() / cam.model.fx();
+    req.pose_exposure_start = req.pose_exposure_end = req.pose;
+    req.pose_exposure_start.tip_in_cam_mm -= 0.5 * shift_mm * side;
+    req.pose_exposure_end.tip_in_cam_mm += 0.5 * shift_mm * side;
+    const RenderedFrame img = r.Render(req, ToolAppearance{});
+    for (const double offset_px : SilhouetteOffsets(cam, req.pose, img.bgr)) {
+      sum += offset_px;
+      worst = std::max(worst, std::abs(offset_px));
+      ++checked;
+    }
+  }
+  ASSERT_GE(checked, 30);
+  // Blur widens the transition, it must not move it.
+  EXPECT_LT(worst, 0.5);
+  EXPECT_LT(std::abs(sum / checked), 0.1);
+  RecordProperty("worst_edge_offset_px", std::to_string(worst));
+}
 
 TEST(Renderer, UserImageBackgroundIsUsed) {
   CleanScene s(false);
