@@ -208,6 +208,10 @@ int RunEval(int argc, char** argv) {
   app.add_option("--max-point-residual-px", p.max_point_residual_px,
                  "refuse poses that reproject the shaft points worse than this RMS (px; 0: keep all)")
       ->capture_default_str();
+  app.add_option("--mirror-retry-residual-px", p.mirror_retry_residual_px,
+                 "when the best pair reprojects the points worse than this (px), also try each side with its mirror "
+                 "image about the points' line (needs the point spacing; 0: off)")
+      ->capture_default_str();
   app.add_option("--mask-width-floor", p.mask_width_floor,
                  "without the point spacing: refuse edge pairs narrower than this fraction of the learned mask's width "
                  "(0: off)")

@@ -511,7 +511,8 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
   float lut_buf[256];
   for (int v = 0; v < 256; ++v) lut_buf[v] = static_cast<float>(255.0 * std::pow(v / 255.0, o_.refine_gamma));
   const float* lut = o_.refine_gamma != 1.0 ? lut_buf : nullptr;
-  auto refine = [&](ImageSegment& left_seg, ImageSegment& right_seg, int mirrored_side) {
+  // `only_side` (0 left, 1 right; -1 both): refine that side only.
+  auto refine = [&](ImageSegment& left_seg, ImageSegment& right_seg, int mirrored_side, int only_side = -1) {
     // For each side: along the line every 3 px, the strongest step across it
     // within the band (either polarity: next to a shadow darker than itself
     // the shaft is the brighter side), located on linear light by a parabola
@@ -521,6 +522,7 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
     // on the benchmark this took the median orientation error from 2.45° to
     // 1.84°.)
     for (int side = 0; side < 2; ++side) {
+      if (only_side >= 0 && side != only_side) continue;
       ImageSegment& seg = side == 0 ? left_seg : right_seg;
       const cv::Point2d u = (seg.base_px - seg.tip_px) * (1.0 / cv::norm(seg.base_px - seg.tip_px));
       cv::Point2d outward(-u.y, u.x);
@@ -550,6 +552,23 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
   if (o_.subpixel_refine && !grey.empty()) {
     refine(out.left, out.right, out.mirrored_side);
     for (auto& alt : out.alternatives) refine(alt.first, alt.second, -1);
+  }
+  if (o_.mirror_alternatives) {
+    auto mirror = [&](const ImageSegment& e) {
+      auto m = [&](const cv::Point2d& q) { return q - 2.0 * (q - s.line_point).dot(s.perp) * s.perp; };
+      return ImageSegment{m(e.tip_px), m(e.base_px)};
+    };
+    std::vector<std::pair<ImageSegment, ImageSegment>> sources = {{out.left, out.right}};
+    sources.insert(sources.end(), out.alternatives.begin(), out.alternatives.end());
+    for (const auto& [l, r] : sources) {
+      for (int mirrored = 0; mirrored < 2; ++mirrored) {
+        std::pair<ImageSegment, ImageSegment> p = mirrored == 0 ? std::make_pair(mirror(r), r) : std::make_pair(l, mirror(l));
+        // Degenerate: the side lies on the points' line.
+        if (cv::norm(p.first.tip_px - p.second.tip_px) < 2 || cv::norm(p.first.base_px - p.second.base_px) < 2) continue;
+        if (o_.subpixel_refine && !grey.empty()) refine(p.first, p.second, mirrored, mirrored);
+        out.mirror_alternatives.push_back(p);
+      }
+    }
   }
   out.ok = true;
   return out;

@@ -75,6 +75,11 @@ struct EdgeSearchOptions {
   double pair_score_weight_px = 30.0;
   // How many runner-up pairs to return (EdgeSearchResult::alternatives).
   int max_alternatives = 15;
+  // Also return, for the chosen pair and each runner-up, each side with its
+  // mirror image about the points' line as the other side, refined with the
+  // mirrored band (EdgeSearchResult::mirror_alternatives): candidates for a
+  // caller that can tell when a side's edge is missing.
+  bool mirror_alternatives = false;
   // When one side's best score is below this fraction of the other's (a dark
   // shaft against dark, shadowed tissue leaves almost no edge), that side
   // starts from the strong side's mirror image about the points' line and is
@@ -108,6 +113,8 @@ struct EdgeSearchResult {
   bool no_wide_pair = false;
   // With pairing: the next-best pairs (left, right), best first.
   std::vector<std::pair<ImageSegment, ImageSegment>> alternatives;
+  // With mirror_alternatives: (side, its mirror) pairs, chosen pair first.
+  std::vector<std::pair<ImageSegment, ImageSegment>> mirror_alternatives;
 };
 
 class EdgeDetector {

@@ -83,6 +83,7 @@ cv::Mat DebugPicture(const cv::Mat& bgr, const GroundTruthRow& gt, const std::ve
 }  // namespace
 
 void GeometryPipelineOptions::Check() const {
+  if (!(mirror_retry_residual_px >= 0)) throw InputError("mirror_retry_residual_px must be >= 0 (px; 0: off)");
   if (!(mask_width_floor >= 0 && mask_width_floor < 1))
     throw InputError("mask_width_floor must be in [0, 1) (a fraction of the learned mask's width)");
   contour.Check();
@@ -191,6 +192,7 @@ bool GeometryEdgeStage(const GeometryPipelineOptions& o, GeometryWork* w) {
   EdgeSearchOptions edge_options = o.edges;
   const bool pairs_judged = (o.choose_pair_by_points && w->spacing_mm > 0) || !w->shaft_mask.empty();
   if (!pairs_judged) edge_options.max_alternatives = 0;
+  edge_options.mirror_alternatives = w->spacing_mm > 0 && o.mirror_retry_residual_px > 0;
   const EdgeDetector edge_detector(edge_options);
   r.edges = edge_detector.Process(w->contour.edges, points, w->grey, min_width_px);
   if (!r.edges.ok && o.contour.variant == ContourVariant::kCannyChroma && !w->contour.brightness_added) {
@@ -304,6 +306,24 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
         r.tip = tip;
         r.pose = pose;
         r.point_residual_px = res;
+      }
+    }
+  }
+  if (spacing_mm > 0 && o.mirror_retry_residual_px > 0 && !r.edges.mirror_alternatives.empty() &&
+      !(r.tip.ok && r.pose.ok && r.point_residual_px <= o.mirror_retry_residual_px)) {
+    double best = r.tip.ok && r.pose.ok && r.point_residual_px >= 0 ? r.point_residual_px : 1e18;
+    for (const auto& alt : r.edges.mirror_alternatives) {
+      TipDetectionResult tip;
+      PoseEstimate pose;
+      double res;
+      if (solve(alt.first, alt.second, &tip, &pose, &res) && res < best) {
+        best = res;
+        r.edges.left = alt.first;
+        r.edges.right = alt.second;
+        r.tip = tip;
+        r.pose = pose;
+        r.point_residual_px = res;
+        r.mirrored_pair = true;
       }
     }
   }

@@ -30,6 +30,15 @@ struct GeometryPipelineOptions {
   // this RMS (px): its edges were wrong, and no pose beats a made-up one.
   // 0 disables. Needs the point spacing.
   double max_point_residual_px = 0.0;
+  // When even the best pair reprojects the points worse than this RMS (px),
+  // one side is likely missing (a dark shaft against its own shadow has no
+  // edge there): try each found side with its mirror image about the points'
+  // line as the other (EdgeSearchResult::mirror_alternatives), and keep the
+  // pair that reprojects best. 0 disables. Needs the point spacing. (Oracle
+  // points at σ = 2 px, benchmark / unseen-scope set mean depth error: off
+  // 1.64 / 1.07 mm, 10 px 1.11 / 0.87, 6 px 1.07 / 0.83, 3 px 1.05 / 0.78;
+  // a good pair reprojects them at about 2-3 px.)
+  double mirror_retry_residual_px = 4.0;
   // Use the points' known axial spacing (width bound, pair choice, residual
   // check). Off when the detector places points 2-5 on the midline but not
   // at their true distances along it (measured: docs/detector.md).
@@ -61,6 +70,7 @@ struct GeometryResult {
   PoseEstimate pose;
   double contour_ms = 0, edges_ms = 0, tip_ms = 0, pose_ms = 0;
   double point_residual_px = -1;  // RMS reprojection error of the points (-1: not computed)
+  bool mirrored_pair = false;     // the pose came from a side and its mirror image (mirror_retry_residual_px)
 };
 
 // One frame through contour → edges → tip → pose.

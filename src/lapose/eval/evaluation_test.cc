@@ -58,6 +58,64 @@ TEST(Geometry, PointReprojectionResidualFlagsInconsistentPoses) {
   }
 }
 
+// A dark shaft against its own shadow has no edge on that side. Painting the
+// surround beyond the left edge in the shaft's own colour removes that edge;
+// with the point spacing known, the mirror retry takes the right edge's mirror
+// image about the points' line as the left and recovers the pose.
+TEST(Geometry, MirrorRetryRecoversAShaftSideWithoutAnEdge) {
+  CameraModel cam;
+  const auto frames = CleanTestFrames(6, 5, &cam);
+  ASSERT_GE(frames.size(), 4u);
+  int recovered = 0, checked = 0;
+  double worst_with_mm = 0, sum_without_mm = 0;
+  for (const TestFrame& f : frames) {
+    if (!f.gt.edges_valid) continue;
+    cv::Mat bgr = f.bgr.clone();
+    const cv::Point2d a(f.gt.edge_left.u0_px, f.gt.edge_left.v0_px), b(f.gt.edge_left.u1_px, f.gt.edge_left.v1_px);
+    const cv::Point2d other(0.5 * (f.gt.edge_right.u0_px + f.gt.edge_right.u1_px),
+                            0.5 * (f.gt.edge_right.v0_px + f.gt.edge_right.v1_px));
+    cv::Point2d out(-(b - a).y, (b - a).x);
+    out *= 1.0 / cv::norm(out);
+    if ((other - a).dot(out) > 0) out = -out;
+    cv::Scalar shaft_colour;
+    {
+      cv::Mat near_edge = cv::Mat::zeros(bgr.size(), CV_8U);
+      for (int y = 0; y < bgr.rows; ++y)
+        for (int x = 0; x < bgr.cols; ++x) {
+          const double d = (cv::Point2d(x, y) - a).dot(out);
+          if (d > -6 && d < -2 && f.labels.at<uint8_t>(y, x) == 1) near_edge.at<uint8_t>(y, x) = 255;
+        }
+      shaft_colour = cv::mean(bgr, near_edge);
+    }
+    for (int y = 0; y < bgr.rows; ++y)
+      for (int x = 0; x < bgr.cols; ++x) {
+        const double d = (cv::Point2d(x, y) - a).dot(out);
+        if (d > -0.5 && d < 40 && f.labels.at<uint8_t>(y, x) == 0)
+          bgr.at<cv::Vec3b>(y, x) = cv::Vec3b(shaft_colour[0], shaft_colour[1], shaft_colour[2]);
+      }
+    std::vector<cv::Point2d> pts;
+    for (const auto& p : f.gt.points) pts.emplace_back(p.u_px, p.v_px);
+    const std::vector<int> idx = {0, 1, 2, 3, 4};
+    GeometryPipelineOptions o;
+    o.edges.weak_side_ratio = 0;  // no mirror from the search itself: the retry alone
+    const GeometryResult with = RunGeometry(bgr, pts, cam, o, idx, 10.0);
+    o.mirror_retry_residual_px = 0;
+    const GeometryResult without = RunGeometry(bgr, pts, cam, o, idx, 10.0);
+    ++checked;
+    ASSERT_TRUE(with.ok) << with.reason;
+    const double e_with = (with.pose.tip_in_cam_mm - f.gt.tip_in_cam_mm).norm();
+    worst_with_mm = std::max(worst_with_mm, e_with);
+    sum_without_mm += without.ok ? (without.pose.tip_in_cam_mm - f.gt.tip_in_cam_mm).norm() : 100.0;
+    recovered += with.mirrored_pair && e_with < 2.0;
+  }
+  ASSERT_GE(checked, 4);
+  RecordProperty("worst_tip_error_with_retry_mm", std::to_string(worst_with_mm));
+  RecordProperty("mean_tip_error_without_retry_mm", std::to_string(sum_without_mm / checked));
+  EXPECT_EQ(recovered, checked);
+  EXPECT_LT(worst_with_mm, 2.0);
+  EXPECT_GT(sum_without_mm / checked, 3.0 * worst_with_mm);
+}
+
 TEST(Geometry, LearnedMaskWidthRefusesTheSpecularStripesPair) {
   // A dark grey shaft (60 px wide) over a darker floor leaves weak edges or
   // none; its bright specular stripe (16 px) leaves two strong ones. Without

@@ -96,8 +96,10 @@ Json TrackerOptions::ToJson() const {
                      {"theta_rotate_step_deg", geometry.edges.theta_rotate_step_deg},
                      {"lambda_shift_px", geometry.edges.lambda_shift_px},
                      {"lambda_shift_step_px", geometry.edges.lambda_shift_step_px},
-                     {"subpixel_refine", geometry.edges.subpixel_refine}}},
+                     {"subpixel_refine", geometry.edges.subpixel_refine},
+                     {"refine_gamma", geometry.edges.refine_gamma}}},
           {"max_point_residual_px", geometry.max_point_residual_px},
+          {"mirror_retry_residual_px", geometry.mirror_retry_residual_px},
           {"use_point_spacing", geometry.use_point_spacing},
           {"mask_width_floor", geometry.mask_width_floor},
           {"shaft_radius_mm", geometry.pose.shaft_radius_mm}};
@@ -139,9 +141,11 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
     g.Get("lambda_shift_px", &geometry.edges.lambda_shift_px);
     g.Get("lambda_shift_step_px", &geometry.edges.lambda_shift_step_px);
     g.Get("subpixel_refine", &geometry.edges.subpixel_refine);
+    g.Get("refine_gamma", &geometry.edges.refine_gamma);
     g.Finish();
   });
   f.Get("max_point_residual_px", &geometry.max_point_residual_px);
+  f.Get("mirror_retry_residual_px", &geometry.mirror_retry_residual_px);
   f.Get("use_point_spacing", &geometry.use_point_spacing);
   f.Get("mask_width_floor", &geometry.mask_width_floor);
   f.Get("shaft_radius_mm", &geometry.pose.shaft_radius_mm);

@@ -240,12 +240,16 @@ TEST(TrackerOptions, PrintedConfigReadsBackToTheSameOptions) {
   o.detector.max_instruments = 1;
   o.detector.min_instrument_offset_px = 44;
   o.geometry.mask_width_floor = 0.5;
+  o.geometry.mirror_retry_residual_px = 7;
+  o.geometry.edges.refine_gamma = 1.8;
   TrackerOptions back;
   back.UpdateFromJson(o.ToJson(), "test");
   EXPECT_EQ(back.ToJson().dump(), o.ToJson().dump());
   EXPECT_EQ(back.predict_from_last_pose_frames, 7);
   EXPECT_EQ(back.detector.max_instruments, 1);
   EXPECT_DOUBLE_EQ(back.geometry.mask_width_floor, 0.5);
+  EXPECT_DOUBLE_EQ(back.geometry.mirror_retry_residual_px, 7);
+  EXPECT_DOUBLE_EQ(back.geometry.edges.refine_gamma, 1.8);
   Json bad = o.ToJson();
   bad["predict_frames"] = 3;  // not a key: refused by name
   EXPECT_THROW(back.UpdateFromJson(bad, "test"), InputError);
