@@ -272,6 +272,20 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
     }
     return true;
   };
+  // Solves `pair` and keeps it when it reprojects the points better than *best.
+  auto take_if_better = [&](const std::pair<ImageSegment, ImageSegment>& pair, bool mirrored, double* best) {
+    TipDetectionResult tip;
+    PoseEstimate pose;
+    double res;
+    if (!solve(pair.first, pair.second, &tip, &pose, &res) || res >= *best) return;
+    *best = res;
+    r.edges.left = pair.first;
+    r.edges.right = pair.second;
+    r.tip = tip;
+    r.pose = pose;
+    r.point_residual_px = res;
+    r.mirrored_pair = mirrored;
+  };
   double residual = -1;
   const bool primary_ok = solve(r.edges.left, r.edges.right, &r.tip, &r.pose, &residual);
   if (primary_ok && spacing_mm > 0) r.point_residual_px = residual;
@@ -295,37 +309,12 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
     }
   } else if (o.choose_pair_by_points && spacing_mm > 0 && !r.edges.alternatives.empty()) {
     double best = primary_ok ? residual : 1e18;
-    for (const auto& alt : r.edges.alternatives) {
-      TipDetectionResult tip;
-      PoseEstimate pose;
-      double res;
-      if (solve(alt.first, alt.second, &tip, &pose, &res) && res < best) {
-        best = res;
-        r.edges.left = alt.first;
-        r.edges.right = alt.second;
-        r.tip = tip;
-        r.pose = pose;
-        r.point_residual_px = res;
-      }
-    }
+    for (const auto& alt : r.edges.alternatives) take_if_better(alt, false, &best);
   }
   if (spacing_mm > 0 && o.mirror_retry_residual_px > 0 && !r.edges.mirror_alternatives.empty() &&
       !(r.tip.ok && r.pose.ok && r.point_residual_px <= o.mirror_retry_residual_px)) {
     double best = r.tip.ok && r.pose.ok && r.point_residual_px >= 0 ? r.point_residual_px : 1e18;
-    for (const auto& alt : r.edges.mirror_alternatives) {
-      TipDetectionResult tip;
-      PoseEstimate pose;
-      double res;
-      if (solve(alt.first, alt.second, &tip, &pose, &res) && res < best) {
-        best = res;
-        r.edges.left = alt.first;
-        r.edges.right = alt.second;
-        r.tip = tip;
-        r.pose = pose;
-        r.point_residual_px = res;
-        r.mirrored_pair = true;
-      }
-    }
+    for (const auto& alt : r.edges.mirror_alternatives) take_if_better(alt, true, &best);
   }
   if (!r.tip.ok) {
     r.failed_stage = "tip";
