@@ -191,8 +191,8 @@ int RunEval(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--debug-max-frames", e.debug_max_frames, "at most this many debug pictures")->capture_default_str();
   app.add_option("--contour", contour,
-                 "canny_paper, canny_fast, canny_chroma, segmentation (the learned detector's shaft mask; the default "
-                 "with a learned detector) or mask (the dataset's shaft masks: a perfect segmentation)")
+                 "canny_paper, canny_fast, canny_chroma, segmentation (the learned detector's shaft mask) or mask "
+                 "(the dataset's shaft masks: a perfect segmentation)")
       ->capture_default_str();
   app.add_option("--edges", impl, "Algorithm 1 implementation: literal, fast (bit-identical) or map (approximate, fastest)")->capture_default_str();
   app.add_option("--theta-rotate-deg", p.edges.theta_rotate_deg, "θ_rotate (deg)")->capture_default_str();

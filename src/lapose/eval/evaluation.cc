@@ -100,6 +100,7 @@ void GeometryPipelineOptions::ApplyContourDefaults() {
   edges.pair_by_symmetry = false;
   edges.weak_side_ratio = 0;
   edges.subpixel_refine = false;
+  mirror_retry_residual_px = 0;  // a mask outline has both sides
 }
 
 void EvalOptions::Check() const {

@@ -54,7 +54,7 @@ struct GeometryPipelineOptions {
   TipDetectionOptions tip;
   PoseEstimationOptions pose;
   void Check() const;
-  // Pairing, the mirror rule and the grey-level refinement are remedies for
+  // Pairing, the mirror rule and retry and the refinement are remedies for
   // the clutter of Canny edges (specular stripe, shadows); on a mask's clean
   // outline they only cost accuracy (measured: docs/geometry-pipeline.md), so
   // the mask variant switches them off.
