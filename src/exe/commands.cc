@@ -212,6 +212,12 @@ int RunEval(int argc, char** argv) {
                  "when the best pair reprojects the points worse than this (px), also try each side with its mirror "
                  "image about the points' line (needs the point spacing; 0: off)")
       ->capture_default_str();
+  app.add_option("--fuse-points-sigma-px", p.fuse_points_sigma_px,
+                 "fit the pose to edges and points together, the points' uncertainty (px; needs the point spacing; "
+                 "0: edges alone)")
+      ->capture_default_str();
+  app.add_option("--fuse-edges-sigma-px", p.fuse_edges_sigma_px, "the edge lines' uncertainty in that fit (px)")
+      ->capture_default_str();
   app.add_option("--mask-width-floor", p.mask_width_floor,
                  "without the point spacing: refuse edge pairs narrower than this fraction of the learned mask's width "
                  "(0: off)")

@@ -83,6 +83,8 @@ cv::Mat DebugPicture(const cv::Mat& bgr, const GroundTruthRow& gt, const std::ve
 }  // namespace
 
 void GeometryPipelineOptions::Check() const {
+  if (!(fuse_points_sigma_px >= 0 && fuse_edges_sigma_px >= 0 && fuse_junction_sigma_px >= 0))
+    throw InputError("fuse_points_sigma_px, fuse_edges_sigma_px and fuse_junction_sigma_px must be >= 0 (px; 0: no fusion)");
   if (!(mirror_retry_residual_px >= 0)) throw InputError("mirror_retry_residual_px must be >= 0 (px; 0: off)");
   if (!(mask_width_floor >= 0 && mask_width_floor < 1))
     throw InputError("mask_width_floor must be in [0, 1) (a fraction of the learned mask's width)");
@@ -238,6 +240,89 @@ double MaskAgreement(const ImageSegment& l, const ImageSegment& r, const cv::Mat
 }
 }  // namespace
 
+namespace {
+// Beyond the paper: the pose from the edges alone gets its tilt toward the
+// camera from the two lines' small convergence (0.1° in one line tilts the
+// axis by about 2° at 100 mm), while points at a known spacing fix the
+// foreshortening directly. Least squares over the four edge-line ends, moved
+// across their lines: each move costs (δ / fuse_edges_sigma_px)², each point
+// (its reprojection error / fuse_points_sigma_px)²; the pose stays the exact
+// two-plane solution of the moved lines and the junction. Gauss-Newton with
+// numeric derivatives (4 unknowns, 14 residuals; a few pose evaluations).
+void FusePointsIntoPose(const CameraModel& camera, const PoseEstimator& pose_estimator,
+                        const std::vector<cv::Point2d>& points, const std::vector<int>& point_index, double spacing_mm,
+                        const GeometryPipelineOptions& o, GeometryResult* r) {
+  using Vec5 = Eigen::Matrix<double, 5, 1>;
+  const ImageSegment l0 = r->edges.left, r0 = r->edges.right;
+  const cv::Point2d j0 = r->tip.junction_px;
+  auto unit = [](cv::Point2d d) { return d * (1.0 / cv::norm(d)); };
+  const cv::Point2d ul = unit(l0.base_px - l0.tip_px), ur = unit(r0.base_px - r0.tip_px);
+  const cv::Point2d nl(-ul.y, ul.x), nr(-ur.y, ur.x), along = unit(ul + ur);
+  const int n_res = 5 + 2 * static_cast<int>(points.size());
+  // Unknowns: the four line ends' moves across their lines and the
+  // junction's move along the shaft (the tip module's uncertainty, which the
+  // points would otherwise push into depth and tilt), all in px.
+  auto apply = [&](const Vec5& d, ImageSegment* l, ImageSegment* rr, cv::Point2d* j) {
+    *l = {l0.tip_px + d[0] * nl, l0.base_px + d[1] * nl};
+    *rr = {r0.tip_px + d[2] * nr, r0.base_px + d[3] * nr};
+    *j = j0 + d[4] * along;
+  };
+  auto evaluate = [&](const Vec5& d, Eigen::VectorXd* res, PoseEstimate* pose) {
+    ImageSegment l, rr;
+    cv::Point2d j;
+    apply(d, &l, &rr, &j);
+    *pose = pose_estimator.Process({l, rr, j}, camera);
+    if (!pose->ok) return false;
+    res->resize(n_res);
+    for (int i = 0; i < 4; ++i) (*res)[i] = d[i] / o.fuse_edges_sigma_px;
+    (*res)[4] = d[4] / o.fuse_junction_sigma_px;
+    for (size_t i = 0; i < points.size(); ++i) {
+      const int k = point_index.empty() ? static_cast<int>(i) : point_index[i];
+      const Eigen::Vector3d P = pose->tip_in_cam_mm + (k * spacing_mm) * pose->axis_in_cam;
+      if (P.z() <= 1) return false;
+      const cv::Point2d q = camera.Project(P);
+      (*res)[5 + 2 * i] = (q.x - points[i].x) / o.fuse_points_sigma_px;
+      (*res)[6 + 2 * i] = (q.y - points[i].y) / o.fuse_points_sigma_px;
+    }
+    return true;
+  };
+  Vec5 delta = Vec5::Zero();
+  Eigen::VectorXd res, trial_res;
+  PoseEstimate pose, trial_pose;
+  if (!evaluate(delta, &res, &pose)) return;
+  for (int it = 0; it < 10; ++it) {
+    Eigen::MatrixXd J(n_res, 5);
+    constexpr double kH = 1e-3;  // px
+    for (int c = 0; c < 5; ++c) {
+      Vec5 d = delta;
+      d[c] += kH;
+      Eigen::VectorXd rc;
+      PoseEstimate pc;
+      if (!evaluate(d, &rc, &pc)) return;
+      J.col(c) = (rc - res) / kH;
+    }
+    const Vec5 step = (J.transpose() * J).ldlt().solve(-J.transpose() * res);
+    if (!step.allFinite()) break;
+    double scale = 1.0;
+    bool improved = false;
+    for (int tries = 0; tries < 6; ++tries, scale *= 0.5) {
+      improved = evaluate(delta + scale * step, &trial_res, &trial_pose) && trial_res.squaredNorm() < res.squaredNorm();
+      if (improved) break;
+    }
+    if (!improved) break;
+    delta += scale * step;
+    res = trial_res;
+    pose = trial_pose;
+    if (scale * step.norm() < 1e-3) break;
+  }
+  apply(delta, &r->edges.left, &r->edges.right, &r->tip.junction_px);
+  r->pose = pose;
+  double sum = 0;
+  for (int i = 5; i < n_res; ++i) sum += res[i] * res[i];
+  r->point_residual_px = o.fuse_points_sigma_px * std::sqrt(sum / points.size());
+}
+}  // namespace
+
 bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptions& o, GeometryWork* w) {
   GeometryResult& r = w->result;
   const auto& points = w->points;
@@ -327,6 +412,8 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
     r.reason = r.pose.reason;
     return false;
   }
+  if (spacing_mm > 0 && o.fuse_points_sigma_px > 0 && o.fuse_edges_sigma_px > 0 && o.fuse_junction_sigma_px > 0)
+    FusePointsIntoPose(camera, pose_estimator, points, point_index, spacing_mm, o, &r);
   if (o.max_point_residual_px > 0 && r.point_residual_px > o.max_point_residual_px) {
     r.failed_stage = "pose";
     r.reason = "pose inconsistent with the shaft points (reprojection " + std::to_string(r.point_residual_px) + " px)";

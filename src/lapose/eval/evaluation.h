@@ -39,6 +39,16 @@ struct GeometryPipelineOptions {
   // 1.64 / 1.07 mm, 10 px 1.11 / 0.87, 6 px 1.07 / 0.83, 3 px 1.05 / 0.78;
   // a good pair reprojects them at about 2-3 px.)
   double mirror_retry_residual_px = 4.0;
+  // Fit the final pose to the edges and the points at their spacing together
+  // (FusePointsIntoPose): the points' uncertainty and the edge lines'
+  // (px, both > 0 to fuse; 0 disables). Needs the point spacing. Oracle
+  // points at σ = 2 px, mean depth / orientation error, benchmark (300
+  // frames) and unseen-scope set: edges alone 1.02 mm 2.50° / 0.79 mm 2.40°;
+  // edge σ 0.3 px 0.66 mm 2.09° / 0.49 mm 2.02°; 0.6 px 0.62 mm 1.83° /
+  // 0.45 mm 1.78°; 1 px 0.59 mm 1.71° / 0.43 mm 1.70°; 2 px 0.60 mm 1.91°.
+  double fuse_points_sigma_px = 2.0;
+  double fuse_edges_sigma_px = 1.0;
+  double fuse_junction_sigma_px = 1.0;
   // Use the points' known axial spacing (width bound, pair choice, residual
   // check). Off when the detector places points 2-5 on the midline but not
   // at their true distances along it (measured: docs/detector.md).

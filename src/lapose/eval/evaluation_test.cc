@@ -116,6 +116,45 @@ TEST(Geometry, MirrorRetryRecoversAShaftSideWithoutAnEdge) {
   EXPECT_GT(sum_without_mm / checked, 3.0 * worst_with_mm);
 }
 
+// The edges alone give the axis's tilt toward the camera from the two lines'
+// small convergence; points at a known spacing pin the foreshortening. With
+// exact points, fusing them must not lose accuracy and must bring the axis
+// within a fraction of a degree.
+TEST(Geometry, FusingThePointsSpacingSharpensTheAxis) {
+  CameraModel cam;
+  const auto frames = CleanTestFrames(8, 6, &cam);
+  ASSERT_GE(frames.size(), 5u);
+  double deg_edges = 0, deg_fused = 0, mm_edges = 0, mm_fused = 0, worst_fused_deg = 0;
+  int n = 0;
+  for (const TestFrame& f : frames) {
+    std::vector<cv::Point2d> pts;
+    for (const auto& p : f.gt.points) pts.emplace_back(p.u_px, p.v_px);
+    const std::vector<int> idx = {0, 1, 2, 3, 4};
+    GeometryPipelineOptions o;
+    o.fuse_points_sigma_px = 0.5;
+    const GeometryResult fused = RunGeometry(f.bgr, pts, cam, o, idx, 10.0);
+    o.fuse_points_sigma_px = 0;
+    const GeometryResult edges = RunGeometry(f.bgr, pts, cam, o, idx, 10.0);
+    ASSERT_TRUE(fused.ok && edges.ok) << fused.reason << edges.reason;
+    auto deg = [&](const GeometryResult& r) {
+      return std::acos(std::clamp(r.pose.axis_in_cam.dot(f.gt.axis_in_cam), -1.0, 1.0)) * 180 / M_PI;
+    };
+    deg_edges += deg(edges);
+    deg_fused += deg(fused);
+    worst_fused_deg = std::max(worst_fused_deg, deg(fused));
+    mm_edges += (edges.pose.tip_in_cam_mm - f.gt.tip_in_cam_mm).norm();
+    mm_fused += (fused.pose.tip_in_cam_mm - f.gt.tip_in_cam_mm).norm();
+    ++n;
+  }
+  RecordProperty("mean_axis_error_edges_deg", std::to_string(deg_edges / n));
+  RecordProperty("mean_axis_error_fused_deg", std::to_string(deg_fused / n));
+  RecordProperty("mean_tip_error_edges_mm", std::to_string(mm_edges / n));
+  RecordProperty("mean_tip_error_fused_mm", std::to_string(mm_fused / n));
+  EXPECT_LT(deg_fused, 0.5 * deg_edges);
+  EXPECT_LT(mm_fused, mm_edges);
+  EXPECT_LT(worst_fused_deg, 0.2);
+}
+
 TEST(Geometry, LearnedMaskWidthRefusesTheSpecularStripesPair) {
   // A dark grey shaft (60 px wide) over a darker floor leaves weak edges or
   // none; its bright specular stripe (16 px) leaves two strong ones. Without

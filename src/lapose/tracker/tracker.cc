@@ -100,6 +100,8 @@ Json TrackerOptions::ToJson() const {
                      {"refine_gamma", geometry.edges.refine_gamma}}},
           {"max_point_residual_px", geometry.max_point_residual_px},
           {"mirror_retry_residual_px", geometry.mirror_retry_residual_px},
+          {"fuse_points_sigma_px", geometry.fuse_points_sigma_px},
+          {"fuse_edges_sigma_px", geometry.fuse_edges_sigma_px},
           {"use_point_spacing", geometry.use_point_spacing},
           {"mask_width_floor", geometry.mask_width_floor},
           {"shaft_radius_mm", geometry.pose.shaft_radius_mm}};
@@ -146,6 +148,8 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
   });
   f.Get("max_point_residual_px", &geometry.max_point_residual_px);
   f.Get("mirror_retry_residual_px", &geometry.mirror_retry_residual_px);
+  f.Get("fuse_points_sigma_px", &geometry.fuse_points_sigma_px);
+  f.Get("fuse_edges_sigma_px", &geometry.fuse_edges_sigma_px);
   f.Get("use_point_spacing", &geometry.use_point_spacing);
   f.Get("mask_width_floor", &geometry.mask_width_floor);
   f.Get("shaft_radius_mm", &geometry.pose.shaft_radius_mm);
@@ -337,8 +341,12 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
       // The predicted points are at the true spacing: the width bound and
       // the pair choice by reprojection apply.
       g.spacing_mm = predict_spacing_mm;
+      // Predicted points are the last pose's, not a measurement: fusing them
+      // would pull this pose toward the last one.
+      GeometryPipelineOptions predicted_options = o.geometry;
+      predicted_options.fuse_points_sigma_px = 0;
       if (g.points.size() >= 2 && GeometryContourStage(w.frame.bgr, cv::Mat(), o.geometry, &g) &&
-          GeometryEdgeStage(o.geometry, &g) && GeometryTipPoseStage(impl_->camera, o.geometry, &g)) {
+          GeometryEdgeStage(predicted_options, &g) && GeometryTipPoseStage(impl_->camera, predicted_options, &g)) {
         w.geo = std::move(g);
         w.failed = false;
         tracked = true;
