@@ -103,6 +103,10 @@ void GeometryPipelineOptions::ApplyContourDefaults() {
   edges.weak_side_ratio = 0;
   edges.subpixel_refine = false;
   mirror_retry_residual_px = 0;  // a mask outline has both sides
+  // ... and its lines are precise: fused with the points as 1 px lines, the
+  // benchmark's orientation error rose from 0.58° to 1.0°; as 0.2 px lines it
+  // is 0.54° and the depth error 0.15 mm instead of 0.42 (90 frames).
+  fuse_edges_sigma_px = 0.2;
 }
 
 void EvalOptions::Check() const {
