@@ -218,6 +218,9 @@ int RunEval(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--fuse-edges-sigma-px", p.fuse_edges_sigma_px, "the edge lines' uncertainty in that fit (px)")
       ->capture_default_str();
+  app.add_option("--fuse-junction-sigma-px", p.fuse_junction_sigma_px,
+                 "the junction's uncertainty along the shaft in that fit (px)")
+      ->capture_default_str();
   app.add_option("--mask-width-floor", p.mask_width_floor,
                  "without the point spacing: refuse edge pairs narrower than this fraction of the learned mask's width "
                  "(0: off)")
