@@ -483,7 +483,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   csv << "frame,camera,background,path,fully_visible,status,failed_stage,reason,gt_x_mm,gt_y_mm,gt_z_mm,est_x_mm,est_y_mm,"
          "est_z_mm,err_x_mm,err_y_mm,err_z_mm,err_mm,orientation_err_deg,point_residual_px,detect_ms,contour_ms,edges_ms,tip_ms,"
          "pose_ms,points_found,p1_err_px,p2_err_px,p3_err_px,p4_err_px,p5_err_px,left_edge_err_px,right_edge_err_px,"
-         "edge_angle_err_deg,err_along_axis_mm\n";
+         "edge_angle_err_deg,err_along_axis_mm,gt_axis_x,gt_axis_y,gt_axis_z,est_axis_x,est_axis_y,est_axis_z\n";
   std::vector<double> ex, ey, ez, ee, eo, t_det, t_con, t_edg, t_tip, t_pose;
   int with_pose = 0, fully_visible = 0, fully_visible_with_pose = 0;
   std::map<std::string, int> failures;
@@ -583,6 +583,9 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
       csv << 0.5 * (EdgeAngleErrorDeg(r.edges.left, gt.edge_left) + EdgeAngleErrorDeg(r.edges.right, gt.edge_right));
     csv << ',';
     if (r.ok) csv << (r.pose.tip_in_cam_mm - gt.tip_in_cam_mm).dot(gt.axis_in_cam);
+    csv << ',' << gt.axis_in_cam.x() << ',' << gt.axis_in_cam.y() << ',' << gt.axis_in_cam.z();
+    if (r.ok) csv << ',' << r.pose.axis_in_cam.x() << ',' << r.pose.axis_in_cam.y() << ',' << r.pose.axis_in_cam.z();
+    else csv << ",,,";
     csv << '\n';
     const int gt_points = gt.NumPointsPresent();
     if (gt_points >= 2) {
