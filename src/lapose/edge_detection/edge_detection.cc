@@ -269,7 +269,15 @@ void EdgeSearchOptions::Check() const {
     throw InputError("edges.refine_min_relative_step must be in (0, 1]");
 }
 
-EdgeDetector::EdgeDetector(const EdgeSearchOptions& options) : o_(options) { o_.Check(); }
+EdgeDetector::EdgeDetector(const EdgeSearchOptions& options) : o_(options) {
+  o_.Check();
+  // Grey level -> linear light (×255): optics and motion blur act on light,
+  // so a blurred step is symmetric, with its steepest point on the true
+  // outline, only in linear values; in gamma-encoded grey levels the
+  // steepest point moves toward the darker side (a dark shaft then looks
+  // about 0.35 px narrower on the benchmark, 1 % in depth).
+  for (int v = 0; v < 256; ++v) to_linear_[v] = static_cast<float>(255.0 * std::pow(v / 255.0, o_.refine_gamma));
+}
 
 namespace {
 // The strongest step across a line at `centre`, as an offset along `outward`
@@ -315,6 +323,12 @@ double FindStep(const cv::Mat& grey, const cv::Point2d& centre, const cv::Point2
   const float den = dm - 2 * d0 + dp;
   const double off = den < 0 ? 0.5 * (dm - dp) / den : 0.0;
   return -band_px + (best + off) * kStep;
+}
+
+// `e` reflected about the line through `line_point` with unit normal `perp`.
+ImageSegment MirrorAbout(const cv::Point2d& line_point, const cv::Point2d& perp, const ImageSegment& e) {
+  auto m = [&](const cv::Point2d& q) { return q - 2.0 * (q - line_point).dot(perp) * perp; };
+  return {m(e.tip_px), m(e.base_px)};
 }
 }  // namespace
 
@@ -490,10 +504,9 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
     const bool left_weak = out.left_score < o_.weak_side_ratio * out.right_score;
     const bool right_weak = out.right_score < o_.weak_side_ratio * out.left_score;
     if (left_weak || right_weak) {
-      auto mirror = [&](const cv::Point2d& q) { return q - 2.0 * (q - s.line_point).dot(s.perp) * s.perp; };
       const ImageSegment& strong = left_weak ? out.right : out.left;
       ImageSegment& weak = left_weak ? out.left : out.right;
-      weak = {mirror(strong.tip_px), mirror(strong.base_px)};
+      weak = MirrorAbout(s.line_point, s.perp, strong);
       (left_weak ? out.left_score : out.right_score) = (left_weak ? out.right_score : out.left_score);
       out.mirrored_side = left_weak ? 0 : 1;
     }
@@ -503,74 +516,70 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
                  std::to_string(out.right_score) + ")";
     return out;
   }
-  // Grey level -> linear light (×255): optics and motion blur act on light,
-  // so a blurred step is symmetric, with its steepest point on the true
-  // outline, only in linear values; in gamma-encoded grey levels the
-  // steepest point moves toward the darker side (a dark shaft then looks
-  // about 0.35 px narrower on the benchmark, 1 % in depth).
-  float lut_buf[256];
-  for (int v = 0; v < 256; ++v) lut_buf[v] = static_cast<float>(255.0 * std::pow(v / 255.0, o_.refine_gamma));
-  const float* lut = o_.refine_gamma != 1.0 ? lut_buf : nullptr;
-  // `only_side` (0 left, 1 right; -1 both): refine that side only.
-  auto refine = [&](ImageSegment& left_seg, ImageSegment& right_seg, int mirrored_side, int only_side = -1) {
-    // For each side: along the line every 3 px, the strongest step across it
-    // within the band (either polarity: next to a shadow darker than itself
-    // the shaft is the brighter side), located on linear light by a parabola
-    // through the derivative's peak; then a robust line through those points.
-    // (Strongest rather than nearest the searched line: the search's line is
-    // often a pixel or two inside, on the shading ramp of the shaft's rim;
-    // on the benchmark this took the median orientation error from 2.45° to
-    // 1.84°.)
-    for (int side = 0; side < 2; ++side) {
-      if (only_side >= 0 && side != only_side) continue;
-      ImageSegment& seg = side == 0 ? left_seg : right_seg;
-      const cv::Point2d u = (seg.base_px - seg.tip_px) * (1.0 / cv::norm(seg.base_px - seg.tip_px));
-      cv::Point2d outward(-u.y, u.x);
-      const cv::Point2d mid_other = side == 0 ? 0.5 * (right_seg.tip_px + right_seg.base_px)
-                                              : 0.5 * (left_seg.tip_px + left_seg.base_px);
-      if ((0.5 * (seg.tip_px + seg.base_px) - mid_other).dot(outward) < 0) outward = -outward;
-      const double len = cv::norm(seg.base_px - seg.tip_px);
-      const double band = mirrored_side == side ? o_.refine_band_mirrored_px : o_.refine_band_px;
-      std::vector<cv::Point2f> found;
-      for (double a = 6; a < len - 6; a += 3) {
-        const cv::Point2d c = seg.tip_px + a * u;
-        const double offset_px = FindStep(grey, c, outward, band, static_cast<float>(o_.refine_min_relative_step), lut);
-        if (!std::isnan(offset_px)) found.emplace_back(c + offset_px * outward);
-      }
-      if (found.size() < 6) continue;  // keep the search's line
-      cv::Vec4f l;
-      cv::fitLine(found, l, cv::DIST_HUBER, 0, 0.01, 0.01);
-      const cv::Point2d p0(l[2], l[3]), d(l[0], l[1]);
-      // Sanity: the refined line must stay close to the searched one.
-      auto project = [&](const cv::Point2d& q) { return p0 + d * (q - p0).dot(d); };
-      if (cv::norm(project(seg.tip_px) - seg.tip_px) > band + 1 || cv::norm(project(seg.base_px) - seg.base_px) > band + 1)
-        continue;
-      seg.tip_px = project(seg.tip_px);
-      seg.base_px = project(seg.base_px);
-    }
-  };
   if (o_.subpixel_refine && !grey.empty()) {
-    refine(out.left, out.right, out.mirrored_side);
-    for (auto& alt : out.alternatives) refine(alt.first, alt.second, -1);
-  }
-  if (o_.mirror_alternatives) {
-    auto mirror = [&](const ImageSegment& e) {
-      auto m = [&](const cv::Point2d& q) { return q - 2.0 * (q - s.line_point).dot(s.perp) * s.perp; };
-      return ImageSegment{m(e.tip_px), m(e.base_px)};
-    };
-    std::vector<std::pair<ImageSegment, ImageSegment>> sources = {{out.left, out.right}};
-    sources.insert(sources.end(), out.alternatives.begin(), out.alternatives.end());
-    for (const auto& [l, r] : sources) {
-      for (int mirrored = 0; mirrored < 2; ++mirrored) {
-        std::pair<ImageSegment, ImageSegment> p = mirrored == 0 ? std::make_pair(mirror(r), r) : std::make_pair(l, mirror(l));
-        // Degenerate: the side lies on the points' line.
-        if (cv::norm(p.first.tip_px - p.second.tip_px) < 2 || cv::norm(p.first.base_px - p.second.base_px) < 2) continue;
-        if (o_.subpixel_refine && !grey.empty()) refine(p.first, p.second, mirrored, mirrored);
-        out.mirror_alternatives.push_back(p);
-      }
-    }
+    Refine(grey, &out.left, &out.right, out.mirrored_side);
+    for (auto& alt : out.alternatives) Refine(grey, &alt.first, &alt.second, -1);
   }
   out.ok = true;
+  return out;
+}
+
+void EdgeDetector::Refine(const cv::Mat& grey, ImageSegment* left_seg, ImageSegment* right_seg, int mirrored_side,
+                          int only_side) const {
+  const float* lut = o_.refine_gamma != 1.0 ? to_linear_.data() : nullptr;
+  // For each side: along the line every 3 px, the strongest step across it
+  // within the band (either polarity: next to a shadow darker than itself
+  // the shaft is the brighter side), located on linear light by a parabola
+  // through the derivative's peak; then a robust line through those points.
+  // (Strongest rather than nearest the searched line: the search's line is
+  // often a pixel or two inside, on the shading ramp of the shaft's rim;
+  // on the benchmark this took the median orientation error from 2.45° to
+  // 1.84°.)
+  for (int side = 0; side < 2; ++side) {
+    if (only_side >= 0 && side != only_side) continue;
+    ImageSegment& seg = side == 0 ? *left_seg : *right_seg;
+    const cv::Point2d u = (seg.base_px - seg.tip_px) * (1.0 / cv::norm(seg.base_px - seg.tip_px));
+    cv::Point2d outward(-u.y, u.x);
+    const ImageSegment& other = side == 0 ? *right_seg : *left_seg;
+    const cv::Point2d mid_other = 0.5 * (other.tip_px + other.base_px);
+    if ((0.5 * (seg.tip_px + seg.base_px) - mid_other).dot(outward) < 0) outward = -outward;
+    const double len = cv::norm(seg.base_px - seg.tip_px);
+    const double band = mirrored_side == side ? o_.refine_band_mirrored_px : o_.refine_band_px;
+    std::vector<cv::Point2f> found;
+    for (double a = 6; a < len - 6; a += 3) {
+      const cv::Point2d c = seg.tip_px + a * u;
+      const double offset_px = FindStep(grey, c, outward, band, static_cast<float>(o_.refine_min_relative_step), lut);
+      if (!std::isnan(offset_px)) found.emplace_back(c + offset_px * outward);
+    }
+    if (found.size() < 6) continue;  // keep the search's line
+    cv::Vec4f l;
+    cv::fitLine(found, l, cv::DIST_HUBER, 0, 0.01, 0.01);
+    const cv::Point2d p0(l[2], l[3]), d(l[0], l[1]);
+    // Sanity: the refined line must stay close to the searched one.
+    auto project = [&](const cv::Point2d& q) { return p0 + d * (q - p0).dot(d); };
+    if (cv::norm(project(seg.tip_px) - seg.tip_px) > band + 1 || cv::norm(project(seg.base_px) - seg.base_px) > band + 1)
+      continue;
+    seg.tip_px = project(seg.tip_px);
+    seg.base_px = project(seg.base_px);
+  }
+}
+
+std::vector<std::pair<ImageSegment, ImageSegment>> EdgeDetector::MirrorPairs(
+    const std::vector<std::pair<ImageSegment, ImageSegment>>& pairs, const std::vector<cv::Point2d>& points,
+    const cv::Mat& grey) const {
+  std::vector<std::pair<ImageSegment, ImageSegment>> out;
+  if (points.size() < 2) return out;
+  const SearchSets s = MakeSets(points, o_);
+  for (const auto& [l, r] : pairs) {
+    for (int mirrored = 0; mirrored < 2; ++mirrored) {
+      std::pair<ImageSegment, ImageSegment> p =
+          mirrored == 0 ? std::make_pair(MirrorAbout(s.line_point, s.perp, r), r) : std::make_pair(l, MirrorAbout(s.line_point, s.perp, l));
+      // Degenerate: the side lies on the points' line.
+      if (cv::norm(p.first.tip_px - p.second.tip_px) < 2 || cv::norm(p.first.base_px - p.second.base_px) < 2) continue;
+      if (o_.subpixel_refine && !grey.empty()) Refine(grey, &p.first, &p.second, mirrored, mirrored);
+      out.push_back(p);
+    }
+  }
   return out;
 }
 

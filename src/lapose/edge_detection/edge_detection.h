@@ -34,6 +34,7 @@
 // Thread-compatible; single-threaded.
 #pragma once
 
+#include <array>
 #include <opencv2/core.hpp>
 #include <string>
 #include <vector>
@@ -75,11 +76,6 @@ struct EdgeSearchOptions {
   double pair_score_weight_px = 30.0;
   // How many runner-up pairs to return (EdgeSearchResult::alternatives).
   int max_alternatives = 15;
-  // Also return, for the chosen pair and each runner-up, each side with its
-  // mirror image about the points' line as the other side, refined with the
-  // mirrored band (EdgeSearchResult::mirror_alternatives): candidates for a
-  // caller that can tell when a side's edge is missing.
-  bool mirror_alternatives = false;
   // When one side's best score is below this fraction of the other's (a dark
   // shaft against dark, shadowed tissue leaves almost no edge), that side
   // starts from the strong side's mirror image about the points' line and is
@@ -113,8 +109,6 @@ struct EdgeSearchResult {
   bool no_wide_pair = false;
   // With pairing: the next-best pairs (left, right), best first.
   std::vector<std::pair<ImageSegment, ImageSegment>> alternatives;
-  // With mirror_alternatives: (side, its mirror) pairs, chosen pair first.
-  std::vector<std::pair<ImageSegment, ImageSegment>> mirror_alternatives;
 };
 
 class EdgeDetector {
@@ -129,10 +123,21 @@ class EdgeDetector {
   // the specular stripe's two edges cannot pass for the shaft's.
   EdgeSearchResult Process(const cv::Mat& edges, const std::vector<cv::Point2d>& points, const cv::Mat& grey,
                            double min_width_px = 0.0) const;
+  // For each pair, each side with its mirror image about the points' line
+  // as the other side, the mirrored side refined with the mirrored band,
+  // in order: candidates for a caller that can tell when a side's edge is
+  // missing (evaluation.h, mirror_retry_residual_px).
+  std::vector<std::pair<ImageSegment, ImageSegment>> MirrorPairs(
+      const std::vector<std::pair<ImageSegment, ImageSegment>>& pairs, const std::vector<cv::Point2d>& points,
+      const cv::Mat& grey) const;
   const EdgeSearchOptions& options() const { return o_; }
 
  private:
+  // The sub-pixel refinement of a pair's lines against `grey` (both sides,
+  // or `only_side` 0 left / 1 right); `mirrored_side` gets the wider band.
+  void Refine(const cv::Mat& grey, ImageSegment* left, ImageSegment* right, int mirrored_side, int only_side = -1) const;
   EdgeSearchOptions o_;
+  std::array<float, 256> to_linear_;  // grey level -> linear light ×255 (refine_gamma)
 };
 
 // The paper's getIntensity: inverse-distance-weighted mean of F' (scaled to

@@ -199,7 +199,6 @@ bool GeometryEdgeStage(const GeometryPipelineOptions& o, GeometryWork* w) {
   EdgeSearchOptions edge_options = o.edges;
   const bool pairs_judged = (o.choose_pair_by_points && w->spacing_mm > 0) || !w->shaft_mask.empty();
   if (!pairs_judged) edge_options.max_alternatives = 0;
-  edge_options.mirror_alternatives = w->spacing_mm > 0 && o.mirror_retry_residual_px > 0;
   const EdgeDetector edge_detector(edge_options);
   r.edges = edge_detector.Process(w->contour.edges, points, w->grey, min_width_px);
   if (!r.edges.ok && o.contour.variant == ContourVariant::kCannyChroma && !w->contour.brightness_added) {
@@ -245,14 +244,31 @@ double MaskAgreement(const ImageSegment& l, const ImageSegment& r, const cv::Mat
 }  // namespace
 
 namespace {
+// Pixel offsets (projection − detection) of the points from the pose's
+// projection of the axis points k·spacing_mm from the tip (k = the point's
+// number); false when one lies behind the camera.
+bool PointOffsetsPx(const CameraModel& camera, const PoseEstimate& pose, const std::vector<cv::Point2d>& points,
+                    const std::vector<int>& point_index, double spacing_mm, std::vector<cv::Point2d>* offsets) {
+  offsets->clear();
+  for (size_t i = 0; i < points.size(); ++i) {
+    const int k = point_index.empty() ? static_cast<int>(i) : point_index[i];
+    const Eigen::Vector3d P = pose.tip_in_cam_mm + (k * spacing_mm) * pose.axis_in_cam;
+    if (P.z() <= 1) return false;
+    offsets->push_back(camera.Project(P) - points[i]);
+  }
+  return true;
+}
+
 // Beyond the paper: the pose from the edges alone gets its tilt toward the
 // camera from the two lines' small convergence (0.1° in one line tilts the
 // axis by about 2° at 100 mm), while points at a known spacing fix the
 // foreshortening directly. Least squares over the four edge-line ends, moved
-// across their lines: each move costs (δ / fuse_edges_sigma_px)², each point
+// across their lines, and the junction, moved along the shaft: each move
+// costs (δ / σ)² (fuse_edges_sigma_px, fuse_junction_sigma_px), each point
 // (its reprojection error / fuse_points_sigma_px)²; the pose stays the exact
-// two-plane solution of the moved lines and the junction. Gauss-Newton with
-// numeric derivatives (4 unknowns, 14 residuals; a few pose evaluations).
+// two-plane solution of the moved lines and junction. Gauss-Newton with
+// numeric derivatives (5 unknowns, 5 + 2 per point residuals; about 60 pose
+// evaluations).
 void FusePointsIntoPose(const CameraModel& camera, const PoseEstimator& pose_estimator,
                         const std::vector<cv::Point2d>& points, const std::vector<int>& point_index, double spacing_mm,
                         const GeometryPipelineOptions& o, GeometryResult* r) {
@@ -271,6 +287,7 @@ void FusePointsIntoPose(const CameraModel& camera, const PoseEstimator& pose_est
     *rr = {r0.tip_px + d[2] * nr, r0.base_px + d[3] * nr};
     *j = j0 + d[4] * along;
   };
+  std::vector<cv::Point2d> offsets;
   auto evaluate = [&](const Vec5& d, Eigen::VectorXd* res, PoseEstimate* pose) {
     ImageSegment l, rr;
     cv::Point2d j;
@@ -280,13 +297,10 @@ void FusePointsIntoPose(const CameraModel& camera, const PoseEstimator& pose_est
     res->resize(n_res);
     for (int i = 0; i < 4; ++i) (*res)[i] = d[i] / o.fuse_edges_sigma_px;
     (*res)[4] = d[4] / o.fuse_junction_sigma_px;
-    for (size_t i = 0; i < points.size(); ++i) {
-      const int k = point_index.empty() ? static_cast<int>(i) : point_index[i];
-      const Eigen::Vector3d P = pose->tip_in_cam_mm + (k * spacing_mm) * pose->axis_in_cam;
-      if (P.z() <= 1) return false;
-      const cv::Point2d q = camera.Project(P);
-      (*res)[5 + 2 * i] = (q.x - points[i].x) / o.fuse_points_sigma_px;
-      (*res)[6 + 2 * i] = (q.y - points[i].y) / o.fuse_points_sigma_px;
+    if (!PointOffsetsPx(camera, *pose, points, point_index, spacing_mm, &offsets)) return false;
+    for (size_t i = 0; i < offsets.size(); ++i) {
+      (*res)[5 + 2 * i] = offsets[i].x / o.fuse_points_sigma_px;
+      (*res)[6 + 2 * i] = offsets[i].y / o.fuse_points_sigma_px;
     }
     return true;
   };
@@ -350,14 +364,10 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
     if (!pose->ok) return false;
     *residual_px = 0;
     if (spacing_mm > 0) {
+      std::vector<cv::Point2d> offsets;
+      if (!PointOffsetsPx(camera, *pose, points, point_index, spacing_mm, &offsets)) return false;
       double sum = 0;
-      for (size_t i = 0; i < points.size(); ++i) {
-        const int k = point_index.empty() ? static_cast<int>(i) : point_index[i];
-        const Eigen::Vector3d P = pose->tip_in_cam_mm + (k * spacing_mm) * pose->axis_in_cam;
-        if (P.z() <= 1) return false;
-        const cv::Point2d q = camera.Project(P);
-        sum += (q.x - points[i].x) * (q.x - points[i].x) + (q.y - points[i].y) * (q.y - points[i].y);
-      }
+      for (const cv::Point2d& e : offsets) sum += e.dot(e);
       *residual_px = std::sqrt(sum / points.size());
     }
     return true;
@@ -376,6 +386,9 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
     r.point_residual_px = res;
     r.mirrored_pair = mirrored;
   };
+  // The search's own pair and runners-up, the sources of the mirror retry.
+  std::vector<std::pair<ImageSegment, ImageSegment>> searched = {{r.edges.left, r.edges.right}};
+  searched.insert(searched.end(), r.edges.alternatives.begin(), r.edges.alternatives.end());
   double residual = -1;
   const bool primary_ok = solve(r.edges.left, r.edges.right, &r.tip, &r.pose, &residual);
   if (primary_ok && spacing_mm > 0) r.point_residual_px = residual;
@@ -401,10 +414,15 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
     double best = primary_ok ? residual : 1e18;
     for (const auto& alt : r.edges.alternatives) take_if_better(alt, false, &best);
   }
-  if (spacing_mm > 0 && o.mirror_retry_residual_px > 0 && !r.edges.mirror_alternatives.empty() &&
+  if (spacing_mm > 0 && o.mirror_retry_residual_px > 0 &&
       !(r.tip.ok && r.pose.ok && r.point_residual_px <= o.mirror_retry_residual_px)) {
+    // Built and refined only here, when needed (edge-stage work: its time
+    // counts to the edges).
+    const auto t = Clock::now();
+    const auto mirrored = EdgeDetector(o.edges).MirrorPairs(searched, points, grey);
+    r.edges_ms += Ms(t, Clock::now());
     double best = r.tip.ok && r.pose.ok && r.point_residual_px >= 0 ? r.point_residual_px : 1e18;
-    for (const auto& alt : r.edges.mirror_alternatives) take_if_better(alt, true, &best);
+    for (const auto& pair : mirrored) take_if_better(pair, true, &best);
   }
   if (!r.tip.ok) {
     r.failed_stage = "tip";

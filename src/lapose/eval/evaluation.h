@@ -33,7 +33,7 @@ struct GeometryPipelineOptions {
   // When even the best pair reprojects the points worse than this RMS (px),
   // one side is likely missing (a dark shaft against its own shadow has no
   // edge there): try each found side with its mirror image about the points'
-  // line as the other (EdgeSearchResult::mirror_alternatives), and keep the
+  // line as the other (EdgeDetector::MirrorPairs), and keep the
   // pair that reprojects best. 0 disables. Needs the point spacing. (Oracle
   // points at σ = 2 px, benchmark / unseen-scope set mean depth error: off
   // 1.64 / 1.07 mm, 10 px 1.11 / 0.87, 6 px 1.07 / 0.83, 3 px 1.05 / 0.78;

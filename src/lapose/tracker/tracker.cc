@@ -102,6 +102,7 @@ Json TrackerOptions::ToJson() const {
           {"mirror_retry_residual_px", geometry.mirror_retry_residual_px},
           {"fuse_points_sigma_px", geometry.fuse_points_sigma_px},
           {"fuse_edges_sigma_px", geometry.fuse_edges_sigma_px},
+          {"fuse_junction_sigma_px", geometry.fuse_junction_sigma_px},
           {"use_point_spacing", geometry.use_point_spacing},
           {"mask_width_floor", geometry.mask_width_floor},
           {"shaft_radius_mm", geometry.pose.shaft_radius_mm}};
@@ -150,6 +151,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
   f.Get("mirror_retry_residual_px", &geometry.mirror_retry_residual_px);
   f.Get("fuse_points_sigma_px", &geometry.fuse_points_sigma_px);
   f.Get("fuse_edges_sigma_px", &geometry.fuse_edges_sigma_px);
+  f.Get("fuse_junction_sigma_px", &geometry.fuse_junction_sigma_px);
   f.Get("use_point_spacing", &geometry.use_point_spacing);
   f.Get("mask_width_floor", &geometry.mask_width_floor);
   f.Get("shaft_radius_mm", &geometry.pose.shaft_radius_mm);
@@ -345,7 +347,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
       // would pull this pose toward the last one.
       GeometryPipelineOptions predicted_options = o.geometry;
       predicted_options.fuse_points_sigma_px = 0;
-      if (g.points.size() >= 2 && GeometryContourStage(w.frame.bgr, cv::Mat(), o.geometry, &g) &&
+      if (g.points.size() >= 2 && GeometryContourStage(w.frame.bgr, cv::Mat(), predicted_options, &g) &&
           GeometryEdgeStage(predicted_options, &g) && GeometryTipPoseStage(impl_->camera, predicted_options, &g)) {
         w.geo = std::move(g);
         w.failed = false;
