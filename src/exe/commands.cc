@@ -221,6 +221,10 @@ int RunEval(int argc, char** argv) {
   app.add_option("--fuse-junction-sigma-px", p.fuse_junction_sigma_px,
                  "the junction's uncertainty along the shaft in that fit (px)")
       ->capture_default_str();
+  app.add_option("--incision-sigma-deg", p.incision.prior_sigma_deg,
+                 "fuse the direction toward the incision point, learned from earlier frames' poses, with this "
+                 "uncertainty (deg; 0: off)")
+      ->capture_default_str();
   app.add_option("--mask-width-floor", p.mask_width_floor,
                  "without the point spacing: refuse edge pairs narrower than this fraction of the learned mask's width "
                  "(0: off)")

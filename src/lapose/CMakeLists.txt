@@ -12,6 +12,7 @@ set(LAPOSE_SOURCES
   calibrate/calibrate.cc
   annotate/annotate.cc
   pixel_detection/pixel_detection.cc
+  pose_estimation/incision.cc
   pose_estimation/pose_estimation.cc
   contour_detection/contour_detection.cc
   edge_detection/edge_detection.cc
@@ -46,6 +47,7 @@ if(LAPOSE_BUILD_TESTS)
     dataset/dataset_test.cc
     calibrate/calibrate_test.cc
     annotate/annotate_test.cc
+    pose_estimation/incision_test.cc
     pose_estimation/pose_estimation_test.cc
     contour_detection/contour_detection_test.cc
     edge_detection/edge_detection_test.cc

@@ -88,6 +88,7 @@ void GeometryPipelineOptions::Check() const {
   if (!(mirror_retry_residual_px >= 0)) throw InputError("mirror_retry_residual_px must be >= 0 (px; 0: off)");
   if (!(mask_width_floor >= 0 && mask_width_floor < 1))
     throw InputError("mask_width_floor must be in [0, 1) (a fraction of the learned mask's width)");
+  incision.Check();
   contour.Check();
   edges.Check();
   tip.Check();
@@ -261,24 +262,36 @@ bool PointOffsetsPx(const CameraModel& camera, const PoseEstimate& pose, const s
 
 // Beyond the paper: the pose from the edges alone gets its tilt toward the
 // camera from the two lines' small convergence (0.1° in one line tilts the
-// axis by about 2° at 100 mm), while points at a known spacing fix the
-// foreshortening directly. Least squares over the four edge-line ends, moved
-// across their lines, and the junction, moved along the shaft: each move
-// costs (δ / σ)² (fuse_edges_sigma_px, fuse_junction_sigma_px), each point
-// (its reprojection error / fuse_points_sigma_px)²; the pose stays the exact
-// two-plane solution of the moved lines and junction. Gauss-Newton with
-// numeric derivatives (5 unknowns, 5 + 2 per point residuals; about 60 pose
-// evaluations).
-void FusePointsIntoPose(const CameraModel& camera, const PoseEstimator& pose_estimator,
-                        const std::vector<cv::Point2d>& points, const std::vector<int>& point_index, double spacing_mm,
-                        const GeometryPipelineOptions& o, GeometryResult* r) {
+// axis by about 2° at 100 mm). Two other cues fix it more directly: points at
+// a known spacing (their foreshortening) and the incision point that the
+// shaft pivots about (IncisionEstimator: the direction tip -> incision).
+// Least squares over the four edge-line ends, moved across their lines, and
+// the junction, moved along the shaft: each move costs (δ / σ)²
+// (fuse_edges_sigma_px, fuse_junction_sigma_px), each point (its reprojection
+// error / fuse_points_sigma_px)² when `spacing_mm` > 0, the axis (its angle to
+// the incision direction / that prior's σ)² when `incision` is given; the
+// pose stays the exact two-plane solution of the moved lines and junction.
+// Gauss-Newton with numeric derivatives (5 unknowns, 5 + 2 per point + 3
+// residuals; about 60 pose evaluations).
+void FusePose(const CameraModel& camera, const PoseEstimator& pose_estimator, const std::vector<cv::Point2d>& points,
+              const std::vector<int>& point_index, double spacing_mm, const IncisionEstimator* incision,
+              const GeometryPipelineOptions& o, GeometryResult* r) {
   using Vec5 = Eigen::Matrix<double, 5, 1>;
   const ImageSegment l0 = r->edges.left, r0 = r->edges.right;
   const cv::Point2d j0 = r->tip.junction_px;
   auto unit = [](cv::Point2d d) { return d * (1.0 / cv::norm(d)); };
   const cv::Point2d ul = unit(l0.base_px - l0.tip_px), ur = unit(r0.base_px - r0.tip_px);
   const cv::Point2d nl(-ul.y, ul.x), nr(-ur.y, ur.x), along = unit(ul + ur);
-  const int n_res = 5 + 2 * static_cast<int>(points.size());
+  const int n_points = spacing_mm > 0 ? static_cast<int>(points.size()) : 0;
+  Eigen::Vector3d prior_axis;
+  double prior_sigma_rad = 0;
+  if (incision) {
+    double sigma_deg = 0;
+    if (!incision->DirectionFrom(r->pose.tip_in_cam_mm, &prior_axis, &sigma_deg) || !(sigma_deg > 0)) incision = nullptr;
+    prior_sigma_rad = sigma_deg * M_PI / 180;
+  }
+  if (n_points == 0 && !incision) return;
+  const int n_res = 5 + 2 * n_points + (incision ? 3 : 0);
   // Unknowns: the four line ends' moves across their lines and the
   // junction's move along the shaft (the tip module's uncertainty, which the
   // points would otherwise push into depth and tilt), all in px.
@@ -297,10 +310,17 @@ void FusePointsIntoPose(const CameraModel& camera, const PoseEstimator& pose_est
     res->resize(n_res);
     for (int i = 0; i < 4; ++i) (*res)[i] = d[i] / o.fuse_edges_sigma_px;
     (*res)[4] = d[4] / o.fuse_junction_sigma_px;
-    if (!PointOffsetsPx(camera, *pose, points, point_index, spacing_mm, &offsets)) return false;
-    for (size_t i = 0; i < offsets.size(); ++i) {
-      (*res)[5 + 2 * i] = offsets[i].x / o.fuse_points_sigma_px;
-      (*res)[6 + 2 * i] = offsets[i].y / o.fuse_points_sigma_px;
+    if (n_points > 0) {
+      if (!PointOffsetsPx(camera, *pose, points, point_index, spacing_mm, &offsets)) return false;
+      for (size_t i = 0; i < offsets.size(); ++i) {
+        (*res)[5 + 2 * i] = offsets[i].x / o.fuse_points_sigma_px;
+        (*res)[6 + 2 * i] = offsets[i].y / o.fuse_points_sigma_px;
+      }
+    }
+    if (incision) {
+      // The prior's direction from this pose's tip (the tip moves too).
+      const Eigen::Vector3d u = (incision->incision_in_cam_mm() - pose->tip_in_cam_mm).normalized();
+      res->tail<3>() = (pose->axis_in_cam - u) / prior_sigma_rad;
     }
     return true;
   };
@@ -335,9 +355,12 @@ void FusePointsIntoPose(const CameraModel& camera, const PoseEstimator& pose_est
   }
   apply(delta, &r->edges.left, &r->edges.right, &r->tip.junction_px);
   r->pose = pose;
-  double sum = 0;
-  for (int i = 5; i < n_res; ++i) sum += res[i] * res[i];
-  r->point_residual_px = o.fuse_points_sigma_px * std::sqrt(sum / points.size());
+  r->incision_prior_used = incision != nullptr;
+  if (n_points > 0) {
+    double sum = 0;
+    for (int i = 5; i < 5 + 2 * n_points; ++i) sum += res[i] * res[i];
+    r->point_residual_px = o.fuse_points_sigma_px * std::sqrt(sum / n_points);
+  }
 }
 }  // namespace
 
@@ -434,8 +457,24 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
     r.reason = r.pose.reason;
     return false;
   }
-  if (spacing_mm > 0 && o.fuse_points_sigma_px > 0 && o.fuse_edges_sigma_px > 0 && o.fuse_junction_sigma_px > 0)
-    FusePointsIntoPose(camera, pose_estimator, points, point_index, spacing_mm, o, &r);
+  const bool can_fuse = o.fuse_edges_sigma_px > 0 && o.fuse_junction_sigma_px > 0;
+  const double fuse_spacing_mm = can_fuse && o.fuse_points_sigma_px > 0 ? spacing_mm : 0.0;
+  const ImageSegment searched_left = r.edges.left, searched_right = r.edges.right;
+  const cv::Point2d searched_junction = r.tip.junction_px;
+  if (fuse_spacing_mm > 0) FusePose(camera, pose_estimator, points, point_index, fuse_spacing_mm, nullptr, o, &r);
+  // What the incision estimator learns from: the pose without its prior (a
+  // prior fed back into its own estimate would only confirm itself).
+  r.pose_free = r.pose;
+  Eigen::Vector3d prior_axis;
+  double prior_sigma_deg = 0;
+  if (can_fuse && w->incision && o.incision.prior_sigma_deg > 0 &&
+      w->incision->DirectionFrom(r.pose.tip_in_cam_mm, &prior_axis, &prior_sigma_deg)) {
+    // One joint fit from the searched lines: points (if any) and prior together.
+    r.edges.left = searched_left;
+    r.edges.right = searched_right;
+    r.tip.junction_px = searched_junction;
+    FusePose(camera, pose_estimator, points, point_index, fuse_spacing_mm, w->incision, o, &r);
+  }
   if (o.max_point_residual_px > 0 && r.point_residual_px > o.max_point_residual_px) {
     r.failed_stage = "pose";
     r.reason = "pose inconsistent with the shaft points (reprojection " + std::to_string(r.point_residual_px) + " px)";
@@ -449,8 +488,9 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
 namespace {
 void RunGeometryInto(const cv::Mat& bgr, const std::vector<cv::Point2d>& points, const CameraModel& camera,
                      const GeometryPipelineOptions& o, const std::vector<int>& point_index, double spacing_mm,
-                     const cv::Mat& shaft_mask, GeometryWork* w) {
+                     const cv::Mat& shaft_mask, const IncisionEstimator* incision, GeometryWork* w) {
   w->points = points;
+  w->incision = incision;
   w->point_index = point_index;
   w->spacing_mm = spacing_mm;
   if (GeometryContourStage(bgr, shaft_mask, o, w) && GeometryEdgeStage(o, w)) GeometryTipPoseStage(camera, o, w);
@@ -459,9 +499,9 @@ void RunGeometryInto(const cv::Mat& bgr, const std::vector<cv::Point2d>& points,
 
 GeometryResult RunGeometry(const cv::Mat& bgr, const std::vector<cv::Point2d>& points, const CameraModel& camera,
                            const GeometryPipelineOptions& o, const std::vector<int>& point_index, double spacing_mm,
-                           const cv::Mat& shaft_mask) {
+                           const cv::Mat& shaft_mask, const IncisionEstimator* incision) {
   GeometryWork w;
-  RunGeometryInto(bgr, points, camera, o, point_index, spacing_mm, shaft_mask, &w);
+  RunGeometryInto(bgr, points, camera, o, point_index, spacing_mm, shaft_mask, incision, &w);
   return w.result;
 }
 
@@ -501,7 +541,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   csv << "frame,camera,background,path,fully_visible,status,failed_stage,reason,gt_x_mm,gt_y_mm,gt_z_mm,est_x_mm,est_y_mm,"
          "est_z_mm,err_x_mm,err_y_mm,err_z_mm,err_mm,orientation_err_deg,point_residual_px,detect_ms,contour_ms,edges_ms,tip_ms,"
          "pose_ms,points_found,p1_err_px,p2_err_px,p3_err_px,p4_err_px,p5_err_px,left_edge_err_px,right_edge_err_px,"
-         "edge_angle_err_deg,err_along_axis_mm,gt_axis_x,gt_axis_y,gt_axis_z,est_axis_x,est_axis_y,est_axis_z\n";
+         "edge_angle_err_deg,err_along_axis_mm,gt_axis_x,gt_axis_y,gt_axis_z,est_axis_x,est_axis_y,est_axis_z,incision_prior\n";
   std::vector<double> ex, ey, ez, ee, eo, t_det, t_con, t_edg, t_tip, t_pose;
   int with_pose = 0, fully_visible = 0, fully_visible_with_pose = 0;
   std::map<std::string, int> failures;
@@ -509,6 +549,9 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   std::vector<double> traj_t, traj_gt[3], traj_est[3];
   const int traj_cam = rows.front()->camera, traj_seq = rows.front()->sequence;
   int debug_written = 0;
+  std::map<int, IncisionEstimator> incisions;  // per scope
+  std::map<int, Eigen::Vector3d> incision_truth;
+  int frames_with_prior = 0;
   Progress progress("eval", static_cast<int64_t>(rows.size()), show_progress);
   for (size_t i = 0; i < rows.size(); ++i) {
     const GroundTruthRow& gt = *rows[i];
@@ -544,9 +587,18 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
       mask = mask == 1;  // the shaft only: its outline is the edge evidence
     }
     GeometryWork work;
+    // Causal, as the tracker runs it: each frame's prior comes from the
+    // poses of this scope's earlier frames only.
+    IncisionEstimator* incision = nullptr;
+    if (pipe.incision.prior_sigma_deg > 0) {
+      incision = &incisions.try_emplace(gt.camera, pipe.incision).first->second;
+      incision_truth[gt.camera] = gt.incision_in_cam_mm;
+    }
     RunGeometryInto(bgr, pts, data.cameras()[gt.camera], pipe, idx, pipe.use_point_spacing ? data.point_spacing_mm() : 0.0,
-                    mask, &work);
+                    mask, incision, &work);
     const GeometryResult& r = work.result;
+    if (incision && r.ok && r.pose_free.ok) incision->Add(r.pose_free.tip_in_cam_mm, r.pose_free.axis_in_cam);
+    frames_with_prior += r.ok && r.incision_prior_used;
     if (eval.debug_error_mm > 0 && debug_written < eval.debug_max_frames && gt.NumPointsPresent() >= 2 &&
         (!r.ok || (r.pose.tip_in_cam_mm - gt.tip_in_cam_mm).norm() > eval.debug_error_mm)) {
       const fs::path dir = fs::path(out_dir) / "debug";
@@ -604,7 +656,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     csv << ',' << gt.axis_in_cam.x() << ',' << gt.axis_in_cam.y() << ',' << gt.axis_in_cam.z();
     if (r.ok) csv << ',' << r.pose.axis_in_cam.x() << ',' << r.pose.axis_in_cam.y() << ',' << r.pose.axis_in_cam.z();
     else csv << ",,,";
-    csv << '\n';
+    csv << ',' << int(r.ok && r.incision_prior_used) << '\n';
     const int gt_points = gt.NumPointsPresent();
     if (gt_points >= 2) {
       ++frames_with_tool;
@@ -664,6 +716,27 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     // The generator renders one instrument: any frame reported with more is
     // a false second instrument.
     s["frames_with_several_instruments"] = several_instruments;
+  }
+  if (pipe.incision.prior_sigma_deg > 0) {
+    // The learned incision per scope against the generator's (datasets from
+    // `lapose annotate` have none: true_in_cam_mm is then zero).
+    Json scopes = Json::array();
+    for (const auto& [camera, est] : incisions) {
+      Json c = {{"camera", camera}, {"observations", est.observations()}, {"resets", est.resets()},
+                {"has_estimate", est.has_estimate()}};
+      if (est.has_estimate()) {
+        const Eigen::Vector3d& e = est.incision_in_cam_mm();
+        const Eigen::Vector3d& t = incision_truth[camera];
+        c["estimated_in_cam_mm"] = {e.x(), e.y(), e.z()};
+        c["true_in_cam_mm"] = {t.x(), t.y(), t.z()};
+        c["error_mm"] = (e - t).norm();
+        c["axis_residual_deg_median"] = est.residual_deg();
+      }
+      scopes.push_back(c);
+    }
+    s["incision"] = {{"prior_sigma_deg", pipe.incision.prior_sigma_deg},
+                     {"frames_with_prior", frames_with_prior},
+                     {"scopes", scopes}};
   }
   s["error_mm"] = {{"x", Stats(ex)}, {"y", Stats(ey)}, {"z", Stats(ez)}, {"euclid", Stats(ee)}};
   s["orientation_error_deg"] = Stats(eo);
@@ -737,7 +810,21 @@ std::string FormatSummary(const Json& s) {
   }
   const Json& o = s["orientation_error_deg"];
   std::snprintf(buf, sizeof(buf), "orientation deg %8.3f %8.3f %8.3f\n", num(o["mean"]), num(o["std"]), num(o["p95"]));
-  os << buf << "stage ms         median    mean      p95\n";
+  os << buf;
+  if (s.contains("incision")) {
+    const Json& in = s["incision"];
+    std::snprintf(buf, sizeof(buf), "incision prior (sigma %.2f deg) on %d frames", in["prior_sigma_deg"].get<double>(),
+                  in["frames_with_prior"].get<int>());
+    os << buf;
+    for (const Json& c : in["scopes"])
+      if (c.contains("error_mm")) {
+        std::snprintf(buf, sizeof(buf), "; scope %d: %.1f mm from the true incision", c["camera"].get<int>(),
+                      c["error_mm"].get<double>());
+        os << buf;
+      }
+    os << "\n";
+  }
+  os << "stage ms         median    mean      p95\n";
   for (const char* k : {"detect", "contour", "edges", "tip", "pose"}) {
     const Json& t = s["stage_ms"][k];
     std::snprintf(buf, sizeof(buf), "  %-13s %8.3f %8.3f %8.3f\n", k, num(t["median"]), num(t["mean"]), num(t["p95"]));

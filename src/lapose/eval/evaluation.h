@@ -15,6 +15,7 @@
 #include "lapose/dataset/dataset.h"
 #include "lapose/edge_detection/edge_detection.h"
 #include "lapose/pixel_detection/pixel_detection.h"
+#include "lapose/pose_estimation/incision.h"
 #include "lapose/pose_estimation/pose_estimation.h"
 #include "lapose/tip_detection/tip_detection.h"
 #include "lapose/util/config.h"
@@ -40,7 +41,7 @@ struct GeometryPipelineOptions {
   // a good pair reprojects them at about 2-3 px.)
   double mirror_retry_residual_px = 4.0;
   // Fit the final pose to the edges and the points at their spacing together
-  // (FusePointsIntoPose): the points' uncertainty and the edge lines'
+  // (FusePose): the points' uncertainty and the edge lines'
   // (px, both > 0 to fuse; 0 disables). Needs the point spacing. Oracle
   // points at σ = 2 px, mean depth / orientation error, benchmark (300
   // frames) and unseen-scope set: edges alone 1.02 mm 2.50° / 0.79 mm 2.40°;
@@ -59,6 +60,11 @@ struct GeometryPipelineOptions {
   // shaded side, so the bound is loose; the specular stripe is a third of
   // the shaft; on the unseen-scope test set 0.75 beat 0.6 and 0.85). 0 disables.
   double mask_width_floor = 0.75;
+  // The incision-point prior (IncisionEstimator): fused into the pose with
+  // the edges (and the points) once the caller's estimator has placed the
+  // incision. RunGeometry itself keeps no state; eval and the tracker own
+  // the estimator and feed it each frame's pose_free.
+  IncisionOptions incision;
   ContourOptions contour;
   EdgeSearchOptions edges;
   TipDetectionOptions tip;
@@ -81,15 +87,21 @@ struct GeometryResult {
   double contour_ms = 0, edges_ms = 0, tip_ms = 0, pose_ms = 0;
   double point_residual_px = -1;  // RMS reprojection error of the points (-1: not computed)
   bool mirrored_pair = false;     // the pose came from a side and its mirror image (mirror_retry_residual_px)
+  // The pose before the incision prior (what the incision estimator learns
+  // from) and whether the prior shaped `pose`.
+  PoseEstimate pose_free;
+  bool incision_prior_used = false;
 };
 
 // One frame through contour → edges → tip → pose.
 // `point_index[i]` is the number (0-4) of points[i] among the five; empty
 // means 0, 1, 2, ... `point_spacing_mm` (0: unknown) bounds the shaft's
-// apparent width from below (see EdgeDetector::Process).
+// apparent width from below (see EdgeDetector::Process). `incision` (may be
+// null) supplies the incision prior; RunGeometry does not update it.
 GeometryResult RunGeometry(const cv::Mat& bgr, const std::vector<cv::Point2d>& points, const CameraModel& camera,
                            const GeometryPipelineOptions& options, const std::vector<int>& point_index = {},
-                           double point_spacing_mm = 0.0, const cv::Mat& shaft_mask = cv::Mat());
+                           double point_spacing_mm = 0.0, const cv::Mat& shaft_mask = cv::Mat(),
+                           const IncisionEstimator* incision = nullptr);
 
 // The same computation split at the module boundaries, so that the tracker
 // can run each module on its own thread (tracker/) and still give exactly
@@ -103,6 +115,7 @@ struct GeometryWork {
   cv::Mat shaft_mask;  // the learned mask (kSegmentation), for choosing among edge pairs
   // The learned mask's median width across the points' line (px; 0: no mask).
   double mask_width_px = 0.0;
+  const IncisionEstimator* incision = nullptr;  // the caller's, read by the tip/pose stage (may be null)
   ContourResult contour;
   GeometryResult result;
 };

@@ -8,6 +8,7 @@
 #include "lapose/synth/generator.h"
 #include "lapose/synth/test_scene.h"
 #include "lapose/util/error.h"
+#include "lapose/util/random.h"
 
 namespace lapose {
 namespace {
@@ -153,6 +154,68 @@ TEST(Geometry, FusingThePointsSpacingSharpensTheAxis) {
   EXPECT_LT(deg_fused, 0.5 * deg_edges);
   EXPECT_LT(mm_fused, mm_edges);
   EXPECT_LT(worst_fused_deg, 0.2);
+}
+
+TEST(Geometry, TheIncisionPriorSharpensTheAxisFromNoisyEdges) {
+  CameraModel cam;
+  const auto frames = CleanTestFrames(8, 6, &cam);
+  ASSERT_GE(frames.size(), 5u);
+  // All frames pivot about one incision: the point nearest their true axes.
+  Eigen::Matrix3d M = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d b = Eigen::Vector3d::Zero();
+  for (const TestFrame& f : frames) {
+    const Eigen::Matrix3d P = Eigen::Matrix3d::Identity() - f.gt.axis_in_cam * f.gt.axis_in_cam.transpose();
+    M += P;
+    b += P * f.gt.tip_in_cam_mm;
+  }
+  const Eigen::Vector3d incision = M.ldlt().solve(b);
+  // An estimator that has seen 200 earlier poses, measured at 2° per component.
+  IncisionEstimator estimator;
+  Rng rng(17);
+  for (int i = 0; i < 200; ++i) {
+    const TestFrame& f = frames[i % frames.size()];
+    const Eigen::Vector3d tip = f.gt.tip_in_cam_mm + Eigen::Vector3d(rng.Uniform(-20, 20), rng.Uniform(-20, 20), rng.Uniform(-20, 20));
+    const Eigen::Vector3d u = (incision - tip).normalized(), e1 = u.unitOrthogonal(), e2 = u.cross(e1);
+    estimator.Add(tip, (u + (2.0 * M_PI / 180) * (rng.Normal() * e1 + rng.Normal() * e2)).normalized());
+  }
+  ASSERT_TRUE(estimator.has_estimate());
+  double deg_free = 0, deg_prior = 0, mm_free = 0, mm_prior = 0;
+  int n = 0;
+  for (const TestFrame& f : frames) {
+    // Sensor noise makes the edge lines, and so the axis's tilt, uncertain.
+    cv::Mat noisy = f.bgr.clone(), noise(f.bgr.size(), CV_16SC3);
+    cv::theRNG().state = 1234 + n;
+    cv::randn(noise, cv::Scalar::all(0), cv::Scalar::all(25));
+    f.bgr.convertTo(noisy, CV_16SC3);
+    noisy += noise;
+    noisy.convertTo(noisy, CV_8UC3);
+    std::vector<cv::Point2d> pts;
+    for (const auto& p : f.gt.points) pts.emplace_back(p.u_px, p.v_px);
+    GeometryPipelineOptions o;
+    // Learned points: no spacing, so no point fusion; the prior alone.
+    const GeometryResult free = RunGeometry(noisy, pts, cam, o);
+    const GeometryResult prior = RunGeometry(noisy, pts, cam, o, {}, 0.0, cv::Mat(), &estimator);
+    ASSERT_TRUE(free.ok && prior.ok) << free.reason << prior.reason;
+    EXPECT_FALSE(free.incision_prior_used);
+    EXPECT_TRUE(prior.incision_prior_used);
+    // pose_free is the pose without the prior: what the estimator learns from.
+    EXPECT_EQ((prior.pose_free.axis_in_cam - free.pose.axis_in_cam).norm(), 0.0);
+    auto deg = [&](const GeometryResult& r) {
+      return std::acos(std::clamp(r.pose.axis_in_cam.dot(f.gt.axis_in_cam), -1.0, 1.0)) * 180 / M_PI;
+    };
+    deg_free += deg(free);
+    deg_prior += deg(prior);
+    mm_free += (free.pose.tip_in_cam_mm - f.gt.tip_in_cam_mm).norm();
+    mm_prior += (prior.pose.tip_in_cam_mm - f.gt.tip_in_cam_mm).norm();
+    ++n;
+  }
+  RecordProperty("mean_axis_error_free_deg", std::to_string(deg_free / n));
+  RecordProperty("mean_axis_error_prior_deg", std::to_string(deg_prior / n));
+  RecordProperty("mean_tip_error_free_mm", std::to_string(mm_free / n));
+  RecordProperty("mean_tip_error_prior_mm", std::to_string(mm_prior / n));
+  RecordProperty("incision_error_mm", std::to_string((estimator.incision_in_cam_mm() - incision).norm()));
+  EXPECT_LT(deg_prior, 0.3 * deg_free);  // measured: 1.00° -> 0.13°
+  EXPECT_LT(mm_prior, mm_free);          // 0.67 -> 0.28 mm
 }
 
 TEST(Geometry, LearnedMaskWidthRefusesTheSpecularStripesPair) {

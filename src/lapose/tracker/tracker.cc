@@ -103,6 +103,13 @@ Json TrackerOptions::ToJson() const {
           {"fuse_points_sigma_px", geometry.fuse_points_sigma_px},
           {"fuse_edges_sigma_px", geometry.fuse_edges_sigma_px},
           {"fuse_junction_sigma_px", geometry.fuse_junction_sigma_px},
+          {"incision", {{"prior_sigma_deg", geometry.incision.prior_sigma_deg},
+                        {"window_frames", geometry.incision.window_frames},
+                        {"min_frames", geometry.incision.min_frames},
+                        {"refit_every_frames", geometry.incision.refit_every_frames},
+                        {"max_direction_sigma_deg", geometry.incision.max_direction_sigma_deg},
+                        {"min_distance_mm", geometry.incision.min_distance_mm},
+                        {"reset_angle_deg", geometry.incision.reset_angle_deg}}},
           {"use_point_spacing", geometry.use_point_spacing},
           {"mask_width_floor", geometry.mask_width_floor},
           {"shaft_radius_mm", geometry.pose.shaft_radius_mm}};
@@ -152,6 +159,17 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
   f.Get("fuse_points_sigma_px", &geometry.fuse_points_sigma_px);
   f.Get("fuse_edges_sigma_px", &geometry.fuse_edges_sigma_px);
   f.Get("fuse_junction_sigma_px", &geometry.fuse_junction_sigma_px);
+  f.GetObject("incision", [&](const Json& s, const std::string& w) {
+    JsonFields g(s, w);
+    g.Get("prior_sigma_deg", &geometry.incision.prior_sigma_deg);
+    g.Get("window_frames", &geometry.incision.window_frames);
+    g.Get("min_frames", &geometry.incision.min_frames);
+    g.Get("refit_every_frames", &geometry.incision.refit_every_frames);
+    g.Get("max_direction_sigma_deg", &geometry.incision.max_direction_sigma_deg);
+    g.Get("min_distance_mm", &geometry.incision.min_distance_mm);
+    g.Get("reset_angle_deg", &geometry.incision.reset_angle_deg);
+    g.Finish();
+  });
   f.Get("use_point_spacing", &geometry.use_point_spacing);
   f.Get("mask_width_floor", &geometry.mask_width_floor);
   f.Get("shaft_radius_mm", &geometry.pose.shaft_radius_mm);
@@ -159,7 +177,10 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
 }
 
 Json TrackSummary::ToJson() const {
+  Json incision = {{"frames_with_prior", frames_with_incision_prior}, {"placed", has_incision}};
+  if (has_incision) incision["in_cam_mm"] = {incision_in_cam_mm.x(), incision_in_cam_mm.y(), incision_in_cam_mm.z()};
   return {{"frames_read", frames_read},
+          {"incision", incision},
           {"frames_processed", frames_processed},
           {"frames_dropped", frames_dropped},
           {"dropped_per_queue", dropped_per_queue},
@@ -322,7 +343,12 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
   int64_t measured_frame = 0;
   Eigen::Vector3d measured_tip, measured_axis;
   const double predict_spacing_mm = impl_->detector->point_spacing_mm();
+  // The incision point, learned from this run's measured poses (frame order,
+  // this thread only); its prior sharpens the axis once it is placed.
+  IncisionEstimator incision(o.geometry.incision);
+  const IncisionEstimator* incision_prior = o.geometry.incision.prior_sigma_deg > 0 ? &incision : nullptr;
   std::thread pose = stage(q_pose, nullptr, 3, "pose", true, [&](Work& w) {
+    w.geo.incision = incision_prior;
     if (!w.failed && !GeometryTipPoseStage(impl_->camera, o.geometry, &w.geo)) {
       w.failed = true;
       w.failed_stage = w.geo.result.failed_stage;
@@ -332,6 +358,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
     if (w.failed && w.failed_stage == "detect" && w.detection.NumPresent() == 0 && w.frame.bgr.size() == calib_size &&
         have_measured && w.frame_id - measured_frame <= o.predict_from_last_pose_frames) {
       GeometryWork g;
+      g.incision = incision_prior;
       for (int k = 0; k < 5; ++k) {
         const Eigen::Vector3d p = measured_tip + (k * predict_spacing_mm) * measured_axis;
         if (p.z() <= 1) break;
@@ -384,6 +411,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
         measured_frame = w.frame_id;
         measured_tip = g.pose.tip_in_cam_mm;
         measured_axis = g.pose.axis_in_cam;
+        if (incision_prior && g.pose_free.ok) incision.Add(g.pose_free.tip_in_cam_mm, g.pose_free.axis_in_cam);
       }
       r.has_pose = true;
       r.tip_in_cam_mm = g.pose.tip_in_cam_mm;
@@ -429,6 +457,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
     ++summary.frames_processed;
     summary.frames_with_pose += r.status == "ok" || r.status == "tracked";
     summary.frames_tracked += r.status == "tracked";
+    summary.frames_with_incision_prior += !w.failed && w.geo.result.ok && w.geo.result.incision_prior_used;
     summary.frames_held += r.status == "held";
     latency.push_back(r.latency_ms);
     t_det.push_back(r.detect_ms);
@@ -456,6 +485,8 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
   for (int64_t d : summary.dropped_per_queue) summary.frames_dropped += d;
   summary.unreadable_frames = source.unreadable_frames();
   summary.end_reason = (cancel && *cancel) ? "interrupted" : source.end_reason();
+  summary.has_incision = incision.has_estimate();
+  if (summary.has_incision) summary.incision_in_cam_mm = incision.incision_in_cam_mm();
   summary.fps = summary.elapsed_s > 0 ? summary.frames_processed / summary.elapsed_s : 0;
   summary.latency_p50_ms = Quantile(latency, 0.5, 0.0);
   summary.latency_p95_ms = Quantile(latency, 0.95, 0.0);

@@ -90,6 +90,10 @@ struct TrackSummary {
   int64_t frames_read = 0, frames_processed = 0, frames_dropped = 0, frames_with_pose = 0, frames_held = 0;
   int64_t frames_with_several_instruments = 0;
   int64_t frames_tracked = 0;  // pose from points predicted by the previous pose (status "tracked")
+  // Poses shaped by the incision prior, and the incision learned (camera frame).
+  int64_t frames_with_incision_prior = 0;
+  bool has_incision = false;
+  Eigen::Vector3d incision_in_cam_mm = Eigen::Vector3d::Zero();
   int64_t unreadable_frames = 0;
   std::vector<int64_t> dropped_per_queue;  // before detect, contour, edges, pose
   double elapsed_s = 0, fps = 0;

@@ -146,8 +146,13 @@ TEST(Tracker, LiveModeGivesTheOfflinePoseForEveryFrameItProcesses) {
   for (int loop = 0; loop < 3; ++loop)
     for (const auto& f : sc.frames) frames.push_back(f.bgr);
   TrackSummary off_s, live_s;
-  const auto off = RunOn(TestOptions("offline"), frames, &off_s);
+  // Without the incision prior: with it, a pose depends on which earlier
+  // frames were measured, and live mode measures fewer.
+  TrackerOptions offline = TestOptions("offline");
+  offline.geometry.incision.prior_sigma_deg = 0;
+  const auto off = RunOn(offline, frames, &off_s);
   TrackerOptions live = TestOptions("live");
+  live.geometry.incision.prior_sigma_deg = 0;
   live.queue_capacity = 1;  // unpaced source, small queues: frames will be dropped
   const auto on = RunOn(live, frames, &live_s);
   EXPECT_EQ(live_s.frames_read, static_cast<int64_t>(frames.size()));
@@ -242,6 +247,8 @@ TEST(TrackerOptions, PrintedConfigReadsBackToTheSameOptions) {
   o.geometry.mask_width_floor = 0.5;
   o.geometry.mirror_retry_residual_px = 7;
   o.geometry.edges.refine_gamma = 1.8;
+  o.geometry.incision.prior_sigma_deg = 0.8;
+  o.geometry.incision.window_frames = 400;
   TrackerOptions back;
   back.UpdateFromJson(o.ToJson(), "test");
   EXPECT_EQ(back.ToJson().dump(), o.ToJson().dump());
@@ -250,6 +257,8 @@ TEST(TrackerOptions, PrintedConfigReadsBackToTheSameOptions) {
   EXPECT_DOUBLE_EQ(back.geometry.mask_width_floor, 0.5);
   EXPECT_DOUBLE_EQ(back.geometry.mirror_retry_residual_px, 7);
   EXPECT_DOUBLE_EQ(back.geometry.edges.refine_gamma, 1.8);
+  EXPECT_DOUBLE_EQ(back.geometry.incision.prior_sigma_deg, 0.8);
+  EXPECT_EQ(back.geometry.incision.window_frames, 400);
   Json bad = o.ToJson();
   bad["predict_frames"] = 3;  // not a key: refused by name
   EXPECT_THROW(back.UpdateFromJson(bad, "test"), InputError);

@@ -1,0 +1,156 @@
+#include "lapose/pose_estimation/incision.h"
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include "lapose/util/error.h"
+
+namespace lapose {
+namespace {
+constexpr double kDeg = M_PI / 180.0;
+
+double MedianOf(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  return v[v.size() / 2];
+}
+}  // namespace
+
+void IncisionOptions::Check() const {
+  if (!(prior_sigma_deg >= 0 && prior_sigma_deg <= 45))
+    throw InputError("incision.prior_sigma_deg must be in [0, 45] (deg; 0: no incision prior)");
+  if (min_frames < 5) throw InputError("incision.min_frames must be >= 5");
+  if (window_frames < min_frames) throw InputError("incision.window_frames must be >= incision.min_frames");
+  if (refit_every_frames < 1) throw InputError("incision.refit_every_frames must be >= 1");
+  if (!(max_direction_sigma_deg > 0)) throw InputError("incision.max_direction_sigma_deg must be > 0 (deg)");
+  if (!(min_distance_mm >= 0)) throw InputError("incision.min_distance_mm must be >= 0 (mm)");
+  if (!(reset_angle_deg > 0)) throw InputError("incision.reset_angle_deg must be > 0 (deg)");
+}
+
+IncisionEstimator::IncisionEstimator(const IncisionOptions& options) : o_(options) { o_.Check(); }
+
+void IncisionEstimator::Reset() {
+  obs_.clear();
+  since_fit_ = 0;
+  has_estimate_ = false;
+  residual_deg_ = 0;
+}
+
+void IncisionEstimator::Add(const Eigen::Vector3d& tip, const Eigen::Vector3d& axis) {
+  if (!tip.allFinite() || !axis.allFinite() || axis.norm() < 0.5) return;
+  obs_.push_back({tip, axis.normalized()});
+  while (static_cast<int>(obs_.size()) > o_.window_frames) obs_.pop_front();
+  if (++since_fit_ >= o_.refit_every_frames || (!has_estimate_ && static_cast<int>(obs_.size()) == o_.min_frames)) {
+    since_fit_ = 0;
+    Refit();
+  }
+}
+
+void IncisionEstimator::Refit() {
+  const int n = static_cast<int>(obs_.size());
+  if (n < o_.min_frames) {
+    has_estimate_ = false;
+    return;
+  }
+  // Start from the last estimate, or 200 mm up the mean shaft (a box
+  // trainer's tip-to-incision distance is 150-250 mm); the fit converges
+  // from either (measured: from the biased line-distance solution, from
+  // twice it and from the truth, to the same point).
+  Eigen::Vector3d c = Eigen::Vector3d::Zero();
+  if (has_estimate_) {
+    c = incision_in_cam_mm_;
+  } else {
+    Eigen::Vector3d mean_tip = Eigen::Vector3d::Zero(), mean_axis = Eigen::Vector3d::Zero();
+    for (const auto& ob : obs_) mean_tip += ob.tip, mean_axis += ob.axis;
+    c = mean_tip / n + 200.0 * mean_axis.normalized();
+  }
+  std::vector<Eigen::Vector3d> res(n);
+  std::vector<double> norms(n), weights(n);
+  Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
+  double scale = 0;
+  auto residuals = [&](const Eigen::Vector3d& at) {
+    for (int i = 0; i < n; ++i) {
+      res[i] = (at - obs_[i].tip).normalized() - obs_[i].axis;
+      norms[i] = res[i].norm();
+    }
+  };
+  bool ok = true;
+  for (int it = 0; it < 40; ++it) {
+    residuals(c);
+    // Cauchy weights on a robust scale (floored at 0.2°): a wrong edge pair
+    // gives an axis tens of degrees off, and must not drag the point.
+    scale = std::max(1.4826 * MedianOf(norms), 0.2 * kDeg);
+    H.setZero();
+    Eigen::Vector3d g = Eigen::Vector3d::Zero();
+    for (int i = 0; i < n; ++i) {
+      const Eigen::Vector3d d = c - obs_[i].tip;
+      const double len = d.norm();
+      if (len < 1e-6) continue;
+      const Eigen::Vector3d u = d / len;
+      const Eigen::Matrix3d J = (Eigen::Matrix3d::Identity() - u * u.transpose()) / len;
+      const double z = norms[i] / (2.385 * scale);
+      weights[i] = 1.0 / (1.0 + z * z);
+      H += weights[i] * J.transpose() * J;
+      g += weights[i] * J.transpose() * res[i];
+    }
+    Eigen::Vector3d step = H.ldlt().solve(-g);
+    if (!step.allFinite()) {
+      ok = false;
+      break;
+    }
+    if (step.norm() > 100.0) step *= 100.0 / step.norm();  // nearly parallel axes: a flat valley
+    c += step;
+    if (step.norm() < 1e-3) break;
+  }
+  residuals(c);
+  // Valid only up the shafts (not behind the tips) and well conditioned.
+  std::vector<double> along(n), angles(n);
+  for (int i = 0; i < n; ++i) {
+    along[i] = (c - obs_[i].tip).dot(obs_[i].axis);
+    angles[i] = 2.0 * std::asin(std::min(1.0, 0.5 * norms[i])) / kDeg;
+  }
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(H);
+  ok = ok && c.allFinite() && MedianOf(along) >= o_.min_distance_mm && eig.eigenvalues().minCoeff() > 0;
+  if (!ok) {
+    has_estimate_ = false;
+    return;
+  }
+  // Covariance of the estimate: per-component residual variance (weighted;
+  // each residual has two free components) times H⁻¹.
+  double sw = 0, swr = 0;
+  for (int i = 0; i < n; ++i) sw += weights[i], swr += weights[i] * norms[i] * norms[i];
+  covariance_ = (swr / (2.0 * sw)) * H.inverse();
+  incision_in_cam_mm_ = c;
+  residual_deg_ = MedianOf(angles);
+  has_estimate_ = true;
+  // Moved scope or trocar: the newest observations disagree with the fit.
+  if (n > 2 * o_.min_frames) {
+    const std::vector<double> recent(angles.end() - o_.min_frames, angles.end());
+    if (MedianOf(recent) > o_.reset_angle_deg) {
+      obs_.erase(obs_.begin(), obs_.end() - o_.min_frames);
+      ++resets_;
+      has_estimate_ = false;
+      Refit();
+    }
+  }
+}
+
+bool IncisionEstimator::DirectionFrom(const Eigen::Vector3d& tip, Eigen::Vector3d* axis, double* sigma_deg) const {
+  if (!has_estimate_) return false;
+  const Eigen::Vector3d d = incision_in_cam_mm_ - tip;
+  const double len = d.norm();
+  if (!(len >= std::max(o_.min_distance_mm, 1e-6))) return false;
+  const Eigen::Vector3d u = d / len;
+  const Eigen::Matrix3d P = Eigen::Matrix3d::Identity() - u * u.transpose();
+  // Per-component angular uncertainty of u from the estimate's covariance.
+  const double own_deg = std::sqrt(std::max(0.0, (P * covariance_ * P).trace() / 2.0)) / len / kDeg;
+  if (own_deg > o_.max_direction_sigma_deg) return false;
+  *axis = u;
+  *sigma_deg = std::hypot(o_.prior_sigma_deg, own_deg);
+  return true;
+}
+
+}  // namespace lapose

@@ -1,0 +1,86 @@
+// The incision point (remote centre of motion) of a box trainer, learned from
+// the poses themselves, as a prior for the shaft's direction.
+//
+// Beyond the paper: every laparoscopic instrument pivots about its trocar, so
+// all of one instrument's shaft axes pass (nearly) through one fixed point
+// while the scope stays put. The tip is measured well (its position comes
+// from the junction and the shaft's width); the axis direction much less well
+// (from the two edge lines' slight convergence: 1.7-4° mean on our
+// benchmarks). The incision, 150-250 mm up the shaft, turns the accurate tip
+// into an accurate direction: tip -> incision.
+//
+// The estimate is the point that the observed axes point at best: it
+// minimises the robust (Cauchy) sum over observations of
+// |unit(C − tip_i) − axis_i|², i.e. of the angles between each axis and the
+// direction from its tip to C. The textbook point nearest a set of lines
+// (least squares over distances) is biased toward the tips when the
+// directions are noisy and spread little (on the unseen-scope test set:
+// 40 mm off, against 8 mm for the angular fit) — hence Gauss-Newton here.
+//
+// Thread-compatible; the tracker keeps one per run, on its pose thread.
+#pragma once
+
+#include <Eigen/Core>
+#include <deque>
+
+namespace lapose {
+
+struct IncisionOptions {
+  // Angular uncertainty of the prior "the axis points at the incision" (deg)
+  // when the pose is fused with it; the estimate's own uncertainty is added
+  // in quadrature. It covers a trocar's play. 0 switches the prior off.
+  double prior_sigma_deg = 0.5;
+  // Observations (poses) the estimate is fitted to: the most recent ones.
+  int window_frames = 900;
+  // No estimate before this many observations.
+  int min_frames = 30;
+  // Refit after this many new observations (the fit costs ~0.1 ms per 100).
+  int refit_every_frames = 10;
+  // No estimate while the direction it gives at the latest tip is more
+  // uncertain than this (deg): the axes have not spread enough yet to place
+  // the incision.
+  double max_direction_sigma_deg = 1.0;
+  // The incision must lie at least this far up the shaft from the tips (mm).
+  double min_distance_mm = 40.0;
+  // When the latest min_frames observations point away from the estimate by
+  // a median angle above this (deg), the scope or the trocar has moved: the
+  // older observations are dropped.
+  double reset_angle_deg = 6.0;
+  void Check() const;
+};
+
+class IncisionEstimator {
+ public:
+  explicit IncisionEstimator(const IncisionOptions& options = {});
+  // One measured pose (camera frame); axis unit, tip -> handle.
+  void Add(const Eigen::Vector3d& tip_in_cam_mm, const Eigen::Vector3d& axis_in_cam);
+  void Reset();
+
+  bool has_estimate() const { return has_estimate_; }
+  const Eigen::Vector3d& incision_in_cam_mm() const { return incision_in_cam_mm_; }
+  // The prior for a tip: unit direction tip -> incision and its uncertainty
+  // (deg: prior_sigma_deg and the estimate's own uncertainty there, in
+  // quadrature). False when there is no estimate.
+  bool DirectionFrom(const Eigen::Vector3d& tip_in_cam_mm, Eigen::Vector3d* axis_in_cam, double* sigma_deg) const;
+  // Robust spread of the observed axes about the estimate (deg, median).
+  double residual_deg() const { return residual_deg_; }
+  int observations() const { return static_cast<int>(obs_.size()); }
+  int resets() const { return resets_; }
+
+ private:
+  struct Observation {
+    Eigen::Vector3d tip, axis;
+  };
+  void Refit();
+
+  IncisionOptions o_;
+  std::deque<Observation> obs_;
+  int since_fit_ = 0;
+  int resets_ = 0;
+  bool has_estimate_ = false;
+  Eigen::Vector3d incision_in_cam_mm_ = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d covariance_ = Eigen::Matrix3d::Zero();  // of the estimate (mm²)
+  double residual_deg_ = 0;
+};
+
+}  // namespace lapose

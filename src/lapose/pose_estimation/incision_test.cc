@@ -1,0 +1,145 @@
+#include "lapose/pose_estimation/incision.h"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Geometry>
+
+#include <cmath>
+
+#include "lapose/util/error.h"
+#include "lapose/util/random.h"
+
+namespace lapose {
+namespace {
+
+constexpr double kDeg = M_PI / 180.0;
+
+double AngleDeg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+  return std::acos(std::clamp(a.normalized().dot(b.normalized()), -1.0, 1.0)) / kDeg;
+}
+
+// An axis pointing from `tip` at `incision`, turned by a random angle of
+// standard deviation `noise_deg` per component (as a measured axis is).
+Eigen::Vector3d NoisyAxis(const Eigen::Vector3d& tip, const Eigen::Vector3d& incision, double noise_deg, Rng* rng) {
+  const Eigen::Vector3d u = (incision - tip).normalized();
+  const Eigen::Vector3d e1 = u.unitOrthogonal(), e2 = u.cross(e1);
+  return (u + noise_deg * kDeg * (rng->Normal() * e1 + rng->Normal() * e2)).normalized();
+}
+
+// A box trainer's geometry: tips in a 60 mm cube 100 mm in front of the
+// scope, the incision 200 mm up the shafts.
+Eigen::Vector3d RandomTip(Rng* rng) {
+  return {rng->Uniform(-30, 30), rng->Uniform(-30, 30), rng->Uniform(70, 130)};
+}
+
+TEST(Incision, RecoversTheIncisionFromNoisyAxesAndGivesASharperDirection) {
+  const Eigen::Vector3d incision(90, -150, 15);
+  Rng rng(11);
+  IncisionEstimator est;
+  std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> tests;
+  for (int i = 0; i < 400; ++i) {
+    const Eigen::Vector3d tip = RandomTip(&rng);
+    Eigen::Vector3d axis = NoisyAxis(tip, incision, 2.0, &rng);
+    if (i % 10 == 3) axis = NoisyAxis(tip, incision + Eigen::Vector3d(80, 60, 0), 1.0, &rng);  // 10 % wrong edge pairs
+    est.Add(tip, axis);
+  }
+  ASSERT_TRUE(est.has_estimate());
+  const double err_mm = (est.incision_in_cam_mm() - incision).norm();
+  RecordProperty("incision_error_mm", std::to_string(err_mm));
+  EXPECT_LT(err_mm, 3.0);
+  // The axis measured at 2° per component (2.5° mean) against tip -> incision.
+  double measured = 0, prior = 0;
+  for (int i = 0; i < 200; ++i) {
+    const Eigen::Vector3d tip = RandomTip(&rng), truth = (incision - tip).normalized();
+    Eigen::Vector3d dir;
+    double sigma_deg = 0;
+    ASSERT_TRUE(est.DirectionFrom(tip, &dir, &sigma_deg));
+    EXPECT_GT(sigma_deg, 0.5 - 1e-9);  // never sharper than the configured trocar play
+    measured += AngleDeg(NoisyAxis(tip, incision, 2.0, &rng), truth) / 200;
+    prior += AngleDeg(dir, truth) / 200;
+  }
+  RecordProperty("measured_axis_error_deg", std::to_string(measured));
+  RecordProperty("prior_direction_error_deg", std::to_string(prior));
+  EXPECT_GT(measured, 2.0);
+  EXPECT_LT(prior, 0.4);
+}
+
+TEST(Incision, TheLineDistanceSolutionWouldBeBiasedTowardTheTips) {
+  // Why the estimator fits angles: with noisy, little-spread axes the point
+  // nearest all lines (least squares over distances) moves toward the tips.
+  const Eigen::Vector3d incision(90, -150, 15);
+  Rng rng(5);
+  IncisionEstimator est;
+  Eigen::Matrix3d M = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d b = Eigen::Vector3d::Zero();
+  for (int i = 0; i < 300; ++i) {
+    const Eigen::Vector3d tip = RandomTip(&rng), axis = NoisyAxis(tip, incision, 3.0, &rng);
+    est.Add(tip, axis);
+    const Eigen::Matrix3d P = Eigen::Matrix3d::Identity() - axis * axis.transpose();
+    M += P;
+    b += P * tip;
+  }
+  const Eigen::Vector3d nearest = M.ldlt().solve(b);
+  ASSERT_TRUE(est.has_estimate());
+  const double ours = (est.incision_in_cam_mm() - incision).norm(), naive = (nearest - incision).norm();
+  RecordProperty("angular_fit_error_mm", std::to_string(ours));
+  RecordProperty("line_distance_fit_error_mm", std::to_string(naive));
+  EXPECT_LT(ours, 5.0);
+  EXPECT_GT(naive, 20.0);  // measured: 55 mm against 1.5
+}
+
+TEST(Incision, NoEstimateBeforeEnoughSpreadAndAfterAMoveItRelearns) {
+  IncisionOptions o;
+  IncisionEstimator est(o);
+  const Eigen::Vector3d first(90, -150, 15), second(-120, -100, 40);
+  Rng rng(3);
+  // Too few observations: nothing to say.
+  for (int i = 0; i < o.min_frames - 1; ++i) {
+    const Eigen::Vector3d tip = RandomTip(&rng);
+    est.Add(tip, NoisyAxis(tip, first, 1.0, &rng));
+  }
+  EXPECT_FALSE(est.has_estimate());
+  Eigen::Vector3d dir;
+  double sigma = 0;
+  EXPECT_FALSE(est.DirectionFrom({0, 0, 100}, &dir, &sigma));
+  // One tip position only (all lines through one point): the incision is
+  // anywhere along them, so no direction either... except the trivial one,
+  // which DirectionFrom refuses by its uncertainty.
+  IncisionEstimator still(o);
+  for (int i = 0; i < 100; ++i) still.Add({0, 0, 100}, NoisyAxis({0, 0, 100}, first, 1.0, &rng));
+  EXPECT_FALSE(still.has_estimate() && still.DirectionFrom({20, 0, 100}, &dir, &sigma));
+  // Learn the first incision, then the trocar moves: the estimator resets
+  // and learns the second.
+  for (int i = 0; i < 300; ++i) {
+    const Eigen::Vector3d tip = RandomTip(&rng);
+    est.Add(tip, NoisyAxis(tip, first, 1.0, &rng));
+  }
+  ASSERT_TRUE(est.has_estimate());
+  EXPECT_LT((est.incision_in_cam_mm() - first).norm(), 5.0);
+  EXPECT_EQ(est.resets(), 0);
+  for (int i = 0; i < 300; ++i) {
+    const Eigen::Vector3d tip = RandomTip(&rng);
+    est.Add(tip, NoisyAxis(tip, second, 1.0, &rng));
+  }
+  EXPECT_GE(est.resets(), 1);
+  ASSERT_TRUE(est.has_estimate());
+  EXPECT_LT((est.incision_in_cam_mm() - second).norm(), 5.0);
+}
+
+TEST(Incision, OptionsCheckNamesTheBadValue) {
+  IncisionOptions o;
+  o.prior_sigma_deg = -1;
+  try {
+    o.Check();
+    FAIL() << "expected InputError";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("prior_sigma_deg"), std::string::npos);
+  }
+  o = IncisionOptions();
+  o.window_frames = 10;
+  EXPECT_THROW(o.Check(), InputError);
+}
+
+}  // namespace
+}  // namespace lapose
