@@ -318,7 +318,10 @@ void FusePose(const CameraModel& camera, const PoseEstimator& pose_estimator, co
       }
     }
     if (incision) {
-      // The prior's direction from this pose's tip (the tip moves too).
+      // "The axis line passes through the incision": the direction from
+      // this pose's tip, which moves too, so the prior informs the tip as
+      // well. (Held at the direction from the unfused tip, the benchmark
+      // came out the same: 0.763° against 0.761°, 0.400 against 0.399 mm.)
       const Eigen::Vector3d u = (incision->incision_in_cam_mm() - pose->tip_in_cam_mm).normalized();
       res->tail<3>() = (pose->axis_in_cam - u) / prior_sigma_rad;
     }
@@ -462,9 +465,13 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
   const ImageSegment searched_left = r.edges.left, searched_right = r.edges.right;
   const cv::Point2d searched_junction = r.tip.junction_px;
   if (fuse_spacing_mm > 0) FusePose(camera, pose_estimator, points, point_index, fuse_spacing_mm, nullptr, o, &r);
-  // What the incision estimator learns from: the pose without its prior (a
-  // prior fed back into its own estimate would only confirm itself).
-  r.pose_free = r.pose;
+  // What the incision estimator learns from: the best pose without the
+  // prior (one shaped by it would only confirm itself). Fed the edges-alone
+  // poses instead, it placed the benchmark's incision closer (1.8 mm
+  // against 9.4, mostly along the shafts, where it matters little), but the
+  // fused orientation came out worse (0.76° against 0.61° mean; depth 0.40
+  // against 0.47 mm).
+  r.pose_without_prior = r.pose;
   Eigen::Vector3d prior_axis;
   double prior_sigma_deg = 0;
   if (can_fuse && w->incision && o.incision.prior_sigma_deg > 0 &&
@@ -597,7 +604,8 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     RunGeometryInto(bgr, pts, data.cameras()[gt.camera], pipe, idx, pipe.use_point_spacing ? data.point_spacing_mm() : 0.0,
                     mask, incision, &work);
     const GeometryResult& r = work.result;
-    if (incision && r.ok && r.pose_free.ok) incision->Add(r.pose_free.tip_in_cam_mm, r.pose_free.axis_in_cam);
+    if (incision && r.ok && r.pose_without_prior.ok)
+      incision->Add(r.pose_without_prior.tip_in_cam_mm, r.pose_without_prior.axis_in_cam);
     frames_with_prior += r.ok && r.incision_prior_used;
     if (eval.debug_error_mm > 0 && debug_written < eval.debug_max_frames && gt.NumPointsPresent() >= 2 &&
         (!r.ok || (r.pose.tip_in_cam_mm - gt.tip_in_cam_mm).norm() > eval.debug_error_mm)) {

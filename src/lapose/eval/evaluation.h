@@ -63,7 +63,7 @@ struct GeometryPipelineOptions {
   // The incision-point prior (IncisionEstimator): fused into the pose with
   // the edges (and the points) once the caller's estimator has placed the
   // incision. RunGeometry itself keeps no state; eval and the tracker own
-  // the estimator and feed it each frame's pose_free.
+  // the estimator and feed it each frame's pose_without_prior.
   IncisionOptions incision;
   ContourOptions contour;
   EdgeSearchOptions edges;
@@ -87,9 +87,9 @@ struct GeometryResult {
   double contour_ms = 0, edges_ms = 0, tip_ms = 0, pose_ms = 0;
   double point_residual_px = -1;  // RMS reprojection error of the points (-1: not computed)
   bool mirrored_pair = false;     // the pose came from a side and its mirror image (mirror_retry_residual_px)
-  // The pose before the incision prior (what the incision estimator learns
-  // from) and whether the prior shaped `pose`.
-  PoseEstimate pose_free;
+  // The pose before the incision prior was fused (what the incision
+  // estimator learns from), and whether the prior shaped `pose`.
+  PoseEstimate pose_without_prior;
   bool incision_prior_used = false;
 };
 

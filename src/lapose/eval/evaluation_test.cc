@@ -174,7 +174,8 @@ TEST(Geometry, TheIncisionPriorSharpensTheAxisFromNoisyEdges) {
   Rng rng(17);
   for (int i = 0; i < 200; ++i) {
     const TestFrame& f = frames[i % frames.size()];
-    const Eigen::Vector3d tip = f.gt.tip_in_cam_mm + Eigen::Vector3d(rng.Uniform(-20, 20), rng.Uniform(-20, 20), rng.Uniform(-20, 20));
+    const Eigen::Vector3d tip =
+        f.gt.tip_in_cam_mm + Eigen::Vector3d(rng.Uniform(-20, 20), rng.Uniform(-20, 20), rng.Uniform(-20, 20));
     const Eigen::Vector3d u = (incision - tip).normalized(), e1 = u.unitOrthogonal(), e2 = u.cross(e1);
     estimator.Add(tip, (u + (2.0 * M_PI / 180) * (rng.Normal() * e1 + rng.Normal() * e2)).normalized());
   }
@@ -198,8 +199,8 @@ TEST(Geometry, TheIncisionPriorSharpensTheAxisFromNoisyEdges) {
     ASSERT_TRUE(free.ok && prior.ok) << free.reason << prior.reason;
     EXPECT_FALSE(free.incision_prior_used);
     EXPECT_TRUE(prior.incision_prior_used);
-    // pose_free is the pose without the prior: what the estimator learns from.
-    EXPECT_EQ((prior.pose_free.axis_in_cam - free.pose.axis_in_cam).norm(), 0.0);
+    // pose_without_prior is the pose without the prior: what the estimator learns from.
+    EXPECT_EQ((prior.pose_without_prior.axis_in_cam - free.pose.axis_in_cam).norm(), 0.0);
     auto deg = [&](const GeometryResult& r) {
       return std::acos(std::clamp(r.pose.axis_in_cam.dot(f.gt.axis_in_cam), -1.0, 1.0)) * 180 / M_PI;
     };

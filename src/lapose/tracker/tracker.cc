@@ -411,7 +411,8 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
         measured_frame = w.frame_id;
         measured_tip = g.pose.tip_in_cam_mm;
         measured_axis = g.pose.axis_in_cam;
-        if (incision_prior && g.pose_free.ok) incision.Add(g.pose_free.tip_in_cam_mm, g.pose_free.axis_in_cam);
+        if (incision_prior && g.pose_without_prior.ok)
+          incision.Add(g.pose_without_prior.tip_in_cam_mm, g.pose_without_prior.axis_in_cam);
       }
       r.has_pose = true;
       r.tip_in_cam_mm = g.pose.tip_in_cam_mm;
