@@ -225,6 +225,13 @@ int RunEval(int argc, char** argv) {
                  "fuse the direction toward the incision point, learned from earlier frames' poses, with this "
                  "uncertainty (deg; 0: off)")
       ->capture_default_str();
+  app.add_option("--mirror-asymmetry-px", p.mirror_asymmetry_px,
+                 "without the point spacing: when the pair's midline strays this far from the points' line (px), "
+                 "try mirrored sides, judged by the incision prior (0: off)")
+      ->capture_default_str();
+  app.add_option("--mirror-prior-margin-deg", p.mirror_prior_margin_deg,
+                 "a mirrored pair must point at the incision better by this much (deg)")
+      ->capture_default_str();
   app.add_option("--mask-width-floor", p.mask_width_floor,
                  "without the point spacing: refuse edge pairs narrower than this fraction of the learned mask's width "
                  "(0: off)")

@@ -86,6 +86,8 @@ void GeometryPipelineOptions::Check() const {
   if (!(fuse_points_sigma_px >= 0 && fuse_edges_sigma_px >= 0 && fuse_junction_sigma_px >= 0))
     throw InputError("fuse_points_sigma_px, fuse_edges_sigma_px and fuse_junction_sigma_px must be >= 0 (px; 0: no fusion)");
   if (!(mirror_retry_residual_px >= 0)) throw InputError("mirror_retry_residual_px must be >= 0 (px; 0: off)");
+  if (!(mirror_asymmetry_px >= 0 && mirror_prior_margin_deg >= 0))
+    throw InputError("mirror_asymmetry_px and mirror_prior_margin_deg must be >= 0 (px, deg; 0 px: off)");
   if (!(mask_width_floor >= 0 && mask_width_floor < 1))
     throw InputError("mask_width_floor must be in [0, 1) (a fraction of the learned mask's width)");
   incision.Check();
@@ -449,6 +451,48 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
     r.edges_ms += Ms(t, Clock::now());
     double best = r.tip.ok && r.pose.ok && r.point_residual_px >= 0 ? r.point_residual_px : 1e18;
     for (const auto& pair : mirrored) take_if_better(pair, true, &best);
+  }
+  if (spacing_mm <= 0 && o.mirror_asymmetry_px > 0 && w->incision && w->incision->has_estimate() &&
+      points.size() >= 2) {
+    // Without the spacing: a pair whose midline strays from the points'
+    // line (or that gives no pose) may have taken a shadow's border for a
+    // side that has no edge. Its mirror candidates are judged by the
+    // incision prior.
+    cv::Vec4f fit;
+    std::vector<cv::Point2f> pf(points.begin(), points.end());
+    cv::fitLine(pf, fit, cv::DIST_L2, 0, 0.01, 0.01);
+    const cv::Point2d p0(fit[2], fit[3]), perp(-fit[1], fit[0]);
+    auto offset = [&](const cv::Point2d& q) { return (q - p0).dot(perp); };
+    const double asym = 0.25 * (std::abs(offset(r.edges.left.tip_px) + offset(r.edges.right.tip_px)) +
+                                std::abs(offset(r.edges.left.base_px) + offset(r.edges.right.base_px)));
+    auto prior_angle = [&](const PoseEstimate& pose) {
+      Eigen::Vector3d u;
+      double sigma;
+      if (!w->incision->DirectionFrom(pose.tip_in_cam_mm, &u, &sigma)) return 1e9;
+      return std::acos(std::clamp(pose.axis_in_cam.dot(u), -1.0, 1.0)) * 180 / M_PI;
+    };
+    const bool primary_ok = r.tip.ok && r.pose.ok;
+    double best = primary_ok ? prior_angle(r.pose) : 1e18;
+    if (!primary_ok || (asym > o.mirror_asymmetry_px && best < 1e9)) {
+      const auto t = Clock::now();
+      const auto mirrored = EdgeDetector(o.edges).MirrorPairs({{r.edges.left, r.edges.right}}, points, grey);
+      r.edges_ms += Ms(t, Clock::now());
+      best -= o.mirror_prior_margin_deg;
+      for (const auto& pair : mirrored) {
+        TipDetectionResult tip;
+        PoseEstimate pose;
+        double unused;
+        if (!solve(pair.first, pair.second, &tip, &pose, &unused)) continue;
+        const double a = prior_angle(pose);
+        if (a >= best || a >= 1e9) continue;
+        best = a;
+        r.edges.left = pair.first;
+        r.edges.right = pair.second;
+        r.tip = tip;
+        r.pose = pose;
+        r.mirrored_pair = true;
+      }
+    }
   }
   if (!r.tip.ok) {
     r.failed_stage = "tip";

@@ -65,6 +65,19 @@ struct GeometryPipelineOptions {
   // incision. RunGeometry itself keeps no state; eval and the tracker own
   // the estimator and feed it each frame's pose_without_prior.
   IncisionOptions incision;
+  // Without the point spacing (learned points): when the chosen pair's
+  // midline is this far from the points' line (px, mean of its ends) or the
+  // pair gives no pose, try each side with its mirror image about that line,
+  // and keep a mirrored pair whose axis points at the incision better by
+  // mirror_prior_margin_deg. Needs the incision prior; 0 disables. A shadow's
+  // border taken for a side that has no edge is not the shaft's silhouette:
+  // its convergence, and so that pair's tilt, miss the incision by degrees.
+  // Learned points, mean depth / orientation error: unseen-scope set off
+  // 2.03 mm 2.24°, 3 px 1.72 mm 2.06°, 4 px 1.72 mm 2.05°, 6 px 2.06 mm
+  // 2.17°; benchmark (900 frames) off 4.77 mm 3.03°, 3 px 2.44 mm 1.19°. The
+  // margin (0.5, 1, 2°) changed nothing measurable.
+  double mirror_asymmetry_px = 3.0;
+  double mirror_prior_margin_deg = 1.0;
   ContourOptions contour;
   EdgeSearchOptions edges;
   TipDetectionOptions tip;

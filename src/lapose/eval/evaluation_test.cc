@@ -59,6 +59,65 @@ TEST(Geometry, PointReprojectionResidualFlagsInconsistentPoses) {
   }
 }
 
+// The frame with the surround beyond the shaft's left edge painted in the
+// shaft's own colour near that edge, in a band `tip_band_px` wide at the
+// tip end of the edge and `base_band_px` at its other end: that side has no
+// edge at all, and the band's border is the strongest edge there (a shadow
+// on the floor widens with the shaft's height above it).
+cv::Mat HideLeftEdge(const TestFrame& f, double tip_band_px = 40, double base_band_px = 40) {
+  cv::Mat bgr = f.bgr.clone();
+  const cv::Point2d a(f.gt.edge_left.u0_px, f.gt.edge_left.v0_px), b(f.gt.edge_left.u1_px, f.gt.edge_left.v1_px);
+  const cv::Point2d other(0.5 * (f.gt.edge_right.u0_px + f.gt.edge_right.u1_px),
+                          0.5 * (f.gt.edge_right.v0_px + f.gt.edge_right.v1_px));
+  cv::Point2d out(-(b - a).y, (b - a).x);
+  out *= 1.0 / cv::norm(out);
+  if ((other - a).dot(out) > 0) out = -out;
+  cv::Scalar shaft_colour;
+  {
+    cv::Mat near_edge = cv::Mat::zeros(bgr.size(), CV_8U);
+    for (int y = 0; y < bgr.rows; ++y)
+      for (int x = 0; x < bgr.cols; ++x) {
+        const double d = (cv::Point2d(x, y) - a).dot(out);
+        if (d > -6 && d < -2 && f.labels.at<uint8_t>(y, x) == 1) near_edge.at<uint8_t>(y, x) = 255;
+      }
+    shaft_colour = cv::mean(bgr, near_edge);
+  }
+  const cv::Point2d along = (b - a) * (1.0 / cv::norm(b - a));
+  for (int y = 0; y < bgr.rows; ++y)
+    for (int x = 0; x < bgr.cols; ++x) {
+      const double d = (cv::Point2d(x, y) - a).dot(out);
+      const double t = std::clamp((cv::Point2d(x, y) - a).dot(along) / cv::norm(b - a), 0.0, 1.0);
+      if (d > -0.5 && d < tip_band_px + t * (base_band_px - tip_band_px) && f.labels.at<uint8_t>(y, x) == 0)
+        bgr.at<cv::Vec3b>(y, x) = cv::Vec3b(shaft_colour[0], shaft_colour[1], shaft_colour[2]);
+    }
+  return bgr;
+}
+
+// An incision estimator that has seen 200 earlier poses of the frames'
+// motion, their axes measured at 2° per component. The incision is the
+// point nearest the frames' true axes (they all pivot about it).
+IncisionEstimator TrainedIncisionEstimator(const std::vector<TestFrame>& frames, Eigen::Vector3d* incision_out) {
+  Eigen::Matrix3d M = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d b = Eigen::Vector3d::Zero();
+  for (const TestFrame& f : frames) {
+    const Eigen::Matrix3d P = Eigen::Matrix3d::Identity() - f.gt.axis_in_cam * f.gt.axis_in_cam.transpose();
+    M += P;
+    b += P * f.gt.tip_in_cam_mm;
+  }
+  const Eigen::Vector3d incision = M.ldlt().solve(b);
+  if (incision_out) *incision_out = incision;
+  IncisionEstimator estimator;
+  Rng rng(17);
+  for (int i = 0; i < 200; ++i) {
+    const TestFrame& f = frames[i % frames.size()];
+    const Eigen::Vector3d tip =
+        f.gt.tip_in_cam_mm + Eigen::Vector3d(rng.Uniform(-20, 20), rng.Uniform(-20, 20), rng.Uniform(-20, 20));
+    const Eigen::Vector3d u = (incision - tip).normalized(), e1 = u.unitOrthogonal(), e2 = u.cross(e1);
+    estimator.Add(tip, (u + (2.0 * M_PI / 180) * (rng.Normal() * e1 + rng.Normal() * e2)).normalized());
+  }
+  return estimator;
+}
+
 // A dark shaft against its own shadow has no edge on that side. Painting the
 // surround beyond the left edge in the shaft's own colour removes that edge;
 // with the point spacing known, the mirror retry takes the right edge's mirror
@@ -71,29 +130,7 @@ TEST(Geometry, MirrorRetryRecoversAShaftSideWithoutAnEdge) {
   double worst_with_mm = 0, sum_without_mm = 0;
   for (const TestFrame& f : frames) {
     if (!f.gt.edges_valid) continue;
-    cv::Mat bgr = f.bgr.clone();
-    const cv::Point2d a(f.gt.edge_left.u0_px, f.gt.edge_left.v0_px), b(f.gt.edge_left.u1_px, f.gt.edge_left.v1_px);
-    const cv::Point2d other(0.5 * (f.gt.edge_right.u0_px + f.gt.edge_right.u1_px),
-                            0.5 * (f.gt.edge_right.v0_px + f.gt.edge_right.v1_px));
-    cv::Point2d out(-(b - a).y, (b - a).x);
-    out *= 1.0 / cv::norm(out);
-    if ((other - a).dot(out) > 0) out = -out;
-    cv::Scalar shaft_colour;
-    {
-      cv::Mat near_edge = cv::Mat::zeros(bgr.size(), CV_8U);
-      for (int y = 0; y < bgr.rows; ++y)
-        for (int x = 0; x < bgr.cols; ++x) {
-          const double d = (cv::Point2d(x, y) - a).dot(out);
-          if (d > -6 && d < -2 && f.labels.at<uint8_t>(y, x) == 1) near_edge.at<uint8_t>(y, x) = 255;
-        }
-      shaft_colour = cv::mean(bgr, near_edge);
-    }
-    for (int y = 0; y < bgr.rows; ++y)
-      for (int x = 0; x < bgr.cols; ++x) {
-        const double d = (cv::Point2d(x, y) - a).dot(out);
-        if (d > -0.5 && d < 40 && f.labels.at<uint8_t>(y, x) == 0)
-          bgr.at<cv::Vec3b>(y, x) = cv::Vec3b(shaft_colour[0], shaft_colour[1], shaft_colour[2]);
-      }
+    const cv::Mat bgr = HideLeftEdge(f);
     std::vector<cv::Point2d> pts;
     for (const auto& p : f.gt.points) pts.emplace_back(p.u_px, p.v_px);
     const std::vector<int> idx = {0, 1, 2, 3, 4};
@@ -160,25 +197,8 @@ TEST(Geometry, TheIncisionPriorSharpensTheAxisFromNoisyEdges) {
   CameraModel cam;
   const auto frames = CleanTestFrames(8, 6, &cam);
   ASSERT_GE(frames.size(), 5u);
-  // All frames pivot about one incision: the point nearest their true axes.
-  Eigen::Matrix3d M = Eigen::Matrix3d::Zero();
-  Eigen::Vector3d b = Eigen::Vector3d::Zero();
-  for (const TestFrame& f : frames) {
-    const Eigen::Matrix3d P = Eigen::Matrix3d::Identity() - f.gt.axis_in_cam * f.gt.axis_in_cam.transpose();
-    M += P;
-    b += P * f.gt.tip_in_cam_mm;
-  }
-  const Eigen::Vector3d incision = M.ldlt().solve(b);
-  // An estimator that has seen 200 earlier poses, measured at 2° per component.
-  IncisionEstimator estimator;
-  Rng rng(17);
-  for (int i = 0; i < 200; ++i) {
-    const TestFrame& f = frames[i % frames.size()];
-    const Eigen::Vector3d tip =
-        f.gt.tip_in_cam_mm + Eigen::Vector3d(rng.Uniform(-20, 20), rng.Uniform(-20, 20), rng.Uniform(-20, 20));
-    const Eigen::Vector3d u = (incision - tip).normalized(), e1 = u.unitOrthogonal(), e2 = u.cross(e1);
-    estimator.Add(tip, (u + (2.0 * M_PI / 180) * (rng.Normal() * e1 + rng.Normal() * e2)).normalized());
-  }
+  Eigen::Vector3d incision;
+  const IncisionEstimator estimator = TrainedIncisionEstimator(frames, &incision);
   ASSERT_TRUE(estimator.has_estimate());
   double deg_free = 0, deg_prior = 0, mm_free = 0, mm_prior = 0;
   int n = 0;
@@ -217,6 +237,46 @@ TEST(Geometry, TheIncisionPriorSharpensTheAxisFromNoisyEdges) {
   RecordProperty("incision_error_mm", std::to_string((estimator.incision_in_cam_mm() - incision).norm()));
   EXPECT_LT(deg_prior, 0.3 * deg_free);  // measured: 1.00° -> 0.13°
   EXPECT_LT(mm_prior, mm_free);          // 0.67 -> 0.28 mm
+}
+
+// Learned points (no spacing) and a side without an edge: the pair takes the
+// border of the widening band beyond it, its midline strays from the points'
+// line, and of the mirrored pairs the one whose axis points at the incision
+// recovers the pose (the band's border is not the shaft's silhouette: its
+// convergence, and so the wrong pair's tilt, disagree with the incision).
+TEST(Geometry, MirrorByAsymmetryRecoversASideWithoutAnEdgeForLearnedPoints) {
+  CameraModel cam;
+  const auto frames = CleanTestFrames(6, 5, &cam);
+  ASSERT_GE(frames.size(), 4u);
+  const IncisionEstimator estimator = TrainedIncisionEstimator(frames, nullptr);
+  ASSERT_TRUE(estimator.has_estimate());
+  int checked = 0, mirrored = 0;
+  double worst_with_mm = 0, sum_without_mm = 0;
+  for (const TestFrame& f : frames) {
+    if (!f.gt.edges_valid) continue;
+    const cv::Mat bgr = HideLeftEdge(f, 15, 45);
+    std::vector<cv::Point2d> pts;
+    for (const auto& p : f.gt.points) pts.emplace_back(p.u_px, p.v_px);
+    // As with the learned detector, its shaft mask bounds the pair's width
+    // (else the specular stripe's two edges pass for the shaft's).
+    const cv::Mat mask = f.labels == 1;
+    GeometryPipelineOptions o;
+    o.edges.weak_side_ratio = 0;  // no mirror from the search itself
+    const GeometryResult with = RunGeometry(bgr, pts, cam, o, {}, 0.0, mask, &estimator);
+    o.mirror_asymmetry_px = 0;
+    const GeometryResult without = RunGeometry(bgr, pts, cam, o, {}, 0.0, mask, &estimator);
+    ++checked;
+    ASSERT_TRUE(with.ok) << with.reason;
+    mirrored += with.mirrored_pair;
+    worst_with_mm = std::max(worst_with_mm, (with.pose.tip_in_cam_mm - f.gt.tip_in_cam_mm).norm());
+    sum_without_mm += without.ok ? (without.pose.tip_in_cam_mm - f.gt.tip_in_cam_mm).norm() : 100.0;
+  }
+  ASSERT_GE(checked, 4);
+  RecordProperty("worst_tip_error_with_mm", std::to_string(worst_with_mm));
+  RecordProperty("mean_tip_error_without_mm", std::to_string(sum_without_mm / checked));
+  EXPECT_EQ(mirrored, checked);
+  EXPECT_LT(worst_with_mm, 2.0);
+  EXPECT_GT(sum_without_mm / checked, 3.0 * worst_with_mm);
 }
 
 TEST(Geometry, LearnedMaskWidthRefusesTheSpecularStripesPair) {
