@@ -110,6 +110,8 @@ Json TrackerOptions::ToJson() const {
                         {"max_direction_sigma_deg", geometry.incision.max_direction_sigma_deg},
                         {"min_distance_mm", geometry.incision.min_distance_mm},
                         {"reset_angle_deg", geometry.incision.reset_angle_deg}}},
+          {"mirror_asymmetry_px", geometry.mirror_asymmetry_px},
+          {"mirror_prior_margin_deg", geometry.mirror_prior_margin_deg},
           {"use_point_spacing", geometry.use_point_spacing},
           {"mask_width_floor", geometry.mask_width_floor},
           {"shaft_radius_mm", geometry.pose.shaft_radius_mm}};
@@ -170,6 +172,8 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
     g.Get("reset_angle_deg", &geometry.incision.reset_angle_deg);
     g.Finish();
   });
+  f.Get("mirror_asymmetry_px", &geometry.mirror_asymmetry_px);
+  f.Get("mirror_prior_margin_deg", &geometry.mirror_prior_margin_deg);
   f.Get("use_point_spacing", &geometry.use_point_spacing);
   f.Get("mask_width_floor", &geometry.mask_width_floor);
   f.Get("shaft_radius_mm", &geometry.pose.shaft_radius_mm);

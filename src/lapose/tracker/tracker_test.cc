@@ -249,6 +249,7 @@ TEST(TrackerOptions, PrintedConfigReadsBackToTheSameOptions) {
   o.geometry.edges.refine_gamma = 1.8;
   o.geometry.incision.prior_sigma_deg = 0.8;
   o.geometry.incision.window_frames = 400;
+  o.geometry.mirror_asymmetry_px = 5;
   TrackerOptions back;
   back.UpdateFromJson(o.ToJson(), "test");
   EXPECT_EQ(back.ToJson().dump(), o.ToJson().dump());
@@ -259,6 +260,7 @@ TEST(TrackerOptions, PrintedConfigReadsBackToTheSameOptions) {
   EXPECT_DOUBLE_EQ(back.geometry.edges.refine_gamma, 1.8);
   EXPECT_DOUBLE_EQ(back.geometry.incision.prior_sigma_deg, 0.8);
   EXPECT_EQ(back.geometry.incision.window_frames, 400);
+  EXPECT_DOUBLE_EQ(back.geometry.mirror_asymmetry_px, 5);
   Json bad = o.ToJson();
   bad["predict_frames"] = 3;  // not a key: refused by name
   EXPECT_THROW(back.UpdateFromJson(bad, "test"), InputError);
