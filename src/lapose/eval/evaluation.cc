@@ -592,8 +592,8 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   csv << "frame,camera,background,path,fully_visible,status,failed_stage,reason,gt_x_mm,gt_y_mm,gt_z_mm,est_x_mm,est_y_mm,"
          "est_z_mm,err_x_mm,err_y_mm,err_z_mm,err_mm,orientation_err_deg,point_residual_px,detect_ms,contour_ms,edges_ms,tip_ms,"
          "pose_ms,points_found,p1_err_px,p2_err_px,p3_err_px,p4_err_px,p5_err_px,left_edge_err_px,right_edge_err_px,"
-         "edge_angle_err_deg,err_along_axis_mm,gt_axis_x,gt_axis_y,gt_axis_z,est_axis_x,est_axis_y,est_axis_z,incision_prior\n";
-  std::vector<double> ex, ey, ez, ee, eo, t_det, t_con, t_edg, t_tip, t_pose;
+         "edge_angle_err_deg,err_along_axis_mm,gt_axis_x,gt_axis_y,gt_axis_z,est_axis_x,est_axis_y,est_axis_z,incision_prior,tip_reprojection_px\n";
+  std::vector<double> ex, ey, ez, ee, eo, tip_px, t_det, t_con, t_edg, t_tip, t_pose;
   int with_pose = 0, fully_visible = 0, fully_visible_with_pose = 0;
   std::map<std::string, int> failures;
   // Trajectory of the first sequence seen (one scope): ground truth and estimate.
@@ -708,7 +708,15 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     csv << ',' << gt.axis_in_cam.x() << ',' << gt.axis_in_cam.y() << ',' << gt.axis_in_cam.z();
     if (r.ok) csv << ',' << r.pose.axis_in_cam.x() << ',' << r.pose.axis_in_cam.y() << ',' << r.pose.axis_in_cam.z();
     else csv << ",,,";
-    csv << ',' << int(r.ok && r.incision_prior_used) << '\n';
+    csv << ',' << int(r.ok && r.incision_prior_used) << ',';
+    // Point 1 as the whole pipeline places it: the estimated tip projected,
+    // against the true point 1 (compare p1_err_px, the detector's own).
+    if (r.ok && gt.points[0].present && r.pose.tip_in_cam_mm.z() > 1) {
+      const cv::Point2d q = data.cameras()[gt.camera].Project(r.pose.tip_in_cam_mm);
+      tip_px.push_back(std::hypot(q.x - gt.points[0].u_px, q.y - gt.points[0].v_px));
+      csv << tip_px.back();
+    }
+    csv << '\n';
     const int gt_points = gt.NumPointsPresent();
     if (gt_points >= 2) {
       ++frames_with_tool;
@@ -792,6 +800,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   }
   s["error_mm"] = {{"x", Stats(ex)}, {"y", Stats(ey)}, {"z", Stats(ez)}, {"euclid", Stats(ee)}};
   s["orientation_error_deg"] = Stats(eo);
+  s["tip_reprojection_px"] = Stats(tip_px);
   s["stage_ms"] = {{"detect", Stats(t_det)}, {"contour", Stats(t_con)}, {"edges", Stats(t_edg)}, {"tip", Stats(t_tip)},
                    {"pose", Stats(t_pose)}};
   s["pipeline"] = {{"contour", ContourVariantName(pipe.contour.variant)},
@@ -862,6 +871,14 @@ std::string FormatSummary(const Json& s) {
   }
   const Json& o = s["orientation_error_deg"];
   std::snprintf(buf, sizeof(buf), "orientation deg %8.3f %8.3f %8.3f\n", num(o["mean"]), num(o["std"]), num(o["p95"]));
+  os << buf;
+  if (s.contains("tip_reprojection_px")) {
+    const Json& t = s["tip_reprojection_px"];
+    std::snprintf(buf, sizeof(buf), "tip in image px %8.3f %8.3f %8.3f   (the estimated tip projected, to the true point 1)\n",
+                  num(t["mean"]), num(t["std"]), num(t["p95"]));
+  } else {
+    buf[0] = 0;
+  }
   os << buf;
   if (s.contains("incision")) {
     const Json& in = s["incision"];

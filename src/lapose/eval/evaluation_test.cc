@@ -338,8 +338,11 @@ TEST(Evaluate, WritesPerFrameAndSummaryWithTheDocumentedKeys) {
   p.edges.lambda_shift_px = 40;
   const Json s = Evaluate(Dataset::Open(data), EvalOptions{}, p, out, false);
   EXPECT_EQ(s["frames"].get<int>(), 3);
-  for (const char* k : {"frames_with_pose", "detection_rate", "error_mm", "orientation_error_deg", "stage_ms"})
+  for (const char* k : {"frames_with_pose", "detection_rate", "error_mm", "orientation_error_deg", "stage_ms",
+                        "tip_reprojection_px", "incision"})
     EXPECT_TRUE(s.contains(k)) << k;
+  // Three clean frames: the pose's tip projects within a few px of point 1.
+  if (s["frames_with_pose"].get<int>() > 0) EXPECT_LT(s["tip_reprojection_px"]["median"].get<double>(), 5.0);
   for (const char* k : {"x", "y", "z", "euclid"}) EXPECT_TRUE(s["error_mm"][k].contains("p95"));
   for (const char* k : {"detect", "contour", "edges", "tip", "pose"}) EXPECT_TRUE(s["stage_ms"][k].contains("mean"));
   EXPECT_TRUE(std::filesystem::exists(std::filesystem::path(out) / "per_frame.csv"));
