@@ -131,20 +131,24 @@ BENCHMARK(BM_Contour1080p)->DenseRange(0, 3)->Unit(benchmark::kMillisecond)->Use
 
 // Module 3 on the chroma contour of the same frame. arg: 0 literal, 1 fast,
 // 2 map, 3 map without runner-up pairs (what the tracker runs without the
-// point spacing: nothing judges runners-up there).
+// point spacing: nothing judges runners-up there); 4 and 5: Algorithm 1
+// alone, as the paper times it (map, no runner-ups, no sub-pixel
+// refinement) at θ_rotate-step 0.5° and 0.1°.
 void BM_EdgeSearch1080p(benchmark::State& state) {
   const ModuleFrame& f = TheModuleFrame();
   const ContourResult c = ContourDetector(ContourOptions{}).Process(f.bgr, f.points, f.grey);
   EdgeSearchOptions o;
   o.impl = state.range(0) == 0 ? EdgeSearchImpl::kLiteral : state.range(0) == 1 ? EdgeSearchImpl::kFast : EdgeSearchImpl::kMap;
-  if (state.range(0) == 3) o.max_alternatives = 0;
+  if (state.range(0) >= 3) o.max_alternatives = 0;
+  if (state.range(0) >= 4) o.subpixel_refine = false;
+  if (state.range(0) == 5) o.theta_rotate_step_deg = 0.1;
   const EdgeDetector d(o);
   for (auto _ : state) {
     EdgeSearchResult r = d.Process(c.edges, f.points, f.grey);
     benchmark::DoNotOptimize(r.left_score);
   }
 }
-BENCHMARK(BM_EdgeSearch1080p)->DenseRange(0, 3)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_EdgeSearch1080p)->DenseRange(0, 5)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 }  // namespace
 }  // namespace lapose
