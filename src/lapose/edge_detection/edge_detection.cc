@@ -198,6 +198,7 @@ void ScoreByMap(const cv::Mat& e, const SearchSets& s, const EdgeSearchOptions& 
   // Per-tilt accumulators in float: sums of at most a few thousand values in 0..1.
   std::vector<std::vector<float>> by_theta[2];
   for (int side = 0; side < 2; ++side) by_theta[side].assign(s.thetas.size(), std::vector<float>(n_shift, 0.0f));
+  std::vector<std::vector<float>> rev(s.thetas.size(), std::vector<float>(n_shift, 0.0f));  // left side, reversed
   for (size_t ti = 0; ti < s.thetas.size(); ++ti) {
     const cv::Point2d ud(std::cos(s.thetas[ti]), std::sin(s.thetas[ti]));
     // Segment direction in the search frame.
@@ -221,6 +222,19 @@ void ScoreByMap(const cv::Mat& e, const SearchSets& s, const EdgeSearchOptions& 
           int k0 = 0, k1 = n_shift;
           while (k0 < k1 && (ib + step * k0 < 0 || ib + step * k0 + 1 >= R.cols)) ++k0;
           while (k1 > k0 && (ib + step * (k1 - 1) < 0 || ib + step * (k1 - 1) + 1 >= R.cols)) --k1;
+          if (step == 1 || step == -1) {
+            // Columns in increasing order for both sides, so that the loop
+            // vectorises: the left side (step −1) accumulates into `rev`,
+            // indexed n_shift − 1 − k, and is turned around at the end.
+            float* acc = step == 1 ? out.data() : rev[ti].data();
+            const int first = step == 1 ? k0 : n_shift - k1, last = step == 1 ? k1 : n_shift - k0;
+            const int c0 = step == 1 ? ib : ib - (n_shift - 1);
+            const float* a0 = r0 + c0;
+            const float* a1 = r1 + c0;
+            for (int kk = first; kk < last; ++kk)
+              acc[kk] += w00 * a0[kk] + w01 * a0[kk + 1] + w10 * a1[kk] + w11 * a1[kk + 1];
+            continue;
+          }
           float* acc = out.data();
           for (int k = k0; k < k1; ++k) {
             const int c = ib + step * k;
@@ -238,6 +252,8 @@ void ScoreByMap(const cv::Mat& e, const SearchSets& s, const EdgeSearchOptions& 
       }
     }
   }
+  for (size_t ti = 0; ti < s.thetas.size(); ++ti)
+    for (int k = 0; k < n_shift; ++k) by_theta[0][ti][k] += rev[ti][n_shift - 1 - k];
   // Same order as the other implementations: side, shift, tilt.
   for (int side = 0; side < 2; ++side) {
     for (int k = 0; k < n_shift; ++k) {
