@@ -154,32 +154,47 @@ void ScoreByMap(const cv::Mat& e, const SearchSets& s, const EdgeSearchOptions& 
       const uint8_t* row = e.ptr<uint8_t>(y);
       for (int x = src.x; x < src.x + src.width; ++x) {
         if (!row[x]) continue;
+        // The window's columns clipped to the box once, so that the inner
+        // loop is a plain run of adds (vectorised).
+        const int dx0 = std::max(-5, box.x - x), dx1 = std::min(4, box.x + box.width - 1 - x);
         for (int dy = -5; dy <= 4; ++dy) {
           const int py = y + dy - box.y;
           if (py < 0 || py >= box.height) continue;
-          float* nrow = num.ptr<float>(py);
-          for (int dx = -5; dx <= 4; ++dx) {
-            const int px = x + dx - box.x;
-            if (px >= 0 && px < box.width) nrow[px] += kern[dy + 5][dx + 5];
-          }
+          float* nrow = num.ptr<float>(py) + (x - box.x);
+          const float* krow = kern[dy + 5] + 5;
+          for (int dx = dx0; dx <= dx1; ++dx) nrow[dx] += krow[dx];
         }
       }
     }
     // Denominator: the same weights over the in-image part of the window.
     float interior = 0;
     for (auto& r : kern) for (float w : r) interior += w;
+    // Windows that reach past the image border have a smaller denominator;
+    // the rest share `interior` (a plain row loop: vectorised, the same
+    // divisions as one by one).
+    auto border_den = [&](int x, int y) {
+      float den = 0;
+      for (int j = y - 4; j <= y + 5; ++j)
+        for (int i = x - 4; i <= x + 5; ++i)
+          if (j >= 0 && j < e.rows && i >= 0 && i < e.cols) den += kern[y - j + 5][x - i + 5];
+      return den;
+    };
     for (int py = 0; py < box.height; ++py) {
       const int y = py + box.y;
+      const float* nrow = num.ptr<float>(py);
+      float* irow = intensity.ptr<float>(py);
+      const bool row_inside = y - 4 >= 0 && y + 5 < e.rows;
+      // Columns [x_lo, x_hi) of this row whose window lies inside the image.
+      const int x_lo = row_inside ? std::clamp(4 - box.x, 0, box.width) : box.width;
+      const int x_hi = row_inside ? std::clamp(e.cols - 5 - box.x, x_lo, box.width) : box.width;
+      for (int px = x_lo; px < x_hi; ++px) irow[px] = nrow[px] / interior;
       for (int px = 0; px < box.width; ++px) {
-        const int x = px + box.x;
-        float den = interior;
-        if (y - 4 < 0 || y + 5 >= e.rows || x - 4 < 0 || x + 5 >= e.cols) {
-          den = 0;
-          for (int j = y - 4; j <= y + 5; ++j)
-            for (int i = x - 4; i <= x + 5; ++i)
-              if (j >= 0 && j < e.rows && i >= 0 && i < e.cols) den += kern[y - j + 5][x - i + 5];
+        if (px >= x_lo && px < x_hi) {
+          px = x_hi - 1;
+          continue;
         }
-        intensity.at<float>(py, px) = den > 0 ? num.at<float>(py, px) / den : 0.0f;
+        const float den = border_den(px + box.x, y);
+        irow[px] = den > 0 ? nrow[px] / den : 0.0f;
       }
     }
   }
