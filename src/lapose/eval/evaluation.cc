@@ -452,8 +452,8 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
     double best = r.tip.ok && r.pose.ok && r.point_residual_px >= 0 ? r.point_residual_px : 1e18;
     for (const auto& pair : mirrored) take_if_better(pair, true, &best);
   }
-  if (spacing_mm <= 0 && o.mirror_asymmetry_px > 0 && w->incision && w->incision->has_estimate() &&
-      points.size() >= 2) {
+  if (spacing_mm <= 0 && o.mirror_asymmetry_px > 0 && o.incision.prior_sigma_deg > 0 && w->incision &&
+      w->incision->has_estimate() && points.size() >= 2) {
     // Without the spacing: a pair whose midline strays from the points'
     // line (or that gives no pose) may have taken a shadow's border for a
     // side that has no edge. Its mirror candidates are judged by the

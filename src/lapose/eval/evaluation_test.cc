@@ -342,7 +342,9 @@ TEST(Evaluate, WritesPerFrameAndSummaryWithTheDocumentedKeys) {
                         "tip_reprojection_px", "incision"})
     EXPECT_TRUE(s.contains(k)) << k;
   // Three clean frames: the pose's tip projects within a few px of point 1.
-  if (s["frames_with_pose"].get<int>() > 0) EXPECT_LT(s["tip_reprojection_px"]["median"].get<double>(), 5.0);
+  if (s["frames_with_pose"].get<int>() > 0) {
+    EXPECT_LT(s["tip_reprojection_px"]["median"].get<double>(), 5.0);
+  }
   for (const char* k : {"x", "y", "z", "euclid"}) EXPECT_TRUE(s["error_mm"][k].contains("p95"));
   for (const char* k : {"detect", "contour", "edges", "tip", "pose"}) EXPECT_TRUE(s["stage_ms"][k].contains("mean"));
   EXPECT_TRUE(std::filesystem::exists(std::filesystem::path(out) / "per_frame.csv"));
