@@ -225,6 +225,9 @@ int RunEval(int argc, char** argv) {
                  "fuse the direction toward the incision point, learned from earlier frames' poses, with this "
                  "uncertainty (deg; 0: off)")
       ->capture_default_str();
+  app.add_option("--incision-min-frames", p.incision.min_frames,
+                 "poses the incision estimator needs before its prior applies")
+      ->capture_default_str();
   app.add_option("--mirror-asymmetry-px", p.mirror_asymmetry_px,
                  "without the point spacing: when the pair's midline strays this far from the points' line (px), "
                  "try mirrored sides, judged by the incision prior (0: off)")

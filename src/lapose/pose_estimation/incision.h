@@ -32,7 +32,11 @@ struct IncisionOptions {
   double prior_sigma_deg = 0.5;
   // Observations (poses) the estimate is fitted to: the most recent ones.
   int window_frames = 900;
-  // No estimate before this many observations.
+  // No estimate before this many observations. (Measured, mean orientation
+  // error: unseen-scope set with learned points 15: 1.95°, 30: 2.06°, 50:
+  // 2.29°; benchmark with learned points 15: 1.75°, 30: 1.19°; with oracle
+  // points 15: 0.60°, 30: 0.61°. An early, poor estimate can cost more than
+  // it gives.)
   int min_frames = 30;
   // Refit after this many new observations (the fit costs ~0.1 ms per 100).
   int refit_every_frames = 10;
