@@ -10,7 +10,7 @@ namespace lapose {
 
 std::string TrackCsvHeader() {
   return "frame_id,input_index,time_s,capture_us,status,tip_x_mm,tip_y_mm,tip_z_mm,axis_x,axis_y,axis_z,confidence,"
-         "points_found,p1_u,p1_v,point_residual_px,detect_ms,contour_ms,edges_ms,tip_pose_ms,latency_ms,instruments,reason\n";
+         "points_found,p1_u,p1_v,point_residual_px,detect_ms,contour_ms,edges_ms,tip_pose_ms,latency_ms,instruments,incision_prior,reason\n";
 }
 
 namespace {
@@ -41,7 +41,7 @@ std::string TrackCsvRow(const TrackRecord& r) {
     << ',' << (r.points[0].present ? Num(r.points[0].px.y, 2) : "") << ','
     << (r.point_residual_px >= 0 ? Num(r.point_residual_px, 3) : "") << ',' << Num(r.detect_ms, 3) << ','
     << Num(r.contour_ms, 3) << ',' << Num(r.edges_ms, 3) << ',' << Num(r.tip_pose_ms, 3) << ',' << Num(r.latency_ms, 3)
-    << ',' << r.instruments << ',' << CsvQuote(r.reason) << '\n';
+    << ',' << r.instruments << ',' << int(r.incision_prior) << ',' << CsvQuote(r.reason) << '\n';
   return s.str();
 }
 
@@ -52,6 +52,7 @@ std::string TrackJsonLine(const TrackRecord& r) {
             {"capture_us", r.capture_us},
             {"status", r.status},
             {"instruments", r.instruments},
+            {"incision_prior", r.incision_prior},
             {"confidence", r.confidence},
             {"latency_ms", r.latency_ms},
             {"stage_ms", {{"detect", r.detect_ms}, {"contour", r.contour_ms}, {"edges", r.edges_ms},

@@ -419,6 +419,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
           incision.Add(g.pose_without_prior.tip_in_cam_mm, g.pose_without_prior.axis_in_cam);
       }
       r.has_pose = true;
+      r.incision_prior = g.incision_prior_used;
       r.tip_in_cam_mm = g.pose.tip_in_cam_mm;
       r.axis_in_cam = g.pose.axis_in_cam;
       r.junction_px = g.tip.junction_px;
@@ -462,7 +463,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
     ++summary.frames_processed;
     summary.frames_with_pose += r.status == "ok" || r.status == "tracked";
     summary.frames_tracked += r.status == "tracked";
-    summary.frames_with_incision_prior += !w.failed && w.geo.result.ok && w.geo.result.incision_prior_used;
+    summary.frames_with_incision_prior += r.incision_prior;
     summary.frames_held += r.status == "held";
     latency.push_back(r.latency_ms);
     t_det.push_back(r.detect_ms);

@@ -74,6 +74,9 @@ struct TrackRecord {
   // Instruments the detector saw (0, 1, 2, ...); with more than one the
   // tracked one is that with the most confident tip, and `reason` says so.
   int instruments = 0;
+  // The incision prior shaped this pose (the incision was placed from
+  // earlier frames of this run).
+  bool incision_prior = false;
   double point_residual_px = -1;
   std::array<ShaftPoint, 5> points;
   bool has_edges = false;

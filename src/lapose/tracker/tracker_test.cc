@@ -206,7 +206,7 @@ TEST(Tracker, SaysSoWhenSeveralInstrumentsAreInView) {
   EXPECT_EQ(recs[1].instruments, 1);
   EXPECT_TRUE(recs[1].reason.empty()) << recs[1].reason;
   EXPECT_EQ(s.frames_with_several_instruments, 1);
-  EXPECT_NE(TrackCsvRow(recs[0]).find(",2,\""), std::string::npos) << TrackCsvRow(recs[0]);
+  EXPECT_NE(TrackCsvRow(recs[0]).find(",2,0,\""), std::string::npos) << TrackCsvRow(recs[0]);  // instruments, incision_prior, reason
 }
 
 TEST(Tracker, PredictsThePointsFromThePreviousPoseWhenTheDetectorMissesAFrame) {
