@@ -8,6 +8,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "lapose/dataset/dataset.h"
+#include "lapose/eval/evaluation.h"
 #include "lapose/pixel_detection/pixel_detection.h"
 #include "lapose/synth/generator.h"
 
@@ -17,10 +18,11 @@ namespace fs = std::filesystem;
 
 // The shipped model on frames it never saw: the floor CI holds it to —
 // detection (>= 2 points) >= 95 %, the tip point's median error <= 6 px at
-// 1080p, every point within 3 px of the shaft's midline (median), and no
-// points on tool-free frames. (The floor of a 3 px median over all
-// five points is not met yet: points 2-5 are placed on the midline but not
-// at their true distances along it; models/README.md.)
+// 1080p (<= 3 px once the C++ path's tip and pose modules have placed it:
+// the estimated tip projected), every point within 3 px of the shaft's
+// midline (median), and no points on tool-free frames. (The floor of
+// a 3 px median over all five points is not met yet: points 2-5 are placed
+// on the midline but not at their true distances along it; models/README.md.)
 TEST(ShippedModel, FindsTheShaftPointsOnFreshFrames) {
   const std::string path = ResolveModelPath("model");
   ASSERT_TRUE(fs::exists(path)) << path << " missing: the shipped model belongs in models/";
@@ -44,7 +46,8 @@ TEST(ShippedModel, FindsTheShaftPointsOnFreshFrames) {
   auto det = MakePixelDetector(o);
   EXPECT_DOUBLE_EQ(det->point_spacing_mm(), 10.0);
   int with_tool = 0, detected = 0, several = 0;
-  std::vector<double> err, perp;
+  std::vector<double> err, perp, pipeline_err;
+  const GeometryPipelineOptions geometry;  // the defaults, as the tracker runs them
   for (const auto& row : ds.rows()) {
     const cv::Mat bgr = cv::imread((dir / row.image).string());
     const PixelDetection d = det->Detect(bgr);
@@ -63,6 +66,16 @@ TEST(ShippedModel, FindsTheShaftPointsOnFreshFrames) {
         if (d.points[k].present) perp.push_back(std::abs((d.points[k].px - a).cross(dir)));
     }
     EXPECT_EQ(d.shaft_mask.size(), bgr.size());
+    if (row.points[0].present) {
+      std::vector<cv::Point2d> pts;
+      std::vector<int> idx;
+      d.PresentPoints(&pts, &idx);
+      const GeometryResult r = RunGeometry(bgr, pts, ds.cameras()[row.camera], geometry, idx, 0.0, d.shaft_mask);
+      if (r.ok) {
+        const cv::Point2d q = ds.cameras()[row.camera].Project(r.pose.tip_in_cam_mm);
+        pipeline_err.push_back(std::hypot(q.x - row.points[0].u_px, q.y - row.points[0].v_px));
+      }
+    }
   }
   ASSERT_GT(with_tool, 10);
   ASSERT_FALSE(err.empty());
@@ -71,6 +84,11 @@ TEST(ShippedModel, FindsTheShaftPointsOnFreshFrames) {
   std::nth_element(perp.begin(), perp.begin() + perp.size() / 2, perp.end());
   EXPECT_GE(static_cast<double>(detected) / with_tool, 0.95);
   EXPECT_LE(err[err.size() / 2], 6.0);
+  ASSERT_GE(pipeline_err.size(), err.size() * 9 / 10);  // a pose on nearly every such frame
+  std::nth_element(pipeline_err.begin(), pipeline_err.begin() + pipeline_err.size() / 2, pipeline_err.end());
+  RecordProperty("tip_median_px_detector", std::to_string(err[err.size() / 2]));
+  RecordProperty("tip_median_px_pipeline", std::to_string(pipeline_err[pipeline_err.size() / 2]));
+  EXPECT_LE(pipeline_err[pipeline_err.size() / 2], 3.0);
   EXPECT_LE(perp[perp.size() / 2], 3.0);
   EXPECT_EQ(several, 0);  // one instrument rendered: no second one reported
 
