@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Cholesky>
+
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -168,6 +170,45 @@ TEST(Tracker, LiveModeGivesTheOfflinePoseForEveryFrameItProcesses) {
       EXPECT_EQ((r.tip_in_cam_mm - ref.tip_in_cam_mm).norm(), 0.0) << r.frame_id;
     }
   }
+}
+
+// The pose thread learns the incision from the poses it measures and, once
+// placed, fuses it: flagged per frame, counted and located in the summary.
+TEST(Tracker, LearnsTheIncisionFromItsOwnPosesAndUsesIt) {
+  const Scene& sc = TestScene();
+  std::vector<cv::Mat> frames;
+  for (int loop = 0; loop < 6; ++loop)
+    for (const auto& f : sc.frames) frames.push_back(f.bgr);
+  TrackSummary s;
+  const auto recs = RunOn(TestOptions("offline"), frames, &s);
+  ASSERT_EQ(recs.size(), frames.size());
+  const int n = static_cast<int>(frames.size()), warm_up = IncisionOptions().min_frames;
+  ASSERT_GT(n, warm_up + 10);
+  int with_prior = 0, first_with_prior = -1;
+  for (const auto& r : recs)
+    if (r.incision_prior) {
+      ++with_prior;
+      if (first_with_prior < 0) first_with_prior = static_cast<int>(r.frame_id);
+      EXPECT_EQ(r.status, "ok");
+    }
+  RecordProperty("frames_with_prior", with_prior);
+  EXPECT_EQ(first_with_prior, warm_up);  // from the first frame after the warm-up on ...
+  EXPECT_GE(with_prior, n - warm_up - 1);  // ... on (nearly) every frame
+  EXPECT_EQ(s.frames_with_incision_prior, with_prior);
+  ASSERT_TRUE(s.has_incision);
+  // All the scene's frames pivot about one point: the one nearest their true axes.
+  Eigen::Matrix3d M = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d b = Eigen::Vector3d::Zero();
+  for (const auto& f : sc.frames) {
+    const Eigen::Matrix3d P = Eigen::Matrix3d::Identity() - f.gt.axis_in_cam * f.gt.axis_in_cam.transpose();
+    M += P;
+    b += P * f.gt.tip_in_cam_mm;
+  }
+  const Eigen::Vector3d truth = M.ldlt().solve(b);
+  RecordProperty("incision_error_mm", std::to_string((s.incision_in_cam_mm - truth).norm()));
+  EXPECT_LT((s.incision_in_cam_mm - truth).norm(), 15.0);
+  EXPECT_NE(TrackCsvRow(recs.back()).find(",1,"), std::string::npos);
+  EXPECT_NE(TrackJsonLine(recs.back()).find("\"incision_prior\":true"), std::string::npos);
 }
 
 TEST(Tracker, ReportsFramesWithoutToolOrWithAnotherSizeAndHoldsTheLastPose) {
