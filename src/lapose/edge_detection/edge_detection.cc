@@ -28,17 +28,22 @@ struct SearchSets {
   cv::Point2d perp;                  // (cos(θ+90°), sin(θ+90°))
 };
 
-SearchSets MakeSets(const std::vector<cv::Point2d>& pts, const EdgeSearchOptions& o) {
-  SearchSets s;
-  // getBestFitLineSlope: total least squares through the points, oriented from
-  // point 1 toward the last point.
+// getBestFitLineSlope: total least squares through the points, oriented from
+// point 1 toward the last point; a point on it and its unit direction.
+void PointsLine(const std::vector<cv::Point2d>& pts, cv::Point2d* point, cv::Point2d* dir) {
   cv::Vec4f line;
   std::vector<cv::Point2f> pf(pts.begin(), pts.end());
   cv::fitLine(pf, line, cv::DIST_L2, 0, 0.01, 0.01);
-  cv::Point2d d(line[0], line[1]);
-  if (d.dot(pts.back() - pts.front()) < 0) d = -d;
+  *dir = {line[0], line[1]};
+  if (dir->dot(pts.back() - pts.front()) < 0) *dir = -*dir;
+  *point = {line[2], line[3]};
+}
+
+SearchSets MakeSets(const std::vector<cv::Point2d>& pts, const EdgeSearchOptions& o) {
+  SearchSets s;
+  cv::Point2d d;
+  PointsLine(pts, &s.line_point, &d);
   s.theta_initial = std::atan2(d.y, d.x);
-  s.line_point = {line[2], line[3]};
   s.length = (pts.back() - pts.front()).dot(d);
   const int n_theta = static_cast<int>(std::ceil(o.theta_rotate_deg / o.theta_rotate_step_deg - 1e-9));
   for (int k = 0; k <= n_theta; ++k)
@@ -593,6 +598,16 @@ void EdgeDetector::Refine(const cv::Mat& grey, ImageSegment* left_seg, ImageSegm
     seg.tip_px = project(seg.tip_px);
     seg.base_px = project(seg.base_px);
   }
+}
+
+double EdgeDetector::MidlineOffsetPx(const ImageSegment& left, const ImageSegment& right,
+                                     const std::vector<cv::Point2d>& points) {
+  if (points.size() < 2) return 0;
+  cv::Point2d p0, d;
+  PointsLine(points, &p0, &d);
+  const cv::Point2d perp(-d.y, d.x);
+  auto offset = [&](const cv::Point2d& q) { return (q - p0).dot(perp); };
+  return 0.25 * (std::abs(offset(left.tip_px) + offset(right.tip_px)) + std::abs(offset(left.base_px) + offset(right.base_px)));
 }
 
 std::vector<std::pair<ImageSegment, ImageSegment>> EdgeDetector::MirrorPairs(

@@ -123,6 +123,10 @@ class EdgeDetector {
   // the specular stripe's two edges cannot pass for the shaft's.
   EdgeSearchResult Process(const cv::Mat& edges, const std::vector<cv::Point2d>& points, const cv::Mat& grey,
                            double min_width_px = 0.0) const;
+  // Distance of a pair's midline from the points' line (px, mean of its two
+  // ends; the line the search and MirrorPairs use).
+  static double MidlineOffsetPx(const ImageSegment& left, const ImageSegment& right,
+                                const std::vector<cv::Point2d>& points);
   // For each pair, each side with its mirror image about the points' line
   // as the other side, the mirrored side refined with the mirrored band,
   // in order: candidates for a caller that can tell when a side's edge is

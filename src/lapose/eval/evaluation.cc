@@ -275,12 +275,19 @@ bool PointOffsetsPx(const CameraModel& camera, const PoseEstimate& pose, const s
 // pose stays the exact two-plane solution of the moved lines and junction.
 // Gauss-Newton with numeric derivatives (5 unknowns, 5 + 2 per point + 3
 // residuals; about 60 pose evaluations).
+struct FuseStart {
+  ImageSegment left, right;
+  cv::Point2d junction_px;
+};
+// Fits from `start` (the searched lines and junction) and writes the moved
+// lines, junction and pose into *r. With `incision` given but no direction
+// for the current tip, it changes nothing.
 void FusePose(const CameraModel& camera, const PoseEstimator& pose_estimator, const std::vector<cv::Point2d>& points,
               const std::vector<int>& point_index, double spacing_mm, const IncisionEstimator* incision,
-              const GeometryPipelineOptions& o, GeometryResult* r) {
+              const GeometryPipelineOptions& o, const FuseStart& start, GeometryResult* r) {
   using Vec5 = Eigen::Matrix<double, 5, 1>;
-  const ImageSegment l0 = r->edges.left, r0 = r->edges.right;
-  const cv::Point2d j0 = r->tip.junction_px;
+  const ImageSegment l0 = start.left, r0 = start.right;
+  const cv::Point2d j0 = start.junction_px;
   auto unit = [](cv::Point2d d) { return d * (1.0 / cv::norm(d)); };
   const cv::Point2d ul = unit(l0.base_px - l0.tip_px), ur = unit(r0.base_px - r0.tip_px);
   const cv::Point2d nl(-ul.y, ul.x), nr(-ur.y, ur.x), along = unit(ul + ur);
@@ -289,7 +296,7 @@ void FusePose(const CameraModel& camera, const PoseEstimator& pose_estimator, co
   double prior_sigma_rad = 0;
   if (incision) {
     double sigma_deg = 0;
-    if (!incision->DirectionFrom(r->pose.tip_in_cam_mm, &prior_axis, &sigma_deg) || !(sigma_deg > 0)) incision = nullptr;
+    if (!incision->DirectionFrom(r->pose.tip_in_cam_mm, &prior_axis, &sigma_deg) || !(sigma_deg > 0)) return;
     prior_sigma_rad = sigma_deg * M_PI / 180;
   }
   if (n_points == 0 && !incision) return;
@@ -400,6 +407,16 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
     }
     return true;
   };
+  // Makes `pair`, solved into `tip` and `pose`, the frame's result.
+  auto keep = [&](const std::pair<ImageSegment, ImageSegment>& pair, const TipDetectionResult& tip,
+                  const PoseEstimate& pose, double residual_px, bool mirrored) {
+    r.edges.left = pair.first;
+    r.edges.right = pair.second;
+    r.tip = tip;
+    r.pose = pose;
+    r.point_residual_px = residual_px;
+    r.mirrored_pair = mirrored;
+  };
   // Solves `pair` and keeps it when it reprojects the points better than *best.
   auto take_if_better = [&](const std::pair<ImageSegment, ImageSegment>& pair, bool mirrored, double* best) {
     TipDetectionResult tip;
@@ -407,12 +424,7 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
     double res;
     if (!solve(pair.first, pair.second, &tip, &pose, &res) || res >= *best) return;
     *best = res;
-    r.edges.left = pair.first;
-    r.edges.right = pair.second;
-    r.tip = tip;
-    r.pose = pose;
-    r.point_residual_px = res;
-    r.mirrored_pair = mirrored;
+    keep(pair, tip, pose, res, mirrored);
   };
   // The search's own pair and runners-up, the sources of the mirror retry.
   std::vector<std::pair<ImageSegment, ImageSegment>> searched = {{r.edges.left, r.edges.right}};
@@ -431,11 +443,7 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
       double res;
       if (solve(alt.first, alt.second, &tip, &pose, &res)) {
         best = score;
-        r.edges.left = alt.first;
-        r.edges.right = alt.second;
-        r.tip = tip;
-        r.pose = pose;
-        r.point_residual_px = spacing_mm > 0 ? res : -1;
+        keep(alt, tip, pose, spacing_mm > 0 ? res : -1, false);
       }
     }
   } else if (o.choose_pair_by_points && spacing_mm > 0 && !r.edges.alternatives.empty()) {
@@ -458,13 +466,7 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
     // line (or that gives no pose) may have taken a shadow's border for a
     // side that has no edge. Its mirror candidates are judged by the
     // incision prior.
-    cv::Vec4f fit;
-    std::vector<cv::Point2f> pf(points.begin(), points.end());
-    cv::fitLine(pf, fit, cv::DIST_L2, 0, 0.01, 0.01);
-    const cv::Point2d p0(fit[2], fit[3]), perp(-fit[1], fit[0]);
-    auto offset = [&](const cv::Point2d& q) { return (q - p0).dot(perp); };
-    const double asym = 0.25 * (std::abs(offset(r.edges.left.tip_px) + offset(r.edges.right.tip_px)) +
-                                std::abs(offset(r.edges.left.base_px) + offset(r.edges.right.base_px)));
+    const double asym = EdgeDetector::MidlineOffsetPx(r.edges.left, r.edges.right, points);
     auto prior_angle = [&](const PoseEstimate& pose) {
       Eigen::Vector3d u;
       double sigma;
@@ -486,11 +488,7 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
         const double a = prior_angle(pose);
         if (a >= best || a >= 1e9) continue;
         best = a;
-        r.edges.left = pair.first;
-        r.edges.right = pair.second;
-        r.tip = tip;
-        r.pose = pose;
-        r.mirrored_pair = true;
+        keep(pair, tip, pose, r.point_residual_px, true);
       }
     }
   }
@@ -506,9 +504,9 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
   }
   const bool can_fuse = o.fuse_edges_sigma_px > 0 && o.fuse_junction_sigma_px > 0;
   const double fuse_spacing_mm = can_fuse && o.fuse_points_sigma_px > 0 ? spacing_mm : 0.0;
-  const ImageSegment searched_left = r.edges.left, searched_right = r.edges.right;
-  const cv::Point2d searched_junction = r.tip.junction_px;
-  if (fuse_spacing_mm > 0) FusePose(camera, pose_estimator, points, point_index, fuse_spacing_mm, nullptr, o, &r);
+  const FuseStart searched_lines{r.edges.left, r.edges.right, r.tip.junction_px};
+  if (fuse_spacing_mm > 0)
+    FusePose(camera, pose_estimator, points, point_index, fuse_spacing_mm, nullptr, o, searched_lines, &r);
   // What the incision estimator learns from: the best pose without the
   // prior (one shaped by it would only confirm itself). Fed the edges-alone
   // poses instead, it placed the benchmark's incision closer (1.8 mm
@@ -516,16 +514,9 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
   // fused orientation came out worse (0.76° against 0.61° mean; depth 0.40
   // against 0.47 mm).
   r.pose_without_prior = r.pose;
-  Eigen::Vector3d prior_axis;
-  double prior_sigma_deg = 0;
-  if (can_fuse && w->incision && o.incision.prior_sigma_deg > 0 &&
-      w->incision->DirectionFrom(r.pose.tip_in_cam_mm, &prior_axis, &prior_sigma_deg)) {
-    // One joint fit from the searched lines: points (if any) and prior together.
-    r.edges.left = searched_left;
-    r.edges.right = searched_right;
-    r.tip.junction_px = searched_junction;
-    FusePose(camera, pose_estimator, points, point_index, fuse_spacing_mm, w->incision, o, &r);
-  }
+  // One joint fit from the searched lines: points (if any) and prior together.
+  if (can_fuse && w->incision && o.incision.prior_sigma_deg > 0)
+    FusePose(camera, pose_estimator, points, point_index, fuse_spacing_mm, w->incision, o, searched_lines, &r);
   if (o.max_point_residual_px > 0 && r.point_residual_px > o.max_point_residual_px) {
     r.failed_stage = "pose";
     r.reason = "pose inconsistent with the shaft points (reprojection " + std::to_string(r.point_residual_px) + " px)";

@@ -38,7 +38,8 @@ struct IncisionOptions {
   // points 15: 0.60°, 30: 0.61°. An early, poor estimate can cost more than
   // it gives.)
   int min_frames = 30;
-  // Refit after this many new observations (the fit costs ~0.1 ms per 100).
+  // Refit after this many new observations (a refit over 900 poses measured
+  // noisy by 2.3° takes about 0.2 ms on this 2-core machine).
   int refit_every_frames = 10;
   // No estimate while the direction it gives at the latest tip is more
   // uncertain than this (deg): the axes have not spread enough yet to place
