@@ -3,11 +3,17 @@
 // each effect by switching it off. Run: build/lapose_bench
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
+#include <chrono>
+#include <map>
+#include <opencv2/dnn.hpp>
+
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "lapose/contour_detection/contour_detection.h"
 #include "lapose/edge_detection/edge_detection.h"
+#include "lapose/pixel_detection/pixel_detection.h"
 #include "lapose/synth/generator.h"
 
 namespace lapose {
@@ -149,6 +155,82 @@ void BM_EdgeSearch1080p(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_EdgeSearch1080p)->DenseRange(0, 5)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// Module 1, the shipped models on the same frame (letterbox, network,
+// decoding, mask, point-1 refiner), OpenCV's default threads (all cores).
+// arg: 0 as the tracker runs it (mask for the width bound, refiner);
+// 1 without the refiner; 2 without refiner and mask; 3 the network at
+// its training size 384x224 instead of the shipped 320x192, with mask and
+// refiner.
+void BM_Detect1080p(benchmark::State& state) {
+  const ModuleFrame& f = TheModuleFrame();
+  DetectorOptions o;
+  if (state.range(0) >= 1) o.refiner = "none";
+  if (state.range(0) == 2) o.compute_mask = false;
+  if (state.range(0) == 3) o.refiner = "model", o.input_width = 384, o.input_height = 224;
+  auto d = MakePixelDetector(o);
+  for (int i = 0; i < 3; ++i) d->Detect(f.bgr);  // OpenCV DNN allocates on the first runs
+  int found = 0;
+  for (auto _ : state) {
+    PixelDetection p = d->Detect(f.bgr);
+    found += p.NumPresent();
+    benchmark::DoNotOptimize(p.points[0].px.x);
+  }
+  state.counters["points"] = static_cast<double>(found) / std::max<int64_t>(1, state.iterations());
+}
+BENCHMARK(BM_Detect1080p)->DenseRange(0, 3)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// The steps of module 1 timed in turn within every iteration, so that they
+// share the machine's state: this CPU's speed drifts by up to 30 % between
+// runs minutes apart, which makes separate cases hard to compare. Counters
+// are per-step medians (ms): the letterbox resize (one-step area and the
+// two-step path the detector takes), the network at 320x192 and 384x224,
+// and the refiner (crop resize + network).
+void BM_DetectSteps1080p(benchmark::State& state) {
+  using Clock = std::chrono::steady_clock;
+  const ModuleFrame& f = TheModuleFrame();
+  cv::dnn::Net net320 = cv::dnn::readNetFromONNX(ResolveModelPath("model"));
+  cv::dnn::Net net384 = cv::dnn::readNetFromONNX(ResolveModelPath("model"));
+  cv::dnn::Net refiner = cv::dnn::readNetFromONNX(ResolveModelPath("model", "lapose-refiner.onnx"));
+  cv::Mat c320 = cv::Mat::zeros(192, 320, CV_8UC3), c384 = cv::Mat::zeros(224, 384, CV_8UC3), half, crop, b320, b384, bref;
+  std::map<std::string, std::vector<double>> ms;
+  auto timed = [&](const char* name, auto&& step) {
+    const auto t = Clock::now();
+    step();
+    ms[name].push_back(std::chrono::duration<double, std::milli>(Clock::now() - t).count());
+  };
+  const cv::Rect tip(static_cast<int>(f.points[0].x) - 64, static_cast<int>(f.points[0].y) - 64, 128, 128);
+  for (auto _ : state) {
+    timed("resize320_one_step", [&] { cv::resize(f.bgr, c320(cv::Rect(0, 0, 320, 180)), {320, 180}, 0, 0, cv::INTER_AREA); });
+    timed("resize320", [&] {
+      cv::resize(f.bgr, half, {960, 540}, 0, 0, cv::INTER_AREA);
+      cv::resize(half, c320(cv::Rect(0, 0, 320, 180)), {320, 180}, 0, 0, cv::INTER_AREA);
+    });
+    timed("resize384", [&] { cv::resize(f.bgr, c384(cv::Rect(0, 0, 384, 216)), {384, 216}, 0, 0, cv::INTER_AREA); });
+    cv::dnn::blobFromImage(c320, b320, 1.0 / 255.0);
+    cv::dnn::blobFromImage(c384, b384, 1.0 / 255.0);
+    std::vector<cv::Mat> outs;
+    timed("net320", [&] {
+      net320.setInput(b320);
+      net320.forward(outs, net320.getUnconnectedOutLayersNames());
+    });
+    timed("net384", [&] {
+      net384.setInput(b384);
+      net384.forward(outs, net384.getUnconnectedOutLayersNames());
+    });
+    timed("refiner", [&] {
+      cv::resize(f.bgr(tip), crop, {64, 64}, 0, 0, cv::INTER_AREA);
+      cv::dnn::blobFromImage(crop, bref, 1.0 / 255.0);
+      refiner.setInput(bref);
+      benchmark::DoNotOptimize(refiner.forward().data);
+    });
+  }
+  for (auto& [name, v] : ms) {
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    state.counters[name + "_ms"] = v[v.size() / 2];
+  }
+}
+BENCHMARK(BM_DetectSteps1080p)->Iterations(60)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 }  // namespace
 }  // namespace lapose

@@ -1,12 +1,15 @@
 #!/usr/bin/env bash
 # Reproduces the shipped detector end to end, with fixed seeds:
 #   1. generate the two training sets and the held-out test sets,
-#   2. train (resumes from runs/detector/checkpoint.pt if interrupted),
-#   3. export to ONNX and install it as models/lapose-detector.onnx,
+#   2. train the detector (resumes from runs/detector/checkpoint.pt if
+#      interrupted), then the point-1 refiner (runs/refiner/checkpoint.pt),
+#   3. export both to ONNX and install them as models/lapose-detector.onnx
+#      and models/lapose-refiner.onnx,
 #   4. evaluate it through the C++ path (lapose eval / detect) and check
 #      PyTorch-vs-C++ parity.
-# About 1.5-2 h on a 2-core CPU (docs/detector.md). Run from the repository
-# root after building (cmake --build build). STEPS overrides the step count.
+# About 1.5-2 h on a 2-core CPU, the refiner ~15 min of it (docs/detector.md). Run from the repository
+# root after building (cmake --build build). STEPS and REFINER_STEPS override
+# the step counts.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 lapose=./build/lapose
@@ -19,9 +22,17 @@ done
 /usr/bin/python3 train/train_detector.py --data data/train-a --data data/train-b --out runs/detector \
   --cache runs/cache --steps "$steps" --batch 8 --lr 1.5e-3 --eval-every 1500 --checkpoint-every 500 \
   --log-every 100 --val-frames 300 --seed 7
+# The shipped export: the threshold chosen on tool-free frames (models/README.md)
+# and the input the C++ path runs at (320x192; trained at 384x224).
+/usr/bin/python3 train/train_detector.py --data data/train-a --data data/train-b --out runs/detector \
+  --cache runs/cache --steps "$steps" --export-only --confidence-threshold 0.15 --export-input 320 192
 cp runs/detector/model.onnx models/lapose-detector.onnx
+/usr/bin/python3 train/train_refiner.py --data data/train-a --data data/train-b --out runs/refiner --reference-width 960 \
+  --steps "${REFINER_STEPS:-5000}" --batch 64 --lr 2e-3 --eval-every 1000 --log-every 100 --val-frames 600 --seed 11
+cp runs/refiner/model.onnx models/lapose-refiner.onnx
 "$lapose" eval --data data/detector-test --detector model --out results/detector-test
 "$lapose" eval --data data/detector-negatives --detector model --out results/detector-negatives
 "$lapose" detect --input data/detector-test --detector model --out results/detector-test/points.csv --max-frames 100 --max-instruments 1
-/usr/bin/python3 train/parity.py --checkpoint runs/detector/checkpoint.pt --input data/detector-test \
-  --cpp results/detector-test/points.csv --out results/detector-test/parity.json
+/usr/bin/python3 train/parity.py --checkpoint runs/detector/checkpoint.pt --refiner-checkpoint runs/refiner/checkpoint.pt \
+  --input-size 320 192 --threshold 0.15 --input data/detector-test --cpp results/detector-test/points.csv \
+  --out results/detector-test/parity.json

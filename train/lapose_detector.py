@@ -43,8 +43,14 @@ MASK_CHANNELS = ["shaft", "head"]
 # --------------------------------------------------------------------------
 # Network
 # --------------------------------------------------------------------------
-def conv_bn(cin, cout, k=3, s=1, d=1, groups=1):
+def conv_bn(cin, cout, k=3, s=1, d=1, groups=1, norm=True):
+    """Conv + BatchNorm + ReLU; norm=False: conv with bias + ReLU (PyTorch
+    1.13's channels-last BatchNorm backward costs ~5x the convolutions of a
+    small net on this CPU, measured on the refiner)."""
     pad = d * (k // 2)
+    if not norm:
+        return nn.Sequential(nn.Conv2d(cin, cout, k, s, pad, dilation=d, groups=groups, bias=True),
+                             nn.ReLU(inplace=True))
     return nn.Sequential(nn.Conv2d(cin, cout, k, s, pad, dilation=d, groups=groups, bias=False),
                          nn.BatchNorm2d(cout), nn.ReLU(inplace=True))
 
@@ -53,10 +59,10 @@ class SepConv(nn.Module):
     """Depthwise 3x3 + pointwise 1x1 (MobileNet): ~8x cheaper than a full 3x3,
     which is what keeps inference under a few ms on two CPU cores."""
 
-    def __init__(self, cin, cout, s=1, d=1):
+    def __init__(self, cin, cout, s=1, d=1, norm=True):
         super().__init__()
-        self.dw = conv_bn(cin, cin, 3, s, d, groups=cin)
-        self.pw = conv_bn(cin, cout, 1)
+        self.dw = conv_bn(cin, cin, 3, s, d, groups=cin, norm=norm)
+        self.pw = conv_bn(cin, cout, 1, norm=norm)
         self.residual = (s == 1 and cin == cout)
 
     def forward(self, x):
@@ -124,6 +130,8 @@ def letterbox(img):
     s = letterbox_scale(w, h)
     nw, nh = int(round(w * s)), int(round(h * s))
     out = np.zeros((INPUT_H, INPUT_W, 3), np.uint8)
+    if w >= 4 * nw and h >= 4 * nh:  # two area steps, as the C++ path (pixel_detection.cc)
+        img = cv2.resize(img, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
     out[:nh, :nw] = cv2.resize(img, (nw, nh), interpolation=cv2.INTER_AREA)
     return out, s
 
@@ -131,9 +139,9 @@ def letterbox(img):
 # --------------------------------------------------------------------------
 # Decoding (mirrored in src/lapose/pixel_detection/pixel_detection.cc)
 # --------------------------------------------------------------------------
-def decode(heat_logits, threshold=0.3):
-    """heat_logits: [5, OUT_H, OUT_W] numpy. Returns [(u_in, v_in, conf)] in
-    network-input pixels, conf 0 when absent."""
+def decode(heat_logits, threshold=0.3, stride=STRIDE):
+    """heat_logits: [K, H, W] numpy. Returns [(u_in, v_in, conf)] in
+    network-input pixels (cells scaled by `stride`), conf 0 when absent."""
     out = []
     r = SOFTARGMAX_RADIUS
     for k in range(heat_logits.shape[0]):
@@ -152,7 +160,7 @@ def decode(heat_logits, threshold=0.3):
         ys, xs = np.mgrid[y0:y1 + 1, x0:x1 + 1]
         gx, gy = float((e * xs).sum()), float((e * ys).sum())
         # Output cell centre -> input pixel.
-        out.append(((gx + 0.5) * STRIDE - 0.5, (gy + 0.5) * STRIDE - 0.5, conf))
+        out.append(((gx + 0.5) * stride - 0.5, (gy + 0.5) * stride - 0.5, conf))
     return out
 
 
@@ -387,14 +395,14 @@ def focal_heatmap_loss(logits, target):
     return (pos_loss.sum() + neg_loss.sum()) / npos
 
 
-def softargmax_loss(logits, pts, pres):
+def softargmax_loss(logits, pts, pres, stride=STRIDE):
     """L1 (in output cells) between the 5x5 soft-argmax around the true cell
     and the true point: trains the sub-cell decoding directly. The windows
     are gathered by index (an unfold of the whole map would copy it 25x)."""
     r = SOFTARGMAX_RADIUS
     b, k, h, w = logits.shape
-    gx = (pts[..., 0] + 0.5) / STRIDE - 0.5
-    gy = (pts[..., 1] + 0.5) / STRIDE - 0.5
+    gx = (pts[..., 0] + 0.5) / stride - 0.5
+    gy = (pts[..., 1] + 0.5) / stride - 0.5
     cx = gx.round().long().clamp(r, w - 1 - r).view(-1, 1)
     cy = gy.round().long().clamp(r, h - 1 - r).view(-1, 1)
     off = torch.arange(-r, r + 1)

@@ -3,8 +3,11 @@
 PyTorch model (from its checkpoint) and through `lapose detect` (OpenCV DNN on
 the exported ONNX); every point found by both must agree to --tolerance-px.
 
-  ./build/lapose detect --input DATA --detector runs/detector/model.onnx --out cpp.csv --max-frames 50
+  ./build/lapose detect --input DATA --detector runs/detector/model.onnx --refiner none --out cpp.csv --max-frames 50
   /usr/bin/python3 train/parity.py --checkpoint runs/detector/checkpoint.pt --input DATA --cpp cpp.csv
+
+With the point-1 refiner (lapose detect --refiner runs/refiner/model.onnx),
+give its checkpoint too: --refiner-checkpoint runs/refiner/checkpoint.pt.
 
 The paper lost 1.5-2 px between PyTorch and ONNX (its Table 2); we require
 < 0.1 px. Exit status 1 when any point differs by more, or when the two
@@ -23,6 +26,7 @@ import torch
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import lapose_detector as ld  # noqa: E402
+import lapose_refiner as lr  # noqa: E402
 
 
 def main():
@@ -32,14 +36,26 @@ def main():
     ap.add_argument("--cpp", required=True, help="CSV written by lapose detect")
     ap.add_argument("--tolerance-px", type=float, default=0.1)
     ap.add_argument("--threshold", type=float, default=0.3)
+    ap.add_argument("--input-size", type=int, nargs=2, metavar=("W", "H"), default=None,
+                    help="the network input lapose detect ran at (the ONNX metadata's; default: the training size)")
+    ap.add_argument("--refiner-checkpoint", default="", help="the refiner lapose detect ran with (--refiner)")
     ap.add_argument("--out", default="", help="optional JSON report")
     args = ap.parse_args()
     torch.set_num_threads(2)
+    if args.input_size:
+        ld.INPUT_W, ld.INPUT_H = args.input_size  # ld.letterbox reads these
     ck = torch.load(args.checkpoint)
     model = ld.ShaftNet(ck["args"].get("width", 1.0))
     model.load_state_dict(ck["model"])
     model.eval()
-    diffs, mismatched, compared = [], 0, 0
+    refiner = None
+    if args.refiner_checkpoint:
+        ck_r = torch.load(args.refiner_checkpoint)
+        refiner = lr.RefineNet()
+        refiner.load_state_dict(ck_r["model"])
+        refiner.eval()
+        reference_width = ck_r["args"]["reference_width"]
+    diffs, mismatched, compared, shifts = [], 0, 0, []
     with open(args.cpp) as f:
         rows = list(csv.DictReader(f))
     if not rows:
@@ -59,6 +75,10 @@ def main():
                 u, v = ld.from_input(u_in, s), ld.from_input(v_in, s)
                 if py_present:
                     py_present = -0.5 <= u <= img.shape[1] - 0.5 and -0.5 <= v <= img.shape[0] - 0.5
+                if py_present and k == 0 and refiner is not None:
+                    u0, v0 = u, v
+                    u, v, _ = lr.refine(refiner, img, u, v, reference_width)
+                    shifts.append(math.hypot(u - u0, v - v0))  # what the refiner did, to see it was compared
                 cpp_present = float(r[f"p{k + 1}_conf"]) > 0
                 if py_present != cpp_present:
                     # A confidence right at the threshold may fall either way.
@@ -72,6 +92,8 @@ def main():
     rep = dict(frames=len(rows), points_compared=compared, presence_mismatches=mismatched,
                max_px=float(d.max()), mean_px=float(d.mean()), median_px=float(np.median(d)),
                tolerance_px=args.tolerance_px)
+    if refiner is not None:
+        rep["refiner_median_shift_px"] = float(np.median(shifts)) if shifts else float("nan")
     print(json.dumps(rep, indent=2))
     if args.out:
         with open(args.out, "w") as f:

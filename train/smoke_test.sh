@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # CI smoke run of the detector tool chain (not of the shipped model's
 # quality): a tiny generated dataset, a few training steps, ONNX export,
-# C++ inference through OpenCV DNN, and PyTorch-vs-C++ parity (< 0.1 px).
+# C++ inference through OpenCV DNN, and PyTorch-vs-C++ parity (< 0.1 px);
+# the same for the point-1 refiner (train_refiner.py) on top of the detector.
 # Usage: train/smoke_test.sh PATH/TO/lapose
 set -euo pipefail
 lapose=${1:?usage: smoke_test.sh PATH/TO/lapose}
@@ -18,8 +19,16 @@ test -s "$work/run/model.onnx" && test -s "$work/run/curves.png" && test -s "$wo
 grep -q "resumed from .* at step 6" "$work/resume.log"
 # An untrained net has low peaks: a low threshold makes points to compare.
 # One instrument: the arg-max decoding that parity.py reproduces.
-"$lapose" detect --input "$work/data" --detector "$work/run/model.onnx" --out "$work/cpp.csv" \
+"$lapose" detect --input "$work/data" --detector "$work/run/model.onnx" --refiner none --out "$work/cpp.csv" \
   --confidence-threshold 0.01 --max-frames 12 --max-instruments 1 --quiet
 /usr/bin/python3 "$here/parity.py" --checkpoint "$work/run/checkpoint.pt" --input "$work/data" \
   --cpp "$work/cpp.csv" --threshold 0.01 --tolerance-px 0.1
+/usr/bin/python3 "$here/train_refiner.py" --data "$work/data" --out "$work/refiner" --steps 4 --batch 4 \
+  --eval-every 2 --checkpoint-every 2 --log-every 1 --val-every-seq 2 --val-frames 8 --seed 1
+test -s "$work/refiner/model.onnx" && test -s "$work/refiner/curves.png"
+"$lapose" detect --input "$work/data" --detector "$work/run/model.onnx" --refiner "$work/refiner/model.onnx" \
+  --out "$work/cpp_refined.csv" --confidence-threshold 0.01 --max-frames 12 --max-instruments 1 --quiet
+/usr/bin/python3 "$here/parity.py" --checkpoint "$work/run/checkpoint.pt" \
+  --refiner-checkpoint "$work/refiner/checkpoint.pt" --input "$work/data" --cpp "$work/cpp_refined.csv" \
+  --threshold 0.01 --tolerance-px 0.1
 echo "smoke test passed"

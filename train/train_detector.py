@@ -91,9 +91,12 @@ def evaluate(model, caches, val_sets, max_frames, threshold=0.3):
                 frames_free=frames_free)
 
 
-def plot_curves(log_rows, path):
+DETECTOR_SERIES = (("loss", "loss"), ("heatmap", "heat"), ("sub-cell L1", "soft"), ("mask", "mask"))
+
+
+def plot_curves(log_rows, path, train_series=DETECTOR_SERIES):
     """Loss and validation error over steps, drawn with OpenCV (no plotting
-    library in Debian's base Python)."""
+    library in Debian's base Python). train_series: (label, log key) pairs."""
     w, h, pad = 900, 360, 50
     img = np.full((h * 2, w, 3), 255, np.uint8)
 
@@ -133,32 +136,69 @@ def plot_curves(log_rows, path):
 
     tr = [r for r in log_rows if r["kind"] == "train"]
     va = [r for r in log_rows if r["kind"] == "val"]
-    panel(0, [("loss", (200, 60, 0), [(r["step"], r["loss"]) for r in tr]),
-              ("heatmap", (0, 140, 0), [(r["step"], r["heat"]) for r in tr]),
-              ("sub-cell L1", (0, 0, 200), [(r["step"], r["soft"]) for r in tr]),
-              ("mask", (150, 0, 150), [(r["step"], r["mask"]) for r in tr])], "training loss (log)", True)
+    colors = [(200, 60, 0), (0, 140, 0), (0, 0, 200), (150, 0, 150)]
+    panel(0, [(label, colors[i % len(colors)], [(r["step"], r[key]) for r in tr])
+              for i, (label, key) in enumerate(train_series)], "training loss (log)", True)
     panel(h, [("val mean px (1920 wide)", (0, 0, 200), [(r["step"], r["val_px"]) for r in va])],
           "validation pixel error (log)", True)
     cv2.imwrite(path, img)
 
 
-def export_onnx(model, path, point_spacing_mm, extra, threshold=0.3):
+def cosine_lr(step, steps, lr, warmup):
+    """Linear warm-up, then cosine decay to 0 at `steps`."""
+    if step < warmup:
+        return lr * (step + 1) / warmup
+    return lr * 0.5 * (1 + math.cos(math.pi * (step - warmup) / max(1, steps - warmup)))
+
+
+def stop_on_signal():
+    """SIGINT/SIGTERM set the returned flag instead of killing the run, so the
+    training loop can save its checkpoint and stop cleanly."""
+    stop = {"flag": False}
+
+    def on_signal(signum, frame):
+        stop["flag"] = True
+        log("interrupt: saving checkpoint and stopping (run again to resume)")
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    return stop
+
+
+def save_checkpoint(path, **state):
+    tmp = path + ".tmp"
+    torch.save(state, tmp)
+    os.replace(tmp, path)  # atomic: an interrupt never leaves half a checkpoint
+
+
+def export_onnx(model, path, point_spacing_mm, extra, threshold=0.3, input_size=None):
+    """input_size (w, h): the input the C++ path runs the network at (its
+    metadata); the network is fully convolutional, so this may differ from
+    the size it was trained at (recorded as training_input)."""
     import onnx
     model.eval()
     model = model.to(memory_format=torch.contiguous_format)
-    x = torch.zeros(1, 3, ld.INPUT_H, ld.INPUT_W)
+    in_w, in_h = input_size or (ld.INPUT_W, ld.INPUT_H)
+    x = torch.zeros(1, 3, in_h, in_w)
     torch.onnx.export(model, x, path, input_names=["image"], output_names=["heatmaps", "mask"], opset_version=11,
                       do_constant_folding=True)
     m = onnx.load(path)
     meta = {
         "lapose_format": "lapose-heatmap-v1",
-        "input_width": str(ld.INPUT_W), "input_height": str(ld.INPUT_H),
+        "input_width": str(in_w), "input_height": str(in_h), "training_input": f"{ld.INPUT_W}x{ld.INPUT_H}",
         "input_layout": "NCHW BGR, pixel/255, letterboxed at the top-left, zero padding",
         "stride": str(ld.STRIDE), "classes": ",".join(ld.CLASSES), "mask_channels": ",".join(ld.MASK_CHANNELS),
         "point_spacing_mm": str(point_spacing_mm), "softargmax_radius": str(ld.SOFTARGMAX_RADIUS),
         "confidence_threshold": str(threshold),
     }
-    meta.update({k: str(v) for k, v in extra.items()})
+    write_metadata(m, path, meta, extra)
+
+
+def write_metadata(m, path, meta, extra):
+    """Adds meta + extra (stringified) to ONNX model m's metadata_props,
+    checks it and saves it to path (the C++ side reads them, ReadOnnxMetadata)."""
+    import onnx
+    meta = dict(meta, **{k: str(v) for k, v in extra.items()})
     for k, v in meta.items():
         e = m.metadata_props.add()
         e.key, e.value = k, v
@@ -186,6 +226,8 @@ def main():
                     help="default point threshold written into the model (choose it on tool-free frames)")
     ap.add_argument("--export-only", action="store_true",
                     help="export OUT/checkpoint.pt to OUT/model.onnx (e.g. mid-training) and stop")
+    ap.add_argument("--export-input", type=int, nargs=2, metavar=("W", "H"), default=None,
+                    help="input size written into the exported model (multiples of 16; default: the training size)")
     args = ap.parse_args()
 
     torch.set_num_threads(args.threads)
@@ -216,9 +258,7 @@ def main():
     warmup = min(300, args.steps // 10)
 
     def lr_at(step):
-        if step < warmup:
-            return args.lr * (step + 1) / warmup
-        return args.lr * 0.5 * (1 + math.cos(math.pi * (step - warmup) / max(1, args.steps - warmup)))
+        return cosine_lr(step, args.steps, args.lr, warmup)
 
     ckpt_path = os.path.join(args.out, "checkpoint.pt")
     step = 0
@@ -239,24 +279,15 @@ def main():
             raise SystemExit(f"--export-only: no checkpoint at {ckpt_path}")
         export_onnx(model, os.path.join(args.out, "model.onnx"), spacing,
                     dict(training_steps=step, training_seed=args.seed, training_data=";".join(args.data),
-                         width_multiplier=args.width), args.confidence_threshold)
+                         width_multiplier=args.width), args.confidence_threshold, args.export_input)
         log(f"exported {os.path.join(args.out, 'model.onnx')} from step {step}")
         return
 
-    def save_checkpoint():
-        tmp = ckpt_path + ".tmp"
-        torch.save(dict(model=model.state_dict(), optimizer=opt.state_dict(), step=step, log=log_rows,
-                        args=vars(args)), tmp)
-        os.replace(tmp, ckpt_path)  # atomic: an interrupt never leaves half a checkpoint
+    def checkpoint():
+        save_checkpoint(ckpt_path, model=model.state_dict(), optimizer=opt.state_dict(), step=step, log=log_rows,
+                        args=vars(args))
 
-    stop = {"flag": False}
-
-    def on_signal(signum, frame):
-        stop["flag"] = True
-        log("interrupt: saving checkpoint and stopping (run again to resume)")
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    stop = stop_on_signal()
 
     weights = np.array([len(t) for t in train_sets], np.float64)
     weights /= weights.sum()
@@ -310,8 +341,8 @@ def main():
                 + f", detection {100 * v['detection_rate']:.1f} %, false positives {100 * v['false_positive_rate']:.1f} %")
             plot_curves(log_rows, os.path.join(args.out, "curves.png"))
         if step % args.checkpoint_every == 0:
-            save_checkpoint()
-    save_checkpoint()
+            checkpoint()
+    checkpoint()
     with open(os.path.join(args.out, "train_log.csv"), "w", newline="") as f:
         keys = ["kind", "step", "time_s", "lr", "loss", "heat", "soft", "mask", "val_px", "det", "fp"]
         wr = csv.DictWriter(f, keys)
@@ -327,7 +358,7 @@ def main():
         json.dump(v, f, indent=2)
     export_onnx(model, os.path.join(args.out, "model.onnx"), spacing,
                 dict(training_steps=step, training_seed=args.seed, training_data=";".join(args.data),
-                     width_multiplier=args.width), args.confidence_threshold)
+                     width_multiplier=args.width), args.confidence_threshold, args.export_input)
     log(f"exported {os.path.join(args.out, 'model.onnx')}; validation mean {v['mean_px_all']:.2f} px, "
         f"detection {100 * v['detection_rate']:.1f} %")
 

@@ -5,6 +5,9 @@
 #include <CLI/CLI.hpp>
 #include <atomic>
 #include <csignal>
+#include <vector>
+
+#include "lapose/pixel_detection/pixel_detection.h"
 
 namespace lapose {
 
@@ -18,6 +21,18 @@ inline int ParseOrExit(CLI::App& app, int argc, char** argv, bool* exit_now) {
     return app.exit(e);
   }
   return 0;
+}
+
+// --detector-input W H: the heatmap network's input size (DetectorOptions).
+inline void AddDetectorInputFlag(CLI::App& app, DetectorOptions* d) {
+  app.add_option_function<std::vector<int>>(
+         "--detector-input",
+         [d](const std::vector<int>& v) {
+           d->input_width = v[0];
+           d->input_height = v[1];
+         },
+         "run the heatmap network at W H px (multiples of 16) instead of its own input size")
+      ->expected(2);
 }
 
 inline std::atomic<bool>& CancelFlag() {

@@ -33,25 +33,29 @@ void PixelDetection::PresentPoints(std::vector<cv::Point2d>* pts, std::vector<in
 
 void DetectorOptions::Check() const {
   if (model.empty()) throw InputError("--detector: empty model path");
+  if (refiner.empty()) throw InputError("--refiner: empty (give model, none or PATH.onnx)");
   if (format != "auto" && format != "heatmap" && format != "yolo")
     throw InputError("--detector-format '" + format + "': use auto, heatmap or yolo");
   if (!(confidence_threshold < 1.0)) throw InputError("--confidence-threshold must be < 1");
   if (threads < 0) throw InputError("--detector-threads must be >= 0");
   if (yolo_input_width < 32 || yolo_input_height < 32 || yolo_input_width % 32 || yolo_input_height % 32)
     throw InputError("--yolo-input must be multiples of 32 px, at least 32");
+  if (input_width < 0 || input_height < 0 || input_width % 16 || input_height % 16 ||
+      (input_width == 0) != (input_height == 0))
+    throw InputError("--detector-input: both sides multiples of 16 px (or 0x0 for the model's own size)");
   if (!(yolo_point_spacing_mm > 0)) throw InputError("--yolo-point-spacing-mm must be > 0");
   if (!(min_instrument_separation_px > 0)) throw InputError("detector.min_instrument_separation_px must be > 0");
   if (max_instruments < 1) throw InputError("detector.max_instruments must be >= 1");
   if (!(min_instrument_offset_px > 0)) throw InputError("detector.min_instrument_offset_px must be > 0");
 }
 
-std::string ResolveModelPath(const std::string& model) {
+std::string ResolveModelPath(const std::string& model, const std::string& shipped_name) {
   if (model != "model") return model;
-  if (const char* env = std::getenv("LAPOSE_MODEL_DIR")) return (fs::path(env) / "lapose-detector.onnx").string();
+  if (const char* env = std::getenv("LAPOSE_MODEL_DIR")) return (fs::path(env) / shipped_name).string();
 #ifdef LAPOSE_MODEL_DIR
-  return (fs::path(LAPOSE_MODEL_DIR) / "lapose-detector.onnx").string();
+  return (fs::path(LAPOSE_MODEL_DIR) / shipped_name).string();
 #else
-  return "models/lapose-detector.onnx";
+  return (fs::path("models") / shipped_name).string();
 #endif
 }
 
@@ -126,10 +130,13 @@ class HeatmapDetector final : public PixelDetector {
  public:
   HeatmapDetector(const DetectorOptions& o, const std::string& path, const std::map<std::string, std::string>& meta)
       : o_(o), path_(path) {
-    if (Need(meta, "lapose_format", path) != "lapose-heatmap-v1")
-      throw InputError("model '" + path + "': unknown lapose_format '" + meta.at("lapose_format") + "'");
-    in_w_ = std::stoi(Need(meta, "input_width", path));
-    in_h_ = std::stoi(Need(meta, "input_height", path));
+    const std::string format = Need(meta, "lapose_format", path);
+    if (format == "lapose-refiner-v1")
+      throw InputError("model '" + path + "' is a point-1 refiner, not a detector: give it as --refiner");
+    if (format != "lapose-heatmap-v1")
+      throw InputError("model '" + path + "': unknown lapose_format '" + format + "'");
+    in_w_ = o.input_width > 0 ? o.input_width : std::stoi(Need(meta, "input_width", path));
+    in_h_ = o.input_height > 0 ? o.input_height : std::stoi(Need(meta, "input_height", path));
     stride_ = std::stoi(Need(meta, "stride", path));
     spacing_mm_ = std::stod(Need(meta, "point_spacing_mm", path));
     radius_ = meta.count("softargmax_radius") ? std::stoi(meta.at("softargmax_radius")) : 2;
@@ -157,7 +164,16 @@ class HeatmapDetector final : public PixelDetector {
     const int nw = std::clamp(static_cast<int>(std::lround(bgr.cols * s)), 1, in_w_);
     const int nh = std::clamp(static_cast<int>(std::lround(bgr.rows * s)), 1, in_h_);
     canvas_.setTo(cv::Scalar::all(0));
-    cv::resize(bgr, canvas_(cv::Rect(0, 0, nw, nh)), cv::Size(nw, nh), 0, 0, cv::INTER_AREA);
+    // Area averaging in two steps when shrinking 4× or more: OpenCV's 2×
+    // area path is vectorised, and 1080p → 320×180 as 2× then 3× takes about
+    // half the time of one 6× step (measured 1.3 vs 2.4 ms here), within one
+    // grey level of it. train/lapose_detector.py letterbox() does the same.
+    const cv::Mat* src = &bgr;
+    if (bgr.cols >= 4 * nw && bgr.rows >= 4 * nh) {
+      cv::resize(bgr, half_, cv::Size(bgr.cols / 2, bgr.rows / 2), 0, 0, cv::INTER_AREA);
+      src = &half_;
+    }
+    cv::resize(*src, canvas_(cv::Rect(0, 0, nw, nh)), cv::Size(nw, nh), 0, 0, cv::INTER_AREA);
     cv::dnn::blobFromImage(canvas_, blob_, 1.0 / 255.0, cv::Size(), cv::Scalar(), /*swapRB=*/false, /*crop=*/false);
     net_.setInput(blob_);
     std::vector<cv::Mat> outs;
@@ -294,7 +310,7 @@ class HeatmapDetector final : public PixelDetector {
   int in_w_ = 0, in_h_ = 0, stride_ = 2, radius_ = 2;
   double spacing_mm_ = 10.0, threshold_ = 0.3;
   cv::dnn::Net net_;
-  cv::Mat canvas_, blob_;
+  cv::Mat canvas_, half_, blob_;
 };
 
 // YOLO contract (docs/detector.md): input NCHW RGB/255, letterboxed at the
@@ -359,6 +375,68 @@ class YoloDetector final : public PixelDetector {
   cv::dnn::Net net_;
 };
 
+// The point-1 refiner around any detector. Crop geometry as
+// train/lapose_refiner.py (the two must agree to 0.1 px, train/parity.py):
+// a frame of width W is seen at k = reference_width / W crop px per frame
+// px, through the integer n×n ROI (n = round(crop / k)) at
+// floor(p + 1 − n/2), zero outside the frame, area-resized to crop×crop.
+class RefinedDetector final : public PixelDetector {
+ public:
+  RefinedDetector(std::unique_ptr<PixelDetector> base, const std::string& path,
+                  const std::map<std::string, std::string>& meta)
+      : base_(std::move(base)), path_(path) {
+    if (Need(meta, "lapose_format", path) != "lapose-refiner-v1")
+      throw InputError("refiner '" + path + "': lapose_format '" + meta.at("lapose_format") +
+                       "' is not lapose-refiner-v1 (is it a detector? give it as --detector)");
+    crop_ = std::stoi(Need(meta, "crop_size", path));
+    reference_width_ = std::stod(Need(meta, "reference_width", path));
+    max_shift_ = std::stod(Need(meta, "max_shift_px", path));
+    if (crop_ < 8 || !(reference_width_ > 0) || !(max_shift_ > 0))
+      throw InputError("refiner '" + path + "': implausible crop_size/reference_width/max_shift_px metadata");
+    net_ = LoadNet(path);
+  }
+  double point_spacing_mm() const override { return base_->point_spacing_mm(); }
+  std::string Describe() const override {
+    return base_->Describe() + ", point 1 refined by " + path_ + " (" + std::to_string(crop_) + " px crop)";
+  }
+  PixelDetection Detect(const cv::Mat& bgr) override {
+    PixelDetection det = base_->Detect(bgr);
+    ShaftPoint& p1 = det.points[0];
+    if (!p1.present) return det;
+    const double k = reference_width_ / bgr.cols;
+    // std::nearbyint rounds half to even, as Python's round() does.
+    const int n = std::max(8, static_cast<int>(std::nearbyint(crop_ / k)));
+    const int x0 = static_cast<int>(std::floor(p1.px.x + 1.0 - n / 2.0));
+    const int y0 = static_cast<int>(std::floor(p1.px.y + 1.0 - n / 2.0));
+    roi_.create(n, n, CV_8UC3);
+    roi_.setTo(cv::Scalar::all(0));
+    const cv::Rect want(x0, y0, n, n), inside = want & cv::Rect(0, 0, bgr.cols, bgr.rows);
+    if (inside.empty()) return det;
+    bgr(inside).copyTo(roi_(inside - want.tl()));
+    if (n != crop_) cv::resize(roi_, crop_img_, cv::Size(crop_, crop_), 0, 0, cv::INTER_AREA);
+    const cv::Mat& crop = n != crop_ ? crop_img_ : roi_;
+    cv::dnn::blobFromImage(crop, blob_, 1.0 / 255.0, cv::Size(), cv::Scalar(), /*swapRB=*/false, /*crop=*/false);
+    net_.setInput(blob_);
+    const cv::Mat out = net_.forward();
+    if (out.dims != 4 || out.size[1] != 1 || out.size[2] != crop_ || out.size[3] != crop_)
+      throw std::runtime_error("refiner '" + path_ + "' gave no [1,1,crop,crop] output");
+    const cv::Point2d c = SoftArgmax(cv::Mat(crop_, crop_, CV_32F, const_cast<float*>(out.ptr<float>())));
+    const double f = static_cast<double>(n) / crop_;
+    const cv::Point2d refined(x0 + (c.x + 0.5) * f - 0.5, y0 + (c.y + 0.5) * f - 0.5);
+    // Farther than max_shift: the tip was not in the crop; keep the detector's.
+    if (cv::norm(refined - p1.px) <= max_shift_ * f) p1.px = refined;
+    return det;
+  }
+
+ private:
+  std::unique_ptr<PixelDetector> base_;
+  std::string path_;
+  int crop_ = 64;
+  double reference_width_ = 960, max_shift_ = 20;
+  cv::dnn::Net net_;
+  cv::Mat roi_, crop_img_, blob_;
+};
+
 }  // namespace
 
 std::map<std::string, std::string> ReadOnnxMetadata(const std::string& path) {
@@ -415,6 +493,23 @@ ShaftPoint DecodeHeatmap(const cv::Mat& heat, int r, double threshold) {
   return DecodeAt(heat, r, threshold, max_v, max_p);
 }
 
+cv::Point2d SoftArgmax(const cv::Mat& logits) {
+  CV_Assert(logits.type() == CV_32F && !logits.empty());
+  double max_v = 0;
+  cv::minMaxLoc(logits, nullptr, &max_v);
+  double sum = 0, sx = 0, sy = 0;
+  for (int y = 0; y < logits.rows; ++y) {
+    const float* row = logits.ptr<float>(y);
+    for (int x = 0; x < logits.cols; ++x) {
+      const double w = std::exp(row[x] - max_v);
+      sum += w;
+      sx += w * x;
+      sy += w * y;
+    }
+  }
+  return {sx / sum, sy / sum};
+}
+
 std::vector<ShaftPoint> DecodeHeatmapPeaks(const cv::Mat& heat, int r, double threshold, double min_separation_cells,
                                            int max_peaks) {
   CV_Assert(heat.type() == CV_32F && !heat.empty());
@@ -444,8 +539,17 @@ std::unique_ptr<PixelDetector> MakePixelDetector(const DetectorOptions& o) {
   const auto meta = ReadOnnxMetadata(path);
   std::string format = o.format;
   if (format == "auto") format = meta.count("lapose_format") ? "heatmap" : "yolo";
-  if (format == "heatmap") return std::make_unique<HeatmapDetector>(o, path, meta);
-  return std::make_unique<YoloDetector>(o, path);
+  std::unique_ptr<PixelDetector> det;
+  if (format == "heatmap")
+    det = std::make_unique<HeatmapDetector>(o, path, meta);
+  else
+    det = std::make_unique<YoloDetector>(o, path);
+  if (o.refiner == "none") return det;
+  const std::string refiner = ResolveModelPath(o.refiner, "lapose-refiner.onnx");
+  if (!fs::is_regular_file(refiner))
+    throw InputError("refiner '" + refiner + "' not found (give --refiner PATH.onnx, 'model' for the shipped one, "
+                     "or 'none')");
+  return std::make_unique<RefinedDetector>(std::move(det), refiner, ReadOnnxMetadata(refiner));
 }
 
 }  // namespace lapose

@@ -12,6 +12,11 @@
 //    who trained one on their own rig): the point is the centre of the best
 //    box of each class. Output contract in docs/detector.md.
 //
+// Point 1 is then refined by a second, small network (train/lapose_refiner.py;
+// the shipped one is models/lapose-refiner.onnx) that looks at a 64×64 crop
+// around it at twice the detector's resolution: the detector's heatmap cell is
+// 10 px of a 1080p frame, too coarse for the tip (docs/detector.md).
+//
 // Not thread-safe (cv::dnn::Net keeps state); one detector per thread.
 #pragma once
 
@@ -54,6 +59,10 @@ struct DetectorOptions {
   // Path of an .onnx file, or "model" for the shipped models/lapose-detector.onnx
   // (looked up next to the executable's source tree; see ResolveModelPath).
   std::string model = "model";
+  // The point-1 refiner: "model" (the shipped models/lapose-refiner.onnx),
+  // "none", or a path of a refiner .onnx (train/train_refiner.py). It refines
+  // point 1 of either model format.
+  std::string refiner = "model";
   // "auto" (lapose metadata present → heatmap, else yolo), "heatmap", "yolo".
   std::string format = "auto";
   // Minimum confidence of a point (heatmap peak probability / YOLO score);
@@ -63,6 +72,13 @@ struct DetectorOptions {
   // 0 leaves OpenCV's default.
   int threads = 0;
   bool compute_mask = true;
+  // Heatmap models: run the network at this input size instead of the one in
+  // its metadata (px, multiples of 16; 0 = the model's). The network is fully
+  // convolutional and was trained over a 0.5–1.5× range of scales, so a
+  // smaller input trades the points' precision (point 1 then rests on the
+  // refiner) for speed (docs/detector.md has the measurements).
+  int input_width = 0;
+  int input_height = 0;
   // Two tip peaks closer than this (frame px) are one instrument.
   double min_instrument_separation_px = 150.0;
   // A further tip this close to the tracked shaft's line is the same instrument (px).
@@ -88,9 +104,9 @@ class PixelDetector {
 // Loads a model; throws InputError naming the file and what is wrong.
 std::unique_ptr<PixelDetector> MakePixelDetector(const DetectorOptions& options);
 
-// "model" → the shipped model's path (LAPOSE_MODEL_DIR at build time, or
-// $LAPOSE_MODEL_DIR); anything else is returned as is.
-std::string ResolveModelPath(const std::string& model);
+// "model" → the shipped file `shipped_name` (in $LAPOSE_MODEL_DIR, else the
+// LAPOSE_MODEL_DIR of the build); anything else is returned as is.
+std::string ResolveModelPath(const std::string& model, const std::string& shipped_name = "lapose-detector.onnx");
 
 // The key/value metadata of an ONNX file (ModelProto.metadata_props).
 // OpenCV's importer does not expose it, and the ONNX protobuf schema is not
@@ -103,6 +119,9 @@ ShaftPoint DecodeHeatmap(const cv::Mat& heat, int softargmax_radius, double thre
 // Up to max_peaks peaks above threshold, most confident first, each at least
 // min_separation_cells from those before it (greedy: the arg-max, then the
 // arg-max outside the discs already taken, ...), each decoded as above.
+// Soft-argmax over a whole CV_32F logit map (the refiner's decoding): the
+// expected (x, y) in map cells under softmax(logits).
+cv::Point2d SoftArgmax(const cv::Mat& logits);
 std::vector<ShaftPoint> DecodeHeatmapPeaks(const cv::Mat& heat, int softargmax_radius, double threshold,
                                            double min_separation_cells, int max_peaks);
 

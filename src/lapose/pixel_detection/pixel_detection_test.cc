@@ -49,6 +49,19 @@ TEST(DecodeHeatmap, LowPeakIsAbsentAndBorderPeaksStayInside) {
   EXPECT_LT(std::hypot(p.px.x, p.px.y - 55.0), 1.0);  // the clipped window pulls inward
 }
 
+TEST(SoftArgmax, IsTheExpectedCellUnderTheSoftmaxOfTheWholeMap) {
+  // A peaked bump far from the border: its centre, to sampling accuracy.
+  const cv::Point2d c(21.3, 40.8);
+  const cv::Point2d p = SoftArgmax(Bump({64, 64}, c, 8.0, 1.2));
+  EXPECT_NEAR(p.x, c.x, 1e-3);
+  EXPECT_NEAR(p.y, c.y, 1e-3);
+  // A flat map: the centre of the map (why the refiner's logits must be
+  // peaked, and why its loss is on this expectation itself).
+  const cv::Point2d flat = SoftArgmax(cv::Mat(64, 48, CV_32F, cv::Scalar(3.0f)));
+  EXPECT_NEAR(flat.x, 23.5, 1e-9);
+  EXPECT_NEAR(flat.y, 31.5, 1e-9);
+}
+
 // ONNX files are protobuf; write a minimal ModelProto by hand: ir_version
 // (field 1), producer_name (2), and two metadata_props (14).
 std::string Field(int field, const std::string& payload) {
@@ -76,6 +89,24 @@ TEST(ReadOnnxMetadata, ReadsKeyValuePairsAndRefusesNonProtobuf) {
   DetectorOptions o;
   o.model = (dir / "missing.onnx").string();
   EXPECT_THROW(MakePixelDetector(o), InputError);
+  // A refiner given as the detector, and a missing refiner, are named.
+  std::ofstream((dir / "refiner.onnx").string(), std::ios::binary)
+      << "\x08\x07" + Field(14, Field(1, "lapose_format") + Field(2, "lapose-refiner-v1"));
+  o.model = (dir / "refiner.onnx").string();
+  try {
+    MakePixelDetector(o);
+    ADD_FAILURE() << "a refiner loaded as a detector";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("--refiner"), std::string::npos) << e.what();
+  }
+  o.model = "model";
+  o.refiner = (dir / "missing-refiner.onnx").string();
+  try {
+    MakePixelDetector(o);
+    ADD_FAILURE() << "a missing refiner was accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("missing-refiner.onnx"), std::string::npos) << e.what();
+  }
   fs::remove_all(dir);
 }
 
@@ -85,6 +116,9 @@ TEST(DetectorOptions, RefusesBadValues) {
   EXPECT_THROW(o.Check(), InputError);
   o = DetectorOptions();
   o.yolo_input_width = 500;
+  EXPECT_THROW(o.Check(), InputError);
+  o = DetectorOptions();
+  o.refiner = "";
   EXPECT_THROW(o.Check(), InputError);
 }
 

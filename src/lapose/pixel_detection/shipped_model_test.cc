@@ -1,5 +1,6 @@
-// The shipped model (models/lapose-detector.onnx) against the floor that CI
-// holds it to. Needs the committed model; see models/README.md.
+// The shipped models (models/lapose-detector.onnx and the point-1 refiner
+// models/lapose-refiner.onnx) against the floor that CI holds them to. Needs
+// the committed models; see models/README.md.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -17,10 +18,11 @@ namespace {
 namespace fs = std::filesystem;
 
 // The shipped model on frames it never saw: the floor CI holds it to —
-// detection (>= 2 points) >= 95 %, the tip point's median error <= 6 px at
-// 1080p (<= 3 px once the C++ path's tip and pose modules have placed it:
-// the estimated tip projected), every point within 3 px of the shaft's
-// midline (median), and no points on tool-free frames. (The floor of
+// detection (>= 2 points) >= 95 %, the tip point's median error <= 2.5 px at
+// 1080p with the refiner and better than without it (<= 6 px without; <= 3
+// px once the C++ path's tip and pose modules have placed it: the estimated
+// tip projected), every point within 3 px of the shaft's midline (median),
+// and no points on tool-free frames. (The floor of
 // a 3 px median over all five points is not met yet: points 2-5 are placed
 // on the midline but not at their true distances along it; models/README.md.)
 TEST(ShippedModel, FindsTheShaftPointsOnFreshFrames) {
@@ -45,8 +47,11 @@ TEST(ShippedModel, FindsTheShaftPointsOnFreshFrames) {
   DetectorOptions o;
   auto det = MakePixelDetector(o);
   EXPECT_DOUBLE_EQ(det->point_spacing_mm(), 10.0);
+  DetectorOptions unrefined_options;
+  unrefined_options.refiner = "none";
+  auto unrefined = MakePixelDetector(unrefined_options);
   int with_tool = 0, detected = 0, several = 0;
-  std::vector<double> err, perp, pipeline_err;
+  std::vector<double> err, err_unrefined, perp, pipeline_err;
   const GeometryPipelineOptions geometry;  // the defaults, as the tracker runs them
   for (const auto& row : ds.rows()) {
     const cv::Mat bgr = cv::imread((dir / row.image).string());
@@ -55,8 +60,11 @@ TEST(ShippedModel, FindsTheShaftPointsOnFreshFrames) {
     ++with_tool;
     several += d.NumInstruments() > 1;
     detected += d.NumPresent() >= 2;
-    if (row.points[0].present && d.points[0].present)
+    if (row.points[0].present && d.points[0].present) {
       err.push_back(std::hypot(d.points[0].px.x - row.points[0].u_px, d.points[0].px.y - row.points[0].v_px));
+      const ShaftPoint p = unrefined->Detect(bgr).points[0];
+      if (p.present) err_unrefined.push_back(std::hypot(p.px.x - row.points[0].u_px, p.px.y - row.points[0].v_px));
+    }
     // Distance of every detected point from the true midline (through the
     // true points 1 and 2).
     if (row.points[0].present && row.points[1].present) {
@@ -82,8 +90,13 @@ TEST(ShippedModel, FindsTheShaftPointsOnFreshFrames) {
   std::nth_element(err.begin(), err.begin() + err.size() / 2, err.end());
   ASSERT_FALSE(perp.empty());
   std::nth_element(perp.begin(), perp.begin() + perp.size() / 2, perp.end());
+  ASSERT_EQ(err_unrefined.size(), err.size());
+  std::nth_element(err_unrefined.begin(), err_unrefined.begin() + err.size() / 2, err_unrefined.end());
   EXPECT_GE(static_cast<double>(detected) / with_tool, 0.95);
-  EXPECT_LE(err[err.size() / 2], 6.0);
+  EXPECT_LE(err[err.size() / 2], 2.5);
+  EXPECT_LT(err[err.size() / 2], err_unrefined[err.size() / 2]);
+  EXPECT_LE(err_unrefined[err.size() / 2], 6.0);
+  RecordProperty("tip_median_px_unrefined", std::to_string(err_unrefined[err.size() / 2]));
   ASSERT_GE(pipeline_err.size(), err.size() * 9 / 10);  // a pose on nearly every such frame
   std::nth_element(pipeline_err.begin(), pipeline_err.begin() + pipeline_err.size() / 2, pipeline_err.end());
   RecordProperty("tip_median_px_detector", std::to_string(err[err.size() / 2]));
