@@ -301,7 +301,8 @@ class HeatmapDetector final : public PixelDetector {
     cv::Mat m = (cv::Mat_<double>(2, 3) << a, 0, (roi.x + 0.5) * a - 0.5, 0, a, (roi.y + 0.5) * a - 0.5);
     cv::Mat up;
     cv::warpAffine(content, up, m, roi.size(), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP, cv::BORDER_REPLICATE);
-    out(roi).setTo(255, up > 0.0f);
+    cv::Mat dst = out(roi);
+    cv::compare(up, 0.0f, dst, cv::CMP_GT);  // 255 where p > 0.5, in one pass (no temporary mask)
     return out;
   }
 

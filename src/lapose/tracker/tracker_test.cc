@@ -285,6 +285,9 @@ TEST(TrackerOptions, PrintedConfigReadsBackToTheSameOptions) {
   o.hold_last_good_frames = 2;
   o.detector.max_instruments = 1;
   o.detector.min_instrument_offset_px = 44;
+  o.detector.refiner = "none";
+  o.detector.input_width = 384;
+  o.detector.input_height = 224;
   o.geometry.mask_width_floor = 0.5;
   o.geometry.mirror_retry_residual_px = 7;
   o.geometry.edges.refine_gamma = 1.8;
@@ -296,6 +299,9 @@ TEST(TrackerOptions, PrintedConfigReadsBackToTheSameOptions) {
   EXPECT_EQ(back.ToJson().dump(), o.ToJson().dump());
   EXPECT_EQ(back.predict_from_last_pose_frames, 7);
   EXPECT_EQ(back.detector.max_instruments, 1);
+  EXPECT_EQ(back.detector.refiner, "none");
+  EXPECT_EQ(back.detector.input_width, 384);
+  EXPECT_EQ(back.detector.input_height, 224);
   EXPECT_DOUBLE_EQ(back.geometry.mask_width_floor, 0.5);
   EXPECT_DOUBLE_EQ(back.geometry.mirror_retry_residual_px, 7);
   EXPECT_DOUBLE_EQ(back.geometry.edges.refine_gamma, 1.8);
