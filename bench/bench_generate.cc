@@ -157,17 +157,17 @@ void BM_EdgeSearch1080p(benchmark::State& state) {
 BENCHMARK(BM_EdgeSearch1080p)->DenseRange(0, 5)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 // Module 1, the shipped models on the same frame (letterbox, network,
-// decoding, mask, point-1 refiner), OpenCV's default threads (all cores).
-// arg: 0 as the tracker runs it (mask for the width bound, refiner);
-// 1 without the refiner; 2 without refiner and mask; 3 the network at
-// its training size 384x224 instead of the shipped 320x192, with mask and
-// refiner.
+// decoding, point-1 refiner), OpenCV's default threads (all cores).
+// arg: 0 as the tracker runs it by default (refiner; no frame-size mask:
+// the width bound reads the mask logits); 1 without the refiner; 2 with the
+// frame-size mask too (what --contour segmentation needs); 3 as 0 with the
+// network at its training size 384x224 instead of the shipped 320x192.
 void BM_Detect1080p(benchmark::State& state) {
   const ModuleFrame& f = TheModuleFrame();
   DetectorOptions o;
-  if (state.range(0) >= 1) o.refiner = "none";
-  if (state.range(0) == 2) o.compute_mask = false;
-  if (state.range(0) == 3) o.refiner = "model", o.input_width = 384, o.input_height = 224;
+  o.compute_mask = state.range(0) == 2;
+  if (state.range(0) == 1) o.refiner = "none";
+  if (state.range(0) == 3) o.input_width = 384, o.input_height = 224;
   auto d = MakePixelDetector(o);
   for (int i = 0; i < 3; ++i) d->Detect(f.bgr);  // OpenCV DNN allocates on the first runs
   int found = 0;

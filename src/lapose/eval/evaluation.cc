@@ -125,15 +125,12 @@ void EvalOptions::Check() const {
 namespace {
 // Median run of mask pixels across the line through the first and last point,
 // sampled every 4 px between them (px; 0 when the mask is empty there).
-double MaskWidthAcross(const cv::Mat& mask, const std::vector<cv::Point2d>& pts) {
+double MaskWidthAcross(const ShaftMaskView& mask, const std::vector<cv::Point2d>& pts) {
   const cv::Point2d a = pts.front(), b = pts.back();
   const double len = cv::norm(b - a);
   if (mask.empty() || len < 8) return 0;
   const cv::Point2d u = (b - a) * (1.0 / len), n(-u.y, u.x);
-  auto on = [&](const cv::Point2d& q) {
-    const int x = cvRound(q.x), y = cvRound(q.y);
-    return x >= 0 && y >= 0 && x < mask.cols && y < mask.rows && mask.at<uint8_t>(y, x) != 0;
-  };
+  auto on = [&](const cv::Point2d& q) { return mask.On(cvRound(q.x), cvRound(q.y)); };
   std::vector<double> widths;
   for (double t = 0; t <= len; t += 4) {
     const cv::Point2d c = a + t * u;
@@ -149,7 +146,7 @@ double MaskWidthAcross(const cv::Mat& mask, const std::vector<cv::Point2d>& pts)
 }
 }  // namespace
 
-bool GeometryContourStage(const cv::Mat& bgr, const cv::Mat& shaft_mask, const GeometryPipelineOptions& o,
+bool GeometryContourStage(const cv::Mat& bgr, const ShaftMaskView& shaft_mask, const GeometryPipelineOptions& o,
                           GeometryWork* w) {
   GeometryResult& r = w->result;
   auto t0 = Clock::now();
@@ -158,7 +155,7 @@ bool GeometryContourStage(const cv::Mat& bgr, const cv::Mat& shaft_mask, const G
     r.reason = bgr.empty() ? "empty frame" : "fewer than two shaft points detected";
     return false;
   }
-  if (UsesMask(o.contour.variant) && shaft_mask.empty()) {
+  if (UsesMask(o.contour.variant) && shaft_mask.frame.empty()) {
     r.failed_stage = "contour";
     r.reason = std::string("the ") + ContourVariantName(o.contour.variant) + " contour variant needs a shaft mask";
     return false;
@@ -167,11 +164,11 @@ bool GeometryContourStage(const cv::Mat& bgr, const cv::Mat& shaft_mask, const G
   cv::cvtColor(bgr, w->grey, cv::COLOR_BGR2GRAY);
   const ContourDetector contour_detector(o.contour);
   if (o.contour.variant == ContourVariant::kSegmentation) {
-    w->contour = contour_detector.ProcessSegmentation(bgr, shaft_mask, w->points, w->grey);
-    w->shaft_mask = shaft_mask;
+    w->contour = contour_detector.ProcessSegmentation(bgr, shaft_mask.frame, w->points, w->grey);
+    w->shaft_mask = shaft_mask.frame;
   }
   else if (o.contour.variant == ContourVariant::kMask)
-    w->contour = contour_detector.ProcessMask(shaft_mask);
+    w->contour = contour_detector.ProcessMask(shaft_mask.frame);
   else
     w->contour = contour_detector.Process(bgr, w->points, w->grey);
   if (o.contour.variant != ContourVariant::kMask && o.mask_width_floor > 0 && !shaft_mask.empty())
@@ -530,7 +527,7 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
 namespace {
 void RunGeometryInto(const cv::Mat& bgr, const std::vector<cv::Point2d>& points, const CameraModel& camera,
                      const GeometryPipelineOptions& o, const std::vector<int>& point_index, double spacing_mm,
-                     const cv::Mat& shaft_mask, const IncisionEstimator* incision, GeometryWork* w) {
+                     const ShaftMaskView& shaft_mask, const IncisionEstimator* incision, GeometryWork* w) {
   w->points = points;
   w->incision = incision;
   w->point_index = point_index;
@@ -541,7 +538,7 @@ void RunGeometryInto(const cv::Mat& bgr, const std::vector<cv::Point2d>& points,
 
 GeometryResult RunGeometry(const cv::Mat& bgr, const std::vector<cv::Point2d>& points, const CameraModel& camera,
                            const GeometryPipelineOptions& o, const std::vector<int>& point_index, double spacing_mm,
-                           const cv::Mat& shaft_mask, const IncisionEstimator* incision) {
+                           const ShaftMaskView& shaft_mask, const IncisionEstimator* incision) {
   GeometryWork w;
   RunGeometryInto(bgr, points, camera, o, point_index, spacing_mm, shaft_mask, incision, &w);
   return w.result;
@@ -568,7 +565,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   if (eval.detector != "oracle") {
     DetectorOptions d = eval.detector_options;
     d.model = eval.detector;
-    d.compute_mask = pipe.contour.variant == ContourVariant::kSegmentation || pipe.mask_width_floor > 0;
+    d.compute_mask = pipe.contour.variant == ContourVariant::kSegmentation;  // the width bound reads mask_logits
     detector = MakePixelDetector(d);
   } else if (pipe.contour.variant == ContourVariant::kSegmentation) {
     throw InputError("--contour segmentation needs a learned detector's mask (--detector model or PATH.onnx); "
@@ -620,13 +617,14 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
       }
     }
     const double det_ms = Ms(td0, Clock::now());
-    cv::Mat mask;
-    if (pipe.contour.variant == ContourVariant::kSegmentation || pipe.mask_width_floor > 0) mask = det.shaft_mask;
+    ShaftMaskView mask;
+    if (pipe.contour.variant == ContourVariant::kSegmentation || pipe.mask_width_floor > 0)
+      mask = ShaftMaskView(det.shaft_mask, det.mask_logits);
     if (pipe.contour.variant == ContourVariant::kMask) {
       if (gt.mask.empty()) throw InputError("--contour mask: dataset '" + data.dir() + "' has no masks");
-      mask = cv::imread((fs::path(data.dir()) / gt.mask).string(), cv::IMREAD_UNCHANGED);
-      if (mask.empty()) throw InputError("cannot read mask '" + gt.mask + "'");
-      mask = mask == 1;  // the shaft only: its outline is the edge evidence
+      cv::Mat labels = cv::imread((fs::path(data.dir()) / gt.mask).string(), cv::IMREAD_UNCHANGED);
+      if (labels.empty()) throw InputError("cannot read mask '" + gt.mask + "'");
+      mask = ShaftMaskView(labels == 1);  // the shaft only: its outline is the edge evidence
     }
     GeometryWork work;
     // Causal, as the tracker runs it: each frame's prior comes from the

@@ -113,7 +113,7 @@ struct GeometryResult {
 // null) supplies the incision prior; RunGeometry does not update it.
 GeometryResult RunGeometry(const cv::Mat& bgr, const std::vector<cv::Point2d>& points, const CameraModel& camera,
                            const GeometryPipelineOptions& options, const std::vector<int>& point_index = {},
-                           double point_spacing_mm = 0.0, const cv::Mat& shaft_mask = cv::Mat(),
+                           double point_spacing_mm = 0.0, const ShaftMaskView& shaft_mask = ShaftMaskView(),
                            const IncisionEstimator* incision = nullptr);
 
 // The same computation split at the module boundaries, so that the tracker
@@ -132,7 +132,7 @@ struct GeometryWork {
   ContourResult contour;
   GeometryResult result;
 };
-bool GeometryContourStage(const cv::Mat& bgr, const cv::Mat& shaft_mask, const GeometryPipelineOptions& options,
+bool GeometryContourStage(const cv::Mat& bgr, const ShaftMaskView& shaft_mask, const GeometryPipelineOptions& options,
                           GeometryWork* work);
 bool GeometryEdgeStage(const GeometryPipelineOptions& options, GeometryWork* work);
 bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptions& options, GeometryWork* work);

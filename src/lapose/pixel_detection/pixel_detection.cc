@@ -14,6 +14,20 @@
 namespace lapose {
 namespace fs = std::filesystem;
 
+bool ShaftMaskLogits::On(int x, int y) const {
+  if (logits.empty() || x < 0 || y < 0) return false;
+  // Bilinear with the border replicated, as UpsampleMask's warp.
+  const double cx = std::clamp((x + 0.5) * cells_per_px - 0.5, 0.0, logits.cols - 1.0);
+  const double cy = std::clamp((y + 0.5) * cells_per_px - 0.5, 0.0, logits.rows - 1.0);
+  const int x0 = static_cast<int>(cx), y0 = static_cast<int>(cy);
+  const int x1 = std::min(x0 + 1, logits.cols - 1), y1 = std::min(y0 + 1, logits.rows - 1);
+  const double fx = cx - x0, fy = cy - y0;
+  const float* r0 = logits.ptr<float>(y0);
+  const float* r1 = logits.ptr<float>(y1);
+  const double v = (1 - fy) * ((1 - fx) * r0[x0] + fx * r0[x1]) + fy * ((1 - fx) * r1[x0] + fx * r1[x1]);
+  return v > 0;
+}
+
 int PixelDetection::NumPresent() const {
   int n = 0;
   for (const auto& p : points) n += p.present;
@@ -269,6 +283,16 @@ class HeatmapDetector final : public PixelDetector {
         if (!q.present || len < 1 || !on_mask(q.px)) continue;
         if (std::abs((q.px - a).cross(d)) / len >= o_.min_instrument_offset_px) det.other_tips.push_back(q);
       }
+    }
+    if (mask) {
+      const int cw = std::min(mask->size[3], (nw + stride_ - 1) / stride_);
+      const int ch = std::min(mask->size[2], (nh + stride_ - 1) / stride_);
+      cv::Mat(mask->size[2], mask->size[3], CV_32F, const_cast<float*>(mask->ptr<float>(0, 0)))(cv::Rect(0, 0, cw, ch))
+          .copyTo(det.mask_logits.logits);
+      det.mask_logits.cells_per_px = s / stride_;
+      // Pixels beyond the frame are not looked up; the frame's own pixels
+      // past the content (none for a letterbox that fills the width) are
+      // replicated from its last cells, as the warp does.
     }
     if (o_.compute_mask && mask) det.shaft_mask = UpsampleMask(*mask, s, nw, nh, bgr.size());
     return det;

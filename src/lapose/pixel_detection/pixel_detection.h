@@ -35,12 +35,41 @@ struct ShaftPoint {
   bool present = false;
 };
 
+// The learned shaft mask at the network's resolution, looked up at frame
+// pixels: logit > 0 (p > 0.5) after bilinear interpolation of the cells,
+// the value the frame-size mask holds at that pixel, without upsampling the
+// whole frame (2–6 ms at 1080p; the width bound reads a few thousand pixels).
+struct ShaftMaskLogits {
+  cv::Mat logits;             // CV_32F, the cells of the letterboxed frame content
+  double cells_per_px = 0.0;  // cell = (px + 0.5) · cells_per_px − 0.5
+  bool empty() const { return logits.empty(); }
+  bool On(int x, int y) const;
+};
+
+// A shaft mask for the geometry: the frame-size mask when there is one,
+// else the network's logits looked up per pixel.
+struct ShaftMaskView {
+  ShaftMaskView() = default;
+  ShaftMaskView(const cv::Mat& frame_mask) : frame(frame_mask) {}  // NOLINT: implicit on purpose
+  ShaftMaskView(const cv::Mat& frame_mask, const ShaftMaskLogits& l) : frame(frame_mask), logits(l) {}
+  cv::Mat frame;           // CV_8U, frame size, non-zero on the shaft (may be empty)
+  ShaftMaskLogits logits;  // used when `frame` is empty
+  bool empty() const { return frame.empty() && logits.empty(); }
+  bool On(int x, int y) const {
+    if (!frame.empty()) return x >= 0 && y >= 0 && x < frame.cols && y < frame.rows && frame.at<uint8_t>(y, x) != 0;
+    return logits.On(x, y);
+  }
+};
+
 struct PixelDetection {
   std::array<ShaftPoint, 5> points;
   // Frame-size CV_8U, 255 on the shaft; empty when the model has no mask
   // head or none was asked for. Only the region around the shaft is
   // upsampled (the rest is 0), which is what keeps it cheap at 1080p.
   cv::Mat shaft_mask;
+  // The same mask as the network's logits (heatmap models with a mask
+  // head; always filled, a 160×96 copy): what the width bound reads.
+  ShaftMaskLogits mask_logits;
   // Tips of further instruments in view (heatmap models: other peaks of the
   // tip heatmap above the threshold, at least min_instrument_separation_px
   // from the tracked tip, on the network's shaft/head mask and at least
@@ -71,6 +100,8 @@ struct DetectorOptions {
   // OpenCV's thread count (process-wide, set when the detector is made);
   // 0 leaves OpenCV's default.
   int threads = 0;
+  // The frame-size shaft_mask (the segmentation contour needs it; the width
+  // bound reads mask_logits, which is always there).
   bool compute_mask = true;
   // Heatmap models: run the network at this input size instead of the one in
   // its metadata (px, multiples of 16; 0 = the model's). The network is fully

@@ -51,6 +51,7 @@ TEST(ShippedModel, FindsTheShaftPointsOnFreshFrames) {
   unrefined_options.refiner = "none";
   auto unrefined = MakePixelDetector(unrefined_options);
   int with_tool = 0, detected = 0, several = 0;
+  long mask_px = 0, mask_disagree = 0;
   std::vector<double> err, err_unrefined, perp, pipeline_err;
   const GeometryPipelineOptions geometry;  // the defaults, as the tracker runs them
   for (const auto& row : ds.rows()) {
@@ -74,6 +75,15 @@ TEST(ShippedModel, FindsTheShaftPointsOnFreshFrames) {
         if (d.points[k].present) perp.push_back(std::abs((d.points[k].px - a).cross(dir)));
     }
     EXPECT_EQ(d.shaft_mask.size(), bgr.size());
+    // The per-pixel lookup of the logits (what the width bound reads) is
+    // the frame-size mask, up to the warp's 1/32-cell interpolation grid.
+    ASSERT_FALSE(d.mask_logits.empty());
+    for (int y = 0; y < bgr.rows; y += 3)
+      for (int x = 0; x < bgr.cols; x += 3) {
+        const bool on = d.shaft_mask.at<uint8_t>(y, x) != 0;
+        mask_px += on;
+        mask_disagree += on != d.mask_logits.On(x, y);
+      }
     if (row.points[0].present) {
       std::vector<cv::Point2d> pts;
       std::vector<int> idx;
@@ -86,6 +96,9 @@ TEST(ShippedModel, FindsTheShaftPointsOnFreshFrames) {
     }
   }
   ASSERT_GT(with_tool, 10);
+  ASSERT_GT(mask_px, 1000);
+  RecordProperty("mask_lookup_disagreement", std::to_string(static_cast<double>(mask_disagree) / mask_px));
+  EXPECT_LT(static_cast<double>(mask_disagree), 0.01 * mask_px);
   ASSERT_FALSE(err.empty());
   std::nth_element(err.begin(), err.begin() + err.size() / 2, err.end());
   ASSERT_FALSE(perp.empty());

@@ -220,7 +220,7 @@ Tracker::Tracker(const TrackerOptions& options, const CameraModel& camera, std::
   impl_->camera = camera;
   if (!detector) {
     DetectorOptions d = options.detector;
-    d.compute_mask = options.geometry.contour.variant == ContourVariant::kSegmentation || options.geometry.mask_width_floor > 0;
+    d.compute_mask = options.geometry.contour.variant == ContourVariant::kSegmentation;  // the width bound reads mask_logits
     detector = MakePixelDetector(d);
   }
   impl_->detector = std::move(detector);
@@ -322,7 +322,8 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
     }
   });
   std::thread contour = stage(q_contour, &q_edges, 1, "contour", false, [&](Work& w) {
-    if (!GeometryContourStage(w.frame.bgr, w.detection.shaft_mask, o.geometry, &w.geo)) {
+    if (!GeometryContourStage(w.frame.bgr, ShaftMaskView(w.detection.shaft_mask, w.detection.mask_logits), o.geometry,
+                              &w.geo)) {
       w.failed = true;
       w.failed_stage = w.geo.result.failed_stage;
       w.reason = w.geo.result.reason;
