@@ -139,9 +139,9 @@ def letterbox(img):
 # --------------------------------------------------------------------------
 # Decoding (mirrored in src/lapose/pixel_detection/pixel_detection.cc)
 # --------------------------------------------------------------------------
-def decode(heat_logits, threshold=0.3, stride=STRIDE):
-    """heat_logits: [K, H, W] numpy. Returns [(u_in, v_in, conf)] in
-    network-input pixels (cells scaled by `stride`), conf 0 when absent."""
+def decode(heat_logits, threshold=0.3):
+    """heat_logits: [5, OUT_H, OUT_W] numpy. Returns [(u_in, v_in, conf)] in
+    network-input pixels, conf 0 when absent."""
     out = []
     r = SOFTARGMAX_RADIUS
     for k in range(heat_logits.shape[0]):
@@ -160,7 +160,7 @@ def decode(heat_logits, threshold=0.3, stride=STRIDE):
         ys, xs = np.mgrid[y0:y1 + 1, x0:x1 + 1]
         gx, gy = float((e * xs).sum()), float((e * ys).sum())
         # Output cell centre -> input pixel.
-        out.append(((gx + 0.5) * stride - 0.5, (gy + 0.5) * stride - 0.5, conf))
+        out.append(((gx + 0.5) * STRIDE - 0.5, (gy + 0.5) * STRIDE - 0.5, conf))
     return out
 
 
@@ -395,14 +395,14 @@ def focal_heatmap_loss(logits, target):
     return (pos_loss.sum() + neg_loss.sum()) / npos
 
 
-def softargmax_loss(logits, pts, pres, stride=STRIDE):
+def softargmax_loss(logits, pts, pres):
     """L1 (in output cells) between the 5x5 soft-argmax around the true cell
     and the true point: trains the sub-cell decoding directly. The windows
     are gathered by index (an unfold of the whole map would copy it 25x)."""
     r = SOFTARGMAX_RADIUS
     b, k, h, w = logits.shape
-    gx = (pts[..., 0] + 0.5) / stride - 0.5
-    gy = (pts[..., 1] + 0.5) / stride - 0.5
+    gx = (pts[..., 0] + 0.5) / STRIDE - 0.5
+    gy = (pts[..., 1] + 0.5) / STRIDE - 0.5
     cx = gx.round().long().clamp(r, w - 1 - r).view(-1, 1)
     cy = gy.round().long().clamp(r, h - 1 - r).view(-1, 1)
     off = torch.arange(-r, r + 1)

@@ -30,7 +30,6 @@ import cv2
 import numpy as np
 import torch
 import torch.nn as nn
-import torch.nn.functional as F
 
 import lapose_detector as ld
 

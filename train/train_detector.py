@@ -171,6 +171,29 @@ def save_checkpoint(path, **state):
     os.replace(tmp, path)  # atomic: an interrupt never leaves half a checkpoint
 
 
+def resume(ckpt_path, model, opt, seed):
+    """(step, log rows, rng): restored from ckpt_path when it exists, with a
+    fresh augmentation stream that is reproducible per resume point; else
+    the start of a run."""
+    if not os.path.exists(ckpt_path):
+        return 0, [], np.random.default_rng(seed)
+    ck = torch.load(ckpt_path)
+    model.load_state_dict(ck["model"])
+    opt.load_state_dict(ck["optimizer"])
+    step = ck["step"]
+    torch.manual_seed(seed + step)
+    log(f"resumed from {ckpt_path} at step {step}")
+    return step, ck.get("log", []), np.random.default_rng([seed, step])
+
+
+def write_train_log(path, rows, keys):
+    with open(path, "w", newline="") as f:
+        wr = csv.DictWriter(f, keys)
+        wr.writeheader()
+        for r in rows:
+            wr.writerow({k: r.get(k, "") for k in keys})
+
+
 def export_onnx(model, path, point_spacing_mm, extra, threshold=0.3, input_size=None):
     """input_size (w, h): the input the C++ path runs the network at (its
     metadata); the network is fully convolutional, so this may differ from
@@ -261,18 +284,7 @@ def main():
         return cosine_lr(step, args.steps, args.lr, warmup)
 
     ckpt_path = os.path.join(args.out, "checkpoint.pt")
-    step = 0
-    rng = np.random.default_rng(args.seed)
-    log_rows = []
-    if os.path.exists(ckpt_path):
-        ck = torch.load(ckpt_path)
-        model.load_state_dict(ck["model"])
-        opt.load_state_dict(ck["optimizer"])
-        step = ck["step"]
-        rng = np.random.default_rng([args.seed, step])  # fresh stream, reproducible per resume point
-        torch.manual_seed(args.seed + step)
-        log_rows = ck.get("log", [])
-        log(f"resumed from {ckpt_path} at step {step}")
+    step, log_rows, rng = resume(ckpt_path, model, opt, args.seed)
 
     if args.export_only:
         if not os.path.exists(ckpt_path):
@@ -343,12 +355,8 @@ def main():
         if step % args.checkpoint_every == 0:
             checkpoint()
     checkpoint()
-    with open(os.path.join(args.out, "train_log.csv"), "w", newline="") as f:
-        keys = ["kind", "step", "time_s", "lr", "loss", "heat", "soft", "mask", "val_px", "det", "fp"]
-        wr = csv.DictWriter(f, keys)
-        wr.writeheader()
-        for r in log_rows:
-            wr.writerow({k: r.get(k, "") for k in keys})
+    write_train_log(os.path.join(args.out, "train_log.csv"), log_rows,
+                    ["kind", "step", "time_s", "lr", "loss", "heat", "soft", "mask", "val_px", "det", "fp"])
     plot_curves(log_rows, os.path.join(args.out, "curves.png"))
     if stop["flag"]:
         log(f"stopped at step {step}; run the same command again to resume")

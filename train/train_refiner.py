@@ -17,7 +17,6 @@ validation.json (crop-centre displacement before, point error after, in px
 of a 1920-wide frame).
 """
 import argparse
-import csv
 import json
 import math
 import os
@@ -31,7 +30,8 @@ import torch
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import lapose_detector as ld  # noqa: E402
 import lapose_refiner as lr  # noqa: E402
-from train_detector import cosine_lr, log, plot_curves, save_checkpoint, stop_on_signal, write_metadata  # noqa: E402
+from train_detector import (cosine_lr, log, plot_curves, resume, save_checkpoint, stop_on_signal,  # noqa: E402
+                            write_metadata, write_train_log)
 
 PATCH = 160  # room for the displaced, rotated and scaled crop
 
@@ -180,16 +180,7 @@ def main():
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=1e-4)
     warmup = min(200, args.steps // 10)
     ckpt_path = os.path.join(args.out, "checkpoint.pt")
-    step, log_rows = 0, []
-    rng = np.random.default_rng(args.seed)
-    if os.path.exists(ckpt_path):
-        ck = torch.load(ckpt_path)
-        model.load_state_dict(ck["model"])
-        opt.load_state_dict(ck["optimizer"])
-        step, log_rows = ck["step"], ck.get("log", [])
-        rng = np.random.default_rng([args.seed, step])
-        torch.manual_seed(args.seed + step)
-        log(f"resumed from {ckpt_path} at step {step}")
+    step, log_rows, rng = resume(ckpt_path, model, opt, args.seed)
     extra = lambda: dict(training_steps=step, training_seed=args.seed, training_data=";".join(args.data))  # noqa: E731
     if args.export_only:
         if not os.path.exists(ckpt_path):
@@ -239,12 +230,7 @@ def main():
         if step % args.checkpoint_every == 0:
             checkpoint()
     checkpoint()
-    with open(os.path.join(args.out, "train_log.csv"), "w", newline="") as f:
-        keys = ["kind", "step", "time_s", "lr", "loss", "val_px"]
-        wr = csv.DictWriter(f, keys)
-        wr.writeheader()
-        for r in log_rows:
-            wr.writerow({k: r.get(k, "") for k in keys})
+    write_train_log(os.path.join(args.out, "train_log.csv"), log_rows, ["kind", "step", "time_s", "lr", "loss", "val_px"])
     if stop["flag"]:
         log(f"stopped at step {step}; run the same command again to resume")
         sys.exit(130)

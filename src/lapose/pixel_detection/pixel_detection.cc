@@ -285,27 +285,22 @@ class HeatmapDetector final : public PixelDetector {
       }
     }
     if (mask) {
+      // The shaft logits over the frame's content (not the letterbox padding).
       const int cw = std::min(mask->size[3], (nw + stride_ - 1) / stride_);
       const int ch = std::min(mask->size[2], (nh + stride_ - 1) / stride_);
       cv::Mat(mask->size[2], mask->size[3], CV_32F, const_cast<float*>(mask->ptr<float>(0, 0)))(cv::Rect(0, 0, cw, ch))
           .copyTo(det.mask_logits.logits);
       det.mask_logits.cells_per_px = s / stride_;
-      // Pixels beyond the frame are not looked up; the frame's own pixels
-      // past the content (none for a letterbox that fills the width) are
-      // replicated from its last cells, as the warp does.
+      if (o_.compute_mask) det.shaft_mask = UpsampleMask(det.mask_logits.logits, s, bgr.size());
     }
-    if (o_.compute_mask && mask) det.shaft_mask = UpsampleMask(*mask, s, nw, nh, bgr.size());
     return det;
   }
 
  private:
   // Bilinear upsampling of the shaft logits, thresholded at 0 (p = 0.5),
   // only over the cells that might be shaft (logit > -2) plus a border.
-  cv::Mat UpsampleMask(const cv::Mat& mask_blob, double s, int nw, int nh, cv::Size frame) const {
-    const int oh = mask_blob.size[2], ow = mask_blob.size[3];
-    cv::Mat logits(oh, ow, CV_32F, const_cast<float*>(mask_blob.ptr<float>(0, 0)));
-    const int cw = std::min(ow, (nw + stride_ - 1) / stride_), ch = std::min(oh, (nh + stride_ - 1) / stride_);
-    cv::Mat content = logits(cv::Rect(0, 0, cw, ch));
+  // `content`: the shaft logits over the frame's content (mask_logits).
+  cv::Mat UpsampleMask(const cv::Mat& content, double s, cv::Size frame) const {
     cv::Mat out = cv::Mat::zeros(frame, CV_8U);
     std::vector<cv::Point> cells;
     cv::findNonZero(content > -2.0f, cells);
