@@ -247,6 +247,9 @@ def main():
     ap.add_argument("--log-every", type=int, default=50)
     ap.add_argument("--confidence-threshold", type=float, default=0.3,
                     help="default point threshold written into the model (choose it on tool-free frames)")
+    ap.add_argument("--init", default="",
+                    help="start a new run from this checkpoint's weights (fine-tuning: fresh optimizer and "
+                         "schedule; ignored when OUT already has a checkpoint to resume)")
     ap.add_argument("--export-only", action="store_true",
                     help="export OUT/checkpoint.pt to OUT/model.onnx (e.g. mid-training) and stop")
     ap.add_argument("--export-input", type=int, nargs=2, metavar=("W", "H"), default=None,
@@ -285,13 +288,23 @@ def main():
 
     ckpt_path = os.path.join(args.out, "checkpoint.pt")
     step, log_rows, rng = resume(ckpt_path, model, opt, args.seed)
+    if args.init and not os.path.exists(ckpt_path) and not args.export_only:
+        if not os.path.exists(args.init):
+            raise SystemExit(f"--init {args.init}: no such checkpoint")
+        init = torch.load(args.init, map_location="cpu")
+        try:
+            model.load_state_dict(init["model"])
+        except RuntimeError as e:
+            raise SystemExit(f"--init {args.init}: weights do not fit this network (--width {args.width}?): {e}")
+        log(f"fine-tuning from {args.init} (its step {init.get('step')})")
 
     if args.export_only:
         if not os.path.exists(ckpt_path):
             raise SystemExit(f"--export-only: no checkpoint at {ckpt_path}")
         export_onnx(model, os.path.join(args.out, "model.onnx"), spacing,
                     dict(training_steps=step, training_seed=args.seed, training_data=";".join(args.data),
-                         width_multiplier=args.width), args.confidence_threshold, args.export_input)
+                         width_multiplier=args.width, fine_tuned_from=args.init or "none"), args.confidence_threshold,
+                    args.export_input)
         log(f"exported {os.path.join(args.out, 'model.onnx')} from step {step}")
         return
 
@@ -366,7 +379,8 @@ def main():
         json.dump(v, f, indent=2)
     export_onnx(model, os.path.join(args.out, "model.onnx"), spacing,
                 dict(training_steps=step, training_seed=args.seed, training_data=";".join(args.data),
-                     width_multiplier=args.width), args.confidence_threshold, args.export_input)
+                     width_multiplier=args.width, fine_tuned_from=args.init or "none"), args.confidence_threshold,
+                    args.export_input)
     log(f"exported {os.path.join(args.out, 'model.onnx')}; validation mean {v['mean_px_all']:.2f} px, "
         f"detection {100 * v['detection_rate']:.1f} %")
 

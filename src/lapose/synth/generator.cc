@@ -49,6 +49,34 @@ void FromJson(const Json& j, const std::string& where, ScopeOptions* s) {
   f.Finish();
 }
 
+// Sequence s's instrument under appearance.instrument_variety (v): head
+// lengths and radius ratios around the configured tool, and a finish wider
+// than the v = 0 draws, which `look` already holds. Its own seeded stream, so
+// that v changes how the instrument looks, never where it goes.
+ToolGeometryOptions DrawInstrument(const GeneratorOptions& o, int sequence, ToolAppearance* look) {
+  const double v = o.appearance.instrument_variety;
+  Rng rng(MixSeed(o.seed, 0x7001, sequence));
+  ToolGeometryOptions t = o.tool;
+  auto scale = [&](double lo, double hi) { return rng.Uniform(1 + v * (lo - 1), 1 + v * (hi - 1)); };
+  t.jaw_length_mm *= scale(0.6, 1.9);
+  t.clevis_length_mm *= scale(0.7, 1.8);
+  t.ring_length_mm *= scale(0.5, 2.0);
+  t.ring_radius_ratio = std::clamp(t.ring_radius_ratio + v * rng.Uniform(-0.1, 0.1), 0.6, 1.0);
+  t.clevis_radius_ratio = std::clamp(t.clevis_radius_ratio + v * rng.Uniform(-0.1, 0.1), 0.6, 1.0);
+  // Real shafts run from matte black to a shiny dark grey; heads from dull
+  // to polished steel.
+  const float grey = static_cast<float>(rng.Uniform(0.006, 0.02 + v * 0.06));
+  look->shaft_albedo = cv::Vec3f(grey * static_cast<float>(rng.Uniform(1.0, 1.2)), grey,
+                                 grey * static_cast<float>(rng.Uniform(0.9, 1.1)));
+  look->shaft_specular = static_cast<float>(rng.Uniform(0.15, 0.45 + v * 0.45));
+  look->shaft_shininess = static_cast<float>(28.0 * scale(0.5, 2.0));
+  const float metal = static_cast<float>(rng.Uniform(0.3 - v * 0.1, 0.55 + v * 0.25));
+  look->metal_albedo = cv::Vec3f(metal, metal, metal * static_cast<float>(rng.Uniform(0.95, 1.08)));
+  look->metal_specular = static_cast<float>(1.4 * scale(0.6, 1.3));
+  t.Check();
+  return t;
+}
+
 }  // namespace
 
 GeneratorOptions::GeneratorOptions() {
@@ -102,7 +130,8 @@ Json GeneratorOptions::ToJson() const {
                      {"paths", appearance.paths}, {"schedule", appearance.schedule},
                      {"exposure_jitter", appearance.exposure_jitter},
                      {"exposure_drift", appearance.exposure_drift},
-                     {"tool_absent_probability", appearance.tool_absent_probability}};
+                     {"tool_absent_probability", appearance.tool_absent_probability},
+                     {"instrument_variety", appearance.instrument_variety}};
   j["output"] = {{"image_format", output.image_format}, {"jpeg_quality", output.jpeg_quality},
                  {"write_masks", output.write_masks}, {"write_yolo", output.write_yolo},
                  {"write_video", output.write_video}, {"point_spacing_mm", output.point_spacing_mm},
@@ -179,6 +208,7 @@ void GeneratorOptions::UpdateFromJson(const Json& j, const std::string& where) {
     g.Get("exposure_jitter", &appearance.exposure_jitter);
     g.Get("exposure_drift", &appearance.exposure_drift);
     g.Get("tool_absent_probability", &appearance.tool_absent_probability);
+    g.Get("instrument_variety", &appearance.instrument_variety);
     g.Finish();
   });
   f.GetObject("output", [&](const Json& o, const std::string& w) {
@@ -230,6 +260,8 @@ void GeneratorOptions::Check() const {
     throw InputError("appearance.exposure_jitter and exposure_drift must be in [0, 1)");
   if (!(appearance.tool_absent_probability >= 0 && appearance.tool_absent_probability <= 1))
     throw InputError("appearance.tool_absent_probability must be in [0, 1]");
+  if (!(appearance.instrument_variety >= 0 && appearance.instrument_variety <= 1))
+    throw InputError("appearance.instrument_variety must be in [0, 1] (0: the configured instrument, 1: the widest spread)");
   if (output.image_format != "jpg" && output.image_format != "png")
     throw InputError("output.image_format must be 'jpg' or 'png', not '" + output.image_format + "'");
   if (output.jpeg_quality < 1 || output.jpeg_quality > 100) throw InputError("output.jpeg_quality must be 1..100");
@@ -441,6 +473,10 @@ GenerateReport GenerateDataset(const GeneratorOptions& o, const std::string& out
     look.shaft_specular = static_cast<float>(rng.Uniform(0.15, 0.45));
     const float metal = static_cast<float>(rng.Uniform(0.3, 0.55));
     look.metal_albedo = cv::Vec3f(metal, metal, metal * static_cast<float>(rng.Uniform(0.95, 1.08)));
+    if (o.appearance.instrument_variety > 0) {
+      const ToolGeometryOptions drawn = DrawInstrument(o, s, &look);
+      for (auto& r : renderers) r->SetTool(ToolGeometry(drawn));
+    }
     const double base_gain = std::exp(o.appearance.exposure_jitter * rng.Normal());
     const double drift_phase = rng.Uniform(0, 2 * M_PI), drift_period = rng.Uniform(3, 8);
     const int f0 = s * o.sequence_frames, f1 = std::min(o.frames, f0 + o.sequence_frames);

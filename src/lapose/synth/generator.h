@@ -72,6 +72,17 @@ struct GeneratorOptions {
     double exposure_drift = 0.03;
     // Probability that a sequence has no instrument at all (detector negatives).
     double tool_absent_probability = 0.0;
+    // How far each sequence's instrument departs from `tool` and the default
+    // finish, in [0, 1]. 0: the configured head on every sequence (shaft and
+    // metal albedos still drawn in a narrow range). 1: each sequence draws its
+    // own head (jaws 0.6-1.9x, clevis 0.7-1.8x, ring 0.5-2x the configured
+    // lengths, their radius ratios ±0.1) and finish (shaft albedo up to 4x
+    // brighter and up to 2x shinier, metal 0.2-0.8), the spread of graspers,
+    // dissectors and scissors a box trainer meets; values in between scale the
+    // ranges. The shaft radius, the ground truth's geometry, stays fixed.
+    // Drawn from a stream of its own, so the poses and the rest of the
+    // dataset are those of the same seed at 0.
+    double instrument_variety = 0.0;
   } appearance;
   struct Output {
     // "jpg" (compressed, like scope video) or "png".

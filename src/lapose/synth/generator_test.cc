@@ -59,6 +59,54 @@ TEST(Generator, SameSeedGivesAByteIdenticalDataset) {
   EXPECT_NE(ReadAll(fs::path(a) / "ground_truth.csv"), ReadAll(fs::path(c) / "ground_truth.csv"));
 }
 
+// Columns 0..15 of ground_truth.csv: frame .. roll_deg, the pose itself.
+std::vector<std::string> PoseColumns(const std::string& csv) {
+  std::vector<std::string> out;
+  std::istringstream in(csv);
+  std::string line;
+  while (std::getline(in, line)) {
+    std::string keep;
+    int commas = 0;
+    for (char c : line) {
+      if (c == ',' && ++commas == 16) break;
+      keep += c;
+    }
+    out.push_back(keep);
+  }
+  return out;
+}
+
+TEST(Generator, InstrumentVarietyChangesTheLookNotThePoses) {
+  const std::string a = TempDir("variety_0"), b = TempDir("variety_1");
+  GeneratorOptions varied = Small();
+  varied.appearance.instrument_variety = 1.0;
+  ASSERT_TRUE(GenerateDataset(Small(), a, false, false).complete);
+  ASSERT_TRUE(GenerateDataset(varied, b, false, false).complete);
+  const auto pa = PoseColumns(ReadAll(fs::path(a) / "ground_truth.csv"));
+  const auto pb = PoseColumns(ReadAll(fs::path(b) / "ground_truth.csv"));
+  ASSERT_EQ(pa.size(), 13u);  // header + 12 images
+  EXPECT_EQ(pa, pb);
+  // The head is drawn per sequence: its pixel count relative to the
+  // configured head's changes, differently in the two sequences.
+  auto head_px = [](const std::string& dir, int frame) {
+    const cv::Mat lab = cv::imread((fs::path(dir) / "masks/cam0" / cv::format("%06d.png", frame)).string(),
+                                   cv::IMREAD_UNCHANGED);
+    return cv::countNonZero(lab == 2);
+  };
+  int differ = 0;
+  std::vector<double> ratio;
+  for (int f : {0, 3}) {  // one frame of each sequence
+    const int h0 = head_px(a, f), h1 = head_px(b, f);
+    ASSERT_GT(h0, 20) << "frame " << f << ": the head should be in view of scope 0";
+    ratio.push_back(static_cast<double>(h1) / h0);
+    differ += std::abs(ratio.back() - 1) > 0.05;
+  }
+  EXPECT_EQ(differ, 2);
+  EXPECT_GT(std::abs(ratio[0] - ratio[1]), 0.02);
+  varied.appearance.instrument_variety = 1.5;
+  EXPECT_THROW(varied.Check(), InputError);
+}
+
 TEST(Generator, LabelsRoundTripAndAgreeWithTheGroundTruth) {
   const std::string dir = TempDir("labels");
   GenerateDataset(Small(), dir, false, false);

@@ -101,6 +101,9 @@ class SceneRenderer {
 
   RenderedFrame Render(const FrameRequest& request, const ToolAppearance& look) const;
 
+  // Replaces the instrument for the following frames (a sequence's own head).
+  void SetTool(const ToolGeometry& tool) { tool_ = tool; }
+
   const CameraSetup& camera() const { return cam_; }
   const cv::Mat& rays() const { return rays_; }
 
