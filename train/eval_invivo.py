@@ -91,6 +91,10 @@ def main():
                angle_error_deg=stats(angle),
                within_20px=float(np.mean(np.array(dist) < 20)) if dist else 0.0,
                angle_within_15deg=float(np.mean(np.array(angle) < 15)) if angle else 0.0,
+               # The shaft found but its points ordered the wrong way (tip
+               # and handle swapped): the failure a prior on which end is
+               # the tip would fix, unlike a miss.
+               angle_reversed_over_165deg=float(np.mean(np.array(angle) > 165)) if angle else 0.0,
                source="Sznitman et al., MICCAI 2012 (annotated laparoscopy frames, 384x288)")
     os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, "invivo.json"), "w") as f:

@@ -171,11 +171,21 @@ def save_checkpoint(path, **state):
     os.replace(tmp, path)  # atomic: an interrupt never leaves half a checkpoint
 
 
-def resume(ckpt_path, model, opt, seed):
+def resume(ckpt_path, model, opt, seed, init=""):
     """(step, log rows, rng): restored from ckpt_path when it exists, with a
     fresh augmentation stream that is reproducible per resume point; else
-    the start of a run."""
+    the start of a run, from the weights of checkpoint `init` when given
+    (fine-tuning: fresh optimizer and schedule)."""
     if not os.path.exists(ckpt_path):
+        if init:
+            if not os.path.exists(init):
+                raise SystemExit(f"--init {init}: no such checkpoint")
+            ck = torch.load(init, map_location="cpu")
+            try:
+                model.load_state_dict(ck["model"])
+            except RuntimeError as e:
+                raise SystemExit(f"--init {init}: its weights do not fit this network: {e}")
+            log(f"fine-tuning from {init} (its step {ck.get('step')})")
         return 0, [], np.random.default_rng(seed)
     ck = torch.load(ckpt_path)
     model.load_state_dict(ck["model"])
@@ -287,16 +297,7 @@ def main():
         return cosine_lr(step, args.steps, args.lr, warmup)
 
     ckpt_path = os.path.join(args.out, "checkpoint.pt")
-    step, log_rows, rng = resume(ckpt_path, model, opt, args.seed)
-    if args.init and not os.path.exists(ckpt_path) and not args.export_only:
-        if not os.path.exists(args.init):
-            raise SystemExit(f"--init {args.init}: no such checkpoint")
-        init = torch.load(args.init, map_location="cpu")
-        try:
-            model.load_state_dict(init["model"])
-        except RuntimeError as e:
-            raise SystemExit(f"--init {args.init}: weights do not fit this network (--width {args.width}?): {e}")
-        log(f"fine-tuning from {args.init} (its step {init.get('step')})")
+    step, log_rows, rng = resume(ckpt_path, model, opt, args.seed, "" if args.export_only else args.init)
 
     if args.export_only:
         if not os.path.exists(ckpt_path):

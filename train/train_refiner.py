@@ -160,6 +160,9 @@ def main():
     ap.add_argument("--eval-every", type=int, default=1000)
     ap.add_argument("--checkpoint-every", type=int, default=250)
     ap.add_argument("--log-every", type=int, default=100)
+    ap.add_argument("--init", default="",
+                    help="start a new run from this checkpoint's weights (fine-tuning: fresh optimizer and "
+                         "schedule; ignored when OUT already has a checkpoint to resume)")
     ap.add_argument("--export-only", action="store_true", help="export OUT/checkpoint.pt to OUT/model.onnx and stop")
     args = ap.parse_args()
 
@@ -180,8 +183,9 @@ def main():
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=1e-4)
     warmup = min(200, args.steps // 10)
     ckpt_path = os.path.join(args.out, "checkpoint.pt")
-    step, log_rows, rng = resume(ckpt_path, model, opt, args.seed)
-    extra = lambda: dict(training_steps=step, training_seed=args.seed, training_data=";".join(args.data))  # noqa: E731
+    step, log_rows, rng = resume(ckpt_path, model, opt, args.seed, "" if args.export_only else args.init)
+    extra = lambda: dict(training_steps=step, training_seed=args.seed, training_data=";".join(args.data),  # noqa: E731
+                         fine_tuned_from=args.init or "none")
     if args.export_only:
         if not os.path.exists(ckpt_path):
             raise SystemExit(f"--export-only: no checkpoint at {ckpt_path}")
