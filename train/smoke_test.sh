@@ -17,6 +17,10 @@ test -s "$work/run/model.onnx" && test -s "$work/run/curves.png" && test -s "$wo
 /usr/bin/python3 "$here/train_detector.py" --data "$work/data" --out "$work/run" --steps 8 --batch 2 \
   --eval-every 100 --log-every 1 --val-every-seq 2 --val-frames 8 --seed 1 | tee "$work/resume.log"
 grep -q "resumed from .* at step 6" "$work/resume.log"
+# Fine-tuning: a new run from those weights (step 0, a fresh schedule).
+/usr/bin/python3 "$here/train_detector.py" --data "$work/data" --out "$work/ft" --init "$work/run/checkpoint.pt" \
+  --steps 2 --batch 2 --eval-every 100 --log-every 1 --val-every-seq 2 --val-frames 8 --seed 2 | tee "$work/ft.log"
+grep -q "fine-tuning from .* (its step 8)" "$work/ft.log" && test -s "$work/ft/model.onnx"
 # An untrained net has low peaks: a low threshold makes points to compare.
 # One instrument: the arg-max decoding that parity.py reproduces.
 "$lapose" detect --input "$work/data" --detector "$work/run/model.onnx" --refiner none --out "$work/cpp.csv" \
