@@ -265,6 +265,8 @@ def main():
     ap.add_argument("--export-input", type=int, nargs=2, metavar=("W", "H"), default=None,
                     help="input size written into the exported model (multiples of 16; default: the training size)")
     args = ap.parse_args()
+    if args.init and not os.path.exists(args.init):
+        raise SystemExit(f"--init {args.init}: no such checkpoint")  # before the data are read
 
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)

@@ -165,6 +165,8 @@ def main():
                          "schedule; ignored when OUT already has a checkpoint to resume)")
     ap.add_argument("--export-only", action="store_true", help="export OUT/checkpoint.pt to OUT/model.onnx and stop")
     args = ap.parse_args()
+    if args.init and not os.path.exists(args.init):
+        raise SystemExit(f"--init {args.init}: no such checkpoint")  # before the data are read
 
     torch.set_num_threads(args.threads)
     torch.set_flush_denormal(True)  # a net without BatchNorm makes denormals; they cost up to 2x here
