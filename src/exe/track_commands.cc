@@ -128,6 +128,10 @@ void AddModuleFlags(CLI::App& app, TrackerOptions* o, std::string* contour) {
   app.add_option("--confidence-threshold", o->detector.confidence_threshold,
                  "minimum point confidence (0: the model's default)")
       ->capture_default_str();
+  app.add_option("--detector-threads", o->detector.threads,
+                 "OpenCV worker threads, process-wide (1: OpenCV calls stay on their stage's thread and the pipeline's "
+                 "stages share the cores; 0: OpenCV's default)")
+      ->capture_default_str();
   app.add_option("--contour", *contour, "canny_chroma, segmentation (the detector's mask), canny_fast or canny_paper")
       ->capture_default_str();
   app.add_option("--theta-step-deg", o->geometry.edges.theta_rotate_step_deg, "Algorithm 1 θ_rotate-step (deg)")
@@ -149,6 +153,12 @@ TrackerOptions DefaultTrackerOptions() {
   o.geometry.contour.variant = ContourVariant::kCannyChroma;
   o.geometry.edges.impl = EdgeSearchImpl::kMap;
   o.geometry.use_point_spacing = false;
+  // One OpenCV thread: the network is too small for OpenCV's parallel_for to
+  // pay on two cores (8.0 vs 8.1 ms with 1 and 2), and the pipeline already
+  // keeps both cores busy with its stages. Measured with lapose bench, four
+  // interleaved pairs: offline 59-74 fps (median 69.5) against 57-66 (62),
+  // live latency p50 22.7 against 23.8 ms (median).
+  o.detector.threads = 1;
   return o;
 }
 
