@@ -32,7 +32,8 @@ cp runs/detector/model.onnx models/lapose-detector.onnx
 cp runs/refiner/model.onnx models/lapose-refiner.onnx
 "$lapose" eval --data data/detector-test --detector model --out results/detector-test
 "$lapose" eval --data data/detector-negatives --detector model --out results/detector-negatives
-"$lapose" detect --input data/detector-test --detector model --out results/detector-test/points.csv --max-frames 100 --max-instruments 1
+"$lapose" detect --input data/detector-test --detector model --out results/detector-test/points.csv --max-frames 100 --max-instruments 1 \
+  --orient-min-contrast 0  # parity compares the networks alone
 /usr/bin/python3 train/parity.py --checkpoint runs/detector/checkpoint.pt --refiner-checkpoint runs/refiner/checkpoint.pt \
   --input-size 320 192 --threshold 0.15 --input data/detector-test --cpp results/detector-test/points.csv \
   --out results/detector-test/parity.json

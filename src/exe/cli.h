@@ -35,6 +35,13 @@ inline void AddDetectorInputFlag(CLI::App& app, DetectorOptions* d) {
       ->expected(2);
 }
 
+inline void AddOrientFlag(CLI::App& app, DetectorOptions* d) {
+  app.add_option("--orient-min-contrast", d->orient_min_contrast,
+                 "reflect points 2-5 through point 1 when their side of the tip is brighter than the other by this many "
+                 "grey levels (the shaft is the dark side; 0: off)")
+      ->capture_default_str();
+}
+
 inline std::atomic<bool>& CancelFlag() {
   static std::atomic<bool> flag{false};
   return flag;

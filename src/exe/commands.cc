@@ -177,6 +177,7 @@ int RunEval(int argc, char** argv) {
   app.add_option("--detector-format", e.detector_options.format, "auto, heatmap (lapose) or yolo")->capture_default_str();
   app.add_option("--refiner", e.detector_options.refiner, "point-1 refiner: model (the shipped models/lapose-refiner.onnx), none, or PATH.onnx")->capture_default_str();
   AddDetectorInputFlag(app, &e.detector_options);
+  AddOrientFlag(app, &e.detector_options);
   app.add_option("--confidence-threshold", e.detector_options.confidence_threshold,
                  "minimum point confidence (0: the model's own default)")
       ->capture_default_str();
@@ -306,6 +307,7 @@ int RunDetect(int argc, char** argv) {
   app.add_option("--detector-format", d.format, "auto, heatmap (lapose) or yolo")->capture_default_str();
   app.add_option("--refiner", d.refiner, "point-1 refiner: model (the shipped models/lapose-refiner.onnx), none, or PATH.onnx")->capture_default_str();
   AddDetectorInputFlag(app, &d);
+  AddOrientFlag(app, &d);
   app.add_option("--confidence-threshold", d.confidence_threshold, "minimum point confidence (0: the model's default)")
       ->capture_default_str();
   app.add_option("--detector-threads", d.threads, "OpenCV threads (0: OpenCV's default)")->capture_default_str();

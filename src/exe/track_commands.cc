@@ -125,6 +125,7 @@ void AddModuleFlags(CLI::App& app, TrackerOptions* o, std::string* contour) {
   app.add_option("--detector-format", o->detector.format, "auto, heatmap (lapose) or yolo")->capture_default_str();
   app.add_option("--refiner", o->detector.refiner, "point-1 refiner: model (the shipped models/lapose-refiner.onnx), none, or PATH.onnx")->capture_default_str();
   AddDetectorInputFlag(app, &o->detector);
+  AddOrientFlag(app, &o->detector);
   app.add_option("--confidence-threshold", o->detector.confidence_threshold,
                  "minimum point confidence (0: the model's default)")
       ->capture_default_str();

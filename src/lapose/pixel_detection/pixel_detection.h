@@ -116,6 +116,15 @@ struct DetectorOptions {
   double min_instrument_offset_px = 60.0;
   // At most this many instruments are looked for (1: no search for others).
   int max_instruments = 2;
+  // Which end is the tip: points 2-5 are reflected through point 1 when the
+  // frame just beside point 1 on their side is brighter than on the other
+  // side by more than this (grey levels 0-255, medians over 0.1-0.5 of one
+  // point spacing along the points' line). Point 1 is where the dark shaft
+  // meets the metallic head (conventions.md), so the shaft side is the dark
+  // one; a network trained on one synthetic instrument puts points 2-5 on
+  // long real jaws (measured on real in-vivo frames: docs/detector.md).
+  // 0: off (parity checks compare the networks alone).
+  double orient_min_contrast = 25.0;
   // YOLO models carry no metadata: their input size and point spacing.
   int yolo_input_width = 640;
   int yolo_input_height = 640;
@@ -150,6 +159,10 @@ ShaftPoint DecodeHeatmap(const cv::Mat& heat, int softargmax_radius, double thre
 // Up to max_peaks peaks above threshold, most confident first, each at least
 // min_separation_cells from those before it (greedy: the arg-max, then the
 // arg-max outside the discs already taken, ...), each decoded as above.
+// The orientation rule of DetectorOptions::orient_min_contrast applied to
+// `det` (points 2-5 reflected through point 1; reflected points that leave
+// the frame become absent). True when it reflected them.
+bool OrientPointsByShading(const cv::Mat& bgr, double min_contrast, PixelDetection* det);
 // Soft-argmax over a whole CV_32F logit map (the refiner's decoding): the
 // expected (x, y) in map cells under softmax(logits).
 cv::Point2d SoftArgmax(const cv::Mat& logits);

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <opencv2/imgproc.hpp>
 
 #include "lapose/util/error.h"
 
@@ -110,6 +111,67 @@ TEST(ReadOnnxMetadata, ReadsKeyValuePairsAndRefusesNonProtobuf) {
   fs::remove_all(dir);
 }
 
+// A horizontal instrument on a mid-grey floor: the shaft (grey `shaft`,
+// speckled by +-`speckle`) left of x = 300, the head (grey 200) from 300 to
+// 360, 20 px tall; points 2-5 at 40 px spacing to the right of point 1
+// (on the head) when `points_right`.
+PixelDetection Instrument(cv::Mat* img, int shaft, int speckle, bool points_right) {
+  *img = cv::Mat(240, 480, CV_8UC3, cv::Scalar::all(120));
+  cv::rectangle(*img, cv::Rect(0, 110, 300, 20), cv::Scalar::all(shaft), cv::FILLED);
+  for (int x = 0; x < 300; x += 2) (*img)(cv::Rect(x, 110, 1, 20)).setTo(cv::Scalar::all(std::min(255, shaft + speckle)));
+  cv::rectangle(*img, cv::Rect(300, 110, 60, 20), cv::Scalar::all(200), cv::FILLED);
+  PixelDetection d;
+  for (int k = 0; k < 5; ++k) {
+    d.points[k].present = true;
+    d.points[k].confidence = 0.5;
+    d.points[k].px = cv::Point2d(300 + (points_right ? 40.0 : -40.0) * k, 120);
+  }
+  return d;
+}
+
+TEST(OrientPointsByShading, ReflectsPointsLaidOnTheHeadAndOnlyThose) {
+  cv::Mat img;
+  // Points on the bright head: reflected onto the dark shaft, point 1 kept.
+  PixelDetection d = Instrument(&img, 40, 0, true);
+  ASSERT_TRUE(OrientPointsByShading(img, 25, &d));
+  EXPECT_EQ(d.points[0].px, cv::Point2d(300, 120));
+  for (int k = 1; k < 5; ++k) {
+    ASSERT_TRUE(d.points[k].present);
+    EXPECT_NEAR(d.points[k].px.x, 300 - 40.0 * k, 1e-9);
+    EXPECT_NEAR(d.points[k].px.y, 120, 1e-9);
+  }
+  // Already on the shaft: left alone.
+  d = Instrument(&img, 40, 0, false);
+  const PixelDetection before = d;
+  EXPECT_FALSE(OrientPointsByShading(img, 25, &d));
+  for (int k = 0; k < 5; ++k) EXPECT_EQ(d.points[k].px, before.points[k].px);
+  // Off, or too little contrast for the margin: left alone.
+  d = Instrument(&img, 40, 0, true);
+  EXPECT_FALSE(OrientPointsByShading(img, 0, &d));
+  EXPECT_FALSE(OrientPointsByShading(img, 170, &d));
+  // A "shaft" that is not dark and even (bright, or striped): no reflection.
+  d = Instrument(&img, 130, 0, true);
+  EXPECT_FALSE(OrientPointsByShading(img, 25, &d));
+  d = Instrument(&img, 20, 120, true);
+  EXPECT_FALSE(OrientPointsByShading(img, 25, &d));
+}
+
+TEST(OrientPointsByShading, PullsTheFirstReflectedPointPastTheBorderOntoIt) {
+  cv::Mat img;
+  PixelDetection d = Instrument(&img, 40, 0, true);
+  for (int k = 0; k < 5; ++k) d.points[k].px.x -= 200;  // point 1 at x = 100: its head is drawn at 300, so redraw
+  img.setTo(cv::Scalar::all(120));
+  cv::rectangle(img, cv::Rect(0, 110, 100, 20), cv::Scalar::all(40), cv::FILLED);
+  cv::rectangle(img, cv::Rect(100, 110, 60, 20), cv::Scalar::all(200), cv::FILLED);
+  ASSERT_TRUE(OrientPointsByShading(img, 25, &d));
+  EXPECT_NEAR(d.points[1].px.x, 60, 1e-9);  // 100 - 40, inside
+  EXPECT_NEAR(d.points[2].px.x, 20, 1e-9);
+  ASSERT_TRUE(d.points[3].present);  // 100 - 120 = -20: pulled back onto x = 0
+  EXPECT_NEAR(d.points[3].px.x, 0, 1e-9);
+  EXPECT_NEAR(d.points[3].px.y, 120, 1e-9);
+  EXPECT_FALSE(d.points[4].present);  // past it: dropped
+}
+
 TEST(DetectorOptions, RefusesBadValues) {
   DetectorOptions o;
   o.format = "tflite";
@@ -119,6 +181,9 @@ TEST(DetectorOptions, RefusesBadValues) {
   EXPECT_THROW(o.Check(), InputError);
   o = DetectorOptions();
   o.refiner = "";
+  EXPECT_THROW(o.Check(), InputError);
+  o = DetectorOptions();
+  o.orient_min_contrast = -1;
   EXPECT_THROW(o.Check(), InputError);
 }
 

@@ -91,7 +91,8 @@ Json TrackerOptions::ToJson() const {
                         {"confidence_threshold", detector.confidence_threshold}, {"threads", detector.threads},
                         {"max_instruments", detector.max_instruments},
                         {"min_instrument_separation_px", detector.min_instrument_separation_px},
-                        {"min_instrument_offset_px", detector.min_instrument_offset_px}}},
+                        {"min_instrument_offset_px", detector.min_instrument_offset_px},
+                        {"orient_min_contrast", detector.orient_min_contrast}}},
           {"contour", ContourVariantName(geometry.contour.variant)},
           {"edges", {{"theta_rotate_deg", geometry.edges.theta_rotate_deg},
                      {"theta_rotate_step_deg", geometry.edges.theta_rotate_step_deg},
@@ -145,6 +146,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
     g.Get("max_instruments", &detector.max_instruments);
     g.Get("min_instrument_separation_px", &detector.min_instrument_separation_px);
     g.Get("min_instrument_offset_px", &detector.min_instrument_offset_px);
+    g.Get("orient_min_contrast", &detector.orient_min_contrast);
     g.Finish();
   });
   std::string contour = ContourVariantName(geometry.contour.variant);
