@@ -448,6 +448,7 @@ GenerateReport GenerateDataset(const GeneratorOptions& o, const std::string& out
   const int n_seq = (o.frames + o.sequence_frames - 1) / o.sequence_frames;
   bool stopped = false;
   int done = 0;
+  Json instruments = Json::array();
   for (int s = 0; s < n_seq && !stopped; ++s) {
     Rng rng(MixSeed(o.seed, 0x5E9, s));
     const int nb = static_cast<int>(o.appearance.backgrounds.size()), np = static_cast<int>(o.appearance.paths.size());
@@ -476,6 +477,15 @@ GenerateReport GenerateDataset(const GeneratorOptions& o, const std::string& out
     if (o.appearance.instrument_variety > 0) {
       const ToolGeometryOptions drawn = DrawInstrument(o, s, &look);
       for (auto& r : renderers) r->SetTool(ToolGeometry(drawn));
+      // What each sequence's instrument was, for analyses by instrument.
+      instruments.push_back({{"sequence", s}, {"jaw_length_mm", drawn.jaw_length_mm},
+                             {"clevis_length_mm", drawn.clevis_length_mm}, {"ring_length_mm", drawn.ring_length_mm},
+                             {"ring_radius_ratio", drawn.ring_radius_ratio},
+                             {"clevis_radius_ratio", drawn.clevis_radius_ratio},
+                             {"shaft_albedo_bgr", {look.shaft_albedo[0], look.shaft_albedo[1], look.shaft_albedo[2]}},
+                             {"shaft_specular", look.shaft_specular}, {"shaft_shininess", look.shaft_shininess},
+                             {"metal_albedo_bgr", {look.metal_albedo[0], look.metal_albedo[1], look.metal_albedo[2]}},
+                             {"metal_specular", look.metal_specular}});
     }
     const double base_gain = std::exp(o.appearance.exposure_jitter * rng.Normal());
     const double drift_phase = rng.Uniform(0, 2 * M_PI), drift_period = rng.Uniform(3, 8);
@@ -565,6 +575,7 @@ GenerateReport GenerateDataset(const GeneratorOptions& o, const std::string& out
   manifest["classes"] = {"p1", "p2", "p3", "p4", "p5"};
   manifest["mask_labels"] = {{"0", "background"}, {"1", "shaft"}, {"2", "head"}};
   manifest["options"] = o.ToJson();
+  if (o.appearance.instrument_variety > 0) manifest["instruments"] = instruments;
   manifest["complete"] = true;
   WriteFileAtomically((fs::path(out_dir) / "manifest.json").string(), manifest.dump(2) + "\n");
   report.complete = true;

@@ -103,6 +103,12 @@ TEST(Generator, InstrumentVarietyChangesTheLookNotThePoses) {
   }
   EXPECT_EQ(differ, 2);
   EXPECT_GT(std::abs(ratio[0] - ratio[1]), 0.02);
+  // The manifest says what each sequence's instrument was.
+  const Json m = Json::parse(ReadAll(fs::path(b) / "manifest.json"));
+  ASSERT_EQ(m.at("instruments").size(), 2u);
+  EXPECT_EQ(m["instruments"][1]["sequence"], 1);
+  EXPECT_NE(m["instruments"][0]["jaw_length_mm"], m["instruments"][1]["jaw_length_mm"]);
+  EXPECT_FALSE(Json::parse(ReadAll(fs::path(a) / "manifest.json")).contains("instruments"));
   varied.appearance.instrument_variety = 1.5;
   EXPECT_THROW(varied.Check(), InputError);
 }
