@@ -185,7 +185,7 @@ BENCHMARK(BM_Detect1080p)->DenseRange(0, 3)->Unit(benchmark::kMillisecond)->UseR
 // runs minutes apart, which makes separate cases hard to compare. Counters
 // are per-step medians (ms): the letterbox resize (one-step area and the
 // two-step path the detector takes), the network at 320x192 and 384x224,
-// and the refiner (crop resize + network).
+// the refiner (crop resize + network) and the dark-shaft orientation rule.
 void BM_DetectSteps1080p(benchmark::State& state) {
   using Clock = std::chrono::steady_clock;
   const ModuleFrame& f = TheModuleFrame();
@@ -217,6 +217,17 @@ void BM_DetectSteps1080p(benchmark::State& state) {
     timed("net384", [&] {
       net384.setInput(b384);
       net384.forward(outs, net384.getUnconnectedOutLayersNames());
+    });
+    timed("orient", [&] {
+      // Points 2-5 laid on the head side, so that the rule reads both sides
+      // and reflects them (its full cost).
+      PixelDetection det;
+      for (int k = 0; k < 5; ++k) {
+        det.points[k].present = true;
+        det.points[k].px = 2.0 * f.points[0] - f.points[std::min<int>(k, static_cast<int>(f.points.size()) - 1)];
+      }
+      det.points[0].px = f.points[0];
+      benchmark::DoNotOptimize(OrientPointsByShading(f.bgr, 25, &det));
     });
     timed("refiner", [&] {
       cv::resize(f.bgr(tip), crop, {64, 64}, 0, 0, cv::INTER_AREA);
