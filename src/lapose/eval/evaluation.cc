@@ -1,6 +1,7 @@
 #include "lapose/eval/evaluation.h"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -582,6 +583,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
          "pose_ms,points_found,p1_err_px,p2_err_px,p3_err_px,p4_err_px,p5_err_px,left_edge_err_px,right_edge_err_px,"
          "edge_angle_err_deg,err_along_axis_mm,gt_axis_x,gt_axis_y,gt_axis_z,est_axis_x,est_axis_y,est_axis_z,incision_prior,tip_reprojection_px\n";
   std::vector<double> ex, ey, ez, ee, eo, tip_px, t_det, t_con, t_edg, t_tip, t_pose;
+  std::array<std::vector<double>, 5> pose_point_px;
   int with_pose = 0, fully_visible = 0, fully_visible_with_pose = 0;
   std::map<std::string, int> failures;
   // Trajectory of the first sequence seen (one scope): ground truth and estimate.
@@ -706,6 +708,17 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
       csv << tip_px.back();
     }
     csv << '\n';
+    // All five points as the pose places them (the axis points k·spacing
+    // from the estimated tip, projected): the Table 2 layout for the whole
+    // pipeline, where point_error_px is the detector's alone.
+    if (r.ok) {
+      for (int k = 0; k < 5; ++k) {
+        const Eigen::Vector3d P = r.pose.tip_in_cam_mm + (k * data.point_spacing_mm()) * r.pose.axis_in_cam;
+        if (!gt.points[k].present || P.z() <= 1) continue;
+        const cv::Point2d q = data.cameras()[gt.camera].Project(P);
+        pose_point_px[k].push_back(std::hypot(q.x - gt.points[k].u_px, q.y - gt.points[k].v_px));
+      }
+    }
     const int gt_points = gt.NumPointsPresent();
     if (gt_points >= 2) {
       ++frames_with_tool;
@@ -790,6 +803,9 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   s["error_mm"] = {{"x", Stats(ex)}, {"y", Stats(ey)}, {"z", Stats(ez)}, {"euclid", Stats(ee)}};
   s["orientation_error_deg"] = Stats(eo);
   s["tip_reprojection_px"] = Stats(tip_px);
+  Json pose_points;
+  for (int k = 0; k < 5; ++k) pose_points["p" + std::to_string(k + 1)] = Stats(pose_point_px[k]);
+  s["pose_point_error_px"] = pose_points;
   s["stage_ms"] = {{"detect", Stats(t_det)}, {"contour", Stats(t_con)}, {"edges", Stats(t_edg)}, {"tip", Stats(t_tip)},
                    {"pose", Stats(t_pose)}};
   s["pipeline"] = {{"contour", ContourVariantName(pipe.contour.variant)},
@@ -869,6 +885,15 @@ std::string FormatSummary(const Json& s) {
     buf[0] = 0;
   }
   os << buf;
+  if (s.contains("pose_point_error_px") && s["pose_point_error_px"]["p1"].contains("mean")) {
+    os << "points from pose px";
+    for (int k = 1; k <= 5; ++k) {
+      const Json& e = s["pose_point_error_px"]["p" + std::to_string(k)];
+      std::snprintf(buf, sizeof(buf), " p%d %.2f", k, e.contains("mean") ? num(e["mean"]) : -1.0);
+      os << buf;
+    }
+    os << "   (mean; the five axis points of the pose, projected)\n";
+  }
   if (s.contains("incision")) {
     const Json& in = s["incision"];
     std::snprintf(buf, sizeof(buf), "incision prior (sigma %.2f deg) on %d frames", in["prior_sigma_deg"].get<double>(),

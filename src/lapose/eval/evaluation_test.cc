@@ -339,11 +339,15 @@ TEST(Evaluate, WritesPerFrameAndSummaryWithTheDocumentedKeys) {
   const Json s = Evaluate(Dataset::Open(data), EvalOptions{}, p, out, false);
   EXPECT_EQ(s["frames"].get<int>(), 3);
   for (const char* k : {"frames_with_pose", "detection_rate", "error_mm", "orientation_error_deg", "stage_ms",
-                        "tip_reprojection_px", "incision"})
+                        "tip_reprojection_px", "pose_point_error_px", "incision"})
     EXPECT_TRUE(s.contains(k)) << k;
-  // Three clean frames: the pose's tip projects within a few px of point 1.
+  // Three clean frames: the pose's tip projects within a few px of point 1,
+  // and the pose's own point 1 is that same projection.
   if (s["frames_with_pose"].get<int>() > 0) {
     EXPECT_LT(s["tip_reprojection_px"]["median"].get<double>(), 5.0);
+    EXPECT_NEAR(s["pose_point_error_px"]["p1"]["mean"].get<double>(), s["tip_reprojection_px"]["mean"].get<double>(),
+                1e-9);
+    EXPECT_LT(s["pose_point_error_px"]["p2"]["median"].get<double>(), 10.0);
   }
   for (const char* k : {"x", "y", "z", "euclid"}) EXPECT_TRUE(s["error_mm"][k].contains("p95"));
   for (const char* k : {"detect", "contour", "edges", "tip", "pose"}) EXPECT_TRUE(s["stage_ms"][k].contains("mean"));
