@@ -172,5 +172,60 @@ TEST(ShippedModel, FindsTheShaftPointsOnFreshFrames) {
   fs::remove_all(dir);
 }
 
+// Which end is the tip, on fresh frames of instruments other than the one
+// trained on (appearance.instrument_variety 1): with the dark-shaft rule on
+// (the default), the points run from the tip toward the handle; the rule
+// never turns a right detection around. Measured on the held-out-instrument
+// set: it fires on 0 of 360 frames, and the network alone is reversed on 0.
+TEST(ShippedModel, KeepsTheTipEndOnOtherInstruments) {
+  GeneratorOptions g;
+  g.frames = 16;
+  g.seed = 515151;
+  g.sequence_frames = 4;
+  g.fps = 4;
+  g.scopes.resize(1);
+  g.scopes[0].azimuth_deg = -120;
+  g.scopes[0].elevation_deg = 62;
+  g.scopes[0].hfov_deg = 70;
+  g.scopes[0].circular_field_probability = 0;
+  g.appearance.instrument_variety = 1.0;
+  g.output.write_yolo = false;
+  const fs::path dir = fs::temp_directory_path() / "lapose_shipped_model_variety_test";
+  fs::remove_all(dir);
+  ASSERT_TRUE(GenerateDataset(g, dir.string(), true, false).complete);
+  const Dataset ds = Dataset::Open(dir.string());
+  auto det = MakePixelDetector(DetectorOptions());
+  DetectorOptions plain_options;
+  plain_options.orient_min_contrast = 0;
+  auto plain = MakePixelDetector(plain_options);
+  // +1: the points' direction (point 1 to the farthest) within 90° of the
+  // true one (point 1 to point 2); -1: reversed; 0: not judged.
+  auto direction = [](const PixelDetection& d, const GroundTruthRow& row) {
+    if (!d.points[0].present || !row.points[0].present || !row.points[1].present) return 0;
+    cv::Point2d far = d.points[0].px;
+    for (int k = 1; k < 5; ++k)
+      if (d.points[k].present && cv::norm(d.points[k].px - d.points[0].px) > cv::norm(far - d.points[0].px))
+        far = d.points[k].px;
+    if (far == d.points[0].px) return 0;
+    const cv::Point2d truth(row.points[1].u_px - row.points[0].u_px, row.points[1].v_px - row.points[0].v_px);
+    return (far - d.points[0].px).dot(truth) > 0 ? 1 : -1;
+  };
+  int judged = 0, reversed = 0, turned_wrong = 0;
+  for (const auto& row : ds.rows()) {
+    const cv::Mat bgr = cv::imread((dir / row.image).string());
+    const int with_rule = direction(det->Detect(bgr), row), without = direction(plain->Detect(bgr), row);
+    if (with_rule == 0) continue;
+    ++judged;
+    reversed += with_rule < 0;
+    turned_wrong += without > 0 && with_rule < 0;
+  }
+  RecordProperty("judged", judged);
+  RecordProperty("reversed", reversed);
+  ASSERT_GE(judged, 10);
+  EXPECT_EQ(turned_wrong, 0);
+  EXPECT_LE(reversed, 1);
+  fs::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace lapose
