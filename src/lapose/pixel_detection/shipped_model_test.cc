@@ -25,9 +25,8 @@ namespace fs = std::filesystem;
 // and no points on tool-free frames. (The floor of
 // a 3 px median over all five points is not met yet: points 2-5 are placed
 // on the midline but not at their true distances along it; models/README.md.)
-TEST(ShippedModel, FindsTheShaftPointsOnFreshFrames) {
-  const std::string path = ResolveModelPath("model");
-  ASSERT_TRUE(fs::exists(path)) << path << " missing: the shipped model belongs in models/";
+// 24 frames at 1080p from a scope placement no training set has.
+GeneratorOptions FreshFrames() {
   GeneratorOptions g;
   g.frames = 24;
   g.seed = 424242;
@@ -40,6 +39,13 @@ TEST(ShippedModel, FindsTheShaftPointsOnFreshFrames) {
   g.scopes[0].circular_field_probability = 0;
   g.appearance.backgrounds = {"suturing_pad", "cholecystectomy"};
   g.output.write_yolo = false;
+  return g;
+}
+
+TEST(ShippedModel, FindsTheShaftPointsOnFreshFrames) {
+  const std::string path = ResolveModelPath("model");
+  ASSERT_TRUE(fs::exists(path)) << path << " missing: the shipped model belongs in models/";
+  GeneratorOptions g = FreshFrames();
   const fs::path dir = fs::temp_directory_path() / "lapose_shipped_model_test";
   fs::remove_all(dir);
   ASSERT_TRUE(GenerateDataset(g, dir.string(), true, false).complete);
@@ -173,23 +179,15 @@ TEST(ShippedModel, FindsTheShaftPointsOnFreshFrames) {
 }
 
 // Which end is the tip, on fresh frames of instruments other than the one
-// trained on (appearance.instrument_variety 1): with the dark-shaft rule on
+// trained on (appearance.instrument_variety 1, 24 frames): with the dark-shaft rule on
 // (the default), the points run from the tip toward the handle; the rule
 // never turns a right detection around. Measured on the held-out-instrument
 // set: it fires on 0 of 360 frames, and the network alone is reversed on 0.
 TEST(ShippedModel, KeepsTheTipEndOnOtherInstruments) {
-  GeneratorOptions g;
-  g.frames = 16;
+  GeneratorOptions g = FreshFrames();
   g.seed = 515151;
-  g.sequence_frames = 4;
-  g.fps = 4;
-  g.scopes.resize(1);
-  g.scopes[0].azimuth_deg = -120;
-  g.scopes[0].elevation_deg = 62;
-  g.scopes[0].hfov_deg = 70;
-  g.scopes[0].circular_field_probability = 0;
+  g.sequence_frames = 4;  // six instruments
   g.appearance.instrument_variety = 1.0;
-  g.output.write_yolo = false;
   const fs::path dir = fs::temp_directory_path() / "lapose_shipped_model_variety_test";
   fs::remove_all(dir);
   ASSERT_TRUE(GenerateDataset(g, dir.string(), true, false).complete);
