@@ -10,7 +10,8 @@ namespace lapose {
 
 std::string TrackCsvHeader() {
   return "frame_id,input_index,time_s,capture_us,status,tip_x_mm,tip_y_mm,tip_z_mm,axis_x,axis_y,axis_z,confidence,"
-         "points_found,p1_u,p1_v,point_residual_px,detect_ms,contour_ms,edges_ms,tip_pose_ms,latency_ms,instruments,incision_prior,reason\n";
+         "points_found,p1_u,p1_v,point_residual_px,detect_ms,contour_ms,edges_ms,tip_pose_ms,latency_ms,instruments,incision_prior,reason,"
+         "tip_u,tip_v\n";
 }
 
 namespace {
@@ -41,7 +42,8 @@ std::string TrackCsvRow(const TrackRecord& r) {
     << ',' << (r.points[0].present ? Num(r.points[0].px.y, 2) : "") << ','
     << (r.point_residual_px >= 0 ? Num(r.point_residual_px, 3) : "") << ',' << Num(r.detect_ms, 3) << ','
     << Num(r.contour_ms, 3) << ',' << Num(r.edges_ms, 3) << ',' << Num(r.tip_pose_ms, 3) << ',' << Num(r.latency_ms, 3)
-    << ',' << r.instruments << ',' << int(r.incision_prior) << ',' << CsvQuote(r.reason) << '\n';
+    << ',' << r.instruments << ',' << int(r.incision_prior) << ',' << CsvQuote(r.reason) << ','
+    << (r.has_tip_px ? Num(r.tip_px.x, 2) : "") << ',' << (r.has_tip_px ? Num(r.tip_px.y, 2) : "") << '\n';
   return s.str();
 }
 
@@ -61,6 +63,7 @@ std::string TrackJsonLine(const TrackRecord& r) {
     j["tip_in_cam_mm"] = {r.tip_in_cam_mm.x(), r.tip_in_cam_mm.y(), r.tip_in_cam_mm.z()};
     j["axis_in_cam"] = {r.axis_in_cam.x(), r.axis_in_cam.y(), r.axis_in_cam.z()};
   }
+  if (r.has_tip_px) j["tip_px"] = {r.tip_px.x, r.tip_px.y};
   Json pts = Json::array();
   for (const auto& p : r.points)
     pts.push_back(p.present ? Json{p.px.x, p.px.y, p.confidence} : Json(nullptr));

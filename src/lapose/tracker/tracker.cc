@@ -458,6 +458,10 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
         axis_filter.Reset();
       }
     }
+    if (r.has_pose && r.tip_in_cam_mm.z() > 1) {
+      r.tip_px = impl_->camera.Project(r.tip_in_cam_mm);
+      r.has_tip_px = true;
+    }
     if (r.instruments > 1) {
       const cv::Point2d& q = w.detection.other_tips.front().px;
       char note[160];

@@ -82,6 +82,12 @@ struct TrackRecord {
   bool has_edges = false;
   ImageSegment left, right;
   cv::Point2d junction_px;
+  // The pose's tip projected into the frame (distorted px): the tip as the
+  // whole pipeline places it, usually more precise than the detector's
+  // point 1 (unseen-scope set: 1.15 against 2.07 px mean; the demo scene
+  // 1.57 against 1.72). Set with a pose.
+  bool has_tip_px = false;
+  cv::Point2d tip_px;
   // Per-stage wall time (ms) and the end-to-end latency: capture → pose.
   double detect_ms = 0, contour_ms = 0, edges_ms = 0, tip_pose_ms = 0, latency_ms = 0;
   // Stage start/end times (µs from the run's start) for timeline plots:

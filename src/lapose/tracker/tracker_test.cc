@@ -397,6 +397,8 @@ TEST(TrackWriter, WritesCsvAndJsonLinesWithoutInventingPoses) {
   ok.has_pose = true;
   ok.tip_in_cam_mm = {1, 2, 90};
   ok.axis_in_cam = {0, 0.6, 0.8};
+  ok.has_tip_px = true;
+  ok.tip_px = {640.5, 360.25};
   TrackRecord lost;
   lost.frame_id = 1;
   lost.status = "no_pose";
@@ -416,10 +418,14 @@ TEST(TrackWriter, WritesCsvAndJsonLinesWithoutInventingPoses) {
   EXPECT_EQ(header + "\n", TrackCsvHeader());
   EXPECT_NE(row0.find(",ok,1.0000,2.0000,90.0000,"), std::string::npos) << row0;
   EXPECT_NE(row1.find(",no_pose,,,,,,,"), std::string::npos) << row1;  // no numbers for a frame without pose
+  EXPECT_EQ(row0.substr(row0.size() - 14), ",640.50,360.25") << row0;
+  EXPECT_EQ(row1.substr(row1.size() - 2), ",,") << row1;
   std::getline(j, l0);
   std::getline(j, l1);
   EXPECT_DOUBLE_EQ(Json::parse(l0)["tip_in_cam_mm"][2].get<double>(), 90.0);
   EXPECT_FALSE(Json::parse(l1).contains("tip_in_cam_mm"));
+  EXPECT_DOUBLE_EQ(Json::parse(l0)["tip_px"][1].get<double>(), 360.25);
+  EXPECT_FALSE(Json::parse(l1).contains("tip_px"));
   EXPECT_THROW(TrackWriter((dir / "no" / "such" / "dir.csv").string(), "csv"), InputError);
   fs::remove_all(dir);
 }
