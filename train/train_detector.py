@@ -177,9 +177,7 @@ def resume(ckpt_path, model, opt, seed, init=""):
     the start of a run, from the weights of checkpoint `init` when given
     (fine-tuning: fresh optimizer and schedule)."""
     if not os.path.exists(ckpt_path):
-        if init:
-            if not os.path.exists(init):
-                raise SystemExit(f"--init {init}: no such checkpoint")
+        if init:  # add_init_argument has checked that it exists
             ck = torch.load(init, map_location="cpu")
             try:
                 model.load_state_dict(ck["model"])
@@ -194,6 +192,24 @@ def resume(ckpt_path, model, opt, seed, init=""):
     torch.manual_seed(seed + step)
     log(f"resumed from {ckpt_path} at step {step}")
     return step, ck.get("log", []), np.random.default_rng([seed, step])
+
+
+def add_init_argument(ap):
+    """--init CHECKPOINT for both trainers; a missing file is refused while
+    the arguments are parsed, before any data are read."""
+    def existing(path):
+        if path and not os.path.exists(path):  # argparse passes the default "" through here too
+            raise argparse.ArgumentTypeError(f"{path}: no such checkpoint")
+        return path
+    ap.add_argument("--init", default="", type=existing,
+                    help="start a new run from this checkpoint's weights (fine-tuning: fresh optimizer and "
+                         "schedule; ignored when OUT already has a checkpoint to resume)")
+
+
+def training_metadata(args, step, **more):
+    """The training facts both trainers write into an exported model."""
+    return dict(training_steps=step, training_seed=args.seed, training_data=";".join(args.data),
+                fine_tuned_from=args.init or "none", **more)
 
 
 def write_train_log(path, rows, keys):
@@ -257,16 +273,12 @@ def main():
     ap.add_argument("--log-every", type=int, default=50)
     ap.add_argument("--confidence-threshold", type=float, default=0.3,
                     help="default point threshold written into the model (choose it on tool-free frames)")
-    ap.add_argument("--init", default="",
-                    help="start a new run from this checkpoint's weights (fine-tuning: fresh optimizer and "
-                         "schedule; ignored when OUT already has a checkpoint to resume)")
+    add_init_argument(ap)
     ap.add_argument("--export-only", action="store_true",
                     help="export OUT/checkpoint.pt to OUT/model.onnx (e.g. mid-training) and stop")
     ap.add_argument("--export-input", type=int, nargs=2, metavar=("W", "H"), default=None,
                     help="input size written into the exported model (multiples of 16; default: the training size)")
     args = ap.parse_args()
-    if args.init and not os.path.exists(args.init):
-        raise SystemExit(f"--init {args.init}: no such checkpoint")  # before the data are read
 
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
@@ -305,8 +317,7 @@ def main():
         if not os.path.exists(ckpt_path):
             raise SystemExit(f"--export-only: no checkpoint at {ckpt_path}")
         export_onnx(model, os.path.join(args.out, "model.onnx"), spacing,
-                    dict(training_steps=step, training_seed=args.seed, training_data=";".join(args.data),
-                         width_multiplier=args.width, fine_tuned_from=args.init or "none"), args.confidence_threshold,
+                    training_metadata(args, step, width_multiplier=args.width), args.confidence_threshold,
                     args.export_input)
         log(f"exported {os.path.join(args.out, 'model.onnx')} from step {step}")
         return
@@ -381,9 +392,8 @@ def main():
     with open(os.path.join(args.out, "validation.json"), "w") as f:
         json.dump(v, f, indent=2)
     export_onnx(model, os.path.join(args.out, "model.onnx"), spacing,
-                dict(training_steps=step, training_seed=args.seed, training_data=";".join(args.data),
-                     width_multiplier=args.width, fine_tuned_from=args.init or "none"), args.confidence_threshold,
-                    args.export_input)
+                training_metadata(args, step, width_multiplier=args.width), args.confidence_threshold,
+                args.export_input)
     log(f"exported {os.path.join(args.out, 'model.onnx')}; validation mean {v['mean_px_all']:.2f} px, "
         f"detection {100 * v['detection_rate']:.1f} %")
 

@@ -30,8 +30,8 @@ import torch
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import lapose_detector as ld  # noqa: E402
 import lapose_refiner as lr  # noqa: E402
-from train_detector import (cosine_lr, log, plot_curves, resume, save_checkpoint, stop_on_signal,  # noqa: E402
-                            write_metadata, write_train_log)
+from train_detector import (add_init_argument, cosine_lr, log, plot_curves, resume, save_checkpoint,  # noqa: E402
+                            stop_on_signal, training_metadata, write_metadata, write_train_log)
 
 PATCH = 160  # room for the displaced, rotated and scaled crop
 
@@ -160,13 +160,9 @@ def main():
     ap.add_argument("--eval-every", type=int, default=1000)
     ap.add_argument("--checkpoint-every", type=int, default=250)
     ap.add_argument("--log-every", type=int, default=100)
-    ap.add_argument("--init", default="",
-                    help="start a new run from this checkpoint's weights (fine-tuning: fresh optimizer and "
-                         "schedule; ignored when OUT already has a checkpoint to resume)")
+    add_init_argument(ap)
     ap.add_argument("--export-only", action="store_true", help="export OUT/checkpoint.pt to OUT/model.onnx and stop")
     args = ap.parse_args()
-    if args.init and not os.path.exists(args.init):
-        raise SystemExit(f"--init {args.init}: no such checkpoint")  # before the data are read
 
     torch.set_num_threads(args.threads)
     torch.set_flush_denormal(True)  # a net without BatchNorm makes denormals; they cost up to 2x here
@@ -186,12 +182,10 @@ def main():
     warmup = min(200, args.steps // 10)
     ckpt_path = os.path.join(args.out, "checkpoint.pt")
     step, log_rows, rng = resume(ckpt_path, model, opt, args.seed, "" if args.export_only else args.init)
-    extra = lambda: dict(training_steps=step, training_seed=args.seed, training_data=";".join(args.data),  # noqa: E731
-                         fine_tuned_from=args.init or "none")
     if args.export_only:
         if not os.path.exists(ckpt_path):
             raise SystemExit(f"--export-only: no checkpoint at {ckpt_path}")
-        export_onnx(model, os.path.join(args.out, "model.onnx"), args.reference_width, extra())
+        export_onnx(model, os.path.join(args.out, "model.onnx"), args.reference_width, training_metadata(args, step))
         log(f"exported {os.path.join(args.out, 'model.onnx')} from step {step}")
         return
 
@@ -243,7 +237,7 @@ def main():
     v = evaluate(model, patches, points, val_idx, args.reference_width)
     with open(os.path.join(args.out, "validation.json"), "w") as f:
         json.dump(v, f, indent=2)
-    export_onnx(model, os.path.join(args.out, "model.onnx"), args.reference_width, extra())
+    export_onnx(model, os.path.join(args.out, "model.onnx"), args.reference_width, training_metadata(args, step))
     log(f"exported {os.path.join(args.out, 'model.onnx')}; validation point 1 {v['before_mean_px']:.2f} -> "
         f"{v['after_mean_px']:.2f} px mean (1920 wide)")
 

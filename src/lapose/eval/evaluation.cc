@@ -582,7 +582,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
          "est_z_mm,err_x_mm,err_y_mm,err_z_mm,err_mm,orientation_err_deg,point_residual_px,detect_ms,contour_ms,edges_ms,tip_ms,"
          "pose_ms,points_found,p1_err_px,p2_err_px,p3_err_px,p4_err_px,p5_err_px,left_edge_err_px,right_edge_err_px,"
          "edge_angle_err_deg,err_along_axis_mm,gt_axis_x,gt_axis_y,gt_axis_z,est_axis_x,est_axis_y,est_axis_z,incision_prior,tip_reprojection_px\n";
-  std::vector<double> ex, ey, ez, ee, eo, tip_px, t_det, t_con, t_edg, t_tip, t_pose;
+  std::vector<double> ex, ey, ez, ee, eo, t_det, t_con, t_edg, t_tip, t_pose;
   std::array<std::vector<double>, 5> pose_point_px;
   int with_pose = 0, fully_visible = 0, fully_visible_with_pose = 0;
   std::map<std::string, int> failures;
@@ -700,25 +700,20 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     if (r.ok) csv << ',' << r.pose.axis_in_cam.x() << ',' << r.pose.axis_in_cam.y() << ',' << r.pose.axis_in_cam.z();
     else csv << ",,,";
     csv << ',' << int(r.ok && r.incision_prior_used) << ',';
-    // Point 1 as the whole pipeline places it: the estimated tip projected,
-    // against the true point 1 (compare p1_err_px, the detector's own).
-    if (r.ok && gt.points[0].present && r.pose.tip_in_cam_mm.z() > 1) {
-      const cv::Point2d q = data.cameras()[gt.camera].Project(r.pose.tip_in_cam_mm);
-      tip_px.push_back(std::hypot(q.x - gt.points[0].u_px, q.y - gt.points[0].v_px));
-      csv << tip_px.back();
-    }
-    csv << '\n';
     // All five points as the pose places them (the axis points k·spacing
     // from the estimated tip, projected): the Table 2 layout for the whole
-    // pipeline, where point_error_px is the detector's alone.
+    // pipeline, where point_error_px is the detector's alone. Point 1 is the
+    // tip_reprojection_px column (compare p1_err_px, the detector's own).
     if (r.ok) {
       for (int k = 0; k < 5; ++k) {
         const Eigen::Vector3d P = r.pose.tip_in_cam_mm + (k * data.point_spacing_mm()) * r.pose.axis_in_cam;
         if (!gt.points[k].present || P.z() <= 1) continue;
         const cv::Point2d q = data.cameras()[gt.camera].Project(P);
         pose_point_px[k].push_back(std::hypot(q.x - gt.points[k].u_px, q.y - gt.points[k].v_px));
+        if (k == 0) csv << pose_point_px[0].back();
       }
     }
+    csv << '\n';
     const int gt_points = gt.NumPointsPresent();
     if (gt_points >= 2) {
       ++frames_with_tool;
@@ -802,7 +797,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   }
   s["error_mm"] = {{"x", Stats(ex)}, {"y", Stats(ey)}, {"z", Stats(ez)}, {"euclid", Stats(ee)}};
   s["orientation_error_deg"] = Stats(eo);
-  s["tip_reprojection_px"] = Stats(tip_px);
+  s["tip_reprojection_px"] = Stats(pose_point_px[0]);
   Json pose_points;
   for (int k = 0; k < 5; ++k) pose_points["p" + std::to_string(k + 1)] = Stats(pose_point_px[k]);
   s["pose_point_error_px"] = pose_points;
