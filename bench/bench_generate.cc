@@ -14,6 +14,7 @@
 #include "lapose/contour_detection/contour_detection.h"
 #include "lapose/edge_detection/edge_detection.h"
 #include "lapose/pixel_detection/pixel_detection.h"
+#include "lapose/util/memory.h"
 #include "lapose/synth/generator.h"
 
 namespace lapose {
@@ -246,4 +247,13 @@ BENCHMARK(BM_DetectSteps1080p)->Iterations(60)->Unit(benchmark::kMillisecond)->U
 }  // namespace
 }  // namespace lapose
 
-BENCHMARK_MAIN();
+// BENCHMARK_MAIN with the allocator set as the lapose CLI sets it, so that
+// the benchmarks time what the tool runs.
+int main(int argc, char** argv) {
+  lapose::KeepFreedMemory();
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

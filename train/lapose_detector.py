@@ -43,6 +43,27 @@ MASK_CHANNELS = ["shaft", "head"]
 # --------------------------------------------------------------------------
 # Network
 # --------------------------------------------------------------------------
+def keep_freed_memory():
+    """Tell glibc's malloc to keep freed memory instead of handing it back.
+
+    Why: each training step frees and reallocates the same large tensors;
+    by default glibc returns them to the kernel (munmap / trim) and takes
+    them back page by page, and on this machine those page faults made
+    refiner training 3x slower (50 s vs 17 s per 100 steps, two thirds of it
+    system time). Same effect as MALLOC_MMAP_THRESHOLD_ / MALLOC_TRIM_THRESHOLD_
+    / MALLOC_TOP_PAD_ in the environment. No-op where glibc is absent.
+    """
+    import ctypes
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:
+        return
+    m_trim_threshold, m_top_pad, m_mmap_threshold = -1, -2, -3  # malloc.h
+    libc.mallopt(m_mmap_threshold, 32 << 20)  # the largest glibc takes on 64-bit
+    libc.mallopt(m_trim_threshold, 1 << 30)  # a C int
+    libc.mallopt(m_top_pad, 512 << 20)
+
+
 def conv_bn(cin, cout, k=3, s=1, d=1, groups=1, norm=True):
     """Conv + BatchNorm + ReLU; norm=False: conv with bias + ReLU (PyTorch
     1.13's channels-last BatchNorm backward costs ~5x the convolutions of a

@@ -97,13 +97,42 @@ def soft_argmax(logits):
     return torch.stack([(p.sum(1) * xs).sum(1), (p.sum(2) * ys).sum(1)], 1)
 
 
-def refine(model, img, u, v, reference_width):
-    """Frame point (u, v) -> refined (u, v, accepted)."""
+def view(x, i):
+    """View i of crops x [B, C, S, S] (mirrored by ApplyRefinerView in
+    pixel_detection.cc): transposed for i >= 4, then flipped left-right for
+    odd i, then up-down for i in 2, 3, 6, 7."""
+    if i >= 4:
+        x = x.transpose(2, 3)
+    if i & 1:
+        x = torch.flip(x, [3])
+    if i & 2:
+        x = torch.flip(x, [2])
+    return x
+
+
+def undo_view(pt, i):
+    """A point (x, y) found in view i of a crop -> the crop's own px."""
+    x, y = pt
+    if i & 2:
+        y = CROP - 1 - y
+    if i & 1:
+        x = CROP - 1 - x
+    if i >= 4:
+        x, y = y, x
+    return x, y
+
+
+def refine(model, img, u, v, reference_width, views=1):
+    """Frame point (u, v) -> refined (u, v, accepted). With views > 1 the
+    refiner looks at the crop's first `views` views (view()) in one batch and
+    the points found are averaged (why: models/README.md)."""
     x0, y0, n = crop_roi(u, v, img.shape[1], reference_width)
     crop = cut_crop(img, x0, y0, n)
     x = torch.from_numpy(crop.astype(np.float32) / 255.0).permute(2, 0, 1)[None]
     with torch.no_grad():
-        cx, cy = soft_argmax(model(x))[0].double().tolist()
+        found = soft_argmax(model(torch.cat([view(x, i) for i in range(views)], 0))).double().tolist()
+    pts = [undo_view(p, i) for i, p in enumerate(found)]
+    cx, cy = sum(p[0] for p in pts) / views, sum(p[1] for p in pts) / views
     f = n / CROP
     ru, rv = x0 + (cx + 0.5) * f - 0.5, y0 + (cy + 0.5) * f - 0.5
     if math.hypot(ru - u, rv - v) > MAX_SHIFT * f:

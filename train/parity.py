@@ -39,6 +39,8 @@ def main():
     ap.add_argument("--input-size", type=int, nargs=2, metavar=("W", "H"), default=None,
                     help="the network input lapose detect ran at (the ONNX metadata's; default: the training size)")
     ap.add_argument("--refiner-checkpoint", default="", help="the refiner lapose detect ran with (--refiner)")
+    ap.add_argument("--refiner-views", type=int, default=1, choices=(1, 2, 4, 8),
+                    help="the --refiner-views lapose detect ran with")
     ap.add_argument("--out", default="", help="optional JSON report")
     args = ap.parse_args()
     torch.set_num_threads(2)
@@ -77,7 +79,7 @@ def main():
                     py_present = -0.5 <= u <= img.shape[1] - 0.5 and -0.5 <= v <= img.shape[0] - 0.5
                 if py_present and k == 0 and refiner is not None:
                     u0, v0 = u, v
-                    u, v, _ = lr.refine(refiner, img, u, v, reference_width)
+                    u, v, _ = lr.refine(refiner, img, u, v, reference_width, args.refiner_views)
                     shifts.append(math.hypot(u - u0, v - v0))  # what the refiner did, to see it was compared
                 cpp_present = float(r[f"p{k + 1}_conf"]) > 0
                 if py_present != cpp_present:

@@ -280,6 +280,7 @@ def main():
                     help="input size written into the exported model (multiples of 16; default: the training size)")
     args = ap.parse_args()
 
+    ld.keep_freed_memory()
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     os.makedirs(args.out, exist_ok=True)

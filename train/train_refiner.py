@@ -164,6 +164,7 @@ def main():
     ap.add_argument("--export-only", action="store_true", help="export OUT/checkpoint.pt to OUT/model.onnx and stop")
     args = ap.parse_args()
 
+    ld.keep_freed_memory()
     torch.set_num_threads(args.threads)
     torch.set_flush_denormal(True)  # a net without BatchNorm makes denormals; they cost up to 2x here
     torch.manual_seed(args.seed)

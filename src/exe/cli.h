@@ -35,6 +35,15 @@ inline void AddDetectorInputFlag(CLI::App& app, DetectorOptions* d) {
       ->expected(2);
 }
 
+// --refiner and --refiner-views (DetectorOptions).
+inline void AddRefinerFlags(CLI::App& app, DetectorOptions* d) {
+  app.add_option("--refiner", d->refiner, "point-1 refiner: model (the shipped models/lapose-refiner.onnx), none, or PATH.onnx")
+      ->capture_default_str();
+  app.add_option("--refiner-views", d->refiner_views,
+                 "views of the refiner's crop averaged: 1, 2, 4 or 8 (flips, then transposes; each costs one refiner run)")
+      ->capture_default_str();
+}
+
 inline void AddOrientFlag(CLI::App& app, DetectorOptions* d) {
   app.add_option("--orient-min-contrast", d->orient_min_contrast,
                  "reflect points 2-5 through point 1 when their side of the tip is brighter than the other by this many "

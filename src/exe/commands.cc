@@ -175,7 +175,7 @@ int RunEval(int argc, char** argv) {
                  "models/lapose-detector.onnx) or PATH.onnx")
       ->capture_default_str();
   app.add_option("--detector-format", e.detector_options.format, "auto, heatmap (lapose) or yolo")->capture_default_str();
-  app.add_option("--refiner", e.detector_options.refiner, "point-1 refiner: model (the shipped models/lapose-refiner.onnx), none, or PATH.onnx")->capture_default_str();
+  AddRefinerFlags(app, &e.detector_options);
   AddDetectorInputFlag(app, &e.detector_options);
   AddOrientFlag(app, &e.detector_options);
   app.add_option("--confidence-threshold", e.detector_options.confidence_threshold,
@@ -305,7 +305,7 @@ int RunDetect(int argc, char** argv) {
   app.add_option("--out", out, "output CSV file")->required();
   app.add_option("--detector", d.model, "model: 'model' (the shipped one) or PATH.onnx")->capture_default_str();
   app.add_option("--detector-format", d.format, "auto, heatmap (lapose) or yolo")->capture_default_str();
-  app.add_option("--refiner", d.refiner, "point-1 refiner: model (the shipped models/lapose-refiner.onnx), none, or PATH.onnx")->capture_default_str();
+  AddRefinerFlags(app, &d);
   AddDetectorInputFlag(app, &d);
   AddOrientFlag(app, &d);
   app.add_option("--confidence-threshold", d.confidence_threshold, "minimum point confidence (0: the model's default)")

@@ -6,6 +6,7 @@
 
 #include "exe/commands.h"
 #include "lapose/util/error.h"
+#include "lapose/util/memory.h"
 
 namespace {
 
@@ -37,6 +38,7 @@ void Usage() {
 }  // namespace
 
 int main(int argc, char** argv) {
+  lapose::KeepFreedMemory();
   if (argc < 2 || !std::strcmp(argv[1], "--help") || !std::strcmp(argv[1], "-h") || !std::strcmp(argv[1], "help")) {
     Usage();
     return argc < 2 ? 1 : 0;

@@ -123,7 +123,7 @@ void PrintSummary(const TrackSummary& s, const char* who) {
 void AddModuleFlags(CLI::App& app, TrackerOptions* o, std::string* contour) {
   app.add_option("--detector", o->detector.model, "model: 'model' (the shipped one) or PATH.onnx")->capture_default_str();
   app.add_option("--detector-format", o->detector.format, "auto, heatmap (lapose) or yolo")->capture_default_str();
-  app.add_option("--refiner", o->detector.refiner, "point-1 refiner: model (the shipped models/lapose-refiner.onnx), none, or PATH.onnx")->capture_default_str();
+  AddRefinerFlags(app, &o->detector);
   AddDetectorInputFlag(app, &o->detector);
   AddOrientFlag(app, &o->detector);
   app.add_option("--confidence-threshold", o->detector.confidence_threshold,

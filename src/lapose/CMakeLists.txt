@@ -2,6 +2,7 @@
 set(LAPOSE_SOURCES
   util/config.cc
   util/progress.cc
+  util/memory.cc
   camera/camera.cc
   synth/tool_model.cc
   synth/motion.cc
@@ -39,6 +40,7 @@ set_target_properties(lapose_lib PROPERTIES OUTPUT_NAME lapose)
 if(LAPOSE_BUILD_TESTS)
   set(LAPOSE_TESTS
     util/config_test.cc
+    util/memory_test.cc
     camera/camera_test.cc
     synth/tool_model_test.cc
     synth/motion_test.cc

@@ -48,6 +48,8 @@ void PixelDetection::PresentPoints(std::vector<cv::Point2d>* pts, std::vector<in
 void DetectorOptions::Check() const {
   if (model.empty()) throw InputError("--detector: empty model path");
   if (refiner.empty()) throw InputError("--refiner: empty (give model, none or PATH.onnx)");
+  if (refiner_views != 1 && refiner_views != 2 && refiner_views != 4 && refiner_views != 8)
+    throw InputError("--refiner-views " + std::to_string(refiner_views) + ": use 1, 2, 4 or 8");
   if (format != "auto" && format != "heatmap" && format != "yolo")
     throw InputError("--detector-format '" + format + "': use auto, heatmap or yolo");
   if (!(confidence_threshold < 1.0)) throw InputError("--confidence-threshold must be < 1");
@@ -405,8 +407,8 @@ class YoloDetector final : public PixelDetector {
 class RefinedDetector final : public PixelDetector {
  public:
   RefinedDetector(std::unique_ptr<PixelDetector> base, const std::string& path,
-                  const std::map<std::string, std::string>& meta)
-      : base_(std::move(base)), path_(path) {
+                  const std::map<std::string, std::string>& meta, int views)
+      : base_(std::move(base)), path_(path), views_n_(views) {
     if (Need(meta, "lapose_format", path) != "lapose-refiner-v1")
       throw InputError("refiner '" + path + "': lapose_format '" + meta.at("lapose_format") +
                        "' is not lapose-refiner-v1 (is it a detector? give it as --detector)");
@@ -419,7 +421,8 @@ class RefinedDetector final : public PixelDetector {
   }
   double point_spacing_mm() const override { return base_->point_spacing_mm(); }
   std::string Describe() const override {
-    return base_->Describe() + ", point 1 refined by " + path_ + " (" + std::to_string(crop_) + " px crop)";
+    return base_->Describe() + ", point 1 refined by " + path_ + " (" + std::to_string(crop_) + " px crop, " +
+           std::to_string(views_n_) + (views_n_ == 1 ? " view)" : " views)");
   }
   PixelDetection Detect(const cv::Mat& bgr) override {
     PixelDetection det = base_->Detect(bgr);
@@ -437,12 +440,21 @@ class RefinedDetector final : public PixelDetector {
     bgr(inside).copyTo(roi_(inside - want.tl()));
     if (n != crop_) cv::resize(roi_, crop_img_, cv::Size(crop_, crop_), 0, 0, cv::INTER_AREA);
     const cv::Mat& crop = n != crop_ ? crop_img_ : roi_;
-    cv::dnn::blobFromImage(crop, blob_, 1.0 / 255.0, cv::Size(), cv::Scalar(), /*swapRB=*/false, /*crop=*/false);
+    // Views: the crop and its flips/transposes (RefinerViewTransform), one
+    // batch; each view's soft-argmax is mapped back and the points averaged.
+    views_.resize(views_n_);
+    for (int i = 0; i < views_n_; ++i) ApplyRefinerView(crop, i, &views_[i]);
+    cv::dnn::blobFromImages(views_, blob_, 1.0 / 255.0, cv::Size(), cv::Scalar(), /*swapRB=*/false, /*crop=*/false);
     net_.setInput(blob_);
     const cv::Mat out = net_.forward();
-    if (out.dims != 4 || out.size[1] != 1 || out.size[2] != crop_ || out.size[3] != crop_)
-      throw std::runtime_error("refiner '" + path_ + "' gave no [1,1,crop,crop] output");
-    const cv::Point2d c = SoftArgmax(cv::Mat(crop_, crop_, CV_32F, const_cast<float*>(out.ptr<float>())));
+    if (out.dims != 4 || out.size[0] != views_n_ || out.size[1] != 1 || out.size[2] != crop_ || out.size[3] != crop_)
+      throw std::runtime_error("refiner '" + path_ + "' gave no [views,1,crop,crop] output");
+    cv::Point2d c(0, 0);
+    for (int i = 0; i < views_n_; ++i) {
+      const cv::Mat logits(crop_, crop_, CV_32F, const_cast<float*>(out.ptr<float>(i)));
+      c += UndoRefinerView(SoftArgmax(logits), i, crop_);
+    }
+    c *= 1.0 / views_n_;
     const double f = static_cast<double>(n) / crop_;
     const cv::Point2d refined(x0 + (c.x + 0.5) * f - 0.5, y0 + (c.y + 0.5) * f - 0.5);
     // Farther than max_shift: the tip was not in the crop; keep the detector's.
@@ -455,8 +467,10 @@ class RefinedDetector final : public PixelDetector {
   std::string path_;
   int crop_ = 64;
   double reference_width_ = 960, max_shift_ = 20;
+  int views_n_ = 1;
   cv::dnn::Net net_;
   cv::Mat roi_, crop_img_, blob_;
+  std::vector<cv::Mat> views_;
 };
 
 // Applies OrientPointsByShading after the detector (and refiner) it wraps.
@@ -621,6 +635,27 @@ ShaftPoint DecodeHeatmap(const cv::Mat& heat, int r, double threshold) {
   return DecodeAt(heat, r, threshold, max_v, max_p);
 }
 
+void ApplyRefinerView(const cv::Mat& crop, int view, cv::Mat* out) {
+  CV_Assert(view >= 0 && view < 8 && crop.rows == crop.cols);
+  // A transposed view gets its own buffer: transposing into a header that
+  // shares crop's pixels would transpose the crop in place.
+  cv::Mat transposed;
+  if (view >= 4) cv::transpose(crop, transposed);
+  const cv::Mat& t = view >= 4 ? transposed : crop;
+  const bool lr = view & 1, ud = view & 2;
+  if (lr && ud) cv::flip(t, *out, -1);
+  else if (lr) cv::flip(t, *out, 1);
+  else if (ud) cv::flip(t, *out, 0);
+  else t.copyTo(*out);
+}
+
+cv::Point2d UndoRefinerView(cv::Point2d p, int view, int crop) {
+  if (view & 2) p.y = crop - 1 - p.y;
+  if (view & 1) p.x = crop - 1 - p.x;
+  if (view >= 4) std::swap(p.x, p.y);
+  return p;
+}
+
 cv::Point2d SoftArgmax(const cv::Mat& logits) {
   CV_Assert(logits.type() == CV_32F && !logits.empty());
   double max_v = 0;
@@ -677,7 +712,7 @@ std::unique_ptr<PixelDetector> MakePixelDetector(const DetectorOptions& o) {
     if (!fs::is_regular_file(refiner))
       throw InputError("refiner '" + refiner + "' not found (give --refiner PATH.onnx, 'model' for the shipped one, "
                        "or 'none')");
-    det = std::make_unique<RefinedDetector>(std::move(det), refiner, ReadOnnxMetadata(refiner));
+    det = std::make_unique<RefinedDetector>(std::move(det), refiner, ReadOnnxMetadata(refiner), o.refiner_views);
   }
   if (o.orient_min_contrast > 0) det = std::make_unique<OrientedDetector>(std::move(det), o.orient_min_contrast);
   return det;

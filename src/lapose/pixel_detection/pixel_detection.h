@@ -92,6 +92,11 @@ struct DetectorOptions {
   // "none", or a path of a refiner .onnx (train/train_refiner.py). It refines
   // point 1 of either model format.
   std::string refiner = "model";
+  // The refiner looks at this many views of its crop (1, 2, 4 or 8: the crop,
+  // flipped left-right, then up-down, then transposed; ApplyRefinerView) in
+  // one batch and averages the points found. Each view costs one more run of
+  // the refiner (about 1.3 ms here); measurements in models/README.md.
+  int refiner_views = 1;
   // "auto" (lapose metadata present → heatmap, else yolo), "heatmap", "yolo".
   std::string format = "auto";
   // Minimum confidence of a point (heatmap peak probability / YOLO score);
@@ -166,6 +171,13 @@ bool OrientPointsByShading(const cv::Mat& bgr, double min_contrast, PixelDetecti
 // Soft-argmax over a whole CV_32F logit map (the refiner's decoding): the
 // expected (x, y) in map cells under softmax(logits).
 cv::Point2d SoftArgmax(const cv::Mat& logits);
+// The refiner's views (DetectorOptions::refiner_views): view i of a square
+// crop is, in this order, transposed (i >= 4), flipped left-right (i odd)
+// and flipped up-down (i = 2, 3, 6, 7), as train/lapose_refiner.py's VIEWS.
+// UndoRefinerView maps a point found in view i of a crop of side `crop` px
+// back to the crop's own pixel coordinates.
+void ApplyRefinerView(const cv::Mat& crop, int view, cv::Mat* out);
+cv::Point2d UndoRefinerView(cv::Point2d p, int view, int crop);
 std::vector<ShaftPoint> DecodeHeatmapPeaks(const cv::Mat& heat, int softargmax_radius, double threshold,
                                            double min_separation_cells, int max_peaks);
 

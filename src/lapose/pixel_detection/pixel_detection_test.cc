@@ -185,6 +185,39 @@ TEST(DetectorOptions, RefusesBadValues) {
   o = DetectorOptions();
   o.orient_min_contrast = -1;
   EXPECT_THROW(o.Check(), InputError);
+  for (int views : {0, 3, 16}) {
+    o = DetectorOptions();
+    o.refiner_views = views;
+    EXPECT_THROW(o.Check(), InputError) << views;
+  }
+}
+
+// Each of the eight views is a different image of the crop, and a point
+// found in a view maps back onto the crop pixel it came from.
+TEST(RefinerViews, AreTheEightFlipsAndTransposesAndMapBack) {
+  const int n = 64;
+  const cv::Point marked(11, 40);
+  cv::Mat crop(n, n, CV_8UC3, cv::Scalar::all(0));
+  crop.at<cv::Vec3b>(marked) = cv::Vec3b(255, 128, 7);
+  std::vector<cv::Point> seen;
+  for (int i = 0; i < 8; ++i) {
+    cv::Mat view;
+    ApplyRefinerView(crop, i, &view);
+    ASSERT_EQ(view.size(), crop.size());
+    cv::Mat grey;
+    cv::extractChannel(view, grey, 0);
+    cv::Point at;
+    cv::minMaxLoc(grey, nullptr, nullptr, nullptr, &at);
+    EXPECT_EQ(view.at<cv::Vec3b>(at), cv::Vec3b(255, 128, 7)) << i;  // channels untouched
+    for (const cv::Point& s : seen) EXPECT_NE(at, s) << "view " << i << " repeats another";
+    seen.push_back(at);
+    const cv::Point2d back = UndoRefinerView(cv::Point2d(at), i, n);
+    EXPECT_DOUBLE_EQ(back.x, marked.x) << i;
+    EXPECT_DOUBLE_EQ(back.y, marked.y) << i;
+  }
+  // The crop itself is left as it was (a transposed view must not be made in place).
+  EXPECT_EQ(cv::countNonZero(crop.reshape(1)), 3);
+  EXPECT_EQ(crop.at<cv::Vec3b>(marked), cv::Vec3b(255, 128, 7));
 }
 
 }  // namespace

@@ -286,6 +286,7 @@ TEST(TrackerOptions, PrintedConfigReadsBackToTheSameOptions) {
   o.detector.max_instruments = 1;
   o.detector.min_instrument_offset_px = 44;
   o.detector.refiner = "none";
+  o.detector.refiner_views = 4;
   o.detector.input_width = 384;
   o.detector.input_height = 224;
   o.geometry.mask_width_floor = 0.5;
@@ -300,6 +301,7 @@ TEST(TrackerOptions, PrintedConfigReadsBackToTheSameOptions) {
   EXPECT_EQ(back.predict_from_last_pose_frames, 7);
   EXPECT_EQ(back.detector.max_instruments, 1);
   EXPECT_EQ(back.detector.refiner, "none");
+  EXPECT_EQ(back.detector.refiner_views, 4);
   EXPECT_EQ(back.detector.input_width, 384);
   EXPECT_EQ(back.detector.input_height, 224);
   EXPECT_DOUBLE_EQ(back.geometry.mask_width_floor, 0.5);
