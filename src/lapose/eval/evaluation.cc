@@ -780,6 +780,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     Json scopes = Json::array();
     for (const auto& [camera, est] : incisions) {
       Json c = {{"camera", camera}, {"observations", est.observations()}, {"resets", est.resets()},
+                {"disagreements_ignored", est.disagreements_ignored()},
                 {"has_estimate", est.has_estimate()}};
       if (est.has_estimate()) {
         const Eigen::Vector3d& e = est.incision_in_cam_mm();

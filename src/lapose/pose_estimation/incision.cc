@@ -28,6 +28,7 @@ void IncisionOptions::Check() const {
   if (!(max_direction_sigma_deg > 0)) throw InputError("incision.max_direction_sigma_deg must be > 0 (deg)");
   if (!(min_distance_mm >= 0)) throw InputError("incision.min_distance_mm must be >= 0 (mm)");
   if (!(reset_angle_deg > 0)) throw InputError("incision.reset_angle_deg must be > 0 (deg)");
+  if (!(reset_consistency_deg > 0)) throw InputError("incision.reset_consistency_deg must be > 0 (deg)");
 }
 
 IncisionEstimator::IncisionEstimator(const IncisionOptions& options) : o_(options) { o_.Check(); }
@@ -49,22 +50,19 @@ void IncisionEstimator::Add(const Eigen::Vector3d& tip, const Eigen::Vector3d& a
   }
 }
 
-void IncisionEstimator::Refit() {
-  const int n = static_cast<int>(obs_.size());
-  if (n < o_.min_frames) {
-    has_estimate_ = false;
-    return;
-  }
+IncisionEstimator::Fit IncisionEstimator::FitPoint(int first, const Eigen::Vector3d* start) const {
+  const int n = static_cast<int>(obs_.size()) - first;
+  Fit f;
   // Start from the last estimate, or 200 mm up the mean shaft (a box
   // trainer's tip-to-incision distance is 150-250 mm); the fit converges
   // from either (measured: from the biased line-distance solution, from
   // twice it and from the truth, to the same point).
   Eigen::Vector3d c = Eigen::Vector3d::Zero();
-  if (has_estimate_) {
-    c = incision_in_cam_mm_;
+  if (start) {
+    c = *start;
   } else {
     Eigen::Vector3d mean_tip = Eigen::Vector3d::Zero(), mean_axis = Eigen::Vector3d::Zero();
-    for (const auto& ob : obs_) mean_tip += ob.tip, mean_axis += ob.axis;
+    for (int i = first; i < first + n; ++i) mean_tip += obs_[i].tip, mean_axis += obs_[i].axis;
     c = mean_tip / n + 200.0 * mean_axis.normalized();
   }
   std::vector<Eigen::Vector3d> res(n);
@@ -73,7 +71,7 @@ void IncisionEstimator::Refit() {
   double scale = 0;
   auto residuals = [&](const Eigen::Vector3d& at) {
     for (int i = 0; i < n; ++i) {
-      res[i] = (at - obs_[i].tip).normalized() - obs_[i].axis;
+      res[i] = (at - obs_[first + i].tip).normalized() - obs_[first + i].axis;
       norms[i] = res[i].norm();
     }
   };
@@ -86,7 +84,7 @@ void IncisionEstimator::Refit() {
     H.setZero();
     Eigen::Vector3d g = Eigen::Vector3d::Zero();
     for (int i = 0; i < n; ++i) {
-      const Eigen::Vector3d d = c - obs_[i].tip;
+      const Eigen::Vector3d d = c - obs_[first + i].tip;
       const double len = d.norm();
       if (len < 1e-6) continue;
       const Eigen::Vector3d u = d / len;
@@ -107,35 +105,59 @@ void IncisionEstimator::Refit() {
   }
   residuals(c);
   // Valid only up the shafts (not behind the tips) and well conditioned.
-  std::vector<double> along(n), angles(n);
+  std::vector<double> along(n);
+  f.angles_deg.resize(n);
   for (int i = 0; i < n; ++i) {
-    along[i] = (c - obs_[i].tip).dot(obs_[i].axis);
-    angles[i] = 2.0 * std::asin(std::min(1.0, 0.5 * norms[i])) / kDeg;
+    along[i] = (c - obs_[first + i].tip).dot(obs_[first + i].axis);
+    f.angles_deg[i] = 2.0 * std::asin(std::min(1.0, 0.5 * norms[i])) / kDeg;
   }
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(H);
-  ok = ok && c.allFinite() && MedianOf(along) >= o_.min_distance_mm && eig.eigenvalues().minCoeff() > 0;
-  if (!ok) {
-    has_estimate_ = false;
-    return;
-  }
+  f.ok = ok && c.allFinite() && MedianOf(along) >= o_.min_distance_mm && eig.eigenvalues().minCoeff() > 0;
+  if (!f.ok) return f;
   // Covariance of the estimate: per-component residual variance (weighted;
   // each residual has two free components) times H⁻¹.
   double sw = 0, swr = 0;
   for (int i = 0; i < n; ++i) sw += weights[i], swr += weights[i] * norms[i] * norms[i];
-  covariance_ = (swr / (2.0 * sw)) * H.inverse();
-  incision_in_cam_mm_ = c;
-  residual_deg_ = MedianOf(angles);
-  has_estimate_ = true;
-  // Moved scope or trocar: the newest observations disagree with the fit.
+  f.covariance = (swr / (2.0 * sw)) * H.inverse();
+  f.incision_in_cam_mm = c;
+  return f;
+}
+
+void IncisionEstimator::Refit() {
+  const int n = static_cast<int>(obs_.size());
+  if (n < o_.min_frames) {
+    has_estimate_ = false;
+    return;
+  }
+  Fit f = FitPoint(0, has_estimate_ ? &incision_in_cam_mm_ : nullptr);
+  if (!f.ok) {
+    has_estimate_ = false;
+    return;
+  }
+  // Moved scope or trocar: the newest observations disagree with the fit,
+  // and agree among themselves on another point. Newest poses that agree on
+  // no point are wrong edge pairs (a stretch of frames on a background that
+  // fools the edge search), not a move: the old estimate stands, and their
+  // weights in the fit stay low. (Measured: resetting on disagreement alone
+  // rebuilt the estimate from such a stretch, 37-53 mm off on two of four
+  // unseen-scope replicates; models/README.md.)
   if (n > 2 * o_.min_frames) {
-    const std::vector<double> recent(angles.end() - o_.min_frames, angles.end());
+    const std::vector<double> recent(f.angles_deg.end() - o_.min_frames, f.angles_deg.end());
     if (MedianOf(recent) > o_.reset_angle_deg) {
-      obs_.erase(obs_.begin(), obs_.end() - o_.min_frames);
-      ++resets_;
-      has_estimate_ = false;
-      Refit();
+      const Fit moved = FitPoint(n - o_.min_frames, nullptr);
+      if (moved.ok && MedianOf(moved.angles_deg) <= o_.reset_consistency_deg) {
+        obs_.erase(obs_.begin(), obs_.end() - o_.min_frames);
+        ++resets_;
+        f = moved;
+      } else {
+        ++disagreements_ignored_;
+      }
     }
   }
+  covariance_ = f.covariance;
+  incision_in_cam_mm_ = f.incision_in_cam_mm;
+  residual_deg_ = MedianOf(f.angles_deg);
+  has_estimate_ = true;
 }
 
 bool IncisionEstimator::DirectionFrom(const Eigen::Vector3d& tip, Eigen::Vector3d* axis, double* sigma_deg) const {

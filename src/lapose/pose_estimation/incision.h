@@ -22,6 +22,7 @@
 
 #include <Eigen/Core>
 #include <deque>
+#include <vector>
 
 namespace lapose {
 
@@ -51,6 +52,10 @@ struct IncisionOptions {
   // a median angle above this (deg), the scope or the trocar has moved: the
   // older observations are dropped.
   double reset_angle_deg = 6.0;
+  // ... and when those newest observations agree among themselves on a new
+  // point to a median angle of at most this (deg); newest poses that agree
+  // on no point are a stretch of wrong edge pairs, and the estimate stands.
+  double reset_consistency_deg = 3.0;
   void Check() const;
 };
 
@@ -71,17 +76,30 @@ class IncisionEstimator {
   double residual_deg() const { return residual_deg_; }
   int observations() const { return static_cast<int>(obs_.size()); }
   int resets() const { return resets_; }
+  // Times the newest observations disagreed with the estimate without
+  // agreeing on another point (no reset: IncisionOptions::reset_consistency_deg).
+  int disagreements_ignored() const { return disagreements_ignored_; }
 
  private:
   struct Observation {
     Eigen::Vector3d tip, axis;
   };
+  struct Fit {
+    bool ok = false;
+    Eigen::Vector3d incision_in_cam_mm = Eigen::Vector3d::Zero();
+    Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();
+    std::vector<double> angles_deg;  // each observation's axis to the point
+  };
+  // The robust fit to observations first.. (from `start`, or 200 mm up the
+  // mean shaft when null).
+  Fit FitPoint(int first, const Eigen::Vector3d* start) const;
   void Refit();
 
   IncisionOptions o_;
   std::deque<Observation> obs_;
   int since_fit_ = 0;
   int resets_ = 0;
+  int disagreements_ignored_ = 0;
   bool has_estimate_ = false;
   Eigen::Vector3d incision_in_cam_mm_ = Eigen::Vector3d::Zero();
   Eigen::Matrix3d covariance_ = Eigen::Matrix3d::Zero();  // of the estimate (mm²)

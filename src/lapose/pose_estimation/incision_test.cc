@@ -127,6 +127,30 @@ TEST(Incision, NoEstimateBeforeEnoughSpreadAndAfterAMoveItRelearns) {
   EXPECT_LT((est.incision_in_cam_mm() - second).norm(), 5.0);
 }
 
+TEST(Incision, AStretchOfWrongAxesIsNotAMove) {
+  // Wrong edge pairs come in stretches (a background that fools the edge
+  // search for a whole sequence): the newest axes then disagree with the
+  // estimate, but on no common point. The estimate must stand.
+  const Eigen::Vector3d incision(90, -150, 15);
+  Rng rng(21);
+  IncisionEstimator est;
+  for (int i = 0; i < 300; ++i) {
+    const Eigen::Vector3d tip = RandomTip(&rng);
+    est.Add(tip, NoisyAxis(tip, incision, 1.5, &rng));
+  }
+  ASSERT_TRUE(est.has_estimate());
+  for (int i = 0; i < 60; ++i) {
+    const Eigen::Vector3d tip = RandomTip(&rng);
+    est.Add(tip, NoisyAxis(tip, incision, 15.0, &rng));  // 15° per component: a median of about 18° off
+  }
+  EXPECT_EQ(est.resets(), 0);
+  EXPECT_GE(est.disagreements_ignored(), 1);  // the stretch was seen and judged
+  ASSERT_TRUE(est.has_estimate());
+  const double err_mm = (est.incision_in_cam_mm() - incision).norm();
+  RecordProperty("incision_error_after_stretch_mm", std::to_string(err_mm));
+  EXPECT_LT(err_mm, 8.0);
+}
+
 TEST(Incision, OptionsCheckNamesTheBadValue) {
   IncisionOptions o;
   o.prior_sigma_deg = -1;

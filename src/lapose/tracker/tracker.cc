@@ -112,7 +112,8 @@ Json TrackerOptions::ToJson() const {
                         {"refit_every_frames", geometry.incision.refit_every_frames},
                         {"max_direction_sigma_deg", geometry.incision.max_direction_sigma_deg},
                         {"min_distance_mm", geometry.incision.min_distance_mm},
-                        {"reset_angle_deg", geometry.incision.reset_angle_deg}}},
+                        {"reset_angle_deg", geometry.incision.reset_angle_deg},
+                        {"reset_consistency_deg", geometry.incision.reset_consistency_deg}}},
           {"mirror_asymmetry_px", geometry.mirror_asymmetry_px},
           {"mirror_prior_margin_deg", geometry.mirror_prior_margin_deg},
           {"use_point_spacing", geometry.use_point_spacing},
@@ -178,6 +179,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
     g.Get("max_direction_sigma_deg", &geometry.incision.max_direction_sigma_deg);
     g.Get("min_distance_mm", &geometry.incision.min_distance_mm);
     g.Get("reset_angle_deg", &geometry.incision.reset_angle_deg);
+    g.Get("reset_consistency_deg", &geometry.incision.reset_consistency_deg);
     g.Finish();
   });
   f.Get("mirror_asymmetry_px", &geometry.mirror_asymmetry_px);
