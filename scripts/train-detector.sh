@@ -7,7 +7,7 @@
 #      and models/lapose-refiner.onnx,
 #   4. evaluate it through the C++ path (lapose eval / detect) and check
 #      PyTorch-vs-C++ parity.
-# About 1.5-2 h on a 2-core CPU, the refiner ~15 min of it (docs/detector.md). Run from the repository
+# About 2.5 h on a 2-core CPU, the refiner ~1 h of it (docs/detector.md). Run from the repository
 # root after building (cmake --build build). STEPS and REFINER_STEPS override
 # the step counts.
 set -euo pipefail
@@ -28,7 +28,7 @@ done
   --cache runs/cache --steps "$steps" --export-only --confidence-threshold 0.15 --export-input 320 192
 cp runs/detector/model.onnx models/lapose-detector.onnx
 /usr/bin/python3 train/train_refiner.py --data data/train-a --data data/train-b --out runs/refiner --reference-width 960 \
-  --steps "${REFINER_STEPS:-5000}" --batch 64 --lr 2e-3 --eval-every 1000 --log-every 100 --val-frames 600 --seed 11
+  --steps "${REFINER_STEPS:-15000}" --batch 64 --lr 2e-3 --eval-every 1000 --log-every 100 --val-frames 600 --seed 11
 cp runs/refiner/model.onnx models/lapose-refiner.onnx
 "$lapose" eval --data data/detector-test --detector model --out results/detector-test
 "$lapose" eval --data data/detector-negatives --detector model --out results/detector-negatives

@@ -2,7 +2,7 @@
 """Trains the point-1 refiner (train/lapose_refiner.py) and exports it to ONNX.
 
   /usr/bin/python3 train/train_refiner.py --data data/train-a --data data/train-b \
-      --out runs/refiner --steps 5000 --seed 11
+      --out runs/refiner --steps 15000 --seed 11
   (resumes from runs/refiner/checkpoint.pt when it exists)
 
 Training samples are crops around the true point 1 of generated frames, with
@@ -150,7 +150,7 @@ def main():
     ap.add_argument("--out", required=True)
     ap.add_argument("--reference-width", type=int, default=960,
                     help="frame width at which one crop px is one frame px (the training frames' width)")
-    ap.add_argument("--steps", type=int, default=5000)
+    ap.add_argument("--steps", type=int, default=15000)
     ap.add_argument("--batch", type=int, default=64)
     ap.add_argument("--lr", type=float, default=2e-3)
     ap.add_argument("--seed", type=int, default=11)
