@@ -7,7 +7,7 @@
 #      and models/lapose-refiner.onnx,
 #   4. evaluate it through the C++ path (lapose eval / detect) and check
 #      PyTorch-vs-C++ parity.
-# About 2.5 h on a 2-core CPU, the refiner ~1 h of it (docs/detector.md). Run from the repository
+# About 1 h 40 min on a 2-core CPU (detector ~36 min, refiner ~61 min; docs/detector.md), plus generating the data. Run from the repository
 # root after building (cmake --build build). STEPS and REFINER_STEPS override
 # the step counts.
 set -euo pipefail

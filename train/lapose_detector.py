@@ -51,9 +51,12 @@ def keep_freed_memory():
     them back page by page, and on this machine those page faults made
     refiner training 3x slower (50 s vs 17 s per 100 steps, two thirds of it
     system time). Same effect as MALLOC_MMAP_THRESHOLD_ / MALLOC_TRIM_THRESHOLD_
-    / MALLOC_TOP_PAD_ in the environment. No-op where glibc is absent.
+    / MALLOC_TOP_PAD_ in the environment. No-op where glibc is absent;
+    LAPOSE_KEEP_FREED_MEMORY=0 turns it off (as for the lapose binaries).
     """
     import ctypes
+    if os.environ.get("LAPOSE_KEEP_FREED_MEMORY") == "0":
+        return
     try:
         libc = ctypes.CDLL("libc.so.6")
     except OSError:
