@@ -112,7 +112,9 @@ TEST(ShippedModel, FindsTheShaftPointsOnFreshFrames) {
   ASSERT_EQ(err_unrefined.size(), err.size());
   std::nth_element(err_unrefined.begin(), err_unrefined.begin() + err.size() / 2, err_unrefined.end());
   EXPECT_GE(static_cast<double>(detected) / with_tool, 0.95);
-  EXPECT_LE(err[err.size() / 2], 2.5);
+  // Measured 1.48 px with the 15,000-step refiner (1.73 with the 5,000-step
+  // one it replaced): the floor guards that gain with some margin.
+  EXPECT_LE(err[err.size() / 2], 2.0);
   EXPECT_LT(err[err.size() / 2], err_unrefined[err.size() / 2]);
   EXPECT_LE(err_unrefined[err.size() / 2], 6.0);
   RecordProperty("tip_median_px_unrefined", std::to_string(err_unrefined[err.size() / 2]));
