@@ -440,7 +440,7 @@ class RefinedDetector final : public PixelDetector {
     bgr(inside).copyTo(roi_(inside - want.tl()));
     if (n != crop_) cv::resize(roi_, crop_img_, cv::Size(crop_, crop_), 0, 0, cv::INTER_AREA);
     const cv::Mat& crop = n != crop_ ? crop_img_ : roi_;
-    // Views: the crop and its flips/transposes (RefinerViewTransform), one
+    // Views: the crop and its flips/transposes (ApplyRefinerView), one
     // batch; each view's soft-argmax is mapped back and the points averaged.
     views_.resize(views_n_);
     for (int i = 0; i < views_n_; ++i) ApplyRefinerView(crop, i, &views_[i]);
@@ -646,7 +646,7 @@ void ApplyRefinerView(const cv::Mat& crop, int view, cv::Mat* out) {
   if (lr && ud) cv::flip(t, *out, -1);
   else if (lr) cv::flip(t, *out, 1);
   else if (ud) cv::flip(t, *out, 0);
-  else t.copyTo(*out);
+  else *out = t;  // a header, no copy: the refiner reads its views at once
 }
 
 cv::Point2d UndoRefinerView(cv::Point2d p, int view, int crop) {

@@ -95,7 +95,7 @@ struct DetectorOptions {
   // The refiner looks at this many views of its crop (1, 2, 4 or 8: the crop,
   // flipped left-right, then up-down, then transposed; ApplyRefinerView) in
   // one batch and averages the points found. Each view costs one more run of
-  // the refiner (about 1.3 ms here); measurements in models/README.md.
+  // the refiner (1.3-1.6 ms here); measurements in models/README.md.
   int refiner_views = 1;
   // "auto" (lapose metadata present → heatmap, else yolo), "heatmap", "yolo".
   std::string format = "auto";
@@ -164,6 +164,8 @@ ShaftPoint DecodeHeatmap(const cv::Mat& heat, int softargmax_radius, double thre
 // Up to max_peaks peaks above threshold, most confident first, each at least
 // min_separation_cells from those before it (greedy: the arg-max, then the
 // arg-max outside the discs already taken, ...), each decoded as above.
+std::vector<ShaftPoint> DecodeHeatmapPeaks(const cv::Mat& heat, int softargmax_radius, double threshold,
+                                           double min_separation_cells, int max_peaks);
 // The orientation rule of DetectorOptions::orient_min_contrast applied to
 // `det` (points 2-5 reflected through point 1; reflected points that leave
 // the frame become absent). True when it reflected them.
@@ -173,12 +175,10 @@ bool OrientPointsByShading(const cv::Mat& bgr, double min_contrast, PixelDetecti
 cv::Point2d SoftArgmax(const cv::Mat& logits);
 // The refiner's views (DetectorOptions::refiner_views): view i of a square
 // crop is, in this order, transposed (i >= 4), flipped left-right (i odd)
-// and flipped up-down (i = 2, 3, 6, 7), as train/lapose_refiner.py's VIEWS.
+// and flipped up-down (i = 2, 3, 6, 7), as train/lapose_refiner.py's view().
 // UndoRefinerView maps a point found in view i of a crop of side `crop` px
 // back to the crop's own pixel coordinates.
 void ApplyRefinerView(const cv::Mat& crop, int view, cv::Mat* out);
 cv::Point2d UndoRefinerView(cv::Point2d p, int view, int crop);
-std::vector<ShaftPoint> DecodeHeatmapPeaks(const cv::Mat& heat, int softargmax_radius, double threshold,
-                                           double min_separation_cells, int max_peaks);
 
 }  // namespace lapose

@@ -90,8 +90,8 @@ class IncisionEstimator {
     Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();
     std::vector<double> angles_deg;  // each observation's axis to the point
   };
-  // The robust fit to observations first.. (from `start`, or 200 mm up the
-  // mean shaft when null).
+  // The robust fit to the observations from index `first` on, starting from
+  // `start` (or 200 mm up their mean shaft when null).
   Fit FitPoint(int first, const Eigen::Vector3d* start) const;
   void Refit();
 
