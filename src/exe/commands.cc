@@ -235,6 +235,10 @@ int RunEval(int argc, char** argv) {
                  "without the point spacing: when the pair's midline strays this far from the points' line (px), "
                  "try mirrored sides, judged by the incision prior (0: off)")
       ->capture_default_str();
+  app.add_option("--second-chance-asymmetry-px", p.second_chance_asymmetry_px,
+                 "canny_chroma: also add faint brightness edges and search again when the pair's midline strays "
+                 "this far from the points' line (px; 0: only when no pair is found)")
+      ->capture_default_str();
   app.add_option("--mirror-prior-margin-deg", p.mirror_prior_margin_deg,
                  "a mirrored pair must point at the incision better by this much (deg)")
       ->capture_default_str();

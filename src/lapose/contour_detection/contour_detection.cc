@@ -195,32 +195,38 @@ ContourResult ContourDetector::CannyInRoi(const cv::Mat& bgr, const cv::Rect& ro
     }
     int median = 0;
     for (int acc = 0; median < 255 && (acc += hist[median]) < lab.rows * lab.cols / 2;) ++median;
-    if (median >= o_.min_median_chroma) {
-      auto filter = [&](const cv::Mat& map, cv::Mat* edges) {
-        cv::Mat f;
-        if (o_.chroma_half_resolution) {
-          f = map;
-          for (int radius = 0; radius < o_.median_ksize / 2; radius += 4) cv::medianBlur(f, f, 5);
-          cv::resize(f, f, padded.size(), 0, 0, cv::INTER_LINEAR);
-        } else {
-          cv::medianBlur(map, f, o_.median_ksize);
-        }
-        cv::Canny(f, *edges, o_.chroma_canny_low, o_.chroma_canny_high);
-      };
-      filter(chroma, &e1);
-      filter(saturation, &e2);
-      cv::bitwise_or(e1, e2, e1);
-      e1(inner).copyTo(out.edges(roi));
-      out.roi = roi;
-      return out;
-    }
-    // Grey surroundings: no colour to go by; brightness edges as kCannyFast.
+    auto filter = [&](const cv::Mat& map, cv::Mat* edges) {
+      cv::Mat f;
+      if (o_.chroma_half_resolution) {
+        f = map;
+        for (int radius = 0; radius < o_.median_ksize / 2; radius += 4) cv::medianBlur(f, f, 5);
+        cv::resize(f, f, padded.size(), 0, 0, cv::INTER_LINEAR);
+      } else {
+        cv::medianBlur(map, f, o_.median_ksize);
+      }
+      cv::Canny(f, *edges, o_.chroma_canny_low, o_.chroma_canny_high);
+    };
+    filter(chroma, &e1);
+    filter(saturation, &e2);
+    cv::bitwise_or(e1, e2, e1);
+    e1(inner).copyTo(out.edges(roi));
+    out.roi = roi;
+    if (median >= o_.min_median_chroma) return out;
+    // Mostly grey surroundings: brightness edges as kCannyFast, added to the
+    // colour edges rather than replacing them. A box that is mostly grey
+    // wall or black floor often still has tissue along part of the shaft,
+    // where the shaft's border is a colour edge and no brightness edge (a
+    // dark shaft on dark red tissue), while the brightness edges there are
+    // the specular stripe's. Replacing them lost the shaft on those frames
+    // (four 360-frame unseen-scope runs: depth error median of run means
+    // 3.8 -> 2.4 mm, orientation 3.7 -> 2.4 deg; docs/geometry-pipeline.md).
   }
   if (!grey_frame.empty())
     grey = grey_frame(padded);
   else
     cv::cvtColor(bgr(padded), grey, cv::COLOR_BGR2GRAY);
-  BrightnessCanny(grey, o_.canny_low, o_.canny_high)(inner).copyTo(out.edges(roi));
+  cv::Mat dst = out.edges(roi);
+  cv::bitwise_or(dst, BrightnessCanny(grey, o_.canny_low, o_.canny_high)(inner), dst);
   out.roi = roi;
   return out;
 }

@@ -31,9 +31,9 @@ namespace lapose {
 // The shaft and its specular stripe are both achromatic, so the stripe
 // leaves no edge; tissue stays coloured in the tool's shadow, so the shaft's
 // outline survives where brightness cannot tell shaft from shadow. Needs
-// coloured surroundings: on a grey or black screen it uses brightness edges,
-// and where the shaft passes over an achromatic part of the scene the edge
-// stage adds them (AddBrightnessEdges).
+// coloured surroundings: in a box that is mostly grey or black it adds
+// brightness edges to the colour edges, and where the shaft passes over an
+// achromatic part of the scene the edge stage adds them (AddBrightnessEdges).
 // kSegmentation: the paper's FasterSAM segmentation variant, with our own
 // network's shaft mask: the frame's Canny edges kept only near the mask's
 // outline (the mask, from a half-resolution map, is a few px off at 1080p;
@@ -72,7 +72,8 @@ struct ContourOptions {
   double second_chance_canny_low = 30.0;
   double second_chance_canny_high = 60.0;
   // Below this median chroma (|a| + |b|, Lab units) in the box the
-  // surroundings are grey or black and kCannyChroma uses kCannyFast's edges.
+  // surroundings are mostly grey or black and kCannyChroma adds kCannyFast's
+  // brightness edges to its colour edges.
   double min_median_chroma = 6.0;
   // kSegmentation: image edges count within this distance of the learned
   // mask's outline (px; the mask comes from a half-resolution map, 10 px

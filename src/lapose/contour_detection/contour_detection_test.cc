@@ -43,22 +43,28 @@ TEST(ContourDetection, FastVariantFindsThePaperVariantsEdgesInItsBox) {
   EXPECT_GT(static_cast<double>(matched) / total, 0.95) << matched << " of " << total;
 }
 
+// The brightness (kCannyFast) and colour (kCannyChroma) edges of `img`
+// around `pts`, and how many edge pixels each has in rows y0..y1, columns
+// 300..500.
+std::pair<cv::Mat, cv::Mat> FastAndChromaEdges(const cv::Mat& img, const std::vector<cv::Point2d>& pts) {
+  ContourOptions o;
+  o.variant = ContourVariant::kCannyFast;
+  const cv::Mat fast = ContourDetector(o).Process(img, pts).edges;
+  o.variant = ContourVariant::kCannyChroma;
+  return {fast, ContourDetector(o).Process(img, pts).edges};
+}
+int EdgesIn(const cv::Mat& e, int y0, int y1) { return cv::countNonZero(e.rowRange(y0, y1).colRange(300, 500)); }
+
 TEST(ContourDetection, ChromaVariantIgnoresTheSpecularStripe) {
   // A dark achromatic shaft with a bright stripe along its middle, on red tissue.
   cv::Mat img(600, 800, CV_8UC3, cv::Scalar(40, 40, 170));
   cv::rectangle(img, cv::Rect(0, 250, 800, 100), cv::Scalar(25, 25, 25), cv::FILLED);
   cv::rectangle(img, cv::Rect(0, 290, 800, 20), cv::Scalar(235, 235, 235), cv::FILLED);
-  const std::vector<cv::Point2d> pts = {{200, 300}, {600, 300}};
-  ContourOptions o;
-  o.variant = ContourVariant::kCannyFast;
-  const cv::Mat fast = ContourDetector(o).Process(img, pts).edges;
-  o.variant = ContourVariant::kCannyChroma;
-  const cv::Mat chroma = ContourDetector(o).Process(img, pts).edges;
-  auto rows_with_edges = [](const cv::Mat& e, int y0, int y1) { return cv::countNonZero(e.rowRange(y0, y1).colRange(300, 500)); };
-  EXPECT_GT(rows_with_edges(fast, 280, 320), 100);   // brightness sees the stripe
-  EXPECT_EQ(rows_with_edges(chroma, 280, 320), 0);   // colour does not
-  EXPECT_GT(rows_with_edges(chroma, 245, 255), 100); // but finds the shaft's outline
-  EXPECT_GT(rows_with_edges(chroma, 345, 355), 100);
+  const auto [fast, chroma] = FastAndChromaEdges(img, {{200, 300}, {600, 300}});
+  EXPECT_GT(EdgesIn(fast, 280, 320), 100);    // brightness sees the stripe
+  EXPECT_EQ(EdgesIn(chroma, 280, 320), 0);    // colour does not
+  EXPECT_GT(EdgesIn(chroma, 245, 255), 100);  // but finds the shaft's outline
+  EXPECT_GT(EdgesIn(chroma, 345, 355), 100);
 }
 
 TEST(ContourDetection, ChromaVariantSeesTheShaftsBorderInsideItsShadow) {
@@ -102,6 +108,20 @@ TEST(ContourDetection, BrightnessEdgesAreAddedOnRequest) {
   EXPECT_GT(edges_in(245, 256), 150);
   EXPECT_GT(edges_in(345, 356), 150);  // the chroma edges stay
   EXPECT_EQ(cv::countNonZero(c.edges.rowRange(260, 345)), 0);  // nothing on the shaft
+}
+
+TEST(ContourDetection, AMostlyGreyBoxKeepsItsColourEdges) {
+  // A dark shaft (rows 250-350) under a grey wall, with dark red tissue of
+  // the shaft's own grey level along its lower side (rows 350-420): most of
+  // the box is achromatic, so brightness edges are added, but the shaft's
+  // lower border is only a colour edge and must stay.
+  cv::Mat img(600, 800, CV_8UC3, cv::Scalar(90, 90, 90));
+  cv::rectangle(img, cv::Rect(0, 350, 800, 70), cv::Scalar(10, 10, 80), cv::FILLED);
+  cv::rectangle(img, cv::Rect(0, 250, 800, 100), cv::Scalar(31, 31, 31), cv::FILLED);
+  const auto [fast, chroma] = FastAndChromaEdges(img, {{200, 300}, {600, 300}});
+  EXPECT_EQ(EdgesIn(fast, 340, 360), 0);      // no brightness step at the lower border
+  EXPECT_GT(EdgesIn(chroma, 340, 360), 150);  // the colour edge
+  EXPECT_GT(EdgesIn(chroma, 245, 256), 150);  // and the brightness edge at the wall
 }
 
 TEST(ContourDetection, OptionsAreChecked) {

@@ -547,6 +547,20 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
       out.mirrored_side = left_weak ? 0 : 1;
     }
   }
+  if (min_width_px > 0 && out.left_score > 0 && out.right_score > 0) {
+    // The width bound holds for whatever pair comes out, not only for the
+    // pairing's candidates: without candidates on one side the sides' own
+    // best lines are used, and they can be the specular stripe's two edges.
+    auto offset = [&](const cv::Point2d& q) { return (q - s.line_point).dot(s.perp); };
+    const double w_tip = offset(out.right.tip_px) - offset(out.left.tip_px);
+    const double w_base = offset(out.right.base_px) - offset(out.left.base_px);
+    if (std::min(w_tip, w_base) < min_width_px) {
+      out.reason = "no edge pair at least " + std::to_string(static_cast<int>(std::lround(min_width_px))) +
+                   " px wide (the narrowest the shaft can appear here)";
+      out.no_wide_pair = true;
+      return out;
+    }
+  }
   if (out.left_score < o_.min_score || out.right_score < o_.min_score) {
     out.reason = "no edge pair found (best segment scores " + std::to_string(out.left_score) + ", " +
                  std::to_string(out.right_score) + ")";

@@ -235,6 +235,31 @@ TEST(EdgeDetection, APairNarrowerThanTheWidthFloorIsRefusedNotReturned) {
   EXPECT_NE(floored.reason.find("45 px wide"), std::string::npos) << floored.reason;
 }
 
+TEST(EdgeDetection, TheWidthFloorHoldsAfterTheMirrorRule) {
+  // One strong edge 10 px from the points' line (a specular stripe's) and a
+  // faint, broken one 35 px away on the other side (the shaft's, in
+  // shadow). The pair clears the 40-px floor; the faint side then counts as
+  // weak and the mirror rule replaces it by the strong side's mirror image,
+  // 20 px apart: that pair must be refused too, not returned.
+  cv::Mat edges(400, 800, CV_8U, cv::Scalar(0));
+  cv::line(edges, {0, 190}, {799, 190}, cv::Scalar(255));
+  for (int x = 0; x < 800; x += 40) cv::line(edges, {x, 235}, {x + 7, 235}, cv::Scalar(255));
+  const cv::Mat grey(400, 800, CV_8U, cv::Scalar(128));
+  const std::vector<cv::Point2d> pts = {{200, 200}, {300, 200}, {400, 200}, {500, 200}, {600, 200}};
+  EdgeSearchOptions o;
+  const EdgeDetector detector(o);
+  const EdgeSearchResult unfloored = detector.Process(edges, pts, grey);
+  ASSERT_TRUE(unfloored.ok) << unfloored.reason;
+  ASSERT_GE(unfloored.mirrored_side, 0);  // the rule did fire
+  const EdgeSearchResult floored = detector.Process(edges, pts, grey, 40.0);
+  EXPECT_FALSE(floored.ok);
+  EXPECT_TRUE(floored.no_wide_pair);
+  o.weak_side_ratio = 0;  // without the rule the 45-px pair stands
+  const EdgeSearchResult unmirrored = EdgeDetector(o).Process(edges, pts, grey, 40.0);
+  ASSERT_TRUE(unmirrored.ok) << unmirrored.reason;
+  EXPECT_NEAR(LineDistance({400, 190}, unmirrored.left) + LineDistance({400, 235}, unmirrored.right), 0, 1.5);
+}
+
 TEST(EdgeDetection, NoEdgesOrNoPointsMeansNoLines) {
   cv::Mat blank(200, 200, CV_8U, cv::Scalar(0));
   EdgeSearchOptions o;

@@ -87,6 +87,8 @@ void GeometryPipelineOptions::Check() const {
   if (!(fuse_points_sigma_px >= 0 && fuse_edges_sigma_px >= 0 && fuse_junction_sigma_px >= 0))
     throw InputError("fuse_points_sigma_px, fuse_edges_sigma_px and fuse_junction_sigma_px must be >= 0 (px; 0: no fusion)");
   if (!(mirror_retry_residual_px >= 0)) throw InputError("mirror_retry_residual_px must be >= 0 (px; 0: off)");
+  if (!(second_chance_asymmetry_px >= 0))
+    throw InputError("second_chance_asymmetry_px must be >= 0 (px; 0: only when no edge pair is found)");
   if (!(mirror_asymmetry_px >= 0 && mirror_prior_margin_deg >= 0))
     throw InputError("mirror_asymmetry_px and mirror_prior_margin_deg must be >= 0 (px, deg; 0 px: off)");
   if (!(mask_width_floor >= 0 && mask_width_floor < 1))
@@ -202,11 +204,18 @@ bool GeometryEdgeStage(const GeometryPipelineOptions& o, GeometryWork* w) {
   if (!pairs_judged) edge_options.max_alternatives = 0;
   const EdgeDetector edge_detector(edge_options);
   r.edges = edge_detector.Process(w->contour.edges, points, w->grey, min_width_px);
-  if (!r.edges.ok && o.contour.variant == ContourVariant::kCannyChroma && !w->contour.brightness_added) {
-    // No shaft-wide pair in the chroma edges: try again with brightness edges
-    // added (the contour module's second chance, see AddBrightnessEdges).
+  auto midline_offset = [&](const EdgeSearchResult& e) {
+    return e.ok ? EdgeDetector::MidlineOffsetPx(e.left, e.right, points) : 1e18;
+  };
+  const bool astray = o.second_chance_asymmetry_px > 0 && midline_offset(r.edges) > o.second_chance_asymmetry_px;
+  if ((!r.edges.ok || astray) && o.contour.variant == ContourVariant::kCannyChroma && !w->contour.brightness_added) {
+    // No shaft-wide pair in the chroma edges, or one off the points' line:
+    // try again with brightness edges added (the contour module's second
+    // chance, see AddBrightnessEdges), and keep the better-centred pair.
     ContourDetector(o.contour).AddBrightnessEdges(w->grey, &w->contour);
-    r.edges = edge_detector.Process(w->contour.edges, points, w->grey, min_width_px);
+    EdgeSearchResult retry = edge_detector.Process(w->contour.edges, points, w->grey, min_width_px);
+    if (retry.ok && midline_offset(retry) < midline_offset(r.edges)) r.edges = std::move(retry);
+    else if (!r.edges.ok) r.edges = std::move(retry);  // keeps the retry's reason
   }
   r.edges_ms = Ms(t1, Clock::now());
   if (!r.edges.ok) {

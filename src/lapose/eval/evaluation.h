@@ -78,6 +78,14 @@ struct GeometryPipelineOptions {
   // margin (0.5, 1, 2°) changed nothing measurable.
   double mirror_asymmetry_px = 3.0;
   double mirror_prior_margin_deg = 1.0;
+  // canny_chroma's second chance (AddBrightnessEdges, faint brightness
+  // edges added and the search run again) is taken when the edges hold no
+  // shaft-wide pair, and also when the chosen pair's midline strays this far
+  // from the points' line (px, mean of its ends): the points lie on the
+  // projected axis, so such a pair has at least one side that is not the
+  // shaft's (a tissue border, the stripe's edge). The retry's pair is kept
+  // only if its midline is closer. 0: only when no pair is found.
+  double second_chance_asymmetry_px = 6.0;
   ContourOptions contour;
   EdgeSearchOptions edges;
   TipDetectionOptions tip;

@@ -136,6 +136,10 @@ TEST(Geometry, MirrorRetryRecoversAShaftSideWithoutAnEdge) {
     const std::vector<int> idx = {0, 1, 2, 3, 4};
     GeometryPipelineOptions o;
     o.edges.weak_side_ratio = 0;  // no mirror from the search itself: the retry alone
+    // Nor the second chance: the paint leaves a faint step at the hidden
+    // edge that the added brightness edges often find (their own test:
+    // APairOffThePointsLineTakesTheSecondChance).
+    o.second_chance_asymmetry_px = 0;
     const GeometryResult with = RunGeometry(bgr, pts, cam, o, idx, 10.0);
     o.mirror_retry_residual_px = 0;
     const GeometryResult without = RunGeometry(bgr, pts, cam, o, idx, 10.0);
@@ -262,6 +266,7 @@ TEST(Geometry, MirrorByAsymmetryRecoversASideWithoutAnEdgeForLearnedPoints) {
     const cv::Mat mask = f.labels == 1;
     GeometryPipelineOptions o;
     o.edges.weak_side_ratio = 0;  // no mirror from the search itself
+    o.second_chance_asymmetry_px = 0;  // nor the second chance (see MirrorRetryRecoversAShaftSideWithoutAnEdge)
     const GeometryResult with = RunGeometry(bgr, pts, cam, o, {}, 0.0, mask, &estimator);
     o.mirror_asymmetry_px = 0;
     const GeometryResult without = RunGeometry(bgr, pts, cam, o, {}, 0.0, mask, &estimator);
@@ -309,6 +314,34 @@ TEST(Geometry, LearnedMaskWidthRefusesTheSpecularStripesPair) {
       EXPECT_NE(floored.reason.find("39 px wide"), std::string::npos) << floored.reason;  // 0.75 x 52 px
     }
   }
+}
+
+TEST(Geometry, APairOffThePointsLineTakesTheSecondChance) {
+  // A dark shaft (rows 470-530) on red tissue, with a grey strip along its
+  // lower side (rows 530-560): the colour edges are the shaft's upper border
+  // and the strip's lower one, a pair 90 px wide centred 15 px off the
+  // points' line. The shaft's lower border is a brightness step only.
+  CameraModel cam = CameraModel::FromHorizontalFov(1920, 1080, 70);
+  cv::Mat img(1080, 1920, CV_8UC3, cv::Scalar(40, 40, 170));
+  cv::rectangle(img, cv::Rect(0, 530, 1300, 30), cv::Scalar::all(60), cv::FILLED);
+  cv::rectangle(img, cv::Rect(0, 470, 1300, 60), cv::Scalar::all(40), cv::FILLED);
+  const std::vector<cv::Point2d> pts = {{1200, 500}, {1000, 500}, {800, 500}, {600, 500}, {400, 500}};
+  auto lower_and_upper = [](const GeometryResult& r) {
+    const double a = 0.5 * (r.edges.left.tip_px.y + r.edges.left.base_px.y);
+    const double b = 0.5 * (r.edges.right.tip_px.y + r.edges.right.base_px.y);
+    return std::make_pair(std::max(a, b), std::min(a, b));
+  };
+  GeometryPipelineOptions o;
+  o.second_chance_asymmetry_px = 0;  // only when no pair is found: the strip's border stays
+  const GeometryResult kept = RunGeometry(img, pts, cam, o);
+  ASSERT_TRUE(kept.edges.ok) << kept.reason;
+  EXPECT_NEAR(lower_and_upper(kept).first, 560, 3);
+  o.second_chance_asymmetry_px = 6;
+  const GeometryResult retried = RunGeometry(img, pts, cam, o);
+  ASSERT_TRUE(retried.edges.ok) << retried.reason;
+  EXPECT_NEAR(lower_and_upper(retried).first, 530, 1.5);
+  EXPECT_NEAR(lower_and_upper(retried).second, 470, 1.5);
+  EXPECT_LT(EdgeDetector::MidlineOffsetPx(retried.edges.left, retried.edges.right, pts), 1.5);
 }
 
 TEST(Geometry, NoPointsOrNoToolGiveNoPoseWithAReason) {

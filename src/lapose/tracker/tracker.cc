@@ -116,6 +116,7 @@ Json TrackerOptions::ToJson() const {
                         {"reset_consistency_deg", geometry.incision.reset_consistency_deg}}},
           {"mirror_asymmetry_px", geometry.mirror_asymmetry_px},
           {"mirror_prior_margin_deg", geometry.mirror_prior_margin_deg},
+          {"second_chance_asymmetry_px", geometry.second_chance_asymmetry_px},
           {"use_point_spacing", geometry.use_point_spacing},
           {"mask_width_floor", geometry.mask_width_floor},
           {"shaft_radius_mm", geometry.pose.shaft_radius_mm}};
@@ -184,6 +185,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
   });
   f.Get("mirror_asymmetry_px", &geometry.mirror_asymmetry_px);
   f.Get("mirror_prior_margin_deg", &geometry.mirror_prior_margin_deg);
+  f.Get("second_chance_asymmetry_px", &geometry.second_chance_asymmetry_px);
   f.Get("use_point_spacing", &geometry.use_point_spacing);
   f.Get("mask_width_floor", &geometry.mask_width_floor);
   f.Get("shaft_radius_mm", &geometry.pose.shaft_radius_mm);

@@ -295,6 +295,7 @@ TEST(TrackerOptions, PrintedConfigReadsBackToTheSameOptions) {
   o.geometry.incision.prior_sigma_deg = 0.8;
   o.geometry.incision.window_frames = 400;
   o.geometry.mirror_asymmetry_px = 5;
+  o.geometry.second_chance_asymmetry_px = 7;
   TrackerOptions back;
   back.UpdateFromJson(o.ToJson(), "test");
   EXPECT_EQ(back.ToJson().dump(), o.ToJson().dump());
@@ -310,6 +311,7 @@ TEST(TrackerOptions, PrintedConfigReadsBackToTheSameOptions) {
   EXPECT_DOUBLE_EQ(back.geometry.incision.prior_sigma_deg, 0.8);
   EXPECT_EQ(back.geometry.incision.window_frames, 400);
   EXPECT_DOUBLE_EQ(back.geometry.mirror_asymmetry_px, 5);
+  EXPECT_DOUBLE_EQ(back.geometry.second_chance_asymmetry_px, 7);
   Json bad = o.ToJson();
   bad["predict_frames"] = 3;  // not a key: refused by name
   EXPECT_THROW(back.UpdateFromJson(bad, "test"), InputError);
