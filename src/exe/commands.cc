@@ -231,6 +231,9 @@ int RunEval(int argc, char** argv) {
   app.add_option("--incision-min-frames", p.incision.min_frames,
                  "poses the incision estimator needs before its prior applies")
       ->capture_default_str();
+  app.add_option("--incision-max-sigma-deg", p.incision.max_direction_sigma_deg,
+                 "no incision prior while the direction it gives is more uncertain than this (deg)")
+      ->capture_default_str();
   app.add_option("--mirror-asymmetry-px", p.mirror_asymmetry_px,
                  "without the point spacing: when the pair's midline strays this far from the points' line (px), "
                  "try mirrored sides, judged by the incision prior (0: off)")

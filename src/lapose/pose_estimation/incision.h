@@ -44,8 +44,14 @@ struct IncisionOptions {
   int refit_every_frames = 10;
   // No estimate while the direction it gives at the latest tip is more
   // uncertain than this (deg): the axes have not spread enough yet to place
-  // the incision.
-  double max_direction_sigma_deg = 1.0;
+  // the incision. The prior's σ includes that uncertainty, so a loose early
+  // estimate is fused loosely; the frames before it get the edges' own
+  // tilt, 4-11° off on average. Learned points, four unseen-scope runs
+  // (median of run means): 1°: 2.26 mm depth, 2.43° (one run had no prior
+  // on 27 % of its frames, 11° there); 2°: 2.07 mm, 2.23°; 4° and 8°:
+  // 1.93 mm, 2.04°. The benchmark (learned or oracle points) got its
+  // estimate at min_frames under every setting: no change.
+  double max_direction_sigma_deg = 4.0;
   // The incision must lie at least this far up the shaft from the tips (mm).
   double min_distance_mm = 40.0;
   // When the latest min_frames observations point away from the estimate by
