@@ -231,6 +231,10 @@ int RunEval(int argc, char** argv) {
   app.add_option("--incision-min-frames", p.incision.min_frames,
                  "poses the incision estimator needs before its prior applies")
       ->capture_default_str();
+  app.add_option("--incision-plane-weight", p.incision.plane_weight,
+                 "weight of each pose's residual across its image line's plane against its tilt within it, in the "
+                 "incision fit (1: every direction alike)")
+      ->capture_default_str();
   app.add_option("--incision-max-sigma-deg", p.incision.max_direction_sigma_deg,
                  "no incision prior while the direction it gives is more uncertain than this (deg)")
       ->capture_default_str();

@@ -29,6 +29,7 @@ void IncisionOptions::Check() const {
   if (!(min_distance_mm >= 0)) throw InputError("incision.min_distance_mm must be >= 0 (mm)");
   if (!(reset_angle_deg > 0)) throw InputError("incision.reset_angle_deg must be > 0 (deg)");
   if (!(reset_consistency_deg > 0)) throw InputError("incision.reset_consistency_deg must be > 0 (deg)");
+  if (!(plane_weight > 0)) throw InputError("incision.plane_weight must be > 0 (1: every direction alike)");
 }
 
 IncisionEstimator::IncisionEstimator(const IncisionOptions& options) : o_(options) { o_.Check(); }
@@ -65,13 +66,36 @@ IncisionEstimator::Fit IncisionEstimator::FitPoint(int first, const Eigen::Vecto
     for (int i = first; i < first + n; ++i) mean_tip += obs_[i].tip, mean_axis += obs_[i].axis;
     c = mean_tip / n + 200.0 * mean_axis.normalized();
   }
+  // Each observation's residual in two parts. Across its interpretation
+  // plane (the plane through the camera centre and the shaft's axis, normal
+  // n = tip × axis; fixed by the shaft's image line, measured to a tenth of
+  // a degree): the angle, seen from the camera, between the point and the
+  // plane, n · unit(C), i.e. how far the point's image lies off the shaft's
+  // image line. Seen from the camera rather than from the tip, it does not
+  // change along the ray through C and so says nothing about C's depth
+  // (measured from the tip it shrinks toward the camera centre, which lies on
+  // every plane, and a heavy weight on it pulled the fit there). Within the
+  // plane (the tilt toward the camera, from the edges' convergence: degrees
+  // off): the angle between the axis and tip -> C. The across part is
+  // weighted by o_.plane_weight, so the noisy tilts place the incision only
+  // along the ray that the planes share.
+  std::vector<Eigen::Matrix3d> basis(n);
+  for (int i = 0; i < n; ++i) {
+    const Observation& ob = obs_[first + i];
+    Eigen::Vector3d normal = ob.tip.cross(ob.axis);
+    if (normal.norm() < 1e-9 * ob.tip.norm()) normal = ob.axis.unitOrthogonal();  // axis along the ray
+    normal.normalize();
+    basis[i].row(0) = normal.transpose();
+    basis[i].row(1) = normal.cross(ob.axis).normalized().transpose();
+    basis[i].row(2) = ob.axis.transpose();  // along the axis: keeps a point behind the tip from fitting
+  }
   std::vector<Eigen::Vector3d> res(n);
   std::vector<double> norms(n), weights(n);
   Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
-  double scale = 0;
   auto residuals = [&](const Eigen::Vector3d& at) {
     for (int i = 0; i < n; ++i) {
-      res[i] = (at - obs_[first + i].tip).normalized() - obs_[first + i].axis;
+      res[i] = basis[i] * ((at - obs_[first + i].tip).normalized() - obs_[first + i].axis);
+      res[i][0] = o_.plane_weight * basis[i].row(0).dot(at.normalized());
       norms[i] = res[i].norm();
     }
   };
@@ -79,8 +103,15 @@ IncisionEstimator::Fit IncisionEstimator::FitPoint(int first, const Eigen::Vecto
   for (int it = 0; it < 40; ++it) {
     residuals(c);
     // Cauchy weights on a robust scale (floored at 0.2°): a wrong edge pair
-    // gives an axis tens of degrees off, and must not drag the point.
-    scale = std::max(1.4826 * MedianOf(norms), 0.2 * kDeg);
+    // gives an axis tens of degrees off, and must not drag the point. One
+    // scale per component: with one for both, the (weighted) across-plane
+    // part sets it, the tilts all look like outliers, and the fit slides
+    // along the ray the planes share toward the camera centre, which lies
+    // on every plane.
+    std::vector<double> across(n), within(n);
+    for (int i = 0; i < n; ++i) across[i] = std::abs(res[i][0]), within[i] = res[i].tail<2>().norm();
+    const double scale_across = std::max(1.4826 * MedianOf(across), 0.2 * kDeg * o_.plane_weight);
+    const double scale_within = std::max(1.4826 * MedianOf(within), 0.2 * kDeg);
     H.setZero();
     Eigen::Vector3d g = Eigen::Vector3d::Zero();
     for (int i = 0; i < n; ++i) {
@@ -88,9 +119,11 @@ IncisionEstimator::Fit IncisionEstimator::FitPoint(int first, const Eigen::Vecto
       const double len = d.norm();
       if (len < 1e-6) continue;
       const Eigen::Vector3d u = d / len;
-      const Eigen::Matrix3d J = (Eigen::Matrix3d::Identity() - u * u.transpose()) / len;
-      const double z = norms[i] / (2.385 * scale);
-      weights[i] = 1.0 / (1.0 + z * z);
+      Eigen::Matrix3d J = basis[i] * (Eigen::Matrix3d::Identity() - u * u.transpose()) / len;
+      const Eigen::Vector3d c_unit = c.normalized();
+      J.row(0) = o_.plane_weight * basis[i].row(0) * (Eigen::Matrix3d::Identity() - c_unit * c_unit.transpose()) / c.norm();
+      const double za = res[i][0] / (2.385 * scale_across), zw = res[i].tail<2>().norm() / (2.385 * scale_within);
+      weights[i] = 1.0 / (1.0 + za * za + zw * zw);
       H += weights[i] * J.transpose() * J;
       g += weights[i] * J.transpose() * res[i];
     }
@@ -108,8 +141,9 @@ IncisionEstimator::Fit IncisionEstimator::FitPoint(int first, const Eigen::Vecto
   std::vector<double> along(n);
   f.angles_deg.resize(n);
   for (int i = 0; i < n; ++i) {
+    const Eigen::Vector3d u = (c - obs_[first + i].tip).normalized();
     along[i] = (c - obs_[first + i].tip).dot(obs_[first + i].axis);
-    f.angles_deg[i] = 2.0 * std::asin(std::min(1.0, 0.5 * norms[i])) / kDeg;
+    f.angles_deg[i] = std::acos(std::clamp(u.dot(obs_[first + i].axis), -1.0, 1.0)) / kDeg;
   }
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(H);
   f.ok = ok && c.allFinite() && MedianOf(along) >= o_.min_distance_mm && eig.eigenvalues().minCoeff() > 0;

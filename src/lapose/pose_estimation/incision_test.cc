@@ -151,6 +151,32 @@ TEST(Incision, AStretchOfWrongAxesIsNotAMove) {
   EXPECT_LT(err_mm, 8.0);
 }
 
+TEST(Incision, WeighingTheImageLineAboveTheTiltPlacesItBetter) {
+  // Axes as the edges measure them: their image line to a fifth of a degree
+  // (across the plane through the camera centre and the axis), their tilt
+  // toward the camera to 5° (within that plane).
+  const Eigen::Vector3d incision(90, -150, 15);
+  double err_mm[2] = {0, 0};
+  const double weights[2] = {1.0, 10.0};
+  for (int k = 0; k < 2; ++k) {
+    IncisionOptions o;
+    o.plane_weight = weights[k];
+    IncisionEstimator est(o);
+    Rng rng(23);
+    for (int i = 0; i < 300; ++i) {
+      const Eigen::Vector3d tip = RandomTip(&rng), u = (incision - tip).normalized();
+      const Eigen::Vector3d across = tip.cross(u).normalized(), within = across.cross(u);
+      est.Add(tip, (u + kDeg * (0.2 * rng.Normal() * across + 5.0 * rng.Normal() * within)).normalized());
+    }
+    ASSERT_TRUE(est.has_estimate());
+    err_mm[k] = (est.incision_in_cam_mm() - incision).norm();
+  }
+  RecordProperty("incision_error_weight_1_mm", std::to_string(err_mm[0]));
+  RecordProperty("incision_error_weight_10_mm", std::to_string(err_mm[1]));
+  EXPECT_LT(err_mm[1], 0.6 * err_mm[0]);
+  EXPECT_LT(err_mm[1], 5.0);
+}
+
 TEST(Incision, OptionsCheckNamesTheBadValue) {
   IncisionOptions o;
   o.prior_sigma_deg = -1;

@@ -113,7 +113,8 @@ Json TrackerOptions::ToJson() const {
                         {"max_direction_sigma_deg", geometry.incision.max_direction_sigma_deg},
                         {"min_distance_mm", geometry.incision.min_distance_mm},
                         {"reset_angle_deg", geometry.incision.reset_angle_deg},
-                        {"reset_consistency_deg", geometry.incision.reset_consistency_deg}}},
+                        {"reset_consistency_deg", geometry.incision.reset_consistency_deg},
+                        {"plane_weight", geometry.incision.plane_weight}}},
           {"mirror_asymmetry_px", geometry.mirror_asymmetry_px},
           {"mirror_prior_margin_deg", geometry.mirror_prior_margin_deg},
           {"second_chance_asymmetry_px", geometry.second_chance_asymmetry_px},
@@ -181,6 +182,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
     g.Get("min_distance_mm", &geometry.incision.min_distance_mm);
     g.Get("reset_angle_deg", &geometry.incision.reset_angle_deg);
     g.Get("reset_consistency_deg", &geometry.incision.reset_consistency_deg);
+    g.Get("plane_weight", &geometry.incision.plane_weight);
     g.Finish();
   });
   f.Get("mirror_asymmetry_px", &geometry.mirror_asymmetry_px);
