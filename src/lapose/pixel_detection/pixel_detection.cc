@@ -62,6 +62,8 @@ void DetectorOptions::Check() const {
   if (!(yolo_point_spacing_mm > 0)) throw InputError("--yolo-point-spacing-mm must be > 0");
   if (!(min_instrument_separation_px > 0)) throw InputError("detector.min_instrument_separation_px must be > 0");
   if (max_instruments < 1) throw InputError("detector.max_instruments must be >= 1");
+  if (!(tip_runner_up_margin_logit >= 0))
+    throw InputError("detector.tip_runner_up_margin_logit must be >= 0 (logits; 0: off)");
   if (!(min_instrument_offset_px > 0)) throw InputError("detector.min_instrument_offset_px must be > 0");
   if (!(orient_min_contrast >= 0 && orient_min_contrast <= 255))
     throw InputError("--orient-min-contrast must be in [0, 255] (grey levels; 0: off)");
@@ -227,6 +229,22 @@ class HeatmapDetector final : public PixelDetector {
     };
     std::array<std::vector<ShaftPoint>, 5> cand;
     for (int k = 0; k < 5; ++k) cand[k] = peaks(k);
+    if (o_.tip_runner_up_margin_logit > 0 && o_.max_instruments > 1 && !cand[0].empty() && cand[0][0].present) {
+      // Point 1 beyond the head (DetectorOptions::tip_runner_up_margin_logit):
+      // the tip heatmap's peaks at least 40 px apart (the instruments'
+      // separation would hide a runner-up on the same shaft), the far end
+      // the arg-max of the farthest point's heatmap.
+      const ShaftPoint* far = nullptr;
+      for (int k = 4; k >= 1 && !far; --k)
+        if (!cand[k].empty() && cand[k][0].present) far = &cand[k][0];
+      if (far) {
+        cv::Mat map(oh, ow, CV_32F, const_cast<float*>(heat->ptr<float>(0, 0)));
+        std::vector<ShaftPoint> near_peaks = DecodeHeatmapPeaks(map, radius_, threshold_, 40.0 * s / stride_, 4);
+        for (ShaftPoint& q : near_peaks) q = to_frame(q);
+        const size_t j = TipPeakOnTheShaft(near_peaks, far->px, o_.tip_runner_up_margin_logit);
+        if (j > 0) cand[0].insert(cand[0].begin(), near_peaks[j]);  // the old best stays a candidate, on this shaft's line
+      }
+    }
     // Each point: its heatmap's most confident peak that continues the
     // instrument of point 1 — for point 2 the peak nearest point 1, for
     // points 3-5 the most confident one near the line from point 1 through
@@ -285,6 +303,7 @@ class HeatmapDetector final : public PixelDetector {
       for (size_t i = 1; i < cand[0].size(); ++i) {
         const ShaftPoint& q = cand[0][i];
         if (!q.present || len < 1 || !on_mask(q.px)) continue;
+        if (cv::norm(q.px - a) < o_.min_instrument_separation_px) continue;  // the same tip
         if (std::abs((q.px - a).cross(d)) / len >= o_.min_instrument_offset_px) det.other_tips.push_back(q);
       }
     }
@@ -671,6 +690,24 @@ cv::Point2d SoftArgmax(const cv::Mat& logits) {
     }
   }
   return {sx / sum, sy / sum};
+}
+
+size_t TipPeakOnTheShaft(const std::vector<ShaftPoint>& tip_peaks, const cv::Point2d& far_px, double margin_logit) {
+  if (tip_peaks.size() < 2 || !tip_peaks[0].present || !(margin_logit > 0)) return 0;
+  auto logit = [](double c) { return std::log(c / (1.0 - c)); };
+  const cv::Point2d b = tip_peaks[0].px, d = far_px - b;
+  const double len2 = d.dot(d), len = std::sqrt(len2);
+  if (len <= 1) return 0;
+  for (size_t j = 1; j < tip_peaks.size(); ++j) {
+    const ShaftPoint& q = tip_peaks[j];
+    if (!q.present || logit(q.confidence) < logit(tip_peaks[0].confidence) - margin_logit) continue;
+    // 5 % to 60 % of the way to the far end, off the line by at most 20 px
+    // + 5 % of the distance along it (points 2-5 give the line to a few degrees).
+    const cv::Point2d rel = q.px - b;
+    const double t = rel.dot(d) / len2, off = std::abs(rel.cross(d)) / len;
+    if (t > 0.05 && t < 0.6 && off <= 20.0 + 0.05 * t * len) return j;
+  }
+  return 0;
 }
 
 std::vector<ShaftPoint> DecodeHeatmapPeaks(const cv::Mat& heat, int r, double threshold, double min_separation_cells,

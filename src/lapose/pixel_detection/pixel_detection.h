@@ -119,8 +119,17 @@ struct DetectorOptions {
   double min_instrument_separation_px = 150.0;
   // A further tip this close to the tracked shaft's line is the same instrument (px).
   double min_instrument_offset_px = 60.0;
-  // At most this many instruments are looked for (1: no search for others).
+  // At most this many instruments are looked for (1: no search for others,
+  // and every point the arg-max of its heatmap, as trained).
   int max_instruments = 2;
+  // Point 1 beyond the head: when another peak of the tip heatmap, within
+  // this many logits of the best, lies on the shaft between the best peak
+  // and the far points (5 % to 60 % of the way, near the line), that peak is
+  // point 1. The dark end of long closed jaws (or their shadow) can look
+  // like a shaft's end; the true junction is then the runner-up (seeds
+  // 9021 / 9031 of the unseen-scope set: 177-218 px misses; measured on
+  // 2,880 frames, docs/detector.md). 0: off. Needs max_instruments > 1.
+  double tip_runner_up_margin_logit = 0.3;
   // Which end is the tip: points 2-5 are reflected through point 1 when the
   // frame just beside point 1 on their side is brighter than on the other
   // side by more than this (grey levels 0-255, medians over 0.1-0.5 of one
@@ -157,6 +166,12 @@ std::string ResolveModelPath(const std::string& model, const std::string& shippe
 // OpenCV's importer does not expose it, and the ONNX protobuf schema is not
 // needed to read one top-level repeated field, so this walks the wire format.
 std::map<std::string, std::string> ReadOnnxMetadata(const std::string& path);
+
+// DetectorOptions::tip_runner_up_margin_logit, exposed for tests: the index
+// in `tip_peaks` (most confident first, frame px) of the peak to take as
+// point 1, given the far end of the shaft `far_px`: 0 unless a runner-up
+// within `margin_logit` of the best lies on the shaft between them.
+size_t TipPeakOnTheShaft(const std::vector<ShaftPoint>& tip_peaks, const cv::Point2d& far_px, double margin_logit);
 
 // Heatmap decoding, exposed for tests: `heat` is one CV_32F logit map; the
 // result is in map cells (sub-cell), confidence = sigmoid(peak logit).

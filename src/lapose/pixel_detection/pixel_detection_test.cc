@@ -72,6 +72,30 @@ std::string Field(int field, const std::string& payload) {
   return s + payload;
 }
 
+TEST(TipPeakOnTheShaft, TakesARunnerUpBetweenTheBestAndTheShaftOnly) {
+  // Frame 241 of seed 9031: the best tip peak at the dark end of closed
+  // jaws, the junction (the true point 1) the runner-up up the shaft.
+  auto peak = [](double u, double v, double logit) {
+    ShaftPoint p;
+    p.px = {u, v};
+    p.confidence = 1.0 / (1.0 + std::exp(-logit));
+    p.present = true;
+    return p;
+  };
+  const cv::Point2d far(1144, 130);  // point 5's arg-max, far up the shaft
+  std::vector<ShaftPoint> peaks = {peak(870, 546, -0.85), peak(990, 354, -1.07)};
+  EXPECT_EQ(TipPeakOnTheShaft(peaks, far, 0.3), 1u);
+  EXPECT_EQ(TipPeakOnTheShaft(peaks, far, 0.0), 0u);   // off
+  EXPECT_EQ(TipPeakOnTheShaft(peaks, far, 0.1), 0u);   // 0.22 logits below the best: outside this margin
+  peaks[1] = peak(1060, 354, -1.07);                    // 60 px off the shaft's line: another object
+  EXPECT_EQ(TipPeakOnTheShaft(peaks, far, 0.3), 0u);
+  peaks[1] = peak(830, 610, -1.07);                     // beyond the best, away from the shaft
+  EXPECT_EQ(TipPeakOnTheShaft(peaks, far, 0.3), 0u);
+  peaks[1] = peak(1120, 170, -1.07);                    // next to the far end: a point of the shaft, not its end
+  EXPECT_EQ(TipPeakOnTheShaft(peaks, far, 0.3), 0u);
+  EXPECT_EQ(TipPeakOnTheShaft({peaks[0]}, far, 0.3), 0u);
+}
+
 TEST(ReadOnnxMetadata, ReadsKeyValuePairsAndRefusesNonProtobuf) {
   const fs::path dir = fs::temp_directory_path() / "lapose_onnx_meta_test";
   fs::create_directories(dir);

@@ -91,6 +91,7 @@ Json TrackerOptions::ToJson() const {
                         {"input_width", detector.input_width}, {"input_height", detector.input_height},
                         {"confidence_threshold", detector.confidence_threshold}, {"threads", detector.threads},
                         {"max_instruments", detector.max_instruments},
+                        {"tip_runner_up_margin_logit", detector.tip_runner_up_margin_logit},
                         {"min_instrument_separation_px", detector.min_instrument_separation_px},
                         {"min_instrument_offset_px", detector.min_instrument_offset_px},
                         {"orient_min_contrast", detector.orient_min_contrast}}},
@@ -149,6 +150,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
     g.Get("confidence_threshold", &detector.confidence_threshold);
     g.Get("threads", &detector.threads);
     g.Get("max_instruments", &detector.max_instruments);
+    g.Get("tip_runner_up_margin_logit", &detector.tip_runner_up_margin_logit);
     g.Get("min_instrument_separation_px", &detector.min_instrument_separation_px);
     g.Get("min_instrument_offset_px", &detector.min_instrument_offset_px);
     g.Get("orient_min_contrast", &detector.orient_min_contrast);
