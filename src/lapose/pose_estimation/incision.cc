@@ -104,10 +104,9 @@ IncisionEstimator::Fit IncisionEstimator::FitPoint(int first, const Eigen::Vecto
     residuals(c);
     // Cauchy weights on a robust scale (floored at 0.2°): a wrong edge pair
     // gives an axis tens of degrees off, and must not drag the point. One
-    // scale per component: with one for both, the (weighted) across-plane
-    // part sets it, the tilts all look like outliers, and the fit slides
-    // along the ray the planes share toward the camera centre, which lies
-    // on every plane.
+    // scale per part, so that an observation's weight does not depend on
+    // plane_weight (one scale for both would be set by the weighted across
+    // part, and every tilt would count as an outlier).
     std::vector<double> across(n), within(n);
     for (int i = 0; i < n; ++i) across[i] = std::abs(res[i][0]), within[i] = res[i].tail<2>().norm();
     const double scale_across = std::max(1.4826 * MedianOf(across), 0.2 * kDeg * o_.plane_weight);
