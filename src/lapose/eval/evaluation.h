@@ -75,7 +75,12 @@ struct GeometryPipelineOptions {
   // Learned points, mean depth / orientation error: unseen-scope set off
   // 2.03 mm 2.24°, 3 px 1.72 mm 2.06°, 4 px 1.72 mm 2.05°, 6 px 2.06 mm
   // 2.17°; benchmark (900 frames) off 4.77 mm 3.03°, 3 px 2.44 mm 1.19°. The
-  // margin (0.5, 1, 2°) changed nothing measurable.
+  // margin (0.5, 1, 2°) changed nothing measurable. Re-measured with this
+  // version's edges (replicate medians of run means; benchmark): off 3.18 mm
+  // 2.39° (1.53 mm 1.47°); 1 px 1.89 mm 2.00° (1.62 mm 1.67°); 1.5 px 1.88 mm
+  // 1.92° (1.57 mm 1.59°); 2 px 1.90 mm 1.93° (1.51 mm 1.48°); 3 px 1.97 mm
+  // 2.02° (1.49 mm 1.47°); 5 px 2.29 mm 2.12° (1.48 mm 1.46°): 2 and 3 px
+  // trade within the runs' noise, and 3 stays.
   double mirror_asymmetry_px = 3.0;
   double mirror_prior_margin_deg = 1.0;
   // canny_chroma's second chance (AddBrightnessEdges, faint brightness
