@@ -459,9 +459,20 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
   out.segments_scored = static_cast<int>(segs[0].size() + segs[1].size());
   out.left = BestFit(segs[0], score[0], &out.left_score);
   out.right = BestFit(segs[1], score[1], &out.right_score);
+  // Signed distance from the points' line: left side negative, right positive.
+  auto offset = [&](const cv::Point2d& q) { return (q - s.line_point).dot(s.perp); };
+  // A pair (left tip, left base, right tip, right base) narrower than the
+  // width bound at either end.
+  auto too_narrow = [&](const cv::Point2d& lt, const cv::Point2d& lb, const cv::Point2d& rt, const cv::Point2d& rb) {
+    return std::min(offset(rt) - offset(lt), offset(rb) - offset(lb)) < min_width_px;
+  };
+  auto refuse_narrow = [&] {
+    out.reason = "no edge pair at least " + std::to_string(static_cast<int>(std::lround(min_width_px))) +
+                 " px wide (the narrowest the shaft can appear here)";
+    out.no_wide_pair = true;
+    return out;
+  };
   if (o_.pair_by_symmetry && out.left_score > 0 && out.right_score > 0) {
-    // Signed distance from the points' line: left side negative, right positive.
-    auto offset = [&](const cv::Point2d& q) { return (q - s.line_point).dot(s.perp); };
     std::vector<int> cand[2];
     const double best[2] = {out.left_score, out.right_score};
     // Candidates: distinct edges, i.e. the shifts whose best tilt scores a
@@ -490,9 +501,7 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
     std::vector<std::tuple<double, int, int>> pairs;
     for (int l : cand[0]) {
       for (int r : cand[1]) {
-        const double w_tip = offset(segs[1][r].tip) - offset(segs[0][l].tip);
-        const double w_base = offset(segs[1][r].base) - offset(segs[0][l].base);
-        if (std::min(w_tip, w_base) < min_width_px) continue;
+        if (too_narrow(segs[0][l].tip, segs[0][l].base, segs[1][r].tip, segs[1][r].base)) continue;
         const double asym = std::abs(offset(segs[0][l].tip) + offset(segs[1][r].tip)) +
                             std::abs(offset(segs[0][l].base) + offset(segs[1][r].base));
         const double cost = asym + o_.pair_score_weight_px * ((1 - score[0][l] / best[0]) + (1 - score[1][r] / best[1]));
@@ -524,10 +533,7 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
       // Every candidate pair is narrower than the shaft can appear: the edges
       // found are the specular stripe's (or clutter on the shaft), and the
       // sides' own best lines would be a pair the width bound just ruled out.
-      out.reason = "no edge pair at least " + std::to_string(static_cast<int>(std::lround(min_width_px))) +
-                   " px wide (the narrowest the shaft can appear here)";
-      out.no_wide_pair = true;
-      return out;
+      return refuse_narrow();
     }
     // Runners-up, for a caller that can check pairs against more evidence.
     std::sort(pairs.begin(), pairs.end());
@@ -547,20 +553,12 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
       out.mirrored_side = left_weak ? 0 : 1;
     }
   }
-  if (min_width_px > 0 && out.left_score > 0 && out.right_score > 0) {
-    // The width bound holds for whatever pair comes out, not only for the
-    // pairing's candidates: without candidates on one side the sides' own
-    // best lines are used, and they can be the specular stripe's two edges.
-    auto offset = [&](const cv::Point2d& q) { return (q - s.line_point).dot(s.perp); };
-    const double w_tip = offset(out.right.tip_px) - offset(out.left.tip_px);
-    const double w_base = offset(out.right.base_px) - offset(out.left.base_px);
-    if (std::min(w_tip, w_base) < min_width_px) {
-      out.reason = "no edge pair at least " + std::to_string(static_cast<int>(std::lround(min_width_px))) +
-                   " px wide (the narrowest the shaft can appear here)";
-      out.no_wide_pair = true;
-      return out;
-    }
-  }
+  // The width bound holds for whatever pair comes out, not only for the
+  // pairing's candidates: the mirror rule, or the sides' own best lines when
+  // a side has no candidates, can make the specular stripe's pair.
+  if (min_width_px > 0 && out.left_score > 0 && out.right_score > 0 &&
+      too_narrow(out.left.tip_px, out.left.base_px, out.right.tip_px, out.right.base_px))
+    return refuse_narrow();
   if (out.left_score < o_.min_score || out.right_score < o_.min_score) {
     out.reason = "no edge pair found (best segment scores " + std::to_string(out.left_score) + ", " +
                  std::to_string(out.right_score) + ")";

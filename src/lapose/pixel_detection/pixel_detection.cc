@@ -216,19 +216,19 @@ class HeatmapDetector final : public PixelDetector {
       p.present = p.px.x >= -0.5 && p.px.y >= -0.5 && p.px.x <= bgr.cols - 0.5 && p.px.y <= bgr.rows - 0.5;
       return p;
     };
-    const double separation_cells = o_.min_instrument_separation_px * s / stride_;
-    auto peaks = [&](int k) {
+    // Heatmap k's peaks at least separation_px apart, in frame px (may hold
+    // peaks outside the frame: present = false).
+    auto peaks = [&](int k, double separation_px, int max_peaks) {
       cv::Mat map(oh, ow, CV_32F, const_cast<float*>(heat->ptr<float>(0, k)));
-      std::vector<ShaftPoint> found;
-      // One more candidate than instruments: a heatmap can also peak twice
-      // along one shaft (points 2-5 are ambiguous along the axis).
-      for (const ShaftPoint& p :
-           DecodeHeatmapPeaks(map, radius_, threshold_, separation_cells, o_.max_instruments > 1 ? o_.max_instruments + 1 : 1))
-        found.push_back(to_frame(p));
-      return found;  // may hold peaks outside the frame (present = false)
+      std::vector<ShaftPoint> found = DecodeHeatmapPeaks(map, radius_, threshold_, separation_px * s / stride_, max_peaks);
+      for (ShaftPoint& p : found) p = to_frame(p);
+      return found;
     };
     std::array<std::vector<ShaftPoint>, 5> cand;
-    for (int k = 0; k < 5; ++k) cand[k] = peaks(k);
+    // One more candidate than instruments: a heatmap can also peak twice
+    // along one shaft (points 2-5 are ambiguous along the axis).
+    for (int k = 0; k < 5; ++k)
+      cand[k] = peaks(k, o_.min_instrument_separation_px, o_.max_instruments > 1 ? o_.max_instruments + 1 : 1);
     if (o_.tip_runner_up_margin_logit > 0 && o_.max_instruments > 1 && !cand[0].empty() && cand[0][0].present) {
       // Point 1 beyond the head (DetectorOptions::tip_runner_up_margin_logit):
       // the tip heatmap's peaks at least 40 px apart (the instruments'
@@ -238,9 +238,7 @@ class HeatmapDetector final : public PixelDetector {
       for (int k = 4; k >= 1 && !far; --k)
         if (!cand[k].empty() && cand[k][0].present) far = &cand[k][0];
       if (far) {
-        cv::Mat map(oh, ow, CV_32F, const_cast<float*>(heat->ptr<float>(0, 0)));
-        std::vector<ShaftPoint> near_peaks = DecodeHeatmapPeaks(map, radius_, threshold_, 40.0 * s / stride_, 4);
-        for (ShaftPoint& q : near_peaks) q = to_frame(q);
+        const std::vector<ShaftPoint> near_peaks = peaks(0, 40.0, 4);
         const size_t j = TipPeakOnTheShaft(near_peaks, far->px, o_.tip_runner_up_margin_logit);
         if (j > 0) cand[0].insert(cand[0].begin(), near_peaks[j]);  // the old best stays a candidate, on this shaft's line
       }

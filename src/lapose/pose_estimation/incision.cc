@@ -113,14 +113,16 @@ IncisionEstimator::Fit IncisionEstimator::FitPoint(int first, const Eigen::Vecto
     const double scale_within = std::max(1.4826 * MedianOf(within), 0.2 * kDeg);
     H.setZero();
     Eigen::Vector3d g = Eigen::Vector3d::Zero();
+    // d unit(C) / dC: the across part's derivative, the same for every pose.
+    const Eigen::Vector3d c_unit = c.normalized();
+    const Eigen::Matrix3d d_c_unit = (Eigen::Matrix3d::Identity() - c_unit * c_unit.transpose()) / c.norm();
     for (int i = 0; i < n; ++i) {
       const Eigen::Vector3d d = c - obs_[first + i].tip;
       const double len = d.norm();
       if (len < 1e-6) continue;
       const Eigen::Vector3d u = d / len;
       Eigen::Matrix3d J = basis[i] * (Eigen::Matrix3d::Identity() - u * u.transpose()) / len;
-      const Eigen::Vector3d c_unit = c.normalized();
-      J.row(0) = o_.plane_weight * basis[i].row(0) * (Eigen::Matrix3d::Identity() - c_unit * c_unit.transpose()) / c.norm();
+      J.row(0) = o_.plane_weight * basis[i].row(0) * d_c_unit;
       const double za = res[i][0] / (2.385 * scale_across), zw = res[i].tail<2>().norm() / (2.385 * scale_within);
       weights[i] = 1.0 / (1.0 + za * za + zw * zw);
       H += weights[i] * J.transpose() * J;
