@@ -246,6 +246,10 @@ int RunEval(int argc, char** argv) {
                  "canny_chroma: also add faint brightness edges and search again when the pair's midline strays "
                  "this far from the points' line (px; 0: only when no pair is found)")
       ->capture_default_str();
+  app.add_option("--ramp-foot-min-rise", p.edges.ramp_foot_min_rise,
+                 "move a side that lies on its shadow's soft border to the border's foot when the profile falls "
+                 "this much inward (grey levels; 0: off)")
+      ->capture_default_str();
   app.add_option("--mirror-prior-margin-deg", p.mirror_prior_margin_deg,
                  "a mirrored pair must point at the incision better by this much (deg)")
       ->capture_default_str();
@@ -283,6 +287,7 @@ int RunEval(int argc, char** argv) {
   if (paper_edges) {
     p.edges.pair_by_symmetry = false;
     p.edges.weak_side_ratio = 0;
+    p.edges.ramp_foot_min_rise = 0;
     p.edges.polarity_filter = false;
   }
   p.contour.roi_margin_px = std::max(p.contour.roi_margin_px, p.edges.lambda_shift_px + 15);

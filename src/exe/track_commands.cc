@@ -172,6 +172,7 @@ TrackerOptions PaperTrackerOptions() {
   o.geometry.edges.pair_by_symmetry = false;
   o.geometry.edges.weak_side_ratio = 0;
   o.geometry.edges.subpixel_refine = false;
+  o.geometry.edges.ramp_foot_min_rise = 0;
   o.geometry.edges.polarity_filter = false;
   o.geometry.choose_pair_by_points = false;
   return o;

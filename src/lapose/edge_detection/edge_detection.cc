@@ -299,6 +299,12 @@ void EdgeSearchOptions::Check() const {
     throw InputError("edges: the search grid is too fine (over 2000 steps)");
   if (!(refine_band_px > 0.5 && refine_band_px < 20 && refine_band_mirrored_px > 0.5 && refine_band_mirrored_px < 20))
     throw InputError("edges.refine_band_px and refine_band_mirrored_px must be in (0.5, 20)");
+  if (!(ramp_foot_min_rise >= 0 && ramp_foot_min_inward_px >= 1 && ramp_foot_max_inward_px > ramp_foot_min_inward_px &&
+        ramp_foot_max_inward_px <= 40 && ramp_foot_offset_px >= 0 && ramp_foot_offset_px < ramp_foot_min_inward_px &&
+        ramp_foot_min_centring_px >= 0))
+    throw InputError(
+        "edges.ramp_foot_*: need min_rise >= 0 (grey levels; 0: off), 1 <= min_inward_px < max_inward_px <= 40, "
+        "0 <= offset_px < min_inward_px and min_centring_px >= 0 (px)");
   if (!(refine_gamma >= 1 && refine_gamma <= 3))
     throw InputError("edges.refine_gamma must be in [1, 3] (1: grey levels as they are; 2.2: sRGB video)");
   if (!(refine_min_relative_step > 0 && refine_min_relative_step <= 1))
@@ -570,6 +576,108 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
   }
   out.ok = true;
   return out;
+}
+
+void EdgeDetector::ShiftOffShadowRamps(const cv::Mat& grey, const std::vector<cv::Point2d>& points,
+                                       double min_width_px, EdgeSearchResult* result) const {
+  EdgeSearchResult& out = *result;
+  if (!out.ok || o_.ramp_foot_min_rise <= 0 || grey.empty() || points.size() < 2) return;
+  cv::Point2d p0, d;
+  PointsLine(points, &p0, &d);
+  const cv::Point2d perp(-d.y, d.x);
+  auto offset = [&](const cv::Point2d& q) { return (q - p0).dot(perp); };
+  // The pair's midline, at its middle, off the points' line (signed px; the
+  // ends' mean, so a midline that crosses the points' line still counts).
+  auto centring_px = [&](const ImageSegment& l, const ImageSegment& r) {
+    return 0.25 * (offset(l.tip_px) + offset(l.base_px) + offset(r.tip_px) + offset(r.base_px));
+  };
+  for (int side = 0; side < 2; ++side) {
+    if (side == out.mirrored_side) continue;
+    ImageSegment& seg = side == 0 ? out.left : out.right;
+    const ImageSegment& other = side == 0 ? out.right : out.left;
+    const double foot_px = -RampFootShiftPx(grey, seg, other);
+    if (!(foot_px > 0)) continue;
+    const cv::Point2d u = (seg.base_px - seg.tip_px) * (1.0 / cv::norm(seg.base_px - seg.tip_px));
+    cv::Point2d n(-u.y, u.x);
+    if (n.dot(0.5 * (other.tip_px + other.base_px - seg.tip_px - seg.base_px)) < 0) n = -n;  // inward
+    // Moving this side inward by m moves the midline by m/2 (·cos of the
+    // lines' small angle): it must move toward the points' line, and by no
+    // more than centres the pair — the points' line caps the ramp's foot,
+    // which is only good to ±2 px.
+    const double centring = centring_px(out.left, out.right);
+    const double toward = -n.dot(perp) * (centring > 0 ? 1 : -1);  // > 0: the move reduces |centring|
+    if (toward < 0.5) continue;
+    const double move_px = std::min(foot_px, 2 * std::abs(centring) / toward);
+    if (move_px < 2 * o_.ramp_foot_min_centring_px) continue;
+    const ImageSegment moved{seg.tip_px + move_px * n, seg.base_px + move_px * n};
+    const ImageSegment& l = side == 0 ? moved : out.left;
+    const ImageSegment& r = side == 0 ? out.right : moved;
+    if (min_width_px > 0 &&
+        std::min(offset(r.tip_px) - offset(l.tip_px), offset(r.base_px) - offset(l.base_px)) < min_width_px)
+      continue;
+    seg = moved;
+    out.ramp_shift_px[side] = move_px;
+  }
+}
+
+double EdgeDetector::RampFootShiftPx(const cv::Mat& grey, const ImageSegment& seg, const ImageSegment& other) const {
+  // Written by hand: no library locates a shadow's ramp across a line.
+  const double len = cv::norm(seg.base_px - seg.tip_px);
+  if (!(len > 12)) return std::nan("");
+  const cv::Point2d u = (seg.base_px - seg.tip_px) * (1.0 / len);
+  cv::Point2d inward(-u.y, u.x);
+  const cv::Point2d to_other = 0.5 * (other.tip_px + other.base_px) - 0.5 * (seg.tip_px + seg.base_px);
+  if (to_other.dot(inward) < 0) inward = -inward;
+  const double width_px = std::abs(to_other.dot(inward));
+  const int depth = static_cast<int>(std::min(o_.ramp_foot_max_inward_px, 0.3 * width_px));
+  if (depth < o_.ramp_foot_min_inward_px + 1) return std::nan("");
+  // Profiles every 3 px along the line, 1 px steps from the line (index 0)
+  // inward to `depth`.
+  const int n_across = depth + 1;
+  std::vector<float> prof;
+  int n_along = 0;
+  for (double a = 6; a < len - 6; a += 3) {
+    const cv::Point2d c = seg.tip_px + a * u;
+    const cv::Point2d far = c + depth * inward;
+    if (std::min(c.x, far.x) < 1 || std::min(c.y, far.y) < 1 || std::max(c.x, far.x) >= grey.cols - 2 ||
+        std::max(c.y, far.y) >= grey.rows - 2)
+      continue;
+    for (int k = 0; k < n_across; ++k) prof.push_back(SampleGrey(grey, c + k * inward));
+    ++n_along;
+  }
+  if (n_along < 6) return std::nan("");
+  // Each profile averaged with its 3 neighbours on either side (21 px along
+  // the line): the grey levels of a dark shadow are within a few levels of
+  // the noise.
+  constexpr int kHalfWindow = 3;
+  constexpr float kMaxJumpFraction = 0.5f;  // of the fall, in one 1-px step
+  constexpr float kNoiseLevels = 3.0f;      // a rise inward by more: not a ramp
+  std::vector<float> mean(n_across);
+  std::vector<double> foot;
+  for (int i = 0; i < n_along; ++i) {
+    const int i0 = std::max(0, i - kHalfWindow), i1 = std::min(n_along - 1, i + kHalfWindow);
+    std::fill(mean.begin(), mean.end(), 0.0f);
+    for (int j = i0; j <= i1; ++j)
+      for (int k = 0; k < n_across; ++k) mean[k] += prof[j * n_across + k];
+    for (float& m : mean) m /= static_cast<float>(i1 - i0 + 1);
+    // The minimum, the deepest first (the innermost of equals).
+    int v = 0;
+    for (int k = 1; k < n_across; ++k)
+      if (mean[k] <= mean[v]) v = k;
+    if (v < o_.ramp_foot_min_inward_px) continue;
+    const float fall = mean[0] - mean[v];
+    if (fall < o_.ramp_foot_min_rise) continue;
+    bool ramp = true;
+    for (int k = 0; k < v && ramp; ++k) {
+      const float step = mean[k] - mean[k + 1];  // > 0: falling inward
+      ramp = step <= kMaxJumpFraction * fall && step >= -kNoiseLevels;
+    }
+    if (ramp) foot.push_back(v - o_.ramp_foot_offset_px);
+  }
+  // A quarter of the side: a shadow's band often covers part of a side only.
+  if (foot.size() < 6 || 4 * foot.size() < static_cast<size_t>(n_along)) return std::nan("");
+  std::nth_element(foot.begin(), foot.begin() + foot.size() / 2, foot.end());
+  return -foot[foot.size() / 2];
 }
 
 void EdgeDetector::Refine(const cv::Mat& grey, ImageSegment* left_seg, ImageSegment* right_seg, int mirrored_side,

@@ -95,6 +95,27 @@ struct EdgeSearchOptions {
   // point moves toward the darker side (benchmark: the shaft came out
   // 0.35 px too narrow, about 1 % in depth).
   double refine_gamma = 2.2;
+  // Beyond the paper: a side that lies on its own soft shadow's border. With
+  // the light beside the scope, the shaft's shadow shows as a dark band
+  // along one side whose outer border is a ramp several px wide, and the
+  // refinement's steepest step lands on that ramp, outside the shaft (the
+  // pair too wide: depth errors of 5-15 mm). Across such a side, walking
+  // inward from the line, the grey profile falls gradually (no single
+  // 1-px step holding half the fall) by at least ramp_foot_min_rise grey
+  // levels to a minimum at least ramp_foot_min_inward_px inside the line;
+  // the shaft's true side lies ramp_foot_offset_px outward of that minimum
+  // (the dark rim or the umbra's start; measured on the replicate test
+  // sets: 2-4 px). Where a quarter of the side shows that, the side moves
+  // parallel to itself by the median of those positions — only when that
+  // centres the pair on the points' line by ramp_foot_min_centring_px or
+  // more (the points lie on the axis; a true side left alone), and never
+  // below the width bound. A sharp side has its minimum within 1-3 px of
+  // the line and stays. 0 disables.
+  double ramp_foot_min_rise = 15.0;          // grey levels
+  double ramp_foot_min_inward_px = 4.5;      // px
+  double ramp_foot_max_inward_px = 16.0;     // px, and at most 0.3 × the pair's width
+  double ramp_foot_offset_px = 3.0;          // px
+  double ramp_foot_min_centring_px = 0.3;    // px
   void Check() const;
 };
 
@@ -105,6 +126,8 @@ struct EdgeSearchResult {
   double left_score = 0, right_score = 0;
   int segments_scored = 0;
   int mirrored_side = -1;  // 0 left, 1 right: that side came from the mirror rule
+  // How far each side was moved inward off a shadow's ramp (px, ramp_foot_*; 0: not moved).
+  double ramp_shift_px[2] = {0, 0};
   // Not ok because every candidate pair was narrower than min_width_px.
   bool no_wide_pair = false;
   // With pairing: the next-best pairs (left, right), best first.
@@ -134,9 +157,20 @@ class EdgeDetector {
   std::vector<std::pair<ImageSegment, ImageSegment>> MirrorPairs(
       const std::vector<std::pair<ImageSegment, ImageSegment>>& pairs, const std::vector<cv::Point2d>& points,
       const cv::Mat& grey) const;
+  // Moves a side that lies on its own shadow's ramp inward to the ramp's
+  // foot, capped where the pair's midline reaches the points' line, and only
+  // when that brings the midline toward it (ramp_foot_*); never below
+  // `min_width_px`. Sets result->ramp_shift_px. Called by the pipeline after
+  // its choice among searches (a side on the wrong edge altogether is the
+  // second chance's to fix, not this).
+  void ShiftOffShadowRamps(const cv::Mat& grey, const std::vector<cv::Point2d>& points, double min_width_px,
+                           EdgeSearchResult* result) const;
   const EdgeSearchOptions& options() const { return o_; }
 
  private:
+  // How far `seg` should move inward off a shadow's ramp (px, <= 0; NaN:
+  // no ramp there); `other` is the pair's other side (ramp_foot_*).
+  double RampFootShiftPx(const cv::Mat& grey, const ImageSegment& seg, const ImageSegment& other) const;
   // The sub-pixel refinement of a pair's lines against `grey` (both sides,
   // or `only_side` 0 left / 1 right); `mirrored_side` gets the wider band.
   void Refine(const cv::Mat& grey, ImageSegment* left, ImageSegment* right, int mirrored_side, int only_side = -1) const;

@@ -260,6 +260,93 @@ TEST(EdgeDetection, TheWidthFloorHoldsAfterTheMirrorRule) {
   EXPECT_NEAR(LineDistance({400, 190}, unmirrored.left) + LineDistance({400, 235}, unmirrored.right), 0, 1.5);
 }
 
+// A dark shaft whose left side lies next to its own soft shadow, a ramp
+// 12 px wide up to the lit background; its right side is a sharp step. The
+// shaft is Lambertian under the scope's light (brightness ∝ the cosine of
+// the surface's angle: darkest at its rims), as the generator renders it.
+struct ShadowedShaft {
+  cv::Mat grey;
+  ImageSegment left, right;
+  std::vector<cv::Point2d> points;
+};
+
+ShadowedShaft MakeShadowedShaft(uint64_t seed) {
+  Rng rng(seed);
+  ShadowedShaft s;
+  const cv::Size size(480, 480);
+  const double ang = 80.0 * M_PI / 180;  // tip at the bottom, shaft toward the top right
+  const cv::Point2d u(std::cos(ang), -std::sin(ang)), tip(230, 440);
+  const cv::Point2d left_normal(u.y, -u.x);  // viewer's left of tip -> base
+  const double half_width_px = 30, length_px = 400;
+  cv::Mat f(size, CV_32F);
+  for (int y = 0; y < size.height; ++y)
+    for (int x = 0; x < size.width; ++x) {
+      const double across = (cv::Point2d(x, y) - tip).dot(left_normal);  // + toward the left side
+      const double inside = std::abs(across) / half_width_px;
+      double v;
+      if (inside <= 1)
+        v = 12 + 55 * std::sqrt(1 - inside * inside);
+      else if (across < 0)
+        v = 150;  // right: sharp
+      else
+        v = std::min(150.0, 35 + (across - half_width_px) * (150.0 - 35) / 12);
+      f.at<float>(y, x) = static_cast<float>(v + 2.0 * rng.Normal());
+    }
+  cv::GaussianBlur(f, f, cv::Size(0, 0), 1.2);  // the scope's blur
+  f.convertTo(s.grey, CV_8U);
+  s.left = {tip + half_width_px * left_normal, tip + length_px * u + half_width_px * left_normal};
+  s.right = {tip - half_width_px * left_normal, tip + length_px * u - half_width_px * left_normal};
+  for (int k = 0; k < 5; ++k) s.points.push_back(tip + (k * 80.0) * u);
+  return s;
+}
+
+TEST(EdgeDetection, ASideOnItsShadowsRampMovesToTheShaft) {
+  const ShadowedShaft s = MakeShadowedShaft(5);
+  const cv::Point2d left_normal = (s.left.tip_px - s.right.tip_px) * (1.0 / 60);
+  EdgeSearchResult found;
+  found.ok = true;
+  // The refinement's steepest step in linear light: high on the ramp.
+  found.left = {s.left.tip_px + 13.0 * left_normal, s.left.base_px + 13.0 * left_normal};
+  found.right = s.right;
+  const EdgeDetector detector{EdgeSearchOptions{}};
+  detector.ShiftOffShadowRamps(s.grey, s.points, 0.0, &found);
+  EXPECT_GT(found.ramp_shift_px[0], 8.0);
+  EXPECT_EQ(found.ramp_shift_px[1], 0.0);
+  // The foot is ramp_foot_offset_px from the darkest column, whole pixels:
+  // good to about 2 px (here 13 px off before).
+  EXPECT_LT(LineDistance(found.left.tip_px, s.left), 2.5);
+  EXPECT_LT(LineDistance(found.left.base_px, s.left), 2.5);
+  EXPECT_EQ(found.right.tip_px, s.right.tip_px);
+
+  // The true pair stays: the sharp side has no ramp, the shadowed side's
+  // minimum is the line itself.
+  EdgeSearchResult truth;
+  truth.ok = true;
+  truth.left = s.left;
+  truth.right = s.right;
+  detector.ShiftOffShadowRamps(s.grey, s.points, 0.0, &truth);
+  EXPECT_EQ(truth.ramp_shift_px[0], 0.0);
+  EXPECT_EQ(truth.ramp_shift_px[1], 0.0);
+
+  // Points that say the wide pair is centred: nothing moves (the points'
+  // line judges, the ramp alone does not).
+  std::vector<cv::Point2d> centred = s.points;
+  for (auto& p : centred) p += 6.5 * left_normal;
+  EdgeSearchResult judged = found;
+  judged.left = {s.left.tip_px + 13.0 * left_normal, s.left.base_px + 13.0 * left_normal};
+  judged.ramp_shift_px[0] = 0;
+  detector.ShiftOffShadowRamps(s.grey, centred, 0.0, &judged);
+  EXPECT_EQ(judged.ramp_shift_px[0], 0.0);
+
+  // Off: nothing moves.
+  EdgeSearchOptions off;
+  off.ramp_foot_min_rise = 0;
+  EdgeSearchResult unmoved = judged;
+  EdgeDetector(off).ShiftOffShadowRamps(s.grey, s.points, 0.0, &unmoved);
+  EXPECT_EQ(unmoved.ramp_shift_px[0], 0.0);
+  EXPECT_EQ(unmoved.left.tip_px, judged.left.tip_px);
+}
+
 TEST(EdgeDetection, NoEdgesOrNoPointsMeansNoLines) {
   cv::Mat blank(200, 200, CV_8U, cv::Scalar(0));
   EdgeSearchOptions o;

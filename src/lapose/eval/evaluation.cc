@@ -108,6 +108,7 @@ void GeometryPipelineOptions::ApplyContourDefaults() {
   edges.pair_by_symmetry = false;
   edges.weak_side_ratio = 0;
   edges.subpixel_refine = false;
+  edges.ramp_foot_min_rise = 0;  // a mask outline has no shadow
   mirror_retry_residual_px = 0;  // a mask outline has both sides
   // ... and its lines are precise: fused with the points as 1 px lines, the
   // benchmark's orientation error rose from 0.58° to 1.0°; as 0.2 px lines it
@@ -217,6 +218,9 @@ bool GeometryEdgeStage(const GeometryPipelineOptions& o, GeometryWork* w) {
     if (retry.ok && midline_offset(retry) < midline_offset(r.edges)) r.edges = std::move(retry);
     else if (!r.edges.ok) r.edges = std::move(retry);  // keeps the retry's reason
   }
+  // A side left on its shadow's ramp: after the choice above, which compares
+  // the searches' own pairs.
+  edge_detector.ShiftOffShadowRamps(w->grey, points, min_width_px, &r.edges);
   r.edges_ms = Ms(t1, Clock::now());
   if (!r.edges.ok) {
     r.failed_stage = "edges";

@@ -101,7 +101,8 @@ Json TrackerOptions::ToJson() const {
                      {"lambda_shift_px", geometry.edges.lambda_shift_px},
                      {"lambda_shift_step_px", geometry.edges.lambda_shift_step_px},
                      {"subpixel_refine", geometry.edges.subpixel_refine},
-                     {"refine_gamma", geometry.edges.refine_gamma}}},
+                     {"refine_gamma", geometry.edges.refine_gamma},
+                     {"ramp_foot_min_rise", geometry.edges.ramp_foot_min_rise}}},
           {"max_point_residual_px", geometry.max_point_residual_px},
           {"mirror_retry_residual_px", geometry.mirror_retry_residual_px},
           {"fuse_points_sigma_px", geometry.fuse_points_sigma_px},
@@ -167,6 +168,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
     g.Get("lambda_shift_step_px", &geometry.edges.lambda_shift_step_px);
     g.Get("subpixel_refine", &geometry.edges.subpixel_refine);
     g.Get("refine_gamma", &geometry.edges.refine_gamma);
+    g.Get("ramp_foot_min_rise", &geometry.edges.ramp_foot_min_rise);
     g.Finish();
   });
   f.Get("max_point_residual_px", &geometry.max_point_residual_px);
