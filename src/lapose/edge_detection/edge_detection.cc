@@ -595,11 +595,24 @@ void EdgeDetector::ShiftOffShadowRamps(const cv::Mat& grey, const std::vector<cv
     if (side == out.mirrored_side) continue;
     ImageSegment& seg = side == 0 ? out.left : out.right;
     const ImageSegment& other = side == 0 ? out.right : out.left;
-    const double foot_px = -RampFootShiftPx(grey, seg, other);
-    if (!(foot_px > 0)) continue;
+    std::vector<cv::Point2d> at;
+    std::vector<double> feet_px;
+    const int found = RampFeet(grey, seg, other, &at, &feet_px);
+    // A quarter of the side: a shadow's band often covers part of a side only.
+    if (found < 6 || 4 * found < static_cast<int>(at.size())) continue;
     const cv::Point2d u = (seg.base_px - seg.tip_px) * (1.0 / cv::norm(seg.base_px - seg.tip_px));
     cv::Point2d n(-u.y, u.x);
     if (n.dot(0.5 * (other.tip_px + other.base_px - seg.tip_px - seg.base_px)) < 0) n = -n;  // inward
+    // Parallel, by the median foot. (A line through the feet where found
+    // and through the line itself elsewhere, for a shadow along part of the
+    // side, tilted too freely: replicate depth 1.74 -> 2.03 mm, orientation
+    // 2.01° -> 1.81°.)
+    std::vector<double> fired;
+    for (double f : feet_px)
+      if (!std::isnan(f)) fired.push_back(f);
+    std::nth_element(fired.begin(), fired.begin() + fired.size() / 2, fired.end());
+    const double foot_px = fired[fired.size() / 2];
+    if (!(foot_px > 0)) continue;
     // Moving this side inward by m moves the midline by m/2 (·cos of the
     // lines' small angle): it must move toward the points' line, and by no
     // more than centres the pair — the points' line caps the ramp's foot,
@@ -620,17 +633,20 @@ void EdgeDetector::ShiftOffShadowRamps(const cv::Mat& grey, const std::vector<cv
   }
 }
 
-double EdgeDetector::RampFootShiftPx(const cv::Mat& grey, const ImageSegment& seg, const ImageSegment& other) const {
+int EdgeDetector::RampFeet(const cv::Mat& grey, const ImageSegment& seg, const ImageSegment& other,
+                           std::vector<cv::Point2d>* at, std::vector<double>* feet_px) const {
   // Written by hand: no library locates a shadow's ramp across a line.
   const double len = cv::norm(seg.base_px - seg.tip_px);
-  if (!(len > 12)) return std::nan("");
+  at->clear();
+  feet_px->clear();
+  if (!(len > 12)) return 0;
   const cv::Point2d u = (seg.base_px - seg.tip_px) * (1.0 / len);
   cv::Point2d inward(-u.y, u.x);
   const cv::Point2d to_other = 0.5 * (other.tip_px + other.base_px) - 0.5 * (seg.tip_px + seg.base_px);
   if (to_other.dot(inward) < 0) inward = -inward;
   const double width_px = std::abs(to_other.dot(inward));
   const int depth = static_cast<int>(std::min(o_.ramp_foot_max_inward_px, 0.3 * width_px));
-  if (depth < o_.ramp_foot_min_inward_px + 1) return std::nan("");
+  if (depth < o_.ramp_foot_min_inward_px + 1) return 0;
   // Profiles every 3 px along the line, 1 px steps from the line (index 0)
   // inward to `depth`.
   const int n_across = depth + 1;
@@ -643,9 +659,10 @@ double EdgeDetector::RampFootShiftPx(const cv::Mat& grey, const ImageSegment& se
         std::max(c.y, far.y) >= grey.rows - 2)
       continue;
     for (int k = 0; k < n_across; ++k) prof.push_back(SampleGrey(grey, c + k * inward));
+    at->push_back(c);
     ++n_along;
   }
-  if (n_along < 6) return std::nan("");
+  if (n_along < 6) return 0;
   // Each profile averaged with its 3 neighbours on either side (21 px along
   // the line): the grey levels of a dark shadow are within a few levels of
   // the noise.
@@ -653,7 +670,8 @@ double EdgeDetector::RampFootShiftPx(const cv::Mat& grey, const ImageSegment& se
   constexpr float kMaxJumpFraction = 0.5f;  // of the fall, in one 1-px step
   constexpr float kNoiseLevels = 3.0f;      // a rise inward by more: not a ramp
   std::vector<float> mean(n_across);
-  std::vector<double> foot;
+  int found = 0;
+  feet_px->assign(n_along, std::nan(""));
   for (int i = 0; i < n_along; ++i) {
     const int i0 = std::max(0, i - kHalfWindow), i1 = std::min(n_along - 1, i + kHalfWindow);
     std::fill(mean.begin(), mean.end(), 0.0f);
@@ -672,12 +690,12 @@ double EdgeDetector::RampFootShiftPx(const cv::Mat& grey, const ImageSegment& se
       const float step = mean[k] - mean[k + 1];  // > 0: falling inward
       ramp = step <= kMaxJumpFraction * fall && step >= -kNoiseLevels;
     }
-    if (ramp) foot.push_back(v - o_.ramp_foot_offset_px);
+    if (ramp) {
+      (*feet_px)[i] = v - o_.ramp_foot_offset_px;
+      ++found;
+    }
   }
-  // A quarter of the side: a shadow's band often covers part of a side only.
-  if (foot.size() < 6 || 4 * foot.size() < static_cast<size_t>(n_along)) return std::nan("");
-  std::nth_element(foot.begin(), foot.begin() + foot.size() / 2, foot.end());
-  return -foot[foot.size() / 2];
+  return found;
 }
 
 void EdgeDetector::Refine(const cv::Mat& grey, ImageSegment* left_seg, ImageSegment* right_seg, int mirrored_side,

@@ -168,9 +168,12 @@ class EdgeDetector {
   const EdgeSearchOptions& options() const { return o_; }
 
  private:
-  // How far `seg` should move inward off a shadow's ramp (px, <= 0; NaN:
-  // no ramp there); `other` is the pair's other side (ramp_foot_*).
-  double RampFootShiftPx(const cv::Mat& grey, const ImageSegment& seg, const ImageSegment& other) const;
+  // Where `seg` lies on a shadow's ramp (ramp_foot_*; `other` is the pair's
+  // other side): the points along it every 3 px (*at) and, for each, how far
+  // inward the ramp's foot lies (px; NaN: no ramp there). Returns how many
+  // have a foot.
+  int RampFeet(const cv::Mat& grey, const ImageSegment& seg, const ImageSegment& other, std::vector<cv::Point2d>* at,
+               std::vector<double>* feet_px) const;
   // The sub-pixel refinement of a pair's lines against `grey` (both sides,
   // or `only_side` 0 left / 1 right); `mirrored_side` gets the wider band.
   void Refine(const cv::Mat& grey, ImageSegment* left, ImageSegment* right, int mirrored_side, int only_side = -1) const;
