@@ -235,6 +235,10 @@ int RunEval(int argc, char** argv) {
                  "weight of each pose's residual across its image line's plane against its tilt within it, in the "
                  "incision fit (1: every direction alike)")
       ->capture_default_str();
+  app.add_option("--incision-tilt-exponent", p.incision.tilt_distance_exponent,
+                 "in the incision fit, each pose's tilt residual as angle x (distance to the incision / 150 mm)^this "
+                 "(0: angles, biased away from the camera; 1: distances, biased toward the tips)")
+      ->capture_default_str();
   app.add_option("--incision-max-sigma-deg", p.incision.max_direction_sigma_deg,
                  "no incision prior while the direction it gives is more uncertain than this (deg)")
       ->capture_default_str();

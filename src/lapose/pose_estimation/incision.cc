@@ -30,6 +30,8 @@ void IncisionOptions::Check() const {
   if (!(reset_angle_deg > 0)) throw InputError("incision.reset_angle_deg must be > 0 (deg)");
   if (!(reset_consistency_deg > 0)) throw InputError("incision.reset_consistency_deg must be > 0 (deg)");
   if (!(plane_weight > 0)) throw InputError("incision.plane_weight must be > 0 (1: every direction alike)");
+  if (!(tilt_distance_exponent >= 0 && tilt_distance_exponent <= 1))
+    throw InputError("incision.tilt_distance_exponent must be in [0, 1] (0: angles, 1: distances)");
 }
 
 IncisionEstimator::IncisionEstimator(const IncisionOptions& options) : o_(options) { o_.Check(); }
@@ -78,7 +80,14 @@ IncisionEstimator::Fit IncisionEstimator::FitPoint(int first, const Eigen::Vecto
   // plane (the tilt toward the camera, from the edges' convergence: degrees
   // off): the angle between the axis and tip -> C. The across part is
   // weighted by o_.plane_weight, so the noisy tilts place the incision only
-  // along the ray that the planes share.
+  // along the ray that the planes share. The within part is scaled by
+  // (|C - tip| / kTiltReferenceMm)^tilt_distance_exponent, which weighs the
+  // far observations' tilts up: the measured tilts lean away from the camera
+  // (the edge pair a little too narrow toward the handle on a shadowed
+  // side), which places C too far along that ray when the tilts count as
+  // angles alone (six of seven runs: +1.5 to +16 mm along it, < 1.1 mm
+  // across); on unbiased tilts the exponent errs inward instead
+  // (IncisionOptions::tilt_distance_exponent, tests).
   std::vector<Eigen::Matrix3d> basis(n);
   for (int i = 0; i < n; ++i) {
     const Observation& ob = obs_[first + i];
@@ -92,10 +101,14 @@ IncisionEstimator::Fit IncisionEstimator::FitPoint(int first, const Eigen::Vecto
   std::vector<Eigen::Vector3d> res(n);
   std::vector<double> norms(n), weights(n);
   Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
+  constexpr double kTiltReferenceMm = 150;  // keeps the within part's scale near an angle's
+  const double p = o_.tilt_distance_exponent;
   auto residuals = [&](const Eigen::Vector3d& at) {
     for (int i = 0; i < n; ++i) {
-      res[i] = basis[i] * ((at - obs_[first + i].tip).normalized() - obs_[first + i].axis);
+      const Eigen::Vector3d d = at - obs_[first + i].tip;
+      res[i] = basis[i] * (d.normalized() - obs_[first + i].axis);
       res[i][0] = o_.plane_weight * basis[i].row(0).dot(at.normalized());
+      if (p > 0) res[i].tail<2>() *= std::pow(d.norm() / kTiltReferenceMm, p);
       norms[i] = res[i].norm();
     }
   };
@@ -123,6 +136,12 @@ IncisionEstimator::Fit IncisionEstimator::FitPoint(int first, const Eigen::Vecto
       const Eigen::Vector3d u = d / len;
       Eigen::Matrix3d J = basis[i] * (Eigen::Matrix3d::Identity() - u * u.transpose()) / len;
       J.row(0) = o_.plane_weight * basis[i].row(0) * d_c_unit;
+      if (p > 0) {
+        // d(s·r)/dC = s·dr/dC + r·(p·s/|d|)·u^T, s = (|d| / ref)^p.
+        const double scale = std::pow(len / kTiltReferenceMm, p);
+        const Eigen::Vector2d unscaled = res[i].tail<2>() / scale;
+        J.bottomRows<2>() = scale * J.bottomRows<2>() + unscaled * (p * scale / len) * u.transpose();
+      }
       const double za = res[i][0] / (2.385 * scale_across), zw = res[i].tail<2>().norm() / (2.385 * scale_within);
       weights[i] = 1.0 / (1.0 + za * za + zw * zw);
       H += weights[i] * J.transpose() * J;

@@ -15,7 +15,8 @@
 // plane through the camera centre and the axis (the tilt toward the camera,
 // which the edges measure poorly) and across it (seen from the camera: how
 // far C's image lies off the shaft's image line, which they measure well),
-// the second weighted by IncisionOptions::plane_weight. The textbook point nearest a set of lines
+// the second weighted by IncisionOptions::plane_weight, the first scaled by
+// a power of the distance (IncisionOptions::tilt_distance_exponent). The textbook point nearest a set of lines
 // (least squares over distances) is biased toward the tips when the
 // directions are noisy and spread little (on the unseen-scope test set:
 // 40 mm off, against 8 mm for the angular fit) — hence Gauss-Newton here.
@@ -74,6 +75,22 @@ struct IncisionOptions {
   // runs' noise (depth 1.93 / 1.97 / 1.97 mm, orientation 2.05 / 2.02 /
   // 2.03°; benchmark 1.51 / 1.49 / 1.49 mm, 1.57 / 1.46 / 1.47°).
   double plane_weight = 10.0;
+  // The within-plane residual as angle × (distance tip -> C / 150 mm)^this.
+  // 0 fits the tilts as angles: nearly unbiased on zero-mean tilt noise, but
+  // the edges-alone tilts lean away from the camera (medians 0.4-1.8° on the
+  // four unseen-scope runs: the pair comes out up to 1 px too narrow toward
+  // the handle on the shadowed side, docs/geometry-pipeline.md), and every
+  // run but one placed the incision too far along the camera's ray
+  // (+1.5 to +16 mm). 1 fits distances, biased toward the tips (above). An
+  // empirical middle, not a model of that bias: it weighs the far
+  // observations' tilts up, and on unbiased tilts errs inward (test:
+  // 1° bias 5.6 -> 2.4 mm along the ray; no bias -0.9 -> -3.7 mm).
+  // Learned points, four unseen-scope runs (median of run means;
+  // benchmark): 0 1.74 mm 2.01°, incision 6.3 mm (1.49 mm 1.47°); 0.3
+  // 1.74 mm 1.86° (1.48 mm 1.33°); 0.5 1.75 mm 1.88°, incision 5.9 mm
+  // (1.47 mm 1.24°; oracle points 0.459 -> 0.449 mm, 0.61° -> 0.55°); 0.7
+  // 1.80 mm 2.33° (1.46 mm 1.14°); 1 1.82 mm 2.51°.
+  double tilt_distance_exponent = 0.5;
   void Check() const;
 };
 

@@ -161,6 +161,7 @@ TEST(Incision, WeighingTheImageLineAboveTheTiltPlacesItBetter) {
   for (int k = 0; k < 2; ++k) {
     IncisionOptions o;
     o.plane_weight = weights[k];
+    o.tilt_distance_exponent = 0;  // unbiased tilts: angles (see the exponent's own test)
     IncisionEstimator est(o);
     Rng rng(23);
     for (int i = 0; i < 300; ++i) {
@@ -177,6 +178,53 @@ TEST(Incision, WeighingTheImageLineAboveTheTiltPlacesItBetter) {
   EXPECT_LT(err_mm[1], 5.0);
 }
 
+// Where along the camera's ray through the incision a fit places it (mm, +:
+// too far), mean of eight runs of 300 axes: image lines noisy by 0.2°,
+// tilts by 5° and biased by `tilt_bias_deg` away from the camera.
+double AlongRayErrorMm(double tilt_distance_exponent, double tilt_bias_deg) {
+  const Eigen::Vector3d incision(90, -150, 15);
+  IncisionOptions o;
+  o.tilt_distance_exponent = tilt_distance_exponent;
+  double along_mm = 0;
+  constexpr int kRuns = 8;
+  for (int run = 0; run < kRuns; ++run) {
+    IncisionEstimator est(o);
+    Rng rng(100 + run);
+    for (int i = 0; i < 300; ++i) {
+      const Eigen::Vector3d tip = RandomTip(&rng), u = (incision - tip).normalized();
+      const Eigen::Vector3d across = tip.cross(u).normalized();
+      Eigen::Vector3d away = across.cross(u);  // within the plane, away from the camera
+      if (away.dot(tip) < 0) away = -away;
+      const double tilt_deg = tilt_bias_deg + 5.0 * rng.Normal();
+      est.Add(tip, (u + kDeg * (0.2 * rng.Normal() * across + tilt_deg * away)).normalized());
+    }
+    EXPECT_TRUE(est.has_estimate());
+    along_mm += (est.incision_in_cam_mm() - incision).dot(incision.normalized()) / kRuns;
+  }
+  return along_mm;
+}
+
+TEST(Incision, TheDistanceExponentOffsetsTiltsBiasedAwayFromTheCamera) {
+  // The edges' pair comes out slightly too narrow toward the handle on a
+  // shadowed side (docs/geometry-pipeline.md), so the edges-alone tilts lean
+  // away from the camera: medians 0.4-1.8° on the four unseen-scope runs,
+  // and every fit by angles placed the incision too far along the ray. A 1°
+  // bias here: angles alone put it ~7 mm too far, the default exponent less
+  // than half that. On unbiased tilts the exponent errs inward instead (its
+  // cost, held to a few mm here).
+  const double exponent = IncisionOptions().tilt_distance_exponent;
+  const double biased_angles = AlongRayErrorMm(0.0, 1.0), biased_default = AlongRayErrorMm(exponent, 1.0);
+  const double unbiased_angles = AlongRayErrorMm(0.0, 0.0), unbiased_default = AlongRayErrorMm(exponent, 0.0);
+  RecordProperty("biased_angles_mm", std::to_string(biased_angles));
+  RecordProperty("biased_default_mm", std::to_string(biased_default));
+  RecordProperty("unbiased_angles_mm", std::to_string(unbiased_angles));
+  RecordProperty("unbiased_default_mm", std::to_string(unbiased_default));
+  EXPECT_GT(biased_angles, 4.0);
+  EXPECT_LT(std::abs(biased_default), 0.6 * biased_angles);
+  EXPECT_LT(std::abs(unbiased_angles), 2.0);
+  EXPECT_LT(std::abs(unbiased_default), 4.0);
+}
+
 TEST(Incision, OptionsCheckNamesTheBadValue) {
   IncisionOptions o;
   o.prior_sigma_deg = -1;
@@ -188,6 +236,9 @@ TEST(Incision, OptionsCheckNamesTheBadValue) {
   }
   o = IncisionOptions();
   o.window_frames = 10;
+  EXPECT_THROW(o.Check(), InputError);
+  o = IncisionOptions();
+  o.tilt_distance_exponent = 1.5;
   EXPECT_THROW(o.Check(), InputError);
 }
 

@@ -116,7 +116,8 @@ Json TrackerOptions::ToJson() const {
                         {"min_distance_mm", geometry.incision.min_distance_mm},
                         {"reset_angle_deg", geometry.incision.reset_angle_deg},
                         {"reset_consistency_deg", geometry.incision.reset_consistency_deg},
-                        {"plane_weight", geometry.incision.plane_weight}}},
+                        {"plane_weight", geometry.incision.plane_weight},
+                        {"tilt_distance_exponent", geometry.incision.tilt_distance_exponent}}},
           {"mirror_asymmetry_px", geometry.mirror_asymmetry_px},
           {"mirror_prior_margin_deg", geometry.mirror_prior_margin_deg},
           {"second_chance_asymmetry_px", geometry.second_chance_asymmetry_px},
@@ -187,6 +188,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
     g.Get("reset_angle_deg", &geometry.incision.reset_angle_deg);
     g.Get("reset_consistency_deg", &geometry.incision.reset_consistency_deg);
     g.Get("plane_weight", &geometry.incision.plane_weight);
+    g.Get("tilt_distance_exponent", &geometry.incision.tilt_distance_exponent);
     g.Finish();
   });
   f.Get("mirror_asymmetry_px", &geometry.mirror_asymmetry_px);
