@@ -367,6 +367,15 @@ double FindStep(const cv::Mat& grey, const cv::Point2d& centre, const cv::Point2
   return -band_px + (best + off) * kStep;
 }
 
+// A pair (left tip, left base, right tip, right base) narrower than
+// `min_width_px` at either end, measured across the line through `line_point`
+// with unit normal `perp` (left side negative, right positive).
+bool NarrowerThan(const cv::Point2d& lt, const cv::Point2d& lb, const cv::Point2d& rt, const cv::Point2d& rb,
+                  const cv::Point2d& line_point, const cv::Point2d& perp, double min_width_px) {
+  auto offset = [&](const cv::Point2d& q) { return (q - line_point).dot(perp); };
+  return std::min(offset(rt) - offset(lt), offset(rb) - offset(lb)) < min_width_px;
+}
+
 // `e` reflected about the line through `line_point` with unit normal `perp`.
 ImageSegment MirrorAbout(const cv::Point2d& line_point, const cv::Point2d& perp, const ImageSegment& e) {
   auto m = [&](const cv::Point2d& q) { return q - 2.0 * (q - line_point).dot(perp) * perp; };
@@ -467,10 +476,8 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
   out.right = BestFit(segs[1], score[1], &out.right_score);
   // Signed distance from the points' line: left side negative, right positive.
   auto offset = [&](const cv::Point2d& q) { return (q - s.line_point).dot(s.perp); };
-  // A pair (left tip, left base, right tip, right base) narrower than the
-  // width bound at either end.
   auto too_narrow = [&](const cv::Point2d& lt, const cv::Point2d& lb, const cv::Point2d& rt, const cv::Point2d& rb) {
-    return std::min(offset(rt) - offset(lt), offset(rb) - offset(lb)) < min_width_px;
+    return NarrowerThan(lt, lb, rt, rb, s.line_point, s.perp, min_width_px);
   };
   auto refuse_narrow = [&] {
     out.reason = "no edge pair at least " + std::to_string(static_cast<int>(std::lround(min_width_px))) +
@@ -595,11 +602,10 @@ void EdgeDetector::ShiftOffShadowRamps(const cv::Mat& grey, const std::vector<cv
     if (side == out.mirrored_side) continue;
     ImageSegment& seg = side == 0 ? out.left : out.right;
     const ImageSegment& other = side == 0 ? out.right : out.left;
-    std::vector<cv::Point2d> at;
     std::vector<double> feet_px;
-    const int found = RampFeet(grey, seg, other, &at, &feet_px);
+    const int found = RampFeet(grey, seg, other, &feet_px);
     // A quarter of the side: a shadow's band often covers part of a side only.
-    if (found < 6 || 4 * found < static_cast<int>(at.size())) continue;
+    if (found < 6 || 4 * found < static_cast<int>(feet_px.size())) continue;
     const cv::Point2d u = (seg.base_px - seg.tip_px) * (1.0 / cv::norm(seg.base_px - seg.tip_px));
     cv::Point2d n(-u.y, u.x);
     if (n.dot(0.5 * (other.tip_px + other.base_px - seg.tip_px - seg.base_px)) < 0) n = -n;  // inward
@@ -625,19 +631,16 @@ void EdgeDetector::ShiftOffShadowRamps(const cv::Mat& grey, const std::vector<cv
     const ImageSegment moved{seg.tip_px + move_px * n, seg.base_px + move_px * n};
     const ImageSegment& l = side == 0 ? moved : out.left;
     const ImageSegment& r = side == 0 ? out.right : moved;
-    if (min_width_px > 0 &&
-        std::min(offset(r.tip_px) - offset(l.tip_px), offset(r.base_px) - offset(l.base_px)) < min_width_px)
-      continue;
+    if (min_width_px > 0 && NarrowerThan(l.tip_px, l.base_px, r.tip_px, r.base_px, p0, perp, min_width_px)) continue;
     seg = moved;
     out.ramp_shift_px[side] = move_px;
   }
 }
 
 int EdgeDetector::RampFeet(const cv::Mat& grey, const ImageSegment& seg, const ImageSegment& other,
-                           std::vector<cv::Point2d>* at, std::vector<double>* feet_px) const {
+                           std::vector<double>* feet_px) const {
   // Written by hand: no library locates a shadow's ramp across a line.
   const double len = cv::norm(seg.base_px - seg.tip_px);
-  at->clear();
   feet_px->clear();
   if (!(len > 12)) return 0;
   const cv::Point2d u = (seg.base_px - seg.tip_px) * (1.0 / len);
@@ -659,7 +662,6 @@ int EdgeDetector::RampFeet(const cv::Mat& grey, const ImageSegment& seg, const I
         std::max(c.y, far.y) >= grey.rows - 2)
       continue;
     for (int k = 0; k < n_across; ++k) prof.push_back(SampleGrey(grey, c + k * inward));
-    at->push_back(c);
     ++n_along;
   }
   if (n_along < 6) return 0;

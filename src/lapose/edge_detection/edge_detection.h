@@ -169,10 +169,10 @@ class EdgeDetector {
 
  private:
   // Where `seg` lies on a shadow's ramp (ramp_foot_*; `other` is the pair's
-  // other side): the points along it every 3 px (*at) and, for each, how far
-  // inward the ramp's foot lies (px; NaN: no ramp there). Returns how many
-  // have a foot.
-  int RampFeet(const cv::Mat& grey, const ImageSegment& seg, const ImageSegment& other, std::vector<cv::Point2d>* at,
+  // other side): for each point along it every 3 px (those inside the
+  // frame), how far inward the ramp's foot lies (px; NaN: no ramp there).
+  // Returns how many have a foot.
+  int RampFeet(const cv::Mat& grey, const ImageSegment& seg, const ImageSegment& other,
                std::vector<double>* feet_px) const;
   // The sub-pixel refinement of a pair's lines against `grey` (both sides,
   // or `only_side` 0 left / 1 right); `mirrored_side` gets the wider band.

@@ -99,7 +99,7 @@ IncisionEstimator::Fit IncisionEstimator::FitPoint(int first, const Eigen::Vecto
     basis[i].row(2) = ob.axis.transpose();  // along the axis: keeps a point behind the tip from fitting
   }
   std::vector<Eigen::Vector3d> res(n);
-  std::vector<double> norms(n), weights(n);
+  std::vector<double> norms(n), weights(n), tilt_scale(n, 1.0);
   Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
   constexpr double kTiltReferenceMm = 150;  // keeps the within part's scale near an angle's
   const double p = o_.tilt_distance_exponent;
@@ -108,7 +108,7 @@ IncisionEstimator::Fit IncisionEstimator::FitPoint(int first, const Eigen::Vecto
       const Eigen::Vector3d d = at - obs_[first + i].tip;
       res[i] = basis[i] * (d.normalized() - obs_[first + i].axis);
       res[i][0] = o_.plane_weight * basis[i].row(0).dot(at.normalized());
-      if (p > 0) res[i].tail<2>() *= std::pow(d.norm() / kTiltReferenceMm, p);
+      if (p > 0) res[i].tail<2>() *= (tilt_scale[i] = std::pow(d.norm() / kTiltReferenceMm, p));
       norms[i] = res[i].norm();
     }
   };
@@ -137,10 +137,8 @@ IncisionEstimator::Fit IncisionEstimator::FitPoint(int first, const Eigen::Vecto
       Eigen::Matrix3d J = basis[i] * (Eigen::Matrix3d::Identity() - u * u.transpose()) / len;
       J.row(0) = o_.plane_weight * basis[i].row(0) * d_c_unit;
       if (p > 0) {
-        // d(s·r)/dC = s·dr/dC + r·(p·s/|d|)·u^T, s = (|d| / ref)^p.
-        const double scale = std::pow(len / kTiltReferenceMm, p);
-        const Eigen::Vector2d unscaled = res[i].tail<2>() / scale;
-        J.bottomRows<2>() = scale * J.bottomRows<2>() + unscaled * (p * scale / len) * u.transpose();
+        // d(s·r)/dC = s·dr/dC + r·(p·s/|d|)·u^T, s = (|d| / ref)^p; s·r is res.
+        J.bottomRows<2>() = tilt_scale[i] * J.bottomRows<2>() + res[i].tail<2>() * (p / len) * u.transpose();
       }
       const double za = res[i][0] / (2.385 * scale_across), zw = res[i].tail<2>().norm() / (2.385 * scale_within);
       weights[i] = 1.0 / (1.0 + za * za + zw * zw);
