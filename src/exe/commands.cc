@@ -193,6 +193,9 @@ int RunEval(int argc, char** argv) {
                  "is off by more than this or has no pose (mm; 0: none)")
       ->capture_default_str();
   app.add_option("--debug-max-frames", e.debug_max_frames, "at most this many debug pictures")->capture_default_str();
+  app.add_flag("--incision-whole-run", e.incision_whole_run,
+               "offline: learn each scope's incision from all its frames first, then fuse every frame with it "
+               "(default: from the earlier frames only, as a live run)");
   app.add_option("--contour", contour,
                  "canny_paper, canny_fast, canny_chroma, segmentation (the learned detector's shaft mask) or mask "
                  "(the dataset's shaft masks: a perfect segmentation)")

@@ -20,6 +20,7 @@
 #include "lapose/eval/plots.h"
 #include "lapose/synth/generator.h"
 #include "lapose/tracker/frame_source.h"
+#include "lapose/util/progress.h"
 #include "lapose/tracker/igtl_server.h"
 #include "lapose/tracker/outputs.h"
 #include "lapose/tracker/tracker.h"
@@ -211,6 +212,10 @@ int RunTrack(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--hold-frames", o.hold_last_good_frames, "repeat the last good pose (flagged 'held') for N frames")
       ->capture_default_str();
+  bool two_pass = false;
+  app.add_flag("--two-pass", two_pass,
+               "recordings: read the input twice, learning the incision in the first pass, so that every frame, the "
+               "first ones too, is fused with the estimate from its whole stretch (offline mode; twice the time)");
   app.add_flag("--filter", o.filter, "One-Euro filter on tip and axis (off by default)");
   app.add_flag("--show", out.show, "live preview window (needs a display)");
   app.add_option("--igtl-port", out.igtl_port,
@@ -233,7 +238,17 @@ int RunTrack(int argc, char** argv) {
   if (input.empty()) throw InputError("--input is required (video file, camera index, image folder or dataset)");
   if (out.csv.empty() && out.jsonl.empty() && out.overlay.empty() && !out.show)
     out.csv = "-";  // something must come out: poses on stdout
+  if (two_pass) {
+    if (app.count("--mode") && o.mode != "offline")
+      throw InputError("--two-pass reads the input twice and processes every frame: use --mode offline (or leave "
+                       "--mode out)");
+    if (o.geometry.incision.prior_sigma_deg <= 0)
+      throw InputError("--two-pass only changes the incision prior, which is off (incision.prior_sigma_deg 0)");
+    o.mode = "offline";
+  }
   auto source = OpenFrameSource(input, dataset_camera);
+  if (two_pass && source->is_camera())
+    throw InputError("--two-pass needs a recording (video file, image folder or dataset): a camera cannot be read twice");
   CameraModel camera;
   const bool is_dataset = fs::is_directory(input) && fs::exists(fs::path(input) / "manifest.json");
   if (!camera_yaml.empty()) {
@@ -249,6 +264,23 @@ int RunTrack(int argc, char** argv) {
   Tracker tracker(o, camera);
   OutputSink sink(out, camera, source->fps(), o.geometry.pose.shaft_radius_mm);
   InstallCancelHandler();
+  if (two_pass) {
+    // Pass 1: the same pipeline, its outputs discarded; only the incision
+    // it learns is kept. Then the input is opened afresh for pass 2.
+    if (!quiet) std::fprintf(stderr, "track: pass 1 of 2 (learning the incision): %s\n", source->Describe().c_str());
+    Progress progress("track pass 1", source->frame_count(), !quiet);
+    int64_t done = 0;
+    const TrackSummary first =
+        tracker.Run(*source, [&](const TrackRecord&, const cv::Mat&) { progress.Update(++done); }, &CancelFlag());
+    progress.Finish();
+    if (CancelFlag()) return 130;
+    tracker.UseIncision(tracker.learned_incision());
+    if (!quiet)
+      std::fprintf(stderr, "track: incision %s after %lld frames (%d stretch%s); pass 2 of 2\n",
+                   first.has_incision ? "placed" : "not placed", static_cast<long long>(first.frames_processed),
+                   tracker.learned_incision().stretches(), tracker.learned_incision().stretches() == 1 ? "" : "es");
+    source = OpenFrameSource(input, dataset_camera);
+  }
   if (!quiet) std::fprintf(stderr, "track: %s, %s mode\n", source->Describe().c_str(), o.mode.c_str());
   const TrackSummary s =
       tracker.Run(*source, [&](const TrackRecord& r, const cv::Mat& bgr) { sink(r, bgr); }, &CancelFlag());

@@ -606,20 +606,17 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   std::map<int, IncisionEstimator> incisions;  // per scope
   std::map<int, Eigen::Vector3d> incision_truth;
   int frames_with_prior = 0;
-  Progress progress("eval", static_cast<int64_t>(rows.size()), show_progress);
-  for (size_t i = 0; i < rows.size(); ++i) {
-    const GroundTruthRow& gt = *rows[i];
-    const cv::Mat bgr = cv::imread((fs::path(data.dir()) / gt.image).string(), cv::IMREAD_COLOR);
-    if (bgr.empty()) throw InputError("cannot read frame '" + gt.image + "' of dataset '" + data.dir() + "'");
-    const auto td0 = Clock::now();
-    std::vector<cv::Point2d> pts;
-    std::vector<int> idx;
-    PixelDetection det;
+  // One frame's points: the learned detector's, or the ground truth's with
+  // noise (seeded per frame, so a second pass over a frame sees the same).
+  auto detect = [&](const GroundTruthRow& gt, const cv::Mat& bgr, PixelDetection* det_out, std::vector<cv::Point2d>* pts_out,
+                    std::vector<int>* idx_out) {
+    PixelDetection& det = *det_out;
+    std::vector<cv::Point2d>& pts = *pts_out;
+    std::vector<int>& idx = *idx_out;
     if (detector) {
       det = detector->Detect(bgr);
       det.PresentPoints(&pts, &idx);
-      several_instruments += det.NumInstruments() > 1;
-    } else {
+            } else {
       Rng rng(MixSeed(eval.seed, gt.frame, gt.camera, 0x0AC1E));
       for (int k = 0; k < 5; ++k) {
         const double nx = eval.oracle_noise_px * rng.Normal(), ny = eval.oracle_noise_px * rng.Normal();
@@ -631,7 +628,8 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
         idx.push_back(k);
       }
     }
-    const double det_ms = Ms(td0, Clock::now());
+  };
+  auto mask_for = [&](const GroundTruthRow& gt, const PixelDetection& det) {
     ShaftMaskView mask;
     if (pipe.contour.variant == ContourVariant::kSegmentation || pipe.mask_width_floor > 0)
       mask = ShaftMaskView(det.shaft_mask, det.mask_logits);
@@ -641,16 +639,72 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
       if (labels.empty()) throw InputError("cannot read mask '" + gt.mask + "'");
       mask = ShaftMaskView(labels == 1);  // the shaft only: its outline is the edge evidence
     }
+    return mask;
+  };
+  auto read_frame = [&](const GroundTruthRow& gt) {
+    cv::Mat bgr = cv::imread((fs::path(data.dir()) / gt.image).string(), cv::IMREAD_COLOR);
+    if (bgr.empty()) throw InputError("cannot read frame '" + gt.image + "' of dataset '" + data.dir() + "'");
+    return bgr;
+  };
+  const double spacing_mm = pipe.use_point_spacing ? data.point_spacing_mm() : 0.0;
+  // Offline (EvalOptions::incision_whole_run): a first pass learns each
+  // scope's incision from all of its frames, as the causal loop below would
+  // by its last frame; the measured pass then fuses every frame with that
+  // estimate, the first frames too, and learns nothing more.
+  const bool whole_run = eval.incision_whole_run && pipe.incision.prior_sigma_deg > 0;
+  std::map<int, IncisionSchedule> schedules;  // per scope
+  if (whole_run) {
+    Progress first_pass("eval (incision pass)", static_cast<int64_t>(rows.size()), show_progress);
+    for (size_t i = 0; i < rows.size(); ++i) {
+      const GroundTruthRow* row = rows[i];
+      const cv::Mat bgr = read_frame(*row);
+      std::vector<cv::Point2d> pts;
+      std::vector<int> idx;
+      PixelDetection det;
+      detect(*row, bgr, &det, &pts, &idx);
+      IncisionSchedule& schedule = schedules.try_emplace(row->camera, pipe.incision).first->second;
+      GeometryWork work;
+      RunGeometryInto(bgr, pts, data.cameras()[row->camera], pipe, idx, spacing_mm, mask_for(*row, det),
+                      &schedule.causal(), &work);
+      const GeometryResult& r = work.result;
+      if (r.ok && r.pose_without_prior.ok)
+        schedule.Add(static_cast<int64_t>(i), r.pose_without_prior.tip_in_cam_mm, r.pose_without_prior.axis_in_cam);
+      first_pass.Update(static_cast<int64_t>(i + 1));
+    }
+    first_pass.Finish();
+    for (auto& [camera, schedule] : schedules) {
+      schedule.Finish();
+      incisions.try_emplace(camera, schedule.causal());  // what the summary reports: the pass's last estimate
+    }
+  }
+  Progress progress("eval", static_cast<int64_t>(rows.size()), show_progress);
+  for (size_t i = 0; i < rows.size(); ++i) {
+    const GroundTruthRow& gt = *rows[i];
+    const cv::Mat bgr = read_frame(gt);
+    const auto td0 = Clock::now();
+    std::vector<cv::Point2d> pts;
+    std::vector<int> idx;
+    PixelDetection det;
+    detect(gt, bgr, &det, &pts, &idx);
+    several_instruments += detector && det.NumInstruments() > 1;
+    const double det_ms = Ms(td0, Clock::now());
+    const ShaftMaskView mask = mask_for(gt, det);
     GeometryWork work;
     // Causal, as the tracker runs it: each frame's prior comes from the
-    // poses of this scope's earlier frames only.
+    // poses of this scope's earlier frames only (or, with whole_run, from
+    // the first pass's estimate over all of them).
     IncisionEstimator* incision = nullptr;
+    const IncisionEstimator* prior = nullptr;
     if (pipe.incision.prior_sigma_deg > 0) {
-      incision = &incisions.try_emplace(gt.camera, pipe.incision).first->second;
       incision_truth[gt.camera] = gt.incision_in_cam_mm;
+      if (whole_run) {
+        prior = schedules.at(gt.camera).For(static_cast<int64_t>(i));
+      } else {
+        incision = &incisions.try_emplace(gt.camera, pipe.incision).first->second;
+        prior = incision;
+      }
     }
-    RunGeometryInto(bgr, pts, data.cameras()[gt.camera], pipe, idx, pipe.use_point_spacing ? data.point_spacing_mm() : 0.0,
-                    mask, incision, &work);
+    RunGeometryInto(bgr, pts, data.cameras()[gt.camera], pipe, idx, spacing_mm, mask, prior, &work);
     const GeometryResult& r = work.result;
     if (incision && r.ok && r.pose_without_prior.ok)
       incision->Add(r.pose_without_prior.tip_in_cam_mm, r.pose_without_prior.axis_in_cam);
@@ -795,6 +849,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
       Json c = {{"camera", camera}, {"observations", est.observations()}, {"resets", est.resets()},
                 {"disagreements_ignored", est.disagreements_ignored()},
                 {"has_estimate", est.has_estimate()}};
+      if (whole_run) c["stretches"] = schedules.at(camera).stretches();
       if (est.has_estimate()) {
         const Eigen::Vector3d& e = est.incision_in_cam_mm();
         const Eigen::Vector3d& t = incision_truth[camera];
@@ -806,6 +861,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
       scopes.push_back(c);
     }
     s["incision"] = {{"prior_sigma_deg", pipe.incision.prior_sigma_deg},
+                     {"whole_run", whole_run},
                      {"frames_with_prior", frames_with_prior},
                      {"scopes", scopes}};
   }

@@ -167,6 +167,10 @@ struct EvalOptions {
   // estimated ones and the points, so a user sees which edge the search took.
   double debug_error_mm = 0.0;  // 0: none
   int debug_max_frames = 50;
+  // Offline incision prior: learn each scope's incision from all its frames
+  // first, then fuse every frame with it (the tracker's --two-pass), instead
+  // of from the earlier frames only, as a live run must.
+  bool incision_whole_run = false;
   void Check() const;
 };
 

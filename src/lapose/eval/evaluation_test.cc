@@ -398,5 +398,38 @@ TEST(Evaluate, WritesPerFrameAndSummaryWithTheDocumentedKeys) {
   EXPECT_THROW(Evaluate(Dataset::Open(data), EvalOptions(), seg, out, false), InputError);  // the oracle has no mask
 }
 
+// --incision-whole-run: a first pass places the incision from every frame,
+// so the measured pass fuses the warm-up frames too (a causal run cannot).
+TEST(Evaluate, TheWholeRunIncisionReachesTheFirstFrames) {
+  GeneratorOptions g;
+  g.frames = 16;
+  g.sequence_frames = 16;
+  g.scopes.resize(1);
+  g.image_width = 960;
+  g.image_height = 540;
+  const std::string data = (std::filesystem::temp_directory_path() / "lapose_eval_whole_run").string();
+  const std::string out = data + "_out";
+  std::filesystem::remove_all(data);
+  ASSERT_TRUE(GenerateDataset(g, data, true, false).complete);
+  GeometryPipelineOptions p;
+  p.incision.min_frames = 8;
+  p.incision.max_direction_sigma_deg = 90;  // place it from these few frames
+  EvalOptions causal, whole;
+  causal.oracle_noise_px = whole.oracle_noise_px = 0.5;
+  whole.incision_whole_run = true;
+  const Json c = Evaluate(Dataset::Open(data), causal, p, out + "_c", false);
+  const Json w = Evaluate(Dataset::Open(data), whole, p, out + "_w", false);
+  ASSERT_GE(w["frames_with_pose"].get<int>(), 12);
+  EXPECT_FALSE(c["incision"]["whole_run"].get<bool>());
+  EXPECT_TRUE(w["incision"]["whole_run"].get<bool>());
+  const int causal_fused = c["incision"]["frames_with_prior"].get<int>();
+  const int whole_fused = w["incision"]["frames_with_prior"].get<int>();
+  RecordProperty("causal_fused", causal_fused);
+  RecordProperty("whole_fused", whole_fused);
+  EXPECT_LE(causal_fused, c["frames_with_pose"].get<int>() - p.incision.min_frames);
+  EXPECT_EQ(whole_fused, w["frames_with_pose"].get<int>());
+  EXPECT_EQ(w["incision"]["scopes"][0]["stretches"].get<int>(), 1);
+}
+
 }  // namespace
 }  // namespace lapose

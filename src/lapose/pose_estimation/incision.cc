@@ -4,6 +4,8 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <stdexcept>
 #include <vector>
 
 #include "lapose/util/error.h"
@@ -43,14 +45,26 @@ void IncisionEstimator::Reset() {
   residual_deg_ = 0;
 }
 
-void IncisionEstimator::Add(const Eigen::Vector3d& tip, const Eigen::Vector3d& axis) {
-  if (!tip.allFinite() || !axis.allFinite() || axis.norm() < 0.5) return;
+bool IncisionEstimator::Add(const Eigen::Vector3d& tip, const Eigen::Vector3d& axis) {
+  if (!tip.allFinite() || !axis.allFinite() || axis.norm() < 0.5) return false;
   obs_.push_back({tip, axis.normalized()});
   while (static_cast<int>(obs_.size()) > o_.window_frames) obs_.pop_front();
   if (++since_fit_ >= o_.refit_every_frames || (!has_estimate_ && static_cast<int>(obs_.size()) == o_.min_frames)) {
     since_fit_ = 0;
     Refit();
   }
+  return true;
+}
+
+IncisionEstimator IncisionEstimator::Snapshot() const {
+  IncisionEstimator s(o_);
+  s.has_estimate_ = has_estimate_;
+  s.incision_in_cam_mm_ = incision_in_cam_mm_;
+  s.covariance_ = covariance_;
+  s.residual_deg_ = residual_deg_;
+  s.resets_ = resets_;
+  s.disagreements_ignored_ = disagreements_ignored_;
+  return s;
 }
 
 IncisionEstimator::Fit IncisionEstimator::FitPoint(int first, const Eigen::Vector3d* start) const {
@@ -225,6 +239,44 @@ bool IncisionEstimator::DirectionFrom(const Eigen::Vector3d& tip, Eigen::Vector3
   *axis = u;
   *sigma_deg = std::hypot(o_.prior_sigma_deg, own_deg);
   return true;
+}
+
+IncisionSchedule::IncisionSchedule(const IncisionOptions& options)
+    : o_(options), estimator_(options), starts_{std::numeric_limits<int64_t>::min()}, last_placed_(options) {}
+
+void IncisionSchedule::Add(int64_t frame_id, const Eigen::Vector3d& tip, const Eigen::Vector3d& axis) {
+  if (finished_) throw std::logic_error("IncisionSchedule::Add after Finish");
+  const int resets_before = estimator_.resets();
+  if (!estimator_.Add(tip, axis)) return;
+  recent_frames_.push_back(frame_id);
+  while (static_cast<int>(recent_frames_.size()) > o_.min_frames) recent_frames_.pop_front();
+  if (estimator_.resets() != resets_before) {
+    // The observations this frame's refit kept open the next stretch; the
+    // one before ends with its last estimate from before the move.
+    estimates_.push_back(last_placed_);
+    placed_.push_back(current_placed_);
+    starts_.push_back(recent_frames_.front());
+    current_placed_ = false;
+  }
+  if (estimator_.has_estimate()) {
+    last_placed_ = estimator_.Snapshot();
+    current_placed_ = true;
+  }
+}
+
+void IncisionSchedule::Finish() {
+  if (finished_) return;
+  estimates_.push_back(last_placed_);
+  placed_.push_back(current_placed_);
+  finished_ = true;
+}
+
+const IncisionEstimator* IncisionSchedule::For(int64_t frame_id) const {
+  if (!finished_) throw std::logic_error("IncisionSchedule::For before Finish");
+  // The last stretch that starts at or before frame_id (the first starts at
+  // the lowest id there is).
+  const size_t k = static_cast<size_t>(std::upper_bound(starts_.begin(), starts_.end(), frame_id) - starts_.begin()) - 1;
+  return placed_[k] ? &estimates_[k] : nullptr;
 }
 
 }  // namespace lapose

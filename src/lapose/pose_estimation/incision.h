@@ -25,6 +25,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <cstdint>
 #include <deque>
 #include <vector>
 
@@ -97,8 +98,9 @@ struct IncisionOptions {
 class IncisionEstimator {
  public:
   explicit IncisionEstimator(const IncisionOptions& options = {});
-  // One measured pose (camera frame); axis unit, tip -> handle.
-  void Add(const Eigen::Vector3d& tip_in_cam_mm, const Eigen::Vector3d& axis_in_cam);
+  // One measured pose (camera frame); axis unit, tip -> handle. False when
+  // it was not taken (not finite, no direction).
+  bool Add(const Eigen::Vector3d& tip_in_cam_mm, const Eigen::Vector3d& axis_in_cam);
   void Reset();
 
   bool has_estimate() const { return has_estimate_; }
@@ -114,6 +116,9 @@ class IncisionEstimator {
   // Times the newest observations disagreed with the estimate without
   // agreeing on another point (no reset: IncisionOptions::reset_consistency_deg).
   int disagreements_ignored() const { return disagreements_ignored_; }
+  // The estimate alone, without the observations: a copy that reads priors
+  // (DirectionFrom) exactly as this one does now, and learns from scratch.
+  IncisionEstimator Snapshot() const;
 
  private:
   struct Observation {
@@ -139,6 +144,49 @@ class IncisionEstimator {
   Eigen::Vector3d incision_in_cam_mm_ = Eigen::Vector3d::Zero();
   Eigen::Matrix3d covariance_ = Eigen::Matrix3d::Zero();  // of the estimate (mm²)
   double residual_deg_ = 0;
+};
+
+// The incision prior for an offline second pass over a recording.
+//
+// A live run must place the incision from the frames before the current
+// one: its first min_frames frames get no prior (4-11° off on average), and
+// early frames a loose one. A recording can be read twice. This records a
+// causal pass of the estimator and gives each frame the estimate as it stood
+// at the end of the frame's stretch, so every frame is fused with the
+// estimate from the whole stretch. A stretch ends where the estimator reset
+// (the scope or trocar moved); the next one begins with the frames its
+// reset kept (the newest min_frames observations), so frames just after a
+// move get the new point. Measured, four unseen-scope runs with learned
+// points (median of run means): orientation 1.88° -> 0.87°, depth 1.75 ->
+// 1.57 mm (models/README.md).
+class IncisionSchedule {
+ public:
+  explicit IncisionSchedule(const IncisionOptions& options = {});
+  // The causal pass, in frame order: each frame's pose without the prior
+  // (frame ids increasing; frames without a pose are simply not added).
+  void Add(int64_t frame_id, const Eigen::Vector3d& tip_in_cam_mm, const Eigen::Vector3d& axis_in_cam);
+  // The causal estimator as it stands (the first pass's own prior).
+  const IncisionEstimator& causal() const { return estimator_; }
+  // Ends the causal pass; For() is valid after it.
+  void Finish();
+  // What frame_id's prior is read from: its stretch's last estimate; null
+  // where that stretch never placed one.
+  const IncisionEstimator* For(int64_t frame_id) const;
+  int stretches() const { return static_cast<int>(starts_.size()); }
+  bool finished() const { return finished_; }
+  // First frame of each stretch (the first is the run's start).
+  const std::vector<int64_t>& stretch_starts() const { return starts_; }
+
+ private:
+  IncisionOptions o_;
+  IncisionEstimator estimator_;
+  std::deque<int64_t> recent_frames_;  // frame ids of the newest min_frames observations
+  std::vector<int64_t> starts_;
+  std::vector<IncisionEstimator> estimates_;  // per stretch: its last placed estimate (Snapshot)
+  std::vector<bool> placed_;
+  IncisionEstimator last_placed_;  // the current stretch's last placed estimate
+  bool current_placed_ = false;
+  bool finished_ = false;
 };
 
 }  // namespace lapose

@@ -225,6 +225,65 @@ TEST(Incision, TheDistanceExponentOffsetsTiltsBiasedAwayFromTheCamera) {
   EXPECT_LT(std::abs(unbiased_default), 4.0);
 }
 
+// The offline schedule: every frame of a stretch, its first ones too, reads
+// the estimate from the end of the stretch; after a move the frames from
+// the first one the reset kept read the second point, the frames before it
+// the first.
+TEST(IncisionSchedule, EachFrameReadsTheEstimateOfItsWholeStretch) {
+  IncisionOptions o;
+  const Eigen::Vector3d first(90, -150, 15), second(-120, -100, 40);
+  Rng rng(5);
+  IncisionSchedule schedule(o);
+  std::vector<int64_t> placed_causally;
+  int64_t frame = 0;
+  // Frame ids with gaps (frames without a pose are not added).
+  for (int i = 0; i < 300; ++i, frame += 1 + (i % 7 == 0)) {
+    const Eigen::Vector3d tip = RandomTip(&rng);
+    schedule.Add(frame, tip, NoisyAxis(tip, first, 1.5, &rng));
+    if (schedule.causal().has_estimate()) placed_causally.push_back(frame);
+  }
+  const int64_t move = frame;
+  for (int i = 0; i < 300; ++i, ++frame) {
+    const Eigen::Vector3d tip = RandomTip(&rng);
+    schedule.Add(frame, tip, NoisyAxis(tip, second, 1.5, &rng));
+  }
+  EXPECT_THROW(schedule.For(0), std::logic_error);
+  schedule.Finish();
+  EXPECT_THROW(schedule.Add(frame, RandomTip(&rng), {0, 0, 1}), std::logic_error);
+  ASSERT_EQ(schedule.stretches(), 2);
+  ASSERT_FALSE(placed_causally.empty());
+  EXPECT_GE(placed_causally.front(), o.min_frames - 1);  // causally nothing before the warm-up
+  // The second stretch starts at the move or a little after it (the reset
+  // needs the newest min_frames observations to disagree), not before.
+  const int64_t start = schedule.stretch_starts()[1];
+  EXPECT_GE(start, move);
+  EXPECT_LE(start, move + 3 * o.min_frames);
+  const IncisionEstimator* a = schedule.For(0);  // the run's first frame: before any causal estimate
+  const IncisionEstimator* b = schedule.For(start - 1);
+  const IncisionEstimator* c = schedule.For(start);
+  const IncisionEstimator* d = schedule.For(frame + 1000);
+  ASSERT_TRUE(a && b && c && d);
+  EXPECT_EQ(a, b);
+  EXPECT_EQ(c, d);
+  EXPECT_LT((a->incision_in_cam_mm() - first).norm(), 5.0);
+  EXPECT_LT((c->incision_in_cam_mm() - second).norm(), 5.0);
+  // The first frame's prior is as sharp as the stretch's end, not absent.
+  Eigen::Vector3d dir;
+  double sigma_deg = 0;
+  const Eigen::Vector3d tip(0, 0, 100);
+  ASSERT_TRUE(a->DirectionFrom(tip, &dir, &sigma_deg));
+  EXPECT_LT(AngleDeg(dir, first - tip), 1.0);
+  EXPECT_LT(sigma_deg, 1.0);
+  // A run too short to place the incision gives no prior anywhere.
+  IncisionSchedule short_run(o);
+  for (int i = 0; i < o.min_frames - 1; ++i) {
+    const Eigen::Vector3d t = RandomTip(&rng);
+    short_run.Add(i, t, NoisyAxis(t, first, 1.5, &rng));
+  }
+  short_run.Finish();
+  EXPECT_EQ(short_run.For(0), nullptr);
+}
+
 TEST(Incision, OptionsCheckNamesTheBadValue) {
   IncisionOptions o;
   o.prior_sigma_deg = -1;

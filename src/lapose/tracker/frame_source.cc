@@ -50,6 +50,7 @@ class VideoSource final : public FrameSource {
     return false;
   }
   double fps() const override { return fps_; }
+  int64_t frame_count() const override { return frame_count_ > 0 ? frame_count_ : 0; }
   bool is_camera() const override { return camera_; }
   std::string Describe() const override { return what_; }
 
@@ -82,6 +83,7 @@ class FileListSource final : public FrameSource {
     return false;
   }
   double fps() const override { return fps_; }
+  int64_t frame_count() const override { return static_cast<int64_t>(files_.size()); }
   std::string Describe() const override { return what_; }
 
  private:

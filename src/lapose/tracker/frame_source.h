@@ -25,6 +25,7 @@ class FrameSource {
   // Unreadable frames are skipped and counted, never returned empty.
   virtual bool Read(SourceFrame* frame) = 0;
   virtual double fps() const = 0;      // nominal; 0 when unknown
+  virtual int64_t frame_count() const { return 0; }  // frames in the input; 0 when unknown (cameras)
   virtual bool is_camera() const { return false; }
   virtual std::string Describe() const = 0;
   int64_t unreadable_frames() const { return unreadable_; }

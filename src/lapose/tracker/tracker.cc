@@ -4,9 +4,12 @@
 #include <chrono>
 #include <cmath>
 #include <exception>
+#include <limits>
 #include <memory>
 #include <cstdio>
 #include <mutex>
+#include <optional>
+#include <stdexcept>
 #include <thread>
 
 #include "lapose/tracker/bounded_queue.h"
@@ -201,7 +204,10 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
 }
 
 Json TrackSummary::ToJson() const {
-  Json incision = {{"frames_with_prior", frames_with_incision_prior}, {"placed", has_incision}};
+  Json incision = {{"frames_with_prior", frames_with_incision_prior},
+                   {"placed", has_incision},
+                   {"from_earlier_pass", incision_from_earlier_pass},
+                   {"stretches", incision_stretches}};
   if (has_incision) incision["in_cam_mm"] = {incision_in_cam_mm.x(), incision_in_cam_mm.y(), incision_in_cam_mm.z()};
   return {{"frames_read", frames_read},
           {"incision", incision},
@@ -224,6 +230,8 @@ struct Tracker::Impl {
   TrackerOptions o;
   CameraModel camera;
   std::unique_ptr<PixelDetector> detector;
+  IncisionSchedule learned;                  // the last Run's (finished)
+  std::optional<IncisionSchedule> given;     // UseIncision's
 };
 
 Tracker::Tracker(const TrackerOptions& options, const CameraModel& camera, std::unique_ptr<PixelDetector> detector)
@@ -247,6 +255,13 @@ Tracker::Tracker(const TrackerOptions& options, const CameraModel& camera) : Tra
 Tracker::~Tracker() { delete impl_; }
 
 double Tracker::point_spacing_mm() const { return impl_->detector->point_spacing_mm(); }
+
+const IncisionSchedule& Tracker::learned_incision() const { return impl_->learned; }
+
+void Tracker::UseIncision(const IncisionSchedule& schedule) {
+  if (!schedule.finished()) throw std::logic_error("Tracker::UseIncision: the schedule's pass has not finished");
+  impl_->given = schedule;
+}
 
 TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atomic<bool>* cancel) {
   const TrackerOptions& o = impl_->o;
@@ -369,10 +384,14 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
   Eigen::Vector3d measured_tip, measured_axis;
   const double predict_spacing_mm = impl_->detector->point_spacing_mm();
   // The incision point, learned from this run's measured poses (frame order,
-  // this thread only); its prior sharpens the axis once it is placed.
-  IncisionEstimator incision(o.geometry.incision);
-  const IncisionEstimator* incision_prior = o.geometry.incision.prior_sigma_deg > 0 ? &incision : nullptr;
+  // this thread only); its prior sharpens the axis once it is placed. With
+  // an earlier pass's schedule, each frame reads its stretch's estimate.
+  IncisionSchedule learning(o.geometry.incision);
+  const bool use_prior = o.geometry.incision.prior_sigma_deg > 0;
+  const IncisionSchedule* given = impl_->given ? &*impl_->given : nullptr;
   std::thread pose = stage(q_pose, nullptr, 3, "pose", true, [&](Work& w) {
+    const IncisionEstimator* incision_prior =
+        !use_prior ? nullptr : given ? given->For(w.frame_id) : &learning.causal();
     w.geo.incision = incision_prior;
     if (!w.failed && !GeometryTipPoseStage(impl_->camera, o.geometry, &w.geo)) {
       w.failed = true;
@@ -436,8 +455,8 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
         measured_frame = w.frame_id;
         measured_tip = g.pose.tip_in_cam_mm;
         measured_axis = g.pose.axis_in_cam;
-        if (incision_prior && g.pose_without_prior.ok)
-          incision.Add(g.pose_without_prior.tip_in_cam_mm, g.pose_without_prior.axis_in_cam);
+        if (use_prior && g.pose_without_prior.ok)
+          learning.Add(w.frame_id, g.pose_without_prior.tip_in_cam_mm, g.pose_without_prior.axis_in_cam);
       }
       r.has_pose = true;
       r.incision_prior = g.incision_prior_used;
@@ -516,8 +535,15 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
   for (int64_t d : summary.dropped_per_queue) summary.frames_dropped += d;
   summary.unreadable_frames = source.unreadable_frames();
   summary.end_reason = (cancel && *cancel) ? "interrupted" : source.end_reason();
-  summary.has_incision = incision.has_estimate();
-  if (summary.has_incision) summary.incision_in_cam_mm = incision.incision_in_cam_mm();
+  learning.Finish();
+  // The incision reported: this run's last estimate, or the given
+  // schedule's for the last frame.
+  const IncisionEstimator* last = given ? given->For(std::numeric_limits<int64_t>::max()) : &learning.causal();
+  summary.has_incision = last && last->has_estimate();
+  if (summary.has_incision) summary.incision_in_cam_mm = last->incision_in_cam_mm();
+  summary.incision_from_earlier_pass = given != nullptr;
+  summary.incision_stretches = given ? given->stretches() : learning.stretches();
+  if (!given) impl_->learned = std::move(learning);
   summary.fps = summary.elapsed_s > 0 ? summary.frames_processed / summary.elapsed_s : 0;
   summary.latency_p50_ms = Quantile(latency, 0.5, 0.0);
   summary.latency_p95_ms = Quantile(latency, 0.95, 0.0);

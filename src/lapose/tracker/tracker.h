@@ -24,6 +24,7 @@
 #include "lapose/camera/camera.h"
 #include "lapose/eval/evaluation.h"
 #include "lapose/pixel_detection/pixel_detection.h"
+#include "lapose/pose_estimation/incision.h"
 #include "lapose/tracker/frame_source.h"
 #include "lapose/util/config.h"
 
@@ -101,6 +102,10 @@ struct TrackSummary {
   int64_t frames_tracked = 0;  // pose from points predicted by the previous pose (status "tracked")
   // Poses shaped by the incision prior, and the incision learned (camera frame).
   int64_t frames_with_incision_prior = 0;
+  // The priors came from an earlier pass (Tracker::UseIncision) made of
+  // this many stretches (the scope or trocar moved between two).
+  bool incision_from_earlier_pass = false;
+  int incision_stretches = 0;
   bool has_incision = false;
   Eigen::Vector3d incision_in_cam_mm = Eigen::Vector3d::Zero();
   int64_t unreadable_frames = 0;
@@ -125,6 +130,14 @@ class Tracker {
   // Runs until the input ends or *cancel becomes true; outputs flushed.
   TrackSummary Run(FrameSource& source, const Sink& sink, const std::atomic<bool>* cancel = nullptr);
   double point_spacing_mm() const;
+
+  // Two passes over a recording (IncisionSchedule): the first Run learns the
+  // incision causally, as always; learned_incision() then holds its
+  // schedule, and after UseIncision(it) later Runs over the same input read
+  // each frame's prior from it (by frame_id, the order of capture) and
+  // learn none. Both passes should be offline: a live run drops frames.
+  const IncisionSchedule& learned_incision() const;
+  void UseIncision(const IncisionSchedule& schedule);
 
  private:
   struct Impl;

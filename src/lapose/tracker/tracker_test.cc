@@ -211,6 +211,61 @@ TEST(Tracker, LearnsTheIncisionFromItsOwnPosesAndUsesIt) {
   EXPECT_NE(TrackJsonLine(recs.back()).find("\"incision_prior\":true"), std::string::npos);
 }
 
+// Two passes over a recording: the second reads the first's incision, so
+// the frames of the warm-up are fused too, and nothing is learned anew.
+TEST(Tracker, ASecondPassFusesEveryFrameWithTheFirstPassIncision) {
+  const Scene& sc = TestScene();
+  std::vector<cv::Mat> frames;
+  for (int loop = 0; loop < 6; ++loop)
+    for (const auto& f : sc.frames) frames.push_back(f.bgr);
+  auto det = std::make_unique<LookupDetector>();
+  for (const auto& f : sc.frames) det->Add(f.bgr, f.gt);
+  Tracker t(TestOptions("offline"), sc.camera, std::move(det));
+  EXPECT_THROW(t.UseIncision(t.learned_incision()), std::logic_error);  // no pass yet
+  std::vector<TrackRecord> first, second;
+  auto src = MemoryFrameSource(frames, 30.0);
+  const TrackSummary s1 = t.Run(*src, [&](const TrackRecord& r, const cv::Mat&) { first.push_back(r); });
+  ASSERT_TRUE(s1.has_incision);
+  EXPECT_FALSE(s1.incision_from_earlier_pass);
+  t.UseIncision(t.learned_incision());
+  src = MemoryFrameSource(frames, 30.0);
+  const TrackSummary s2 = t.Run(*src, [&](const TrackRecord& r, const cv::Mat&) { second.push_back(r); });
+  ASSERT_EQ(first.size(), frames.size());
+  ASSERT_EQ(second.size(), frames.size());
+  const int warm_up = IncisionOptions().min_frames;
+  int fused_early = 0;
+  double err_first = 0, err_second = 0;
+  for (int i = 0; i < warm_up; ++i) {
+    EXPECT_FALSE(first[i].incision_prior) << i;
+    if (second[i].status != "ok") continue;
+    fused_early += second[i].incision_prior;
+    const Eigen::Vector3d& truth = sc.frames[i % sc.frames.size()].gt.axis_in_cam;
+    err_first += std::acos(std::clamp(first[i].axis_in_cam.dot(truth), -1.0, 1.0));
+    err_second += std::acos(std::clamp(second[i].axis_in_cam.dot(truth), -1.0, 1.0));
+  }
+  EXPECT_GE(fused_early, warm_up - 1);
+  RecordProperty("warm_up_axis_error_deg_first_pass", std::to_string(err_first / warm_up * 180 / M_PI));
+  RecordProperty("warm_up_axis_error_deg_second_pass", std::to_string(err_second / warm_up * 180 / M_PI));
+  // One prior for the whole stretch: a frame's pose no longer depends on
+  // where in the run it comes (the scene repeats every sc.frames.size()
+  // frames; in the first pass the prior grows with the run).
+  const size_t period = sc.frames.size();
+  int same = 0, compared = 0;
+  for (size_t i = period; i < second.size(); ++i) {
+    if (second[i].status != "ok" || second[i - period].status != "ok") continue;
+    ++compared;
+    same += (second[i].tip_in_cam_mm - second[i - period].tip_in_cam_mm).norm() == 0.0 &&
+            (second[i].axis_in_cam - second[i - period].axis_in_cam).norm() == 0.0;
+  }
+  EXPECT_GT(compared, static_cast<int>(second.size() - period) - 5);
+  EXPECT_EQ(same, compared);
+  EXPECT_TRUE(s2.incision_from_earlier_pass);
+  EXPECT_EQ(s2.incision_stretches, 1);
+  EXPECT_GE(s2.frames_with_incision_prior, static_cast<int64_t>(frames.size()) - 1);
+  ASSERT_TRUE(s2.has_incision);
+  EXPECT_EQ((s2.incision_in_cam_mm - s1.incision_in_cam_mm).norm(), 0.0);  // read, not relearned
+}
+
 TEST(Tracker, ReportsFramesWithoutToolOrWithAnotherSizeAndHoldsTheLastPose) {
   const Scene& sc = TestScene();
   cv::Mat empty(sc.frames[0].bgr.size(), CV_8UC3, cv::Scalar(90, 120, 90));
