@@ -455,7 +455,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
         measured_frame = w.frame_id;
         measured_tip = g.pose.tip_in_cam_mm;
         measured_axis = g.pose.axis_in_cam;
-        if (use_prior && g.pose_without_prior.ok)
+        if (use_prior && !given && g.pose_without_prior.ok)
           learning.Add(w.frame_id, g.pose_without_prior.tip_in_cam_mm, g.pose_without_prior.axis_in_cam);
       }
       r.has_pose = true;
