@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "lapose/pixel_detection/pixel_detection.h"
+#include "lapose/pose_estimation/depth_smoothing.h"
 
 namespace lapose {
 
@@ -21,6 +22,18 @@ inline int ParseOrExit(CLI::App& app, int argc, char** argv, bool* exit_now) {
     return app.exit(e);
   }
   return 0;
+}
+
+// --smooth-depth-s and --smooth-depth-max-step-mm (DepthSmoothingOptions),
+// for `lapose track` and `lapose eval` alike.
+inline void AddDepthSmoothingFlags(CLI::App& app, DepthSmoothingOptions* o) {
+  app.add_option("--smooth-depth-s", o->half_window_s,
+                 "recordings: average each pose's depth along its camera ray over +- this many seconds (0.2 s: "
+                 "5 frames at 10 fps, 13 at 30 fps; 0: off); offline only, outputs wait for their window")
+      ->capture_default_str();
+  app.add_option("--smooth-depth-max-step-mm", o->max_step_mm,
+                 "a neighbour farther than this from the next one inward ends the smoothing window on its side (mm)")
+      ->capture_default_str();
 }
 
 // --detector-input W H: the heatmap network's input size (DetectorOptions).

@@ -196,6 +196,7 @@ int RunEval(int argc, char** argv) {
   app.add_flag("--incision-whole-run", e.incision_whole_run,
                "offline: learn each scope's incision from all its frames first, then fuse every frame with it "
                "(default: from the earlier frames only, as a live run)");
+  AddDepthSmoothingFlags(app, &e.depth_smoothing);
   app.add_option("--contour", contour,
                  "canny_paper, canny_fast, canny_chroma, segmentation (the learned detector's shaft mask) or mask "
                  "(the dataset's shaft masks: a perfect segmentation)")

@@ -216,6 +216,8 @@ int RunTrack(int argc, char** argv) {
   app.add_flag("--two-pass", two_pass,
                "recordings: read the input twice, learning the incision in the first pass, so that every frame, the "
                "first ones too, is fused with the estimate from its whole stretch (offline mode; twice the time)");
+  DepthSmoothingOptions smoothing;
+  AddDepthSmoothingFlags(app, &smoothing);
   app.add_flag("--filter", o.filter, "One-Euro filter on tip and axis (off by default)");
   app.add_flag("--show", out.show, "live preview window (needs a display)");
   app.add_option("--igtl-port", out.igtl_port,
@@ -246,9 +248,21 @@ int RunTrack(int argc, char** argv) {
       throw InputError("--two-pass only changes the incision prior, which is off (incision.prior_sigma_deg 0)");
     o.mode = "offline";
   }
+  smoothing.Check();
+  const bool smooth = smoothing.half_window_s > 0;
+  if (smooth) {
+    if (app.count("--mode") && o.mode != "offline")
+      throw InputError("--smooth-depth-s waits for the frames after each one: use --mode offline (or leave --mode out)");
+    o.mode = "offline";
+  }
   auto source = OpenFrameSource(input, dataset_camera);
   if (two_pass && source->is_camera())
     throw InputError("--two-pass needs a recording (video file, image folder or dataset): a camera cannot be read twice");
+  if (smooth && source->is_camera())
+    throw InputError("--smooth-depth-s is for recordings (video file, image folder or dataset), not a live camera");
+  if (smooth && !(source->fps() > 0))
+    throw InputError("--smooth-depth-s: '" + input + "' reports no frame rate, so its frames have no times to "
+                     "window by; convert it to a video with a frame rate (e.g. ffmpeg -r 30)");
   CameraModel camera;
   const bool is_dataset = fs::is_directory(input) && fs::exists(fs::path(input) / "manifest.json");
   if (!camera_yaml.empty()) {
@@ -282,11 +296,28 @@ int RunTrack(int argc, char** argv) {
     source = OpenFrameSource(input, dataset_camera);
   }
   if (!quiet) std::fprintf(stderr, "track: %s, %s mode\n", source->Describe().c_str(), o.mode.c_str());
-  const TrackSummary s =
-      tracker.Run(*source, [&](const TrackRecord& r, const cv::Mat& bgr) { sink(r, bgr); }, &CancelFlag());
+  std::unique_ptr<DepthSmoothingSink> smoother;
+  if (smooth)
+    smoother = std::make_unique<DepthSmoothingSink>(smoothing, [&](const TrackRecord& r, const cv::Mat& bgr) { sink(r, bgr); });
+  const TrackSummary s = tracker.Run(
+      *source,
+      [&](const TrackRecord& r, const cv::Mat& bgr) {
+        if (smoother) (*smoother)(r, bgr);
+        else sink(r, bgr);
+      },
+      &CancelFlag());
+  if (smoother) smoother->Finish();
   sink.Close();
   if (!quiet) PrintSummary(s, "track");
-  if (!summary_path.empty()) WriteFileAtomically(summary_path, s.ToJson().dump(2) + "\n");
+  if (!quiet && smoother)
+    std::fprintf(stderr, "track: depth smoothed over +-%.3g s on %lld frames\n", smoothing.half_window_s,
+                 static_cast<long long>(smoother->frames_smoothed()));
+  Json summary_json = s.ToJson();
+  if (smoother)
+    summary_json["depth_smoothing"] = {{"half_window_s", smoothing.half_window_s},
+                                       {"max_step_mm", smoothing.max_step_mm},
+                                       {"frames_smoothed", smoother->frames_smoothed()}};
+  if (!summary_path.empty()) WriteFileAtomically(summary_path, summary_json.dump(2) + "\n");
   return CancelFlag() ? 130 : 0;
 }
 

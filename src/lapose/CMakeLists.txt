@@ -14,6 +14,7 @@ set(LAPOSE_SOURCES
   annotate/annotate.cc
   pixel_detection/pixel_detection.cc
   pose_estimation/incision.cc
+  pose_estimation/depth_smoothing.cc
   pose_estimation/pose_estimation.cc
   contour_detection/contour_detection.cc
   edge_detection/edge_detection.cc
@@ -50,6 +51,7 @@ if(LAPOSE_BUILD_TESTS)
     calibrate/calibrate_test.cc
     annotate/annotate_test.cc
     pose_estimation/incision_test.cc
+    pose_estimation/depth_smoothing_test.cc
     pose_estimation/pose_estimation_test.cc
     contour_detection/contour_detection_test.cc
     edge_detection/edge_detection_test.cc

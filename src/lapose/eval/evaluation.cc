@@ -124,6 +124,7 @@ void EvalOptions::Check() const {
   if (max_frames < 0) throw InputError("--max-frames must be >= 0");
   if (!(debug_error_mm >= 0)) throw InputError("--debug-error-mm must be >= 0");
   if (debug_max_frames < 0) throw InputError("--debug-max-frames must be >= 0");
+  depth_smoothing.Check();
 }
 
 namespace {
@@ -653,8 +654,14 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   // estimate, the first frames too, and learns nothing more.
   const bool whole_run = eval.incision_whole_run && pipe.incision.prior_sigma_deg > 0;
   std::map<int, IncisionSchedule> schedules;  // per scope
-  if (whole_run) {
-    Progress first_pass("eval (incision pass)", static_cast<int64_t>(rows.size()), show_progress);
+  // A pass over every frame that scores nothing: each frame's pose with the
+  // prior the measured pass gives it (a schedule's, or a fresh causal
+  // estimator per scope); with `learn`, the poses without the prior are
+  // recorded into it instead, each frame fused with its causal estimate.
+  auto unscored_pass = [&](const char* label, std::map<int, IncisionSchedule>* learn,
+                           std::vector<DepthSample>* samples) {
+    std::map<int, IncisionEstimator> causal;
+    Progress pass_progress(label, static_cast<int64_t>(rows.size()), show_progress);
     for (size_t i = 0; i < rows.size(); ++i) {
       const GroundTruthRow* row = rows[i];
       const cv::Mat bgr = read_frame(*row);
@@ -662,19 +669,59 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
       std::vector<int> idx;
       PixelDetection det;
       detect(*row, bgr, &det, &pts, &idx);
-      IncisionSchedule& schedule = schedules.try_emplace(row->camera, pipe.incision).first->second;
+      const IncisionEstimator* prior = nullptr;
+      IncisionEstimator* causal_estimator = nullptr;
+      IncisionSchedule* learning = nullptr;
+      if (pipe.incision.prior_sigma_deg > 0) {
+        if (learn) {
+          learning = &learn->try_emplace(row->camera, pipe.incision).first->second;
+          prior = &learning->causal();
+        } else if (whole_run) {
+          prior = schedules.at(row->camera).For(static_cast<int64_t>(i));
+        } else {
+          causal_estimator = &causal.try_emplace(row->camera, pipe.incision).first->second;
+          prior = causal_estimator;
+        }
+      }
       GeometryWork work;
-      RunGeometryInto(bgr, pts, data.cameras()[row->camera], pipe, idx, spacing_mm, mask_for(*row, det),
-                      &schedule.causal(), &work);
+      RunGeometryInto(bgr, pts, data.cameras()[row->camera], pipe, idx, spacing_mm, mask_for(*row, det), prior, &work);
       const GeometryResult& r = work.result;
-      if (r.ok && r.pose_without_prior.ok)
-        schedule.Add(static_cast<int64_t>(i), r.pose_without_prior.tip_in_cam_mm, r.pose_without_prior.axis_in_cam);
-      first_pass.Update(static_cast<int64_t>(i + 1));
+      if (r.ok && r.pose_without_prior.ok) {
+        if (learning)
+          learning->Add(static_cast<int64_t>(i), r.pose_without_prior.tip_in_cam_mm, r.pose_without_prior.axis_in_cam);
+        if (causal_estimator) causal_estimator->Add(r.pose_without_prior.tip_in_cam_mm, r.pose_without_prior.axis_in_cam);
+      }
+      if (samples) (*samples)[i] = {row->time_s, row->sequence, r.ok, r.pose.tip_in_cam_mm};
+      pass_progress.Update(static_cast<int64_t>(i + 1));
     }
-    first_pass.Finish();
+    pass_progress.Finish();
+  };
+  if (whole_run) {
+    unscored_pass("eval (incision pass)", &schedules, nullptr);
     for (auto& [camera, schedule] : schedules) {
       schedule.Finish();
       incisions.try_emplace(camera, schedule.causal());  // what the summary reports: the pass's last estimate
+    }
+  }
+  // Offline depth smoothing (EvalOptions::depth_smoothing): the poses of a
+  // pass like the measured one, smoothed per scope and sequence in frame
+  // order; the measured pass then moves each pose along its ray to the
+  // smoothed distance.
+  const bool smoothing = eval.depth_smoothing.half_window_s > 0;
+  std::vector<DepthSample> raw_samples;
+  std::vector<Eigen::Vector3d> smoothed_tips;
+  int frames_smoothed = 0;
+  if (smoothing) {
+    raw_samples.resize(rows.size());
+    unscored_pass("eval (pose pass)", nullptr, &raw_samples);
+    smoothed_tips.resize(rows.size());
+    std::map<std::pair<int, int>, std::vector<size_t>> runs;  // (scope, sequence) -> rows, in order
+    for (size_t i = 0; i < rows.size(); ++i) runs[{rows[i]->camera, rows[i]->sequence}].push_back(i);
+    for (const auto& [key, members] : runs) {
+      std::vector<DepthSample> seq;
+      for (size_t i : members) seq.push_back(raw_samples[i]);
+      const std::vector<Eigen::Vector3d> out = SmoothDepths(seq, eval.depth_smoothing);
+      for (size_t k = 0; k < members.size(); ++k) smoothed_tips[members[k]] = out[k];
     }
   }
   Progress progress("eval", static_cast<int64_t>(rows.size()), show_progress);
@@ -705,7 +752,16 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
       }
     }
     RunGeometryInto(bgr, pts, data.cameras()[gt.camera], pipe, idx, spacing_mm, mask, prior, &work);
-    const GeometryResult& r = work.result;
+    GeometryResult& r = work.result;
+    if (smoothing && r.ok && raw_samples[i].measured) {
+      // The same pose as the pose pass's (same frame, same prior): scaled
+      // along its ray by the smoothed distance's ratio to that pass's.
+      const double raw = raw_samples[i].tip_in_cam_mm.norm();
+      if (raw > 0 && smoothed_tips[i] != raw_samples[i].tip_in_cam_mm) {
+        r.pose.tip_in_cam_mm *= smoothed_tips[i].norm() / raw;
+        ++frames_smoothed;
+      }
+    }
     if (incision && r.ok && r.pose_without_prior.ok)
       incision->Add(r.pose_without_prior.tip_in_cam_mm, r.pose_without_prior.axis_in_cam);
     frames_with_prior += r.ok && r.incision_prior_used;
@@ -865,6 +921,10 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
                      {"frames_with_prior", frames_with_prior},
                      {"scopes", scopes}};
   }
+  if (smoothing)
+    s["depth_smoothing"] = {{"half_window_s", eval.depth_smoothing.half_window_s},
+                            {"max_step_mm", eval.depth_smoothing.max_step_mm},
+                            {"frames_smoothed", frames_smoothed}};
   s["error_mm"] = {{"x", Stats(ex)}, {"y", Stats(ey)}, {"z", Stats(ez)}, {"euclid", Stats(ee)}};
   s["orientation_error_deg"] = Stats(eo);
   s["tip_reprojection_px"] = Stats(pose_point_px[0]);

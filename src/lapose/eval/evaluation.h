@@ -15,6 +15,7 @@
 #include "lapose/dataset/dataset.h"
 #include "lapose/edge_detection/edge_detection.h"
 #include "lapose/pixel_detection/pixel_detection.h"
+#include "lapose/pose_estimation/depth_smoothing.h"
 #include "lapose/pose_estimation/incision.h"
 #include "lapose/pose_estimation/pose_estimation.h"
 #include "lapose/tip_detection/tip_detection.h"
@@ -171,6 +172,10 @@ struct EvalOptions {
   // first, then fuse every frame with it (the tracker's --two-pass), instead
   // of from the earlier frames only, as a live run must.
   bool incision_whole_run = false;
+  // Offline depth smoothing along each pose's ray (pose_estimation/
+  // depth_smoothing.h; the tracker's --smooth-depth-s): a pass computes the
+  // poses first, the measured pass scores the smoothed ones. Off by default.
+  DepthSmoothingOptions depth_smoothing;
   void Check() const;
 };
 

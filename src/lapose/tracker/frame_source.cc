@@ -64,8 +64,10 @@ class VideoSource final : public FrameSource {
 
 class FileListSource final : public FrameSource {
  public:
-  FileListSource(std::vector<std::string> files, std::string root, double fps, std::string what)
-      : files_(std::move(files)), root_(std::move(root)), fps_(fps), what_(std::move(what)) {}
+  FileListSource(std::vector<std::string> files, std::string root, double fps, std::string what,
+                 std::vector<int64_t> sequences = {})
+      : files_(std::move(files)), sequences_(std::move(sequences)), root_(std::move(root)), fps_(fps),
+        what_(std::move(what)) {}
   bool Read(SourceFrame* f) override {
     while (next_ < files_.size()) {
       const size_t i = next_++;
@@ -78,6 +80,7 @@ class FileListSource final : public FrameSource {
       f->index = static_cast<int64_t>(i);
       f->time_s = fps_ > 0 ? i / fps_ : 0.0;
       f->name = files_[i];
+      f->sequence = i < sequences_.size() ? sequences_[i] : 0;
       return true;
     }
     return false;
@@ -88,6 +91,7 @@ class FileListSource final : public FrameSource {
 
  private:
   std::vector<std::string> files_;
+  std::vector<int64_t> sequences_;  // per file (datasets); empty: all 0
   std::string root_;
   double fps_;
   std::string what_;
@@ -149,12 +153,14 @@ std::unique_ptr<FrameSource> OpenFrameSource(const std::string& spec, int datase
       const Dataset ds = Dataset::Open(spec);
       if (dataset_camera < 0 || dataset_camera >= static_cast<int>(ds.cameras().size()))
         throw InputError("dataset '" + spec + "' has no scope " + std::to_string(dataset_camera));
+      std::vector<int64_t> sequences;
       for (const auto& r : ds.rows())
-        if (r.camera == dataset_camera) files.push_back(r.image);
+        if (r.camera == dataset_camera) files.push_back(r.image), sequences.push_back(r.sequence);
       if (ds.manifest().contains("options") && ds.manifest()["options"].contains("fps"))
         fps = ds.manifest()["options"]["fps"].get<double>();
-      return std::make_unique<FileListSource>(files, spec, fps, "dataset " + spec + " scope " +
-                                                                    std::to_string(dataset_camera));
+      return std::make_unique<FileListSource>(files, spec, fps,
+                                              "dataset " + spec + " scope " + std::to_string(dataset_camera),
+                                              std::move(sequences));
     }
     for (const auto& e : fs::directory_iterator(spec)) {
       std::string ext = e.path().extension().string();

@@ -16,6 +16,10 @@ struct SourceFrame {
   int64_t index = 0;     // position in the input (0-based), gaps = unreadable frames
   double time_s = 0.0;   // position in the input's own time line
   std::string name;      // file name for image folders and datasets
+  // Continuous stretch of the input this frame belongs to: a dataset's
+  // sequence (its frames follow each other without motion between two
+  // sequences); 0 for videos, cameras and image folders.
+  int64_t sequence = 0;
 };
 
 class FrameSource {

@@ -139,4 +139,47 @@ void DrawTrackOverlay(cv::Mat& img, const TrackRecord& r, const CameraModel& cam
               fs, cv::Scalar(255, 255, 255), std::max(1, thick / 2 + 1), cv::LINE_AA);
 }
 
+DepthSmoothingSink::DepthSmoothingSink(const DepthSmoothingOptions& options, Tracker::Sink next)
+    : o_(options), next_(std::move(next)) {
+  o_.Check();
+}
+
+void DepthSmoothingSink::operator()(const TrackRecord& r, const cv::Mat& bgr) {
+  if (!samples_.empty() && !(r.input_time_s > samples_.back().time_s) && r.input_sequence == samples_.back().segment)
+    throw InputError("depth smoothing needs increasing frame times: frame " + std::to_string(r.input_index) + " at " +
+                     std::to_string(r.input_time_s) + " s follows " + std::to_string(samples_.back().time_s) +
+                     " s (does the input report its frame rate?)");
+  records_.push_back(r);
+  frames_.push_back(bgr);
+  samples_.push_back(
+      {r.input_time_s, r.input_sequence, r.has_pose && (r.status == "ok" || r.status == "tracked"), r.tip_in_cam_mm});
+  constexpr double kEps = 1e-6;
+  // A record is final once a record beyond its window's right edge is here.
+  while (first_pending_ < records_.size() &&
+         samples_.back().time_s - samples_[first_pending_].time_s > o_.half_window_s + kEps)
+    Emit();
+  // Keep only what the pending records' windows can still reach.
+  while (first_pending_ > 0 && samples_[first_pending_].time_s - samples_.front().time_s > o_.half_window_s + kEps) {
+    records_.pop_front();
+    frames_.pop_front();
+    samples_.pop_front();
+    --first_pending_;
+  }
+}
+
+void DepthSmoothingSink::Emit() {
+  const size_t i = first_pending_++;
+  TrackRecord r = records_[i];
+  const Eigen::Vector3d tip = SmoothedTip(samples_, i, o_);
+  if (samples_[i].measured && tip != r.tip_in_cam_mm) {
+    r.tip_in_cam_mm = tip;  // along its ray: tip_px stays
+    ++smoothed_;
+  }
+  next_(r, frames_[i]);
+}
+
+void DepthSmoothingSink::Finish() {
+  while (first_pending_ < records_.size()) Emit();
+}
+
 }  // namespace lapose

@@ -4,9 +4,11 @@
 #pragma once
 
 #include <cstdio>
+#include <deque>
 #include <string>
 
 #include "lapose/camera/camera.h"
+#include "lapose/pose_estimation/depth_smoothing.h"
 #include "lapose/tracker/tracker.h"
 
 namespace lapose {
@@ -35,5 +37,29 @@ std::string TrackJsonLine(const TrackRecord& r);
 
 // Draws the record on `img` (the frame it was computed from).
 void DrawTrackOverlay(cv::Mat& img, const TrackRecord& r, const CameraModel& camera, double fps, double shaft_radius_mm);
+
+// Offline depth smoothing of the tracker's output (pose_estimation/
+// depth_smoothing.h, `lapose track --smooth-depth-s`): holds each record, and
+// its frame, until every record within its window has arrived, then passes
+// it on with its tip moved along its ray (status ok or tracked; held and
+// absent poses pass unchanged). Records must come in frame order with
+// increasing input_time_s. Finish() passes on the rest at the end.
+class DepthSmoothingSink {
+ public:
+  DepthSmoothingSink(const DepthSmoothingOptions& options, Tracker::Sink next);
+  void operator()(const TrackRecord& r, const cv::Mat& bgr);
+  void Finish();
+  int64_t frames_smoothed() const { return smoothed_; }
+
+ private:
+  void Emit();
+  DepthSmoothingOptions o_;
+  Tracker::Sink next_;
+  std::deque<TrackRecord> records_;
+  std::deque<cv::Mat> frames_;
+  std::deque<DepthSample> samples_;
+  size_t first_pending_ = 0;  // records_[0, first_pending_) were passed on (kept as the window's left side)
+  int64_t smoothed_ = 0;
+};
 
 }  // namespace lapose

@@ -431,6 +431,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
     r.input_index = w.frame.index;
     r.capture_us = w.capture_us;
     r.input_time_s = w.frame.time_s;
+    r.input_sequence = w.frame.sequence;
     r.points = w.detection.points;
     r.instruments = w.detection.NumInstruments();
     r.start_us = w.start_us;

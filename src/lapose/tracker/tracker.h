@@ -66,6 +66,7 @@ struct TrackRecord {
   int64_t input_index = 0;  // position in the input
   int64_t capture_us = 0;   // steady clock at capture, relative to the run's start
   double input_time_s = 0;
+  int64_t input_sequence = 0;  // SourceFrame::sequence: a dataset's sequence, else 0
   std::string status;       // ok, tracked, held, no_pose, no_tool
   std::string reason;       // why not ok
   bool has_pose = false;    // tip/axis below are meaningful (ok or held)

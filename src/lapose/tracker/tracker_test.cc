@@ -499,6 +499,55 @@ namespace {
 // exercised many times, fast enough for ThreadSanitizer (the rendered
 // fixture above is too slow under it). Poses are not checked here, only the
 // runner's bookkeeping under both queue policies.
+// The streaming smoother gives what the whole-sequence function gives, in
+// frame order, each record with its own frame, none lost or invented.
+TEST(DepthSmoothingSink, StreamsTheWholeSequenceResultInOrderWithEachFrame) {
+  DepthSmoothingOptions o;
+  o.half_window_s = 0.1;
+  std::vector<TrackRecord> in;
+  std::vector<DepthSample> samples;
+  for (int i = 0; i < 40; ++i) {
+    TrackRecord r;
+    r.frame_id = r.input_index = i;
+    r.input_time_s = i / 30.0;  // 30 fps: three frames a side
+    r.status = i == 17 ? "no_pose" : i == 18 ? "held" : "ok";
+    r.has_pose = r.status != "no_pose";
+    r.input_sequence = i < 30 ? 0 : 1;  // a dataset's next sequence: windows stop at it
+    r.tip_in_cam_mm = Eigen::Vector3d(10 + 0.3 * i, -5, 110 - 0.5 * i + (i % 2 ? 1.5 : -1.5));
+    in.push_back(r);
+    samples.push_back({r.input_time_s, r.input_sequence, r.status == "ok", r.tip_in_cam_mm});
+  }
+  const std::vector<Eigen::Vector3d> expected = SmoothDepths(samples, o);
+  std::vector<TrackRecord> out;
+  std::vector<int> frame_marks;
+  DepthSmoothingSink sink(o, [&](const TrackRecord& r, const cv::Mat& bgr) {
+    out.push_back(r);
+    frame_marks.push_back(bgr.at<uint8_t>(0, 0));
+  });
+  for (const TrackRecord& r : in) sink(r, cv::Mat(2, 2, CV_8UC1, cv::Scalar(static_cast<int>(r.frame_id))));
+  EXPECT_LT(out.size(), in.size());  // the last ones wait for their window
+  sink.Finish();
+  ASSERT_EQ(out.size(), in.size());
+  int moved = 0;
+  for (size_t i = 0; i < out.size(); ++i) {
+    EXPECT_EQ(out[i].frame_id, static_cast<int64_t>(i));
+    EXPECT_EQ(frame_marks[i], static_cast<int>(i));
+    EXPECT_EQ(out[i].status, in[i].status);
+    EXPECT_LT((out[i].tip_in_cam_mm - expected[i]).norm(), 1e-9) << i;
+    moved += (out[i].tip_in_cam_mm - in[i].tip_in_cam_mm).norm() > 0;
+  }
+  EXPECT_EQ(out[18].tip_in_cam_mm, in[18].tip_in_cam_mm);  // a held pose passes unchanged
+  EXPECT_EQ(out[0].tip_in_cam_mm, in[0].tip_in_cam_mm);    // no left side
+  EXPECT_EQ(out[29].tip_in_cam_mm, in[29].tip_in_cam_mm);  // the sequence ends after it
+  EXPECT_EQ(out[30].tip_in_cam_mm, in[30].tip_in_cam_mm);  // and the next begins
+  EXPECT_EQ(sink.frames_smoothed(), moved);
+  EXPECT_GE(moved, 30);
+  // Frames out of time order are refused, saying which.
+  DepthSmoothingSink strict(o, [](const TrackRecord&, const cv::Mat&) {});
+  strict(in[3], cv::Mat());
+  EXPECT_THROW(strict(in[2], cv::Mat()), InputError);
+}
+
 TEST(Tracker, ThreadedRunnerBookkeepingOnManySmallFrames) {
   // OpenCV's own worker pool is not instrumented for ThreadSanitizer, whose
   // reports inside cv::Canny would hide ours: run OpenCV's loops inline here.
