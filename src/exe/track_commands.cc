@@ -401,7 +401,8 @@ int RunDemo(int argc, char** argv) {
   std::printf("  speed              %.1f fps, latency p50 %.1f ms / p95 %.1f ms, %lld frames dropped (live mode)\n",
               s.fps, s.latency_p50_ms, s.latency_p95_ms, static_cast<long long>(s.frames_dropped));
   std::printf("outputs in %s: overlay.mp4, poses.csv, summary.json, dataset/ (frames + ground truth)\n", out.c_str());
-  std::printf("next: lapose track --input YOUR_VIDEO.mp4 --camera YOUR_SCOPE.yaml --csv poses.csv --overlay out.mp4\n");
+  std::printf("next: lapose track --input YOUR_VIDEO.mp4 --camera YOUR_SCOPE.yaml --csv poses.csv --overlay out.mp4\n"
+              "      (a recording: add --two-pass --smooth-depth-s 0.2 for the whole run's incision and smoothed depth)\n");
   return CancelFlag() ? 130 : 0;
 }
 
