@@ -1,5 +1,6 @@
 #include "lapose/tracker/outputs.h"
 
+#include <algorithm>
 #include <cmath>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
@@ -154,12 +155,14 @@ void DepthSmoothingSink::operator()(const TrackRecord& r, const cv::Mat& bgr) {
   samples_.push_back(
       {r.input_time_s, r.input_sequence, r.has_pose && (r.status == "ok" || r.status == "tracked"), r.tip_in_cam_mm});
   constexpr double kEps = 1e-6;
-  // A record is final once a record beyond its window's right edge is here.
-  while (first_pending_ < records_.size() &&
-         samples_.back().time_s - samples_[first_pending_].time_s > o_.half_window_s + kEps)
-    Emit();
+  // A record is final once a record beyond its window's right edge, or of
+  // another segment, is here.
+  auto beyond = [&](const DepthSample& a, const DepthSample& b) {
+    return a.segment != b.segment || b.time_s - a.time_s > o_.half_window_s + kEps;
+  };
+  while (first_pending_ < records_.size() && beyond(samples_[first_pending_], samples_.back())) Emit();
   // Keep only what the pending records' windows can still reach.
-  while (first_pending_ > 0 && samples_[first_pending_].time_s - samples_.front().time_s > o_.half_window_s + kEps) {
+  while (first_pending_ > 0 && beyond(samples_.front(), samples_[std::min(first_pending_, samples_.size() - 1)])) {
     records_.pop_front();
     frames_.pop_front();
     samples_.pop_front();
