@@ -28,8 +28,8 @@ inline int ParseOrExit(CLI::App& app, int argc, char** argv, bool* exit_now) {
 // for `lapose track` and `lapose eval` alike.
 inline void AddDepthSmoothingFlags(CLI::App& app, DepthSmoothingOptions* o) {
   app.add_option("--smooth-depth-s", o->half_window_s,
-                 "recordings: average each pose's depth along its camera ray over +- this many seconds (0.2 s: "
-                 "5 frames at 10 fps, 13 at 30 fps; 0: off); offline only, outputs wait for their window")
+                 "average each pose's depth along its camera ray over +- this many seconds (0.2 s: 5 frames at "
+                 "10 fps, 13 at 30 fps; 0: off); each output waits for the frames after it: live, a delay of that much")
       ->capture_default_str();
   app.add_option("--smooth-depth-max-step-mm", o->max_step_mm,
                  "a neighbour farther than this from the next one inward ends the smoothing window on its side (mm)")

@@ -250,16 +250,9 @@ int RunTrack(int argc, char** argv) {
   }
   smoothing.Check();
   const bool smooth = smoothing.half_window_s > 0;
-  if (smooth) {
-    if (app.count("--mode") && o.mode != "offline")
-      throw InputError("--smooth-depth-s waits for the frames after each one: use --mode offline (or leave --mode out)");
-    o.mode = "offline";
-  }
   auto source = OpenFrameSource(input, dataset_camera);
   if (two_pass && source->is_camera())
     throw InputError("--two-pass needs a recording (video file, image folder or dataset): a camera cannot be read twice");
-  if (smooth && source->is_camera())
-    throw InputError("--smooth-depth-s is for recordings (video file, image folder or dataset), not a live camera");
   if (smooth && !(source->fps() > 0))
     throw InputError("--smooth-depth-s: '" + input + "' reports no frame rate, so its frames have no times to "
                      "window by; convert it to a video with a frame rate (e.g. ffmpeg -r 30)");
@@ -310,13 +303,16 @@ int RunTrack(int argc, char** argv) {
   sink.Close();
   if (!quiet) PrintSummary(s, "track");
   if (!quiet && smoother)
-    std::fprintf(stderr, "track: depth smoothed over +-%.3g s on %lld frames\n", smoothing.half_window_s,
-                 static_cast<long long>(smoother->frames_smoothed()));
+    std::fprintf(stderr, "track: depth smoothed over +-%.3g s on %lld frames; outputs delayed by it: p50 %.1f ms, p95 %.1f ms\n",
+                 smoothing.half_window_s, static_cast<long long>(smoother->frames_smoothed()),
+                 Quantile(smoother->output_delays_ms(), 0.5, 0.0), Quantile(smoother->output_delays_ms(), 0.95, 0.0));
   Json summary_json = s.ToJson();
   if (smoother)
     summary_json["depth_smoothing"] = {{"half_window_s", smoothing.half_window_s},
                                        {"max_step_mm", smoothing.max_step_mm},
-                                       {"frames_smoothed", smoother->frames_smoothed()}};
+                                       {"frames_smoothed", smoother->frames_smoothed()},
+                                       {"output_delay_ms_p50", Quantile(smoother->output_delays_ms(), 0.5, 0.0)},
+                                       {"output_delay_ms_p95", Quantile(smoother->output_delays_ms(), 0.95, 0.0)}};
   if (!summary_path.empty()) WriteFileAtomically(summary_path, summary_json.dump(2) + "\n");
   return CancelFlag() ? 130 : 0;
 }

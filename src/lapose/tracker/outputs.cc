@@ -152,6 +152,7 @@ void DepthSmoothingSink::operator()(const TrackRecord& r, const cv::Mat& bgr) {
                      " s (does the input report its frame rate?)");
   records_.push_back(r);
   frames_.push_back(bgr);
+  arrived_.push_back(std::chrono::steady_clock::now());
   samples_.push_back(
       {r.input_time_s, r.input_sequence, r.has_pose && (r.status == "ok" || r.status == "tracked"), r.tip_in_cam_mm});
   constexpr double kEps = 1e-6;
@@ -165,6 +166,7 @@ void DepthSmoothingSink::operator()(const TrackRecord& r, const cv::Mat& bgr) {
   while (first_pending_ > 0 && beyond(samples_.front(), samples_[std::min(first_pending_, samples_.size() - 1)])) {
     records_.pop_front();
     frames_.pop_front();
+    arrived_.pop_front();
     samples_.pop_front();
     --first_pending_;
   }
@@ -178,6 +180,7 @@ void DepthSmoothingSink::Emit() {
     r.tip_in_cam_mm = tip;  // along its ray: tip_px stays
     ++smoothed_;
   }
+  delays_ms_.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - arrived_[i]).count());
   next_(r, frames_[i]);
 }
 
