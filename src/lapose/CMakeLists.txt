@@ -77,6 +77,14 @@ if(LAPOSE_BUILD_TESTS)
 endif()
 
 if(LAPOSE_BUILD_TESTS)
+  # lapose track --two-pass --smooth-depth-s through the CLI: the same poses as
+  # lapose eval with the matching flags, and misuse refused with a message.
+  add_test(NAME TrackRecordingFlagsCli
+           COMMAND bash ${PROJECT_SOURCE_DIR}/src/exe/track_cli_test.sh $<TARGET_FILE:lapose>)
+  set_tests_properties(TrackRecordingFlagsCli PROPERTIES TIMEOUT 300 ENVIRONMENT "OPENCV_LOG_LEVEL=ERROR")
+endif()
+
+if(LAPOSE_BUILD_TESTS)
   # report.html rendered by headless Chromium; screenshots land in build/report_screenshots/.
   add_test(NAME ReportRendersInChromium
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/metrics/report_browser_test.sh $<TARGET_FILE:lapose>

@@ -1,0 +1,49 @@
+#!/usr/bin/env bash
+# lapose track's recording flags end to end, through the CLI, on a small
+# generated dataset: --two-pass and --smooth-depth-s give, frame by frame,
+# the poses lapose eval scores with --incision-whole-run --smooth-depth-s
+# (the tracker and the evaluation share the code), their summary says what
+# was done, and misuse is refused with exit code 2 and a message saying what
+# to do.
+# Usage: track_cli_test.sh PATH/TO/lapose
+set -euo pipefail
+lapose=${1:?usage: track_cli_test.sh PATH/TO/lapose}
+work=$(mktemp -d /tmp/lapose-track-cli-test.XXXXXX)
+trap 'rm -rf "$work"' EXIT
+"$lapose" generate --out "$work/data" --frames 60 --width 960 --height 540 --sequence-frames 30 --seed 5 --quiet
+"$lapose" track --input "$work/data" --two-pass --smooth-depth-s 0.2 --csv "$work/poses.csv" \
+  --summary "$work/summary.json" --quiet
+"$lapose" eval --data "$work/data" --camera 0 --detector model --incision-whole-run --smooth-depth-s 0.2 \
+  --out "$work/eval" > /dev/null 2>&1
+/usr/bin/python3 - "$work" <<'PY'
+import csv, json, sys
+work = sys.argv[1]
+s = json.load(open(f"{work}/summary.json"))
+assert s["frames_processed"] == 60, s["frames_processed"]
+assert s["incision"]["from_earlier_pass"] is True and s["incision"]["stretches"] == 1, s["incision"]
+assert s["incision"]["frames_with_prior"] >= 55, s["incision"]
+d = s["depth_smoothing"]
+assert d["half_window_s"] == 0.2 and d["frames_smoothed"] >= 40, d
+track = {int(r["input_index"]): r for r in csv.DictReader(open(f"{work}/poses.csv")) if r["status"] == "ok"}
+ev = {int(r["frame"]): r for r in csv.DictReader(open(f"{work}/eval/per_frame.csv")) if r["status"] == "ok"}
+both = sorted(set(track) & set(ev))
+assert len(both) >= 55, f"only {len(both)} frames with a pose in both"
+worst = max(abs(float(track[f][f"tip_{c}_mm"]) - float(ev[f][f"est_{c}_mm"])) for f in both for c in "xyz")
+print(f"{len(both)} frames: track and eval tips agree to {worst:.2g} mm; {d['frames_smoothed']} smoothed")
+assert worst < 1e-3, worst
+PY
+# Misuse: refused before any frame is read, with exit code 2 and the fix in the message.
+expect_refusal() {
+  local what=$1
+  shift
+  set +e
+  "$lapose" track "$@" --csv "$work/x.csv" 2> "$work/err.txt"
+  local rc=$?
+  set -e
+  if [ "$rc" -ne 2 ] || ! grep -q -- "$what" "$work/err.txt"; then
+    echo "expected exit 2 and '$what' for: lapose track $*; got $rc:"; cat "$work/err.txt"; exit 1
+  fi
+}
+expect_refusal "use --mode offline" --input "$work/data" --two-pass --mode live
+expect_refusal "must be in \[0, 5\] s" --input "$work/data" --smooth-depth-s -1
+echo "track CLI: recording flags OK"
