@@ -302,17 +302,20 @@ int RunTrack(int argc, char** argv) {
   if (smoother) smoother->Finish();
   sink.Close();
   if (!quiet) PrintSummary(s, "track");
-  if (!quiet && smoother)
-    std::fprintf(stderr, "track: depth smoothed over +-%.3g s on %lld frames; outputs delayed by it: p50 %.1f ms, p95 %.1f ms\n",
-                 smoothing.half_window_s, static_cast<long long>(smoother->frames_smoothed()),
-                 Quantile(smoother->output_delays_ms(), 0.5, 0.0), Quantile(smoother->output_delays_ms(), 0.95, 0.0));
   Json summary_json = s.ToJson();
-  if (smoother)
+  if (smoother) {
+    const double delay_p50 = Quantile(smoother->output_delays_ms(), 0.5, 0.0);
+    const double delay_p95 = Quantile(smoother->output_delays_ms(), 0.95, 0.0);
+    if (!quiet)
+      std::fprintf(stderr, "track: depth smoothed over +-%.3g s on %lld frames; outputs delayed by it: p50 %.1f ms, "
+                   "p95 %.1f ms\n", smoothing.half_window_s, static_cast<long long>(smoother->frames_smoothed()),
+                   delay_p50, delay_p95);
     summary_json["depth_smoothing"] = {{"half_window_s", smoothing.half_window_s},
                                        {"max_step_mm", smoothing.max_step_mm},
                                        {"frames_smoothed", smoother->frames_smoothed()},
-                                       {"output_delay_ms_p50", Quantile(smoother->output_delays_ms(), 0.5, 0.0)},
-                                       {"output_delay_ms_p95", Quantile(smoother->output_delays_ms(), 0.95, 0.0)}};
+                                       {"output_delay_ms_p50", delay_p50},
+                                       {"output_delay_ms_p95", delay_p95}};
+  }
   if (!summary_path.empty()) WriteFileAtomically(summary_path, summary_json.dump(2) + "\n");
   return CancelFlag() ? 130 : 0;
 }

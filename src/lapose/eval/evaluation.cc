@@ -617,7 +617,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     if (detector) {
       det = detector->Detect(bgr);
       det.PresentPoints(&pts, &idx);
-            } else {
+    } else {
       Rng rng(MixSeed(eval.seed, gt.frame, gt.camera, 0x0AC1E));
       for (int k = 0; k < 5; ++k) {
         const double nx = eval.oracle_noise_px * rng.Normal(), ny = eval.oracle_noise_px * rng.Normal();
@@ -654,6 +654,18 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   // estimate, the first frames too, and learns nothing more.
   const bool whole_run = eval.incision_whole_run && pipe.incision.prior_sigma_deg > 0;
   std::map<int, IncisionSchedule> schedules;  // per scope
+  // Row i's prior as the measured pass gives it: the schedule's (whole run),
+  // or the scope's causal estimator in `causal`, which *learner then points
+  // at (the caller adds the frame's pose to it). Null when the prior is off.
+  auto prior_for = [&](size_t i, std::map<int, IncisionEstimator>* causal,
+                       IncisionEstimator** learner) -> const IncisionEstimator* {
+    *learner = nullptr;
+    if (pipe.incision.prior_sigma_deg <= 0) return nullptr;
+    const int camera = rows[i]->camera;
+    if (whole_run) return schedules.at(camera).For(static_cast<int64_t>(i));
+    *learner = &causal->try_emplace(camera, pipe.incision).first->second;
+    return *learner;
+  };
   // A pass over every frame that scores nothing: each frame's pose with the
   // prior the measured pass gives it (a schedule's, or a fresh causal
   // estimator per scope); with `learn`, the poses without the prior are
@@ -669,20 +681,10 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
       std::vector<int> idx;
       PixelDetection det;
       detect(*row, bgr, &det, &pts, &idx);
-      const IncisionEstimator* prior = nullptr;
       IncisionEstimator* causal_estimator = nullptr;
-      IncisionSchedule* learning = nullptr;
-      if (pipe.incision.prior_sigma_deg > 0) {
-        if (learn) {
-          learning = &learn->try_emplace(row->camera, pipe.incision).first->second;
-          prior = &learning->causal();
-        } else if (whole_run) {
-          prior = schedules.at(row->camera).For(static_cast<int64_t>(i));
-        } else {
-          causal_estimator = &causal.try_emplace(row->camera, pipe.incision).first->second;
-          prior = causal_estimator;
-        }
-      }
+      IncisionSchedule* learning =
+          learn ? &learn->try_emplace(row->camera, pipe.incision).first->second : nullptr;
+      const IncisionEstimator* prior = learning ? &learning->causal() : prior_for(i, &causal, &causal_estimator);
       GeometryWork work;
       RunGeometryInto(bgr, pts, data.cameras()[row->camera], pipe, idx, spacing_mm, mask_for(*row, det), prior, &work);
       const GeometryResult& r = work.result;
@@ -704,9 +706,9 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     }
   }
   // Offline depth smoothing (EvalOptions::depth_smoothing): the poses of a
-  // pass like the measured one, smoothed per scope and sequence in frame
-  // order; the measured pass then moves each pose along its ray to the
-  // smoothed distance.
+  // pass like the measured one, smoothed per scope in frame order (the
+  // samples' segments keep sequences apart); the measured pass then moves
+  // each pose along its ray to the smoothed distance.
   const bool smoothing = eval.depth_smoothing.half_window_s > 0;
   std::vector<DepthSample> raw_samples;
   std::vector<Eigen::Vector3d> smoothed_tips;
@@ -715,8 +717,8 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     raw_samples.resize(rows.size());
     unscored_pass("eval (pose pass)", nullptr, &raw_samples);
     smoothed_tips.resize(rows.size());
-    std::map<std::pair<int, int>, std::vector<size_t>> runs;  // (scope, sequence) -> rows, in order
-    for (size_t i = 0; i < rows.size(); ++i) runs[{rows[i]->camera, rows[i]->sequence}].push_back(i);
+    std::map<int, std::vector<size_t>> runs;  // scope -> its rows, in order
+    for (size_t i = 0; i < rows.size(); ++i) runs[rows[i]->camera].push_back(i);
     for (const auto& [key, members] : runs) {
       std::vector<DepthSample> seq;
       for (size_t i : members) seq.push_back(raw_samples[i]);
@@ -740,17 +742,9 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     // Causal, as the tracker runs it: each frame's prior comes from the
     // poses of this scope's earlier frames only (or, with whole_run, from
     // the first pass's estimate over all of them).
+    if (pipe.incision.prior_sigma_deg > 0) incision_truth[gt.camera] = gt.incision_in_cam_mm;
     IncisionEstimator* incision = nullptr;
-    const IncisionEstimator* prior = nullptr;
-    if (pipe.incision.prior_sigma_deg > 0) {
-      incision_truth[gt.camera] = gt.incision_in_cam_mm;
-      if (whole_run) {
-        prior = schedules.at(gt.camera).For(static_cast<int64_t>(i));
-      } else {
-        incision = &incisions.try_emplace(gt.camera, pipe.incision).first->second;
-        prior = incision;
-      }
-    }
+    const IncisionEstimator* prior = prior_for(i, &incisions, &incision);
     RunGeometryInto(bgr, pts, data.cameras()[gt.camera], pipe, idx, spacing_mm, mask, prior, &work);
     GeometryResult& r = work.result;
     if (smoothing && r.ok && raw_samples[i].measured) {

@@ -1,6 +1,5 @@
 #include "lapose/tracker/outputs.h"
 
-#include <algorithm>
 #include <cmath>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
@@ -162,8 +161,9 @@ void DepthSmoothingSink::operator()(const TrackRecord& r, const cv::Mat& bgr) {
     return a.segment != b.segment || b.time_s - a.time_s > o_.half_window_s + kEps;
   };
   while (first_pending_ < records_.size() && beyond(samples_[first_pending_], samples_.back())) Emit();
-  // Keep only what the pending records' windows can still reach.
-  while (first_pending_ > 0 && beyond(samples_.front(), samples_[std::min(first_pending_, samples_.size() - 1)])) {
+  // Keep only what the pending records' windows can still reach (the newest
+  // record is never final above, so one is pending).
+  while (first_pending_ > 0 && beyond(samples_.front(), samples_[first_pending_])) {
     records_.pop_front();
     frames_.pop_front();
     arrived_.pop_front();
