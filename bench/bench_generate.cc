@@ -13,6 +13,7 @@
 
 #include "lapose/contour_detection/contour_detection.h"
 #include "lapose/edge_detection/edge_detection.h"
+#include "lapose/edge_detection/edge_refiner.h"
 #include "lapose/pixel_detection/pixel_detection.h"
 #include "lapose/util/memory.h"
 #include "lapose/synth/generator.h"
@@ -156,6 +157,31 @@ void BM_EdgeSearch1080p(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_EdgeSearch1080p)->DenseRange(0, 5)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// The learned edge refiner (the shipped models/lapose-edge-refiner.onnx) on
+// the pair the default edge search finds there: cutting 2 × 8 strips,
+// the network on them as one batch, and the two line fits.
+void BM_EdgeRefiner1080p(benchmark::State& state) {
+  const ModuleFrame& f = TheModuleFrame();
+  const ContourResult c = ContourDetector(ContourOptions{}).Process(f.bgr, f.points, f.grey);
+  const EdgeSearchResult e = EdgeDetector(EdgeSearchOptions{}).Process(c.edges, f.points, f.grey);
+  if (!e.ok) {
+    state.SkipWithError("no edge pair on the benchmark frame");
+    return;
+  }
+  EdgeRefinerOptions o;
+  o.model = "model";
+  auto refiner = MakeEdgeRefiner(o);
+  int moved = 0;
+  for (auto _ : state) {
+    ImageSegment left = e.left, right = e.right;
+    const EdgeRefinement r = refiner->Refine(f.bgr, &left, &right);
+    moved += r.moved[0] + r.moved[1];
+    benchmark::DoNotOptimize(left.tip_px.x);
+  }
+  state.counters["sides_moved"] = static_cast<double>(moved) / std::max<int64_t>(1, state.iterations());
+}
+BENCHMARK(BM_EdgeRefiner1080p)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 // Module 1, the shipped models on the same frame (letterbox, network,
 // decoding, point-1 refiner), OpenCV's default threads (all cores).

@@ -3,18 +3,20 @@
 #   1. generate the two training sets and the held-out test sets,
 #   2. train the detector (resumes from runs/detector/checkpoint.pt if
 #      interrupted), then the point-1 refiner (runs/refiner/checkpoint.pt),
-#   3. export both to ONNX and install them as models/lapose-detector.onnx
-#      and models/lapose-refiner.onnx,
+#      then the edge refiner on its own 1080p set (runs/edge-refiner/),
+#   3. export them to ONNX and install them as models/lapose-detector.onnx,
+#      models/lapose-refiner.onnx and models/lapose-edge-refiner.onnx,
 #   4. evaluate it through the C++ path (lapose eval / detect) and check
 #      PyTorch-vs-C++ parity.
-# About 1 h 40 min on a 2-core CPU (detector ~36 min, refiner ~61 min; docs/detector.md), plus generating the data. Run from the repository
-# root after building (cmake --build build). STEPS and REFINER_STEPS override
-# the step counts.
+# About 1 h 55 min on a 2-core CPU (detector ~36 min, refiner ~61 min, edge
+# refiner ~12 min; docs/detector.md), plus generating the data. Run from the repository
+# root after building (cmake --build build). STEPS, REFINER_STEPS and
+# EDGE_REFINER_STEPS override the step counts.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 lapose=./build/lapose
 steps=${STEPS:-7000}
-for c in train-a train-b detector-test detector-negatives; do
+for c in train-a train-b train-edges detector-test detector-negatives; do
   if [ ! -f "data/$c/manifest.json" ]; then
     "$lapose" generate --config "configs/$c.yaml" --out "data/$c" --overwrite
   fi
@@ -30,6 +32,10 @@ cp runs/detector/model.onnx models/lapose-detector.onnx
 /usr/bin/python3 train/train_refiner.py --data data/train-a --data data/train-b --out runs/refiner --reference-width 960 \
   --steps "${REFINER_STEPS:-15000}" --batch 64 --lr 2e-3 --eval-every 1000 --log-every 100 --val-frames 600 --seed 11
 cp runs/refiner/model.onnx models/lapose-refiner.onnx
+# Exits 1 if the exported model and PyTorch differ by 0.1 px or more.
+/usr/bin/python3 train/train_edge_refiner.py --data data/train-edges --test data/detector-test --out runs/edge-refiner \
+  --steps "${EDGE_REFINER_STEPS:-8000}" --seed 13
+cp runs/edge-refiner/model.onnx models/lapose-edge-refiner.onnx
 "$lapose" eval --data data/detector-test --detector model --out results/detector-test
 "$lapose" eval --data data/detector-negatives --detector model --out results/detector-negatives
 "$lapose" detect --input data/detector-test --detector model --out results/detector-test/points.csv --max-frames 100 --max-instruments 1 \

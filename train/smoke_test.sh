@@ -2,7 +2,9 @@
 # CI smoke run of the detector tool chain (not of the shipped model's
 # quality): a tiny generated dataset, a few training steps, ONNX export,
 # C++ inference through OpenCV DNN, and PyTorch-vs-C++ parity (< 0.1 px);
-# the same for the point-1 refiner (train_refiner.py) on top of the detector.
+# the same for the point-1 refiner (train_refiner.py) on top of the detector,
+# and the edge refiner (train_edge_refiner.py: its own PyTorch-vs-OpenCV-DNN
+# parity, then through lapose eval).
 # Usage: train/smoke_test.sh PATH/TO/lapose
 set -euo pipefail
 lapose=${1:?usage: smoke_test.sh PATH/TO/lapose}
@@ -36,4 +38,12 @@ test -s "$work/refiner/model.onnx" && test -s "$work/refiner/curves.png"
 /usr/bin/python3 "$here/parity.py" --checkpoint "$work/run/checkpoint.pt" \
   --refiner-checkpoint "$work/refiner/checkpoint.pt" --input "$work/data" --cpp "$work/cpp_refined.csv" \
   --threshold 0.01 --tolerance-px 0.1
+/usr/bin/python3 "$here/train_edge_refiner.py" --data "$work/data" --test "$work/data" --out "$work/edge" --steps 4 \
+  --batch 16 --strips-per-side 4 --eval-every 2 --checkpoint-every 2 --log-every 1 --val-every-seq 2 --seed 1 \
+  | tee "$work/edge.log"
+test -s "$work/edge/model.onnx" && test -s "$work/edge/curves.png" && test -s "$work/edge/validation.json"
+grep -q "PyTorch vs OpenCV DNN: max offset difference" "$work/edge.log"
+"$lapose" eval --data "$work/data" --edge-refiner "$work/edge/model.onnx" --out "$work/eval-edge" --max-frames 6 \
+  > "$work/eval-edge.txt"
+test -s "$work/eval-edge/summary.json"
 echo "smoke test passed"

@@ -7,6 +7,7 @@
 #include <csignal>
 #include <vector>
 
+#include "lapose/edge_detection/edge_refiner.h"
 #include "lapose/pixel_detection/pixel_detection.h"
 #include "lapose/pose_estimation/depth_smoothing.h"
 
@@ -54,6 +55,15 @@ inline void AddRefinerFlags(CLI::App& app, DetectorOptions* d) {
       ->capture_default_str();
   app.add_option("--refiner-views", d->refiner_views,
                  "views of the refiner's crop averaged: 1, 2, 4 or 8 (flips, then transposes; each costs one refiner run)")
+      ->capture_default_str();
+}
+
+// --edge-refiner (EdgeRefinerOptions), for `lapose track`, `lapose eval`
+// and `lapose bench` alike.
+inline void AddEdgeRefinerFlags(CLI::App& app, EdgeRefinerOptions* o) {
+  app.add_option("--edge-refiner", o->model,
+                 "learned edge refiner, which places each side of the edge pair on the shaft's silhouette: model (the "
+                 "shipped models/lapose-edge-refiner.onnx), none, or PATH.onnx")
       ->capture_default_str();
 }
 

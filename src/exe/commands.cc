@@ -197,6 +197,7 @@ int RunEval(int argc, char** argv) {
                "offline: learn each scope's incision from all its frames first, then fuse every frame with it "
                "(default: from the earlier frames only, as a live run)");
   AddDepthSmoothingFlags(app, &e.depth_smoothing);
+  AddEdgeRefinerFlags(app, &p.edge_refiner);
   app.add_option("--contour", contour,
                  "canny_paper, canny_fast, canny_chroma, segmentation (the learned detector's shaft mask) or mask "
                  "(the dataset's shaft masks: a perfect segmentation)")
@@ -284,7 +285,10 @@ int RunEval(int argc, char** argv) {
   if (impl != "fast" && impl != "literal" && impl != "map") throw InputError("--edges must be 'literal', 'fast' or 'map'");
   p.edges.impl = impl == "fast" ? EdgeSearchImpl::kFast : impl == "map" ? EdgeSearchImpl::kMap : EdgeSearchImpl::kLiteral;
   p.edges.subpixel_refine = !no_refine && !paper_edges;
+  const std::string edge_refiner = p.edge_refiner.model;
   p.ApplyContourDefaults();
+  if (app.count("--edge-refiner")) p.edge_refiner.model = edge_refiner;  // asked for, even on a mask outline
+  else if (paper_edges) p.edge_refiner.model = "none";
   // On a clean outline a finer tilt step pays (benchmark: orientation 1.5° at
   // 0.5°, 0.65° at 0.1°); on cluttered Canny edges it only finds more clutter.
   if (p.contour.variant == ContourVariant::kMask && !app.count("--theta-step-deg")) p.edges.theta_rotate_step_deg = 0.1;

@@ -125,6 +125,7 @@ void AddModuleFlags(CLI::App& app, TrackerOptions* o, std::string* contour) {
   app.add_option("--detector", o->detector.model, "model: 'model' (the shipped one) or PATH.onnx")->capture_default_str();
   app.add_option("--detector-format", o->detector.format, "auto, heatmap (lapose) or yolo")->capture_default_str();
   AddRefinerFlags(app, &o->detector);
+  AddEdgeRefinerFlags(app, &o->geometry.edge_refiner);
   AddDetectorInputFlag(app, &o->detector);
   AddOrientFlag(app, &o->detector);
   app.add_option("--confidence-threshold", o->detector.confidence_threshold,

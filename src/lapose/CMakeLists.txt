@@ -18,6 +18,7 @@ set(LAPOSE_SOURCES
   pose_estimation/pose_estimation.cc
   contour_detection/contour_detection.cc
   edge_detection/edge_detection.cc
+  edge_detection/edge_refiner.cc
   tip_detection/tip_detection.cc
   eval/evaluation.cc
   tracker/frame_source.cc

@@ -96,6 +96,7 @@ void GeometryPipelineOptions::Check() const {
   incision.Check();
   contour.Check();
   edges.Check();
+  edge_refiner.Check();
   tip.Check();
   pose.Check();
   if (contour.variant == ContourVariant::kCannyFast && contour.roi_margin_px < edges.lambda_shift_px + 6)
@@ -110,6 +111,7 @@ void GeometryPipelineOptions::ApplyContourDefaults() {
   edges.subpixel_refine = false;
   edges.ramp_foot_min_rise = 0;  // a mask outline has no shadow
   mirror_retry_residual_px = 0;  // a mask outline has both sides
+  edge_refiner.model = "none";   // and lies on the silhouette already
   // ... and its lines are precise: fused with the points as 1 px lines, the
   // benchmark's orientation error rose from 0.58° to 1.0°; as 0.2 px lines it
   // is 0.54° and the depth error 0.15 mm instead of 0.42 (90 frames).
@@ -167,6 +169,7 @@ bool GeometryContourStage(const cv::Mat& bgr, const ShaftMaskView& shaft_mask, c
   }
   // One grey conversion serves the contour, the edge refinement and the tip search.
   cv::cvtColor(bgr, w->grey, cv::COLOR_BGR2GRAY);
+  w->bgr = bgr;
   const ContourDetector contour_detector(o.contour);
   if (o.contour.variant == ContourVariant::kSegmentation) {
     w->contour = contour_detector.ProcessSegmentation(bgr, shaft_mask.frame, w->points, w->grey);
@@ -222,6 +225,11 @@ bool GeometryEdgeStage(const GeometryPipelineOptions& o, GeometryWork* w) {
   // A side left on its shadow's ramp: after the choice above, which compares
   // the searches' own pairs.
   edge_detector.ShiftOffShadowRamps(w->grey, points, min_width_px, &r.edges);
+  // Last, the learned refiner places the chosen pair's sides on the
+  // silhouette (after every rule above, which choose the pair; it only
+  // moves sides, and refuses moves larger than it was trained for).
+  if (w->edge_refiner && r.edges.ok && !w->bgr.empty())
+    r.edge_refinement = w->edge_refiner->Refine(w->bgr, &r.edges.left, &r.edges.right);
   r.edges_ms = Ms(t1, Clock::now());
   if (!r.edges.ok) {
     r.failed_stage = "edges";
@@ -542,9 +550,11 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
 namespace {
 void RunGeometryInto(const cv::Mat& bgr, const std::vector<cv::Point2d>& points, const CameraModel& camera,
                      const GeometryPipelineOptions& o, const std::vector<int>& point_index, double spacing_mm,
-                     const ShaftMaskView& shaft_mask, const IncisionEstimator* incision, GeometryWork* w) {
+                     const ShaftMaskView& shaft_mask, const IncisionEstimator* incision, EdgeRefiner* edge_refiner,
+                     GeometryWork* w) {
   w->points = points;
   w->incision = incision;
+  w->edge_refiner = edge_refiner;
   w->point_index = point_index;
   w->spacing_mm = spacing_mm;
   if (GeometryContourStage(bgr, shaft_mask, o, w) && GeometryEdgeStage(o, w)) GeometryTipPoseStage(camera, o, w);
@@ -553,9 +563,10 @@ void RunGeometryInto(const cv::Mat& bgr, const std::vector<cv::Point2d>& points,
 
 GeometryResult RunGeometry(const cv::Mat& bgr, const std::vector<cv::Point2d>& points, const CameraModel& camera,
                            const GeometryPipelineOptions& o, const std::vector<int>& point_index, double spacing_mm,
-                           const ShaftMaskView& shaft_mask, const IncisionEstimator* incision) {
+                           const ShaftMaskView& shaft_mask, const IncisionEstimator* incision,
+                           EdgeRefiner* edge_refiner) {
   GeometryWork w;
-  RunGeometryInto(bgr, points, camera, o, point_index, spacing_mm, shaft_mask, incision, &w);
+  RunGeometryInto(bgr, points, camera, o, point_index, spacing_mm, shaft_mask, incision, edge_refiner, &w);
   return w.result;
 }
 
@@ -586,6 +597,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     throw InputError("--contour segmentation needs a learned detector's mask (--detector model or PATH.onnx); "
                      "with the oracle use --contour mask");
   }
+  const std::unique_ptr<EdgeRefiner> edge_refiner = MakeEdgeRefiner(pipe.edge_refiner);
   // Table 2 (pixel error per point) and Table 3 (detection rate per
   // background x path) of the paper, and false positives on tool-free frames.
   std::vector<double> point_err[5];
@@ -607,6 +619,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   std::map<int, IncisionEstimator> incisions;  // per scope
   std::map<int, Eigen::Vector3d> incision_truth;
   int frames_with_prior = 0;
+  int sides_searched = 0, sides_refined = 0;  // edge pairs found ×2, and the sides the learned edge refiner moved
   // One frame's points: the learned detector's, or the ground truth's with
   // noise (seeded per frame, so a second pass over a frame sees the same).
   auto detect = [&](const GroundTruthRow& gt, const cv::Mat& bgr, PixelDetection* det_out, std::vector<cv::Point2d>* pts_out,
@@ -686,7 +699,8 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
           learn ? &learn->try_emplace(row->camera, pipe.incision).first->second : nullptr;
       const IncisionEstimator* prior = learning ? &learning->causal() : prior_for(i, &causal, &causal_estimator);
       GeometryWork work;
-      RunGeometryInto(bgr, pts, data.cameras()[row->camera], pipe, idx, spacing_mm, mask_for(*row, det), prior, &work);
+      RunGeometryInto(bgr, pts, data.cameras()[row->camera], pipe, idx, spacing_mm, mask_for(*row, det), prior,
+                      edge_refiner.get(), &work);
       const GeometryResult& r = work.result;
       if (r.ok && r.pose_without_prior.ok) {
         if (learning)
@@ -745,7 +759,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     if (pipe.incision.prior_sigma_deg > 0) incision_truth[gt.camera] = gt.incision_in_cam_mm;
     IncisionEstimator* incision = nullptr;
     const IncisionEstimator* prior = prior_for(i, &incisions, &incision);
-    RunGeometryInto(bgr, pts, data.cameras()[gt.camera], pipe, idx, spacing_mm, mask, prior, &work);
+    RunGeometryInto(bgr, pts, data.cameras()[gt.camera], pipe, idx, spacing_mm, mask, prior, edge_refiner.get(), &work);
     GeometryResult& r = work.result;
     if (smoothing && r.ok && raw_samples[i].measured) {
       // The same pose as the pose pass's (same frame, same prior): scaled
@@ -759,6 +773,10 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     if (incision && r.ok && r.pose_without_prior.ok)
       incision->Add(r.pose_without_prior.tip_in_cam_mm, r.pose_without_prior.axis_in_cam);
     frames_with_prior += r.ok && r.incision_prior_used;
+    if (r.edges.ok) {
+      sides_searched += 2;
+      sides_refined += r.edge_refinement.moved[0] + r.edge_refinement.moved[1];
+    }
     if (eval.debug_error_mm > 0 && debug_written < eval.debug_max_frames && gt.NumPointsPresent() >= 2 &&
         (!r.ok || (r.pose.tip_in_cam_mm - gt.tip_in_cam_mm).norm() > eval.debug_error_mm)) {
       const fs::path dir = fs::path(out_dir) / "debug";
@@ -861,6 +879,12 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   Json s;
   s["dataset"] = data.dir();
   s["detector"] = detector ? detector->Describe() : std::string("oracle");
+  if (edge_refiner)
+    s["edge_refiner"] = {{"model", edge_refiner->path()},
+                         {"sides_moved", sides_refined},
+                         {"sides_of_pairs", sides_searched}};
+  else
+    s["edge_refiner"] = "none";
   s["oracle_noise_px"] = eval.oracle_noise_px;
   s["oracle_dropout"] = eval.oracle_dropout;
   s["frames"] = rows.size();
@@ -964,6 +988,12 @@ std::string FormatSummary(const Json& s) {
                 s["frames"].get<int>(), s["frames_with_pose"].get<int>(), 100 * s["detection_rate"].get<double>(),
                 s["frames_fully_visible"].get<int>(), 100 * s["pose_rate_fully_visible"].get<double>());
   os << buf;
+  if (s.contains("edge_refiner") && s["edge_refiner"].is_object()) {
+    const Json& er = s["edge_refiner"];
+    std::snprintf(buf, sizeof(buf), "edge refiner: %s, moved %d of %d sides\n", er["model"].get<std::string>().c_str(),
+                  er["sides_moved"].get<int>(), er["sides_of_pairs"].get<int>());
+    os << buf;
+  }
   if (s.contains("point_error_px")) {
     const Json& pe = s["point_error_px"];
     std::snprintf(buf, sizeof(buf), "detector: %s\npoints: detection (>= 2 of 5) %.1f %% of %d frames with a tool",

@@ -17,6 +17,7 @@
 #include "lapose/pixel_detection/pixel_detection.h"
 #include "lapose/pose_estimation/depth_smoothing.h"
 #include "lapose/pose_estimation/incision.h"
+#include "lapose/edge_detection/edge_refiner.h"
 #include "lapose/pose_estimation/pose_estimation.h"
 #include "lapose/tip_detection/tip_detection.h"
 #include "lapose/util/config.h"
@@ -94,6 +95,10 @@ struct GeometryPipelineOptions {
   double second_chance_asymmetry_px = 6.0;
   ContourOptions contour;
   EdgeSearchOptions edges;
+  // The learned edge refiner (edge_detection/edge_refiner.h), run on the
+  // chosen pair at the end of the edge stage; the caller (eval, the
+  // tracker) owns the network and passes it in GeometryWork.
+  EdgeRefinerOptions edge_refiner;
   TipDetectionOptions tip;
   PoseEstimationOptions pose;
   void Check() const;
@@ -114,6 +119,7 @@ struct GeometryResult {
   double contour_ms = 0, edges_ms = 0, tip_ms = 0, pose_ms = 0;
   double point_residual_px = -1;  // RMS reprojection error of the points (-1: not computed)
   bool mirrored_pair = false;     // the pose came from a side and its mirror image (mirror_retry_residual_px)
+  EdgeRefinement edge_refinement;  // what the learned edge refiner moved (nothing when it is off)
   // The pose before the incision prior was fused (what the incision
   // estimator learns from), and whether the prior shaped `pose`.
   PoseEstimate pose_without_prior;
@@ -128,7 +134,7 @@ struct GeometryResult {
 GeometryResult RunGeometry(const cv::Mat& bgr, const std::vector<cv::Point2d>& points, const CameraModel& camera,
                            const GeometryPipelineOptions& options, const std::vector<int>& point_index = {},
                            double point_spacing_mm = 0.0, const ShaftMaskView& shaft_mask = ShaftMaskView(),
-                           const IncisionEstimator* incision = nullptr);
+                           const IncisionEstimator* incision = nullptr, EdgeRefiner* edge_refiner = nullptr);
 
 // The same computation split at the module boundaries, so that the tracker
 // can run each module on its own thread (tracker/) and still give exactly
@@ -138,11 +144,13 @@ struct GeometryWork {
   std::vector<cv::Point2d> points;  // present shaft points, tip first
   std::vector<int> point_index;     // their numbers 0-4
   double spacing_mm = 0.0;
+  cv::Mat bgr;   // the frame (set by the contour stage; the edge refiner reads it)
   cv::Mat grey;
   cv::Mat shaft_mask;  // the learned mask (kSegmentation), for choosing among edge pairs
   // The learned mask's median width across the points' line (px; 0: no mask).
   double mask_width_px = 0.0;
   const IncisionEstimator* incision = nullptr;  // the caller's, read by the tip/pose stage (may be null)
+  EdgeRefiner* edge_refiner = nullptr;          // the caller's, run by the edge stage (may be null: off)
   ContourResult contour;
   GeometryResult result;
 };

@@ -1,5 +1,6 @@
-// The shipped models (models/lapose-detector.onnx and the point-1 refiner
-// models/lapose-refiner.onnx) against the floor that CI holds them to. Needs
+// The shipped models (models/lapose-detector.onnx, the point-1 refiner
+// models/lapose-refiner.onnx and the edge refiner
+// models/lapose-edge-refiner.onnx) against the floor that CI holds them to. Needs
 // the committed models; see models/README.md.
 #include <gtest/gtest.h>
 
@@ -225,6 +226,99 @@ TEST(ShippedModel, KeepsTheTipEndOnOtherInstruments) {
   EXPECT_EQ(turned_wrong, 0);
   EXPECT_LE(reversed, 1);
   fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace lapose
+
+namespace lapose {
+namespace {
+
+// Signed distance of a found side from the true edge line (px, mean of the
+// segment's ends; + outside the shaft, i.e. the pair too wide).
+double SideError(const ImageSegment& found, const EdgeLine2d& truth, const EdgeLine2d& other) {
+  const cv::Point2d a(truth.u0_px, truth.v0_px), b(truth.u1_px, truth.v1_px);
+  cv::Point2d n(-(b - a).y, (b - a).x);
+  n /= cv::norm(n);
+  const cv::Point2d other_mid(0.5 * (other.u0_px + other.u1_px), 0.5 * (other.v0_px + other.v1_px));
+  if ((other_mid - a).dot(n) > 0) n = -n;
+  return 0.5 * ((found.tip_px - a).dot(n) + (found.base_px - a).dot(n));
+}
+
+ImageSegment Segment(const EdgeLine2d& e) { return {{e.u0_px, e.v0_px}, {e.u1_px, e.v1_px}}; }
+
+// The shipped edge refiner (models/lapose-edge-refiner.onnx) on frames it
+// never saw (a scope placement and seed no training set has, shadows and
+// textured floors): (1) a true side displaced by 3 px outward or inward comes
+// back to within a pixel (measured 0.39 px mean); (2) in the whole C++ path
+// with the shipped detector's points (stateless: no incision prior, so the
+// wrong pairs it would repair stay and are in both means), the refined pair
+// lies closer to the true sides (measured 2.73 → 2.02 px per side) and the
+// depth error falls (5.66 → 3.76 mm). The floors leave some margin for a
+// retrained model.
+TEST(ShippedModel, TheEdgeRefinerPutsTheSidesOnTheSilhouette) {
+  EdgeRefinerOptions eo;
+  eo.model = "model";
+  const std::string path = ResolveModelPath("model", "lapose-edge-refiner.onnx");
+  ASSERT_TRUE(fs::exists(path)) << path << " missing: the shipped edge refiner belongs in models/";
+  const std::unique_ptr<EdgeRefiner> refiner = MakeEdgeRefiner(eo);
+  ASSERT_TRUE(refiner);
+  GeneratorOptions g = FreshFrames();
+  g.seed = 626262;
+  const fs::path dir = fs::temp_directory_path() / "lapose_shipped_edge_refiner_test";
+  fs::remove_all(dir);
+  ASSERT_TRUE(GenerateDataset(g, dir.string(), true, false).complete);
+  const Dataset ds = Dataset::Open(dir.string());
+  auto det = MakePixelDetector(DetectorOptions());
+  const GeometryPipelineOptions geometry;
+  std::vector<double> displaced_after, side_without, side_with, z_without, z_with;
+  for (const auto& row : ds.rows()) {
+    if (!row.edges_valid || row.NumPointsPresent() < 2) continue;
+    const cv::Mat bgr = cv::imread((dir / row.image).string());
+    for (double shift : {3.0, -3.0}) {
+      // The left side moved parallel to itself, outward (+) or inward (-).
+      ImageSegment left = Segment(row.edge_left), right = Segment(row.edge_right);
+      const cv::Point2d d = left.base_px - left.tip_px;
+      cv::Point2d n(-d.y, d.x);
+      n /= cv::norm(n);
+      if ((right.tip_px - left.tip_px).dot(n) > 0) n = -n;  // n: outward
+      left.tip_px += shift * n;
+      left.base_px += shift * n;
+      const EdgeRefinement moved = refiner->Refine(bgr, &left, &right);
+      if (moved.moved[0]) displaced_after.push_back(std::abs(SideError(left, row.edge_left, row.edge_right)));
+    }
+    const PixelDetection p = det->Detect(bgr);
+    std::vector<cv::Point2d> pts;
+    std::vector<int> idx;
+    p.PresentPoints(&pts, &idx);
+    const ShaftMaskView mask(p.shaft_mask, p.mask_logits);
+    const CameraModel& cam = ds.cameras()[row.camera];
+    const GeometryResult a = RunGeometry(bgr, pts, cam, geometry, idx, 0.0, mask);
+    const GeometryResult b = RunGeometry(bgr, pts, cam, geometry, idx, 0.0, mask, nullptr, refiner.get());
+    if (!a.ok || !b.ok) continue;
+    side_without.push_back(std::abs(SideError(a.edges.left, row.edge_left, row.edge_right)) +
+                           std::abs(SideError(a.edges.right, row.edge_right, row.edge_left)));
+    side_with.push_back(std::abs(SideError(b.edges.left, row.edge_left, row.edge_right)) +
+                        std::abs(SideError(b.edges.right, row.edge_right, row.edge_left)));
+    z_without.push_back(std::abs(a.pose.tip_in_cam_mm.z() - row.tip_in_cam_mm.z()));
+    z_with.push_back(std::abs(b.pose.tip_in_cam_mm.z() - row.tip_in_cam_mm.z()));
+  }
+  fs::remove_all(dir);
+  auto mean = [](const std::vector<double>& v) {
+    double s = 0;
+    for (double x : v) s += x;
+    return v.empty() ? 1e9 : s / v.size();
+  };
+  ASSERT_GE(displaced_after.size(), 30u);  // of 2 × ~24 frames: the refiner takes nearly every displaced side
+  ASSERT_GE(side_with.size(), 15u);
+  RecordProperty("displaced_side_after_px", std::to_string(mean(displaced_after)));
+  RecordProperty("pair_side_error_px_without", std::to_string(mean(side_without) / 2));
+  RecordProperty("pair_side_error_px_with", std::to_string(mean(side_with) / 2));
+  RecordProperty("z_error_mm_without", std::to_string(mean(z_without)));
+  RecordProperty("z_error_mm_with", std::to_string(mean(z_with)));
+  EXPECT_LT(mean(displaced_after), 1.0);
+  EXPECT_LT(mean(side_with), 0.85 * mean(side_without));
+  EXPECT_LT(mean(z_with), mean(z_without));
 }
 
 }  // namespace

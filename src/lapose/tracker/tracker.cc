@@ -106,6 +106,9 @@ Json TrackerOptions::ToJson() const {
                      {"subpixel_refine", geometry.edges.subpixel_refine},
                      {"refine_gamma", geometry.edges.refine_gamma},
                      {"ramp_foot_min_rise", geometry.edges.ramp_foot_min_rise}}},
+          {"edge_refiner", {{"model", geometry.edge_refiner.model},
+                            {"strips_per_side", geometry.edge_refiner.strips_per_side},
+                            {"max_move_px", geometry.edge_refiner.max_move_px}}},
           {"max_point_residual_px", geometry.max_point_residual_px},
           {"mirror_retry_residual_px", geometry.mirror_retry_residual_px},
           {"fuse_points_sigma_px", geometry.fuse_points_sigma_px},
@@ -175,6 +178,13 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
     g.Get("ramp_foot_min_rise", &geometry.edges.ramp_foot_min_rise);
     g.Finish();
   });
+  f.GetObject("edge_refiner", [&](const Json& s, const std::string& w) {
+    JsonFields g(s, w);
+    g.Get("model", &geometry.edge_refiner.model);
+    g.Get("strips_per_side", &geometry.edge_refiner.strips_per_side);
+    g.Get("max_move_px", &geometry.edge_refiner.max_move_px);
+    g.Finish();
+  });
   f.Get("max_point_residual_px", &geometry.max_point_residual_px);
   f.Get("mirror_retry_residual_px", &geometry.mirror_retry_residual_px);
   f.Get("fuse_points_sigma_px", &geometry.fuse_points_sigma_px);
@@ -230,6 +240,9 @@ struct Tracker::Impl {
   TrackerOptions o;
   CameraModel camera;
   std::unique_ptr<PixelDetector> detector;
+  // The edge refiner's network is not thread-safe: one for the edge stage,
+  // one for the pose stage's measurement around predicted points (null: off).
+  std::unique_ptr<EdgeRefiner> edge_refiner, predicted_edge_refiner;
   IncisionSchedule learned;                  // the last Run's (finished)
   std::optional<IncisionSchedule> given;     // UseIncision's
 };
@@ -248,6 +261,8 @@ Tracker::Tracker(const TrackerOptions& options, const CameraModel& camera, std::
     detector = MakePixelDetector(d);
   }
   impl_->detector = std::move(detector);
+  impl_->edge_refiner = MakeEdgeRefiner(options.geometry.edge_refiner);
+  impl_->predicted_edge_refiner = MakeEdgeRefiner(options.geometry.edge_refiner);
 }
 
 Tracker::Tracker(const TrackerOptions& options, const CameraModel& camera) : Tracker(options, camera, nullptr) {}
@@ -361,6 +376,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
     }
   });
   std::thread edges = stage(q_edges, &q_pose, 2, "edges", false, [&](Work& w) {
+    w.geo.edge_refiner = impl_->edge_refiner.get();
     if (!GeometryEdgeStage(o.geometry, &w.geo)) {
       w.failed = true;
       w.failed_stage = w.geo.result.failed_stage;
@@ -418,6 +434,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
       // would pull this pose toward the last one.
       GeometryPipelineOptions predicted_options = o.geometry;
       predicted_options.fuse_points_sigma_px = 0;
+      g.edge_refiner = impl_->predicted_edge_refiner.get();
       if (g.points.size() >= 2 && GeometryContourStage(w.frame.bgr, cv::Mat(), predicted_options, &g) &&
           GeometryEdgeStage(predicted_options, &g) && GeometryTipPoseStage(impl_->camera, predicted_options, &g)) {
         w.geo = std::move(g);

@@ -1,0 +1,186 @@
+#include "lapose/edge_detection/edge_refiner.h"
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <opencv2/dnn.hpp>
+#include <opencv2/imgproc.hpp>
+#include <vector>
+
+#include "lapose/pixel_detection/pixel_detection.h"  // ResolveModelPath, ReadOnnxMetadata
+#include "lapose/util/error.h"
+
+namespace lapose {
+
+void EdgeRefinerOptions::Check() const {
+  if (model.empty()) throw InputError("--edge-refiner: give 'model', 'none' or PATH.onnx");
+  if (strips_per_side < 2 || strips_per_side > 64) throw InputError("edge_refiner.strips_per_side must be in [2, 64]");
+  if (!(tip_margin_widths >= 0)) throw InputError("edge_refiner.tip_margin_widths must be >= 0 (pair widths)");
+  if (!(border_px >= 0)) throw InputError("edge_refiner.border_px must be >= 0 (px)");
+  if (min_strips < 1 || min_strips > strips_per_side)
+    throw InputError("edge_refiner.min_strips must be in [1, strips_per_side]");
+  if (!(max_move_px > 0)) throw InputError("edge_refiner.max_move_px must be > 0 (px)");
+}
+
+struct EdgeRefiner::Impl {
+  EdgeRefinerOptions o;
+  std::string path;
+  int along = 0, across = 0;
+  double max_offset_px = 0;
+  cv::dnn::Net net;
+};
+
+namespace {
+std::string NeedKey(const std::map<std::string, std::string>& meta, const std::string& key, const std::string& path) {
+  auto it = meta.find(key);
+  if (it == meta.end())
+    throw InputError("edge refiner '" + path + "': metadata has no '" + key +
+                     "' (re-export it with train/train_edge_refiner.py --export-only)");
+  return it->second;
+}
+
+struct SidePlan {
+  cv::Point2d tip, t, n;
+  double length = 0;
+  std::vector<double> s;  // along-positions of its strips (px from the tip end)
+};
+}  // namespace
+
+EdgeRefiner::EdgeRefiner(const EdgeRefinerOptions& options) : impl_(std::make_unique<Impl>()) {
+  options.Check();
+  Impl& m = *impl_;
+  m.o = options;
+  m.path = ResolveModelPath(options.model, "lapose-edge-refiner.onnx");
+  if (!std::filesystem::exists(m.path))
+    throw InputError("edge refiner '" + m.path + "': no such file (give --edge-refiner model, none or PATH.onnx)");
+  const auto meta = ReadOnnxMetadata(m.path);
+  const std::string format = NeedKey(meta, "lapose_format", m.path);
+  if (format != "lapose-edge-refiner-v1")
+    throw InputError("edge refiner '" + m.path + "': lapose_format '" + format +
+                     "' is not lapose-edge-refiner-v1 (a detector goes to --detector, a point-1 refiner to --refiner)");
+  m.along = std::stoi(NeedKey(meta, "strip_along", m.path));
+  m.across = std::stoi(NeedKey(meta, "strip_across", m.path));
+  m.max_offset_px = std::stod(NeedKey(meta, "max_offset_px", m.path));
+  if (m.along < 2 || m.across < 8 || !(m.max_offset_px > 0))
+    throw InputError("edge refiner '" + m.path + "': implausible strip_along/strip_across/max_offset_px metadata");
+  try {
+    m.net = cv::dnn::readNetFromONNX(m.path);
+    m.net.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
+    m.net.setPreferableTarget(cv::dnn::DNN_TARGET_CPU);
+  } catch (const cv::Exception& e) {
+    throw InputError("edge refiner '" + m.path + "': OpenCV DNN cannot load it: " + e.msg);
+  }
+}
+
+EdgeRefiner::~EdgeRefiner() = default;
+
+const std::string& EdgeRefiner::path() const { return impl_->path; }
+
+EdgeRefinement EdgeRefiner::Refine(const cv::Mat& bgr, ImageSegment* left, ImageSegment* right) {
+  const Impl& m = *impl_;
+  EdgeRefinement out;
+  CV_Assert(bgr.type() == CV_8UC3);
+  ImageSegment* sides[2] = {left, right};
+  SidePlan plan[2];
+  const double x_hi = bgr.cols - 1 - m.o.border_px, y_hi = bgr.rows - 1 - m.o.border_px;
+  for (int k = 0; k < 2; ++k) {
+    const ImageSegment& seg = *sides[k];
+    const ImageSegment& other = *sides[1 - k];
+    SidePlan& p = plan[k];
+    const cv::Point2d d = seg.base_px - seg.tip_px;
+    p.length = std::hypot(d.x, d.y);
+    if (!(p.length > 1)) continue;
+    p.tip = seg.tip_px;
+    p.t = d / p.length;
+    p.n = cv::Point2d(-p.t.y, p.t.x);
+    const cv::Point2d to_other = 0.5 * (other.tip_px + other.base_px) - 0.5 * (seg.tip_px + seg.base_px);
+    if (p.n.dot(to_other) < 0) p.n = -p.n;
+    const double width = std::abs((other.tip_px - seg.tip_px).dot(p.n));
+    const double s0 = std::min(m.o.tip_margin_widths * width, p.length);
+    for (int i = 0; i < m.o.strips_per_side; ++i) {
+      const double s = s0 + (i + 0.5) / m.o.strips_per_side * (p.length - s0);
+      const cv::Point2d c = p.tip + s * p.t;
+      if (c.x >= m.o.border_px && c.x <= x_hi && c.y >= m.o.border_px && c.y <= y_hi) p.s.push_back(s);
+    }
+    if (static_cast<int>(p.s.size()) < m.o.min_strips) p.s.clear();
+  }
+  // Both sides' strips in one batch.
+  std::vector<cv::Mat> strips;
+  cv::Mat map_x(m.along, m.across, CV_32F), map_y(m.along, m.across, CV_32F);
+  for (const SidePlan& p : plan) {
+    for (double s : p.s) {
+      const cv::Point2d c = p.tip + s * p.t;
+      for (int i = 0; i < m.along; ++i) {
+        for (int j = 0; j < m.across; ++j) {
+          const double a = i - (m.along - 1) / 2.0, b = j - (m.across - 1) / 2.0;
+          map_x.at<float>(i, j) = static_cast<float>(c.x + a * p.t.x + b * p.n.x);
+          map_y.at<float>(i, j) = static_cast<float>(c.y + a * p.t.y + b * p.n.y);
+        }
+      }
+      cv::Mat strip;
+      cv::remap(bgr, strip, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+      strips.push_back(strip);
+    }
+  }
+  if (strips.empty()) return out;
+  const cv::Mat blob = cv::dnn::blobFromImages(strips, 1.0 / 255.0, cv::Size(), cv::Scalar(), false, false, CV_32F);
+  impl_->net.setInput(blob);
+  const cv::Mat pred = impl_->net.forward().reshape(1, static_cast<int>(strips.size()));  // N × 2
+  int row = 0;
+  for (int k = 0; k < 2; ++k) {
+    const SidePlan& p = plan[k];
+    std::vector<double> s, off, w;
+    for (double sk : p.s) {
+      const double o = pred.at<float>(row, 0);
+      const double b = std::exp(std::clamp(static_cast<double>(pred.at<float>(row, 1)), -4.0, 4.0));
+      ++row;
+      if (!(std::abs(o) <= m.max_offset_px)) continue;  // the strip did not hold the side
+      s.push_back(sk);
+      off.push_back(o);
+      w.push_back(1.0 / (b * b));
+    }
+    const int n = static_cast<int>(s.size());
+    out.strips_used[k] = n;
+    if (n < m.o.min_strips) continue;
+    // Offset along the side as a line in s, weighted by the network's own
+    // scale and Huber-reweighted (1 px): a strip on the head or on another
+    // object is outvoted, not averaged in. Over a short span the tilt is
+    // not measurable and the side only shifts.
+    const bool fit_tilt = s.back() - s.front() > 2.0 * m.along;
+    double alpha = 0, beta = 0, s_mean = 0;
+    std::vector<double> rw = w;
+    for (int iter = 0; iter < 4; ++iter) {
+      double sw = 0, ss = 0;
+      for (int i = 0; i < n; ++i) sw += rw[i], ss += rw[i] * s[i];
+      s_mean = ss / sw;
+      double so = 0, sso = 0, s2 = 0;
+      for (int i = 0; i < n; ++i) {
+        so += rw[i] * off[i];
+        sso += rw[i] * (s[i] - s_mean) * off[i];
+        s2 += rw[i] * (s[i] - s_mean) * (s[i] - s_mean);
+      }
+      alpha = so / sw;
+      beta = fit_tilt && s2 > 0 ? sso / s2 : 0.0;
+      for (int i = 0; i < n; ++i) {
+        const double r = std::abs(off[i] - alpha - beta * (s[i] - s_mean));
+        rw[i] = w[i] * (r > 1.0 ? 1.0 / r : 1.0);
+      }
+    }
+    const double move_tip = alpha + beta * (0.0 - s_mean), move_base = alpha + beta * (p.length - s_mean);
+    if (!(std::abs(move_tip) <= m.o.max_move_px && std::abs(move_base) <= m.o.max_move_px)) continue;
+    sides[k]->tip_px += move_tip * p.n;
+    sides[k]->base_px += move_base * p.n;
+    out.moved[k] = true;
+    out.move_px[k][0] = move_tip;
+    out.move_px[k][1] = move_base;
+  }
+  return out;
+}
+
+std::unique_ptr<EdgeRefiner> MakeEdgeRefiner(const EdgeRefinerOptions& options) {
+  options.Check();
+  if (options.model == "none") return nullptr;
+  return std::make_unique<EdgeRefiner>(options);
+}
+
+}  // namespace lapose

@@ -1,0 +1,85 @@
+// The learned edge refiner (beyond the paper): a small network that places
+// each side of the found edge pair on the shaft's silhouette, from strips cut
+// across the side at full resolution.
+//
+// Why: depth is the pair's width (1 px of a 60 px shaft is ~1.6 mm at
+// 100 mm), and where the silhouette lies in a side's profile depends on the
+// shading of the rim and of the shadow beside it together: a shadowed side
+// whose soft border looks like the edge, a dark shaft whose rim fades into a
+// dark surround. The hand-made refinement (EdgeDetector::Refine, the ramp
+// rule) is 2-3 px off on the frames that carry half the depth error; a
+// network trained on exact silhouettes of generated frames learns what no
+// threshold says (train/lapose_edge_refiner.py; measured in models/README.md,
+// "Edge refiner").
+//
+// Strip geometry (train/lapose_edge_refiner.py must agree; checked by
+// train/parity.py --edge-refiner): a strip is `along` × `across` px sampled
+// bilinearly (border replicated) on the grid
+//   frame(i, j) = p + (i − (along − 1)/2)·t + (j − (across − 1)/2)·n,
+// t the side's unit direction toward the handle, n its unit normal into the
+// shaft. The network gives (offset, log scale) per strip: the silhouette at
+// p + offset·n, with a Laplace scale in px. Each side becomes the weighted
+// line fit (weights 1/scale², Huber-reweighted) through its strips' points.
+//
+// Not thread-safe (the network keeps buffers): one instance per thread.
+#pragma once
+
+#include <memory>
+#include <opencv2/core.hpp>
+#include <string>
+
+#include "lapose/pose_estimation/pose_estimation.h"
+
+namespace lapose {
+
+struct EdgeRefinerOptions {
+  // "model" (the shipped models/lapose-edge-refiner.onnx), "none" (off), or
+  // PATH.onnx. On by default: it halves the depth error of live runs
+  // (models/README.md, "Edge refiner"). Off for the ground-truth mask
+  // contour (an exact outline) and with --paper-edges.
+  std::string model = "model";
+  // Strips per side, evenly spaced between the start (below) and the side's
+  // base end or the frame's border.
+  int strips_per_side = 8;
+  // The first strip sits this many pair widths from the tip end: the head's
+  // insulation ring and clevis are wider than the shaft (the network was
+  // trained 2.5 mm, half a shaft width, and more behind the tip).
+  double tip_margin_widths = 0.6;
+  // Strip centres at least this far inside the frame (px).
+  double border_px = 30.0;
+  // A side with fewer usable strips stays where it was.
+  int min_strips = 3;
+  // A side moves by at most this much at either end (px); a larger fit is
+  // refused and the side stays (the strips then saw something other than
+  // this side).
+  double max_move_px = 8.0;
+  void Check() const;
+};
+
+struct EdgeRefinement {
+  bool moved[2] = {false, false};        // left, right
+  int strips_used[2] = {0, 0};
+  double move_px[2][2] = {{0, 0}, {0, 0}};  // per side, signed move at its tip and base ends (+ into the shaft)
+};
+
+class EdgeRefiner {
+ public:
+  // Loads the model; throws InputError naming the file and what is wrong.
+  explicit EdgeRefiner(const EdgeRefinerOptions& options);
+  ~EdgeRefiner();
+  EdgeRefiner(const EdgeRefiner&) = delete;
+  EdgeRefiner& operator=(const EdgeRefiner&) = delete;
+  // Moves each side of the pair onto the silhouette its strips show. `bgr`
+  // is the full-resolution frame.
+  EdgeRefinement Refine(const cv::Mat& bgr, ImageSegment* left, ImageSegment* right);
+  const std::string& path() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// nullptr when options.model is "none".
+std::unique_ptr<EdgeRefiner> MakeEdgeRefiner(const EdgeRefinerOptions& options);
+
+}  // namespace lapose

@@ -1,0 +1,95 @@
+#!/usr/bin/python3
+"""The edge refiner: a small network that places each shaft side to a
+fraction of a pixel from strips cut across it.
+
+Why: the pose's depth is the edge pair's width (1 px of a 60 px shaft is
+1.6 % of its distance, ~1.6 mm at 100 mm), and the hand-made refinement
+(strongest linear-light step, docs/geometry-pipeline.md) is off by 2-3 px
+on the 8-16 % of frames that carry half the depth error: a shadowed side
+taken on its shadow's soft border, a dark shaft's rim that fades into a dark
+surround. Where the silhouette lies in such a profile depends on the shading
+of the rim and the shadow together, which a network trained on exact
+silhouettes can learn and a threshold cannot (models/README.md, "Edge
+refiner").
+
+Strip geometry (mirrored in src/lapose/edge_detection/edge_refiner.cc): a
+strip is STRIP_ALONG x STRIP_ACROSS px of the full-resolution frame, sampled
+bilinearly (cv2.remap, border replicated) on a grid whose rows run along
+the side (unit t, toward the handle) and whose columns run across it (unit
+n, pointing into the shaft):
+    frame(i, j) = p + (i - (STRIP_ALONG - 1) / 2) t + (j - (STRIP_ACROSS - 1) / 2) n
+so p lies midway between the two centre columns and the shaft is on the
+right. The network returns (offset, log_scale): the silhouette lies at
+p + offset * n (px), with a Laplace scale exp(log_scale) px.
+"""
+import cv2
+import numpy as np
+import torch
+import torch.nn as nn
+
+STRIP_ALONG = 16
+STRIP_ACROSS = 48
+MAX_OFFSET_PX = 12.0  # a larger offset is refused: the strip did not hold the side
+
+
+def strip_maps(p, t, n):
+    """(map_x, map_y) float32 [STRIP_ALONG, STRIP_ACROSS] for cv2.remap."""
+    i = np.arange(STRIP_ALONG, dtype=np.float64) - (STRIP_ALONG - 1) / 2
+    j = np.arange(STRIP_ACROSS, dtype=np.float64) - (STRIP_ACROSS - 1) / 2
+    ii, jj = np.meshgrid(i, j, indexing="ij")
+    mx = p[0] + ii * t[0] + jj * n[0]
+    my = p[1] + ii * t[1] + jj * n[1]
+    return mx.astype(np.float32), my.astype(np.float32)
+
+
+def cut_strip(img, p, t, n):
+    mx, my = strip_maps(p, t, n)
+    return cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+
+class EdgeNet(nn.Module):
+    """About 2.4 M multiply-adds per strip: a frame's 16 strips cost about
+    as much as a tenth of the detector."""
+
+    def __init__(self):
+        super().__init__()
+
+        def conv(cin, cout):
+            return nn.Sequential(nn.Conv2d(cin, cout, 3, 1, 1), nn.ReLU(inplace=True))
+        self.features = nn.Sequential(
+            conv(3, 12), nn.AvgPool2d(2),                     # 8 x 24
+            conv(12, 24), conv(24, 24), nn.AvgPool2d((2, 1)),  # 4 x 24
+            conv(24, 32), nn.AvgPool2d((4, 1)))               # 1 x 24: across resolution kept for the offset
+        self.head = nn.Sequential(nn.Flatten(1), nn.Linear(32 * (STRIP_ACROSS // 2), 32), nn.ReLU(inplace=True),
+                                  nn.Linear(32, 2))
+
+    def forward(self, x):
+        # x: BGR in [0, 1], N x 3 x STRIP_ALONG x STRIP_ACROSS.
+        return self.head(self.features((x - 0.45) * 4.0))
+
+
+def silhouettes(tip_mm, axis, radius_mm, K, dist, s_mm):
+    """The two projected tangent lines of the shaft cylinder (the sides the
+    camera sees) and the projected axis, at axial distances s_mm from the
+    tip: three arrays [len(s_mm), 2] (image px, lens distortion applied)."""
+    a = axis / np.linalg.norm(axis)
+    A = tip_mm[None, :] + s_mm[:, None] * a[None, :]
+    w = -A
+    wp = w - (w @ a)[:, None] * a[None, :]
+    h = np.linalg.norm(wp, axis=1)
+    ok = h > radius_mm * 1.01
+    h = np.where(ok, h, np.nan)
+    e1 = wp / h[:, None]
+    e2 = np.cross(a[None, :], e1)
+    c = (radius_mm ** 2 / h)[:, None]
+    q = radius_mm * np.sqrt(np.maximum(0.0, 1 - (radius_mm / h) ** 2))[:, None]
+    out = []
+    for P in (A + c * e1 + q * e2, A + c * e1 - q * e2, A):
+        uv, _ = cv2.projectPoints(P.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, dist)
+        out.append(uv.reshape(-1, 2))
+    return out
+
+
+def to_tensor(strips):
+    """uint8 [N, STRIP_ALONG, STRIP_ACROSS, 3] BGR -> float tensor NCHW in [0, 1]."""
+    return torch.from_numpy(np.ascontiguousarray(strips.transpose(0, 3, 1, 2))).float() / 255.0

@@ -1,0 +1,323 @@
+#!/usr/bin/python3
+"""Trains the edge refiner (train/lapose_edge_refiner.py) and exports it to ONNX.
+
+  /usr/bin/python3 train/train_edge_refiner.py --data data/train-edges \
+      --test data/detector-test --out runs/edge-refiner --steps 4000 --seed 13
+  (resumes from runs/edge-refiner/checkpoint.pt when it exists)
+
+Training samples are strips cut across the true silhouette of the shaft's
+two sides in generated 1920x1080 frames (the exact tangent lines of the
+cylinder, projected with the scope's distortion), each displaced across the
+side the way the hand-made refinement misses it (mostly within a pixel or
+two, some by up to 10 px) and turned by a fraction of a degree; the target
+is the silhouette's offset along the strip's normal. Strips are cut once
+into OUT/strips-*.npz; photometric augmentations (gain, colour cast,
+contrast, noise) are drawn per batch. Every tenth sequence is validation;
+--test cuts strips the same way from a set the network never saw.
+
+Writes into --out: checkpoint.pt, train_log.csv, curves.png, model.onnx,
+validation.json (offset error before = the displacement, and after, px).
+"""
+import argparse
+import csv
+import json
+import math
+import os
+import sys
+import time
+
+import cv2
+import numpy as np
+import torch
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import lapose_detector as ld  # noqa: E402
+import lapose_edge_refiner as le  # noqa: E402
+from train_detector import (cosine_lr, log, plot_curves, resume, save_checkpoint, stop_on_signal,  # noqa: E402
+                            training_metadata, write_metadata, write_train_log)
+
+MIN_TIP_DISTANCE_MM = 2.5  # strips start behind the head (the C++ side: 0.6 pair widths from the tip end)
+BORDER_PX = 30             # a strip's centre at least this far inside the frame
+
+
+def read_camera(path):
+    fs = cv2.FileStorage(path, cv2.FILE_STORAGE_READ)
+    if not fs.isOpened():
+        raise SystemExit(f"{path}: cannot read camera calibration")
+    K, dist = fs.getNode("camera_matrix").mat(), fs.getNode("distortion_coefficients").mat()
+    fs.release()
+    return K, dist.reshape(-1)
+
+
+def displacement(rng):
+    """Signed px across the side: where the hand-made refinement leaves a
+    side (most within 1-2 px; shadow borders and faded rims 2-10 px)."""
+    r = rng.random()
+    if r < 0.6:
+        return rng.normal(0, 1.5)
+    if r < 0.85:
+        return rng.normal(0, 4.0)
+    return rng.uniform(-10, 10)
+
+
+def cut_strips(data_dir, path, per_side, seed):
+    """(strips [N, ALONG, ACROSS, 3] uint8, offset px [N], |displacement| px
+    [N], sequence id [N]); cached at `path`."""
+    if os.path.exists(path):
+        z = np.load(path)
+        return z["strips"], z["offsets"], z["sequence"]
+    with open(os.path.join(data_dir, "manifest.json")) as f:
+        manifest = json.load(f)
+    if not manifest.get("complete", False):
+        raise SystemExit(f"{data_dir}: dataset is incomplete (no complete manifest); regenerate it")
+    radius = float(manifest["shaft_radius_mm"])
+    cams = [read_camera(os.path.join(data_dir, c)) for c in manifest["cameras"]]
+    rng = np.random.default_rng(seed)
+    s_mm = np.arange(0.0, 150.0, 0.5)
+    strips, offsets, seqs, seq_ids = [], [], [], {}
+    with open(os.path.join(data_dir, "ground_truth.csv")) as f:
+        rows = list(csv.DictReader(f))
+    for fi, r in enumerate(rows):
+        if r["visible"] != "1" or r["edges_valid"] != "1":
+            continue
+        img = cv2.imread(os.path.join(data_dir, r["image"]), cv2.IMREAD_COLOR)
+        mask = cv2.imread(os.path.join(data_dir, r["mask"]), cv2.IMREAD_UNCHANGED) if r.get("mask") else None
+        if img is None:
+            raise SystemExit(f"{data_dir}/{r['image']}: cannot read image")
+        K, dist = cams[int(r["camera"])]
+        tip = np.array([float(r[k]) for k in ("tip_x_mm", "tip_y_mm", "tip_z_mm")])
+        axis = np.array([float(r[k]) for k in ("axis_x", "axis_y", "axis_z")])
+        left, right, mid = le.silhouettes(tip, axis, radius, K, dist, s_mm)
+        h, w = img.shape[:2]
+        for sil in (left, right):
+            inside = ((s_mm >= MIN_TIP_DISTANCE_MM) & np.isfinite(sil).all(1) & (sil[:, 0] > BORDER_PX) &
+                      (sil[:, 0] < w - 1 - BORDER_PX) & (sil[:, 1] > BORDER_PX) & (sil[:, 1] < h - 1 - BORDER_PX))
+            inside[0] = inside[-1] = False
+            idx = np.where(inside)[0]
+            if len(idx) == 0:
+                continue
+            for k in rng.choice(idx, per_side):
+                q = sil[k]
+                t_true = sil[k + 1] - sil[k - 1]
+                if not np.linalg.norm(t_true) > 0:
+                    continue
+                t_true /= np.linalg.norm(t_true)
+                n_true = np.array([-t_true[1], t_true[0]])
+                if np.dot(mid[k] - q, n_true) < 0:
+                    n_true = -n_true
+                if mask is not None:
+                    a = np.round(q + 2.0 * n_true).astype(int)
+                    b = np.round(q - 2.0 * n_true).astype(int)
+                    if mask[a[1], a[0]] != 1 or mask[b[1], b[0]] == 1:
+                        continue  # something else covers the side here
+                ang = math.radians(rng.normal(0, 0.7))
+                c, s = math.cos(ang), math.sin(ang)
+                t = np.array([c * t_true[0] - s * t_true[1], s * t_true[0] + c * t_true[1]])
+                n = np.array([-t[1], t[0]])
+                if np.dot(n, n_true) < 0:
+                    n = -n
+                p = q - displacement(rng) * n_true + rng.uniform(-4, 4) * t_true
+                # Where p + k n crosses the true side (the line through q along t_true).
+                cross = lambda u, v: u[0] * v[1] - u[1] * v[0]  # noqa: E731
+                off = cross(q - p, t_true) / cross(n, t_true)
+                strips.append(le.cut_strip(img, p, t, n))
+                offsets.append(off)
+                # Sequence numbers restart per scope: number them over the set.
+                seqs.append(seq_ids.setdefault((r["camera"], r["sequence"]), len(seq_ids)))
+        if fi % 250 == 0:
+            log(f"strips {data_dir}: frame {fi}/{len(rows)}, {len(strips)} strips")
+    strips, offsets, seqs = np.stack(strips), np.array(offsets, np.float32), np.array(seqs)
+    np.savez(path, strips=strips, offsets=offsets, sequence=seqs)
+    return strips, offsets, seqs
+
+
+def augment(strips, rng):
+    """Photometric only (geometry would move the label): gain, colour cast,
+    contrast about the strip's mean, sensor noise; and the strip read
+    backwards along the side (rows flipped), which keeps the label."""
+    x = strips.astype(np.float32)
+    n = len(x)
+    gain = rng.uniform(0.6, 1.4, (n, 1, 1, 1)) * rng.uniform(0.9, 1.1, (n, 1, 1, 3))
+    mean = x.mean(axis=(1, 2, 3), keepdims=True)
+    contrast = rng.uniform(0.7, 1.3, (n, 1, 1, 1))
+    x = (mean + (x - mean) * contrast) * gain
+    x += rng.normal(0, 1, x.shape) * rng.uniform(0, 4, (n, 1, 1, 1))
+    flip = rng.random(n) < 0.5
+    x[flip] = x[flip, ::-1]
+    return np.clip(x, 0, 255).astype(np.uint8)
+
+
+def predict(model, strips, batch=1024):
+    model.eval()
+    out = []
+    with torch.no_grad():
+        for i in range(0, len(strips), batch):
+            out.append(model(le.to_tensor(strips[i:i + batch])).numpy())
+    model.train()
+    return np.concatenate(out)
+
+
+def evaluate(model, strips, offsets):
+    """Offset error before (the displacement the strip was cut with) and
+    after (the network's), px; refused = |prediction| > MAX_OFFSET_PX."""
+    pred = predict(model, strips)
+    err = np.abs(pred[:, 0] - offsets)
+    before = np.abs(offsets)
+    near = before <= 3
+    return dict(strips=int(len(strips)), before_mean_px=float(before.mean()), after_mean_px=float(err.mean()),
+                after_median_px=float(np.median(err)), after_p95_px=float(np.percentile(err, 95)),
+                after_mean_px_within_3px=float(err[near].mean()) if near.any() else None,
+                refused=int((np.abs(pred[:, 0]) > le.MAX_OFFSET_PX).sum()),
+                scale_median_px=float(np.median(np.exp(pred[:, 1]))))
+
+
+def export_onnx(model, path, extra):
+    import onnx
+    model.eval()
+    x = torch.zeros(1, 3, le.STRIP_ALONG, le.STRIP_ACROSS)
+    torch.onnx.export(model, x, path, input_names=["strips"], output_names=["offset_logscale"], opset_version=11,
+                      do_constant_folding=True, dynamic_axes={"strips": {0: "n"}, "offset_logscale": {0: "n"}})
+    m = onnx.load(path)
+    meta = {"lapose_format": "lapose-edge-refiner-v1", "strip_along": str(le.STRIP_ALONG),
+            "strip_across": str(le.STRIP_ACROSS), "max_offset_px": str(le.MAX_OFFSET_PX),
+            "input_layout": "NCHW BGR, pixel/255, strips across a side, shaft on the right "
+                            "(train/lapose_edge_refiner.py)",
+            "output": "offset (px along the strip's inward normal), log Laplace scale (px)"}
+    write_metadata(m, path, meta, extra)
+
+
+def onnx_parity(model, onnx_path, strips):
+    """Largest offset difference (px) between PyTorch and OpenCV DNN (the C++
+    path's library) on the same strips: the ONNX conversion's loss (the
+    paper lost 1.5-2 px there; we require < 0.1)."""
+    net = cv2.dnn.readNetFromONNX(onnx_path)
+    torch_out = predict(model, strips)[:, 0]
+    cv_out = []
+    for i in range(0, len(strips), 256):
+        blob = cv2.dnn.blobFromImages(list(strips[i:i + 256]), 1.0 / 255.0)
+        net.setInput(blob)
+        cv_out.append(net.forward().reshape(-1, 2)[:, 0])
+    return float(np.abs(np.concatenate(cv_out) - torch_out).max())
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", action="append", required=True, help="lapose dataset folder at 1920x1080 (repeatable)")
+    ap.add_argument("--test", default="", help="a dataset the network never saw: its strip error in validation.json")
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--strips-per-side", type=int, default=16, help="strips cut across each side of each frame")
+    ap.add_argument("--steps", type=int, default=4000)
+    ap.add_argument("--batch", type=int, default=256)
+    ap.add_argument("--lr", type=float, default=2e-3)
+    ap.add_argument("--seed", type=int, default=13)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--val-every-seq", type=int, default=10, help="every N-th sequence is validation")
+    ap.add_argument("--eval-every", type=int, default=500)
+    ap.add_argument("--checkpoint-every", type=int, default=250)
+    ap.add_argument("--log-every", type=int, default=100)
+    ap.add_argument("--export-only", action="store_true", help="export OUT/checkpoint.pt to OUT/model.onnx and stop")
+    args = ap.parse_args()
+    args.init = ""
+
+    ld.keep_freed_memory()
+    torch.set_num_threads(args.threads)
+    torch.set_flush_denormal(True)
+    torch.manual_seed(args.seed)
+    os.makedirs(args.out, exist_ok=True)
+    for d in args.data + ([args.test] if args.test else []):
+        if not os.path.isdir(d):
+            raise SystemExit(f"{d}: no such folder (generate it with lapose generate)")
+    model = le.EdgeNet()
+    opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=1e-4)
+    warmup = min(200, args.steps // 10)
+    ckpt_path = os.path.join(args.out, "checkpoint.pt")
+    step, log_rows, rng = resume(ckpt_path, model, opt, args.seed)
+    meta = lambda: training_metadata(args, step, strips_per_side=args.strips_per_side)  # noqa: E731
+    if args.export_only:
+        if not os.path.exists(ckpt_path):
+            raise SystemExit(f"--export-only: no checkpoint at {ckpt_path}")
+        export_onnx(model, os.path.join(args.out, "model.onnx"), meta())
+        log(f"exported {os.path.join(args.out, 'model.onnx')} from step {step}")
+        return
+
+    parts = [cut_strips(d, os.path.join(args.out, f"strips-{i}.npz"), args.strips_per_side, args.seed + i)
+             for i, d in enumerate(args.data)]
+    strips = np.concatenate([p[0] for p in parts])
+    offsets = np.concatenate([p[1] for p in parts])
+    seqs = np.concatenate([p[2] + 100000 * i for i, p in enumerate(parts)])
+    val = (seqs % args.val_every_seq) == (args.val_every_seq - 1)
+    train_idx, val_idx = np.where(~val)[0], np.where(val)[0]
+    log(f"{len(train_idx)} training strips, {len(val_idx)} validation strips")
+
+    def checkpoint():
+        save_checkpoint(ckpt_path, model=model.state_dict(), optimizer=opt.state_dict(), step=step, log=log_rows,
+                        args=vars(args))
+
+    stop = stop_on_signal()
+    model.train()
+    t_start = time.time()
+    acc = dict(loss=0.0, l1=0.0, n=0)
+    while step < args.steps and not stop["flag"]:
+        for g in opt.param_groups:
+            g["lr"] = cosine_lr(step, args.steps, args.lr, warmup)
+        pick = rng.choice(train_idx, args.batch)
+        x = le.to_tensor(augment(strips[pick], rng))
+        y = torch.from_numpy(offsets[pick])
+        out = model(x)
+        # Laplace negative log-likelihood: an L1 on the offset that also
+        # learns how far to trust each strip (the line fit weighs by it).
+        log_b = out[:, 1].clamp(-4, 4)
+        l1 = (out[:, 0] - y).abs()
+        loss = (l1 * torch.exp(-log_b) + log_b).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        step += 1
+        acc["loss"] += float(loss)
+        acc["l1"] += float(l1.mean())
+        acc["n"] += 1
+        if step % args.log_every == 0:
+            row = dict(kind="train", step=step, time_s=time.time() - t_start,
+                       lr=cosine_lr(step, args.steps, args.lr, warmup), loss=acc["loss"] / acc["n"],
+                       l1=acc["l1"] / acc["n"])
+            log_rows.append(row)
+            acc = dict(loss=0.0, l1=0.0, n=0)
+            log(f"step {step}/{args.steps} NLL {row['loss']:.3f}, L1 {row['l1']:.3f} px, lr {row['lr']:.2e}, "
+                f"{row['time_s']:.0f} s")
+        if step % args.eval_every == 0 or step == args.steps:
+            v = evaluate(model, strips[val_idx], offsets[val_idx])
+            log_rows.append(dict(kind="val", step=step, val_px=v["after_mean_px"]))
+            log(f"validation @ {step}: offset {v['before_mean_px']:.2f} -> {v['after_mean_px']:.3f} px mean "
+                f"(median {v['after_median_px']:.3f}, p95 {v['after_p95_px']:.2f}; displaced <= 3 px: "
+                f"{v['after_mean_px_within_3px']:.3f})")
+            plot_curves(log_rows, os.path.join(args.out, "curves.png"), (("Laplace NLL", "loss"), ("L1 (px)", "l1")))
+        if step % args.checkpoint_every == 0:
+            checkpoint()
+    checkpoint()
+    write_train_log(os.path.join(args.out, "train_log.csv"), log_rows,
+                    ["kind", "step", "time_s", "lr", "loss", "l1", "val_px"])
+    if stop["flag"]:
+        log(f"stopped at step {step}; run the same command again to resume")
+        sys.exit(130)
+    result = dict(validation=evaluate(model, strips[val_idx], offsets[val_idx]))
+    if args.test:
+        ts, to, _ = cut_strips(args.test, os.path.join(args.out, "strips-test.npz"), args.strips_per_side,
+                               args.seed + 1000)
+        result["test"] = dict(evaluate(model, ts, to), data=args.test)
+        log(f"test {args.test}: offset {result['test']['before_mean_px']:.2f} -> "
+            f"{result['test']['after_mean_px']:.3f} px mean (median {result['test']['after_median_px']:.3f})")
+    with open(os.path.join(args.out, "validation.json"), "w") as f:
+        json.dump(result, f, indent=2)
+    onnx_path = os.path.join(args.out, "model.onnx")
+    export_onnx(model, onnx_path, meta())
+    result["parity_max_offset_diff_px"] = onnx_parity(model, onnx_path, strips[val_idx[:2000]])
+    with open(os.path.join(args.out, "validation.json"), "w") as f:
+        json.dump(result, f, indent=2)
+    log(f"exported {onnx_path}; PyTorch vs OpenCV DNN: max offset difference "
+        f"{result['parity_max_offset_diff_px']:.2e} px on {min(2000, len(val_idx))} validation strips")
+    if result["parity_max_offset_diff_px"] >= 0.1:
+        raise SystemExit("ONNX parity failed: the exported model differs from PyTorch by >= 0.1 px")
+
+
+if __name__ == "__main__":
+    main()
