@@ -166,7 +166,8 @@ TrackerOptions DefaultTrackerOptions() {
 }
 
 // The reference paper's configuration: full-frame Canny variant, literal
-// Algorithm 1, edges as found (no pairing, mirror rule or refinement).
+// Algorithm 1, edges as found (no pairing, mirror rule or refinement, no
+// learned edge refiner).
 TrackerOptions PaperTrackerOptions() {
   TrackerOptions o;
   o.geometry.contour.variant = ContourVariant::kCannyPaper;
@@ -177,6 +178,7 @@ TrackerOptions PaperTrackerOptions() {
   o.geometry.edges.ramp_foot_min_rise = 0;
   o.geometry.edges.polarity_filter = false;
   o.geometry.choose_pair_by_points = false;
+  o.geometry.edge_refiner.model = "none";
   return o;
 }
 
