@@ -65,6 +65,12 @@ inline void AddEdgeRefinerFlags(CLI::App& app, EdgeRefinerOptions* o) {
                  "learned edge refiner, which places each side of the edge pair on the shaft's silhouette: model (the "
                  "shipped models/lapose-edge-refiner.onnx), none, or PATH.onnx")
       ->capture_default_str();
+  app.add_option("--edge-refiner-passes", o->passes,
+                 "look again at a side that the edge refiner moved more than 3 px, up to this many passes in all")
+      ->capture_default_str();
+  app.add_option("--edge-refiner-max-move-px", o->max_move_px,
+                 "a side the edge refiner would move farther than this (px, at either end) stays where it was")
+      ->capture_default_str();
 }
 
 inline void AddOrientFlag(CLI::App& app, DetectorOptions* d) {

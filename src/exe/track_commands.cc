@@ -404,7 +404,7 @@ int RunDemo(int argc, char** argv) {
               s.fps, s.latency_p50_ms, s.latency_p95_ms, static_cast<long long>(s.frames_dropped));
   std::printf("outputs in %s: overlay.mp4, poses.csv, summary.json, dataset/ (frames + ground truth)\n", out.c_str());
   std::printf("next: lapose track --input YOUR_VIDEO.mp4 --camera YOUR_SCOPE.yaml --csv poses.csv --overlay out.mp4\n"
-              "      (a recording: add --two-pass --smooth-depth-s 0.2 for the whole run's incision and smoothed depth)\n");
+              "      (a recording: add --two-pass --smooth-depth-s 0.1 for the whole run's incision and smoothed depth)\n");
   return CancelFlag() ? 130 : 0;
 }
 

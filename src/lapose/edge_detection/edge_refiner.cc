@@ -20,6 +20,8 @@ void EdgeRefinerOptions::Check() const {
   if (min_strips < 1 || min_strips > strips_per_side)
     throw InputError("edge_refiner.min_strips must be in [1, strips_per_side]");
   if (!(max_move_px > 0)) throw InputError("edge_refiner.max_move_px must be > 0 (px)");
+  if (passes < 1 || passes > 4) throw InputError("edge_refiner.passes must be in [1, 4]");
+  if (!(repeat_move_px >= 0)) throw InputError("edge_refiner.repeat_move_px must be >= 0 (px)");
 }
 
 struct EdgeRefiner::Impl {
@@ -28,6 +30,9 @@ struct EdgeRefiner::Impl {
   int along = 0, across = 0;
   double max_offset_px = 0;
   cv::dnn::Net net;
+  // One pass: strips across the `active` sides, the network, the fits;
+  // moves those sides (by at most max_offset_px at either end).
+  EdgeRefinement Once(const cv::Mat& bgr, ImageSegment* left, ImageSegment* right, const bool active[2]);
 };
 
 namespace {
@@ -77,9 +82,40 @@ EdgeRefiner::~EdgeRefiner() = default;
 const std::string& EdgeRefiner::path() const { return impl_->path; }
 
 EdgeRefinement EdgeRefiner::Refine(const cv::Mat& bgr, ImageSegment* left, ImageSegment* right) {
-  const Impl& m = *impl_;
-  EdgeRefinement out;
   CV_Assert(bgr.type() == CV_8UC3);
+  const EdgeRefinerOptions& o = impl_->o;
+  ImageSegment* sides[2] = {left, right};
+  const ImageSegment start[2] = {*left, *right};
+  EdgeRefinement total;
+  bool active[2] = {true, true};
+  for (int pass = 0; pass < o.passes && (active[0] || active[1]); ++pass) {
+    const EdgeRefinement r = impl_->Once(bgr, left, right, active);
+    for (int k = 0; k < 2; ++k) {
+      if (!active[k]) continue;
+      total.strips_used[k] = r.strips_used[k];
+      active[k] = false;
+      if (!r.moved[k]) continue;
+      total.moved[k] = true;
+      total.move_px[k][0] += r.move_px[k][0];
+      total.move_px[k][1] += r.move_px[k][1];
+      // A side that moved far was looked at off centre, where the network
+      // is least precise: look again from where it landed.
+      active[k] = std::max(std::abs(r.move_px[k][0]), std::abs(r.move_px[k][1])) > o.repeat_move_px;
+    }
+  }
+  for (int k = 0; k < 2; ++k) {
+    if (std::abs(total.move_px[k][0]) <= o.max_move_px && std::abs(total.move_px[k][1]) <= o.max_move_px) continue;
+    *sides[k] = start[k];  // the strips saw something other than this side
+    total.moved[k] = false;
+    total.move_px[k][0] = total.move_px[k][1] = 0;
+  }
+  return total;
+}
+
+EdgeRefinement EdgeRefiner::Impl::Once(const cv::Mat& bgr, ImageSegment* left, ImageSegment* right,
+                                       const bool active[2]) {
+  const Impl& m = *this;
+  EdgeRefinement out;
   ImageSegment* sides[2] = {left, right};
   SidePlan plan[2];
   const double x_hi = bgr.cols - 1 - m.o.border_px, y_hi = bgr.rows - 1 - m.o.border_px;
@@ -87,6 +123,7 @@ EdgeRefinement EdgeRefiner::Refine(const cv::Mat& bgr, ImageSegment* left, Image
     const ImageSegment& seg = *sides[k];
     const ImageSegment& other = *sides[1 - k];
     SidePlan& p = plan[k];
+    if (!active[k]) continue;
     const cv::Point2d d = seg.base_px - seg.tip_px;
     p.length = std::hypot(d.x, d.y);
     if (!(p.length > 1)) continue;
@@ -124,8 +161,8 @@ EdgeRefinement EdgeRefiner::Refine(const cv::Mat& bgr, ImageSegment* left, Image
   }
   if (strips.empty()) return out;
   const cv::Mat blob = cv::dnn::blobFromImages(strips, 1.0 / 255.0, cv::Size(), cv::Scalar(), false, false, CV_32F);
-  impl_->net.setInput(blob);
-  const cv::Mat pred = impl_->net.forward().reshape(1, static_cast<int>(strips.size()));  // N × 2
+  net.setInput(blob);
+  const cv::Mat pred = net.forward().reshape(1, static_cast<int>(strips.size()));  // N × 2
   int row = 0;
   for (int k = 0; k < 2; ++k) {
     const SidePlan& p = plan[k];
@@ -167,7 +204,7 @@ EdgeRefinement EdgeRefiner::Refine(const cv::Mat& bgr, ImageSegment* left, Image
       }
     }
     const double move_tip = alpha + beta * (0.0 - s_mean), move_base = alpha + beta * (p.length - s_mean);
-    if (!(std::abs(move_tip) <= m.o.max_move_px && std::abs(move_base) <= m.o.max_move_px)) continue;
+    if (!(std::abs(move_tip) <= m.max_offset_px && std::abs(move_base) <= m.max_offset_px)) continue;
     sides[k]->tip_px += move_tip * p.n;
     sides[k]->base_px += move_base * p.n;
     out.moved[k] = true;

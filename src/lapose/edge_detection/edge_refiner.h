@@ -49,10 +49,22 @@ struct EdgeRefinerOptions {
   double border_px = 30.0;
   // A side with fewer usable strips stays where it was.
   int min_strips = 3;
-  // A side moves by at most this much at either end (px); a larger fit is
-  // refused and the side stays (the strips then saw something other than
-  // this side).
-  double max_move_px = 8.0;
+  // A side moves by at most this much at either end (px, all passes
+  // together); a larger move is refused and the side stays (its strips then
+  // saw something other than this side).
+  double max_move_px = 14.0;
+  // Passes: a side that moved more than repeat_move_px (px) at either end
+  // was looked at off centre, where the network is least precise, and is
+  // looked at again from where it landed, up to `passes` times in all.
+  // Measured (live, median of the four replicate runs' mean Z and
+  // orientation): 1 pass, 8 px: 0.82 mm, 0.84°; 1 pass, 5 px: 0.99 mm;
+  // 1 pass, 14 px: 0.70 mm, 0.71°; 2 passes, 8 px: 0.82 mm; **2 passes,
+  // 14 px: 0.62 mm, 0.62°**; 2 passes, 20 px: 0.62 mm; 3 passes, 20 px:
+  // 0.61 mm, 0.61°. The strips reach ±24 px across, so a side 8-14 px off
+  // is still in view (benchmark, learned points: 0.86 → 0.78 mm; oracle
+  // points unchanged, 0.34 mm).
+  int passes = 2;
+  double repeat_move_px = 3.0;
   void Check() const;
 };
 

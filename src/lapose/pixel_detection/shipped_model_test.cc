@@ -13,6 +13,7 @@
 #include "lapose/eval/evaluation.h"
 #include "lapose/pixel_detection/pixel_detection.h"
 #include "lapose/synth/generator.h"
+#include "lapose/util/error.h"
 
 namespace lapose {
 namespace {
@@ -228,12 +229,6 @@ TEST(ShippedModel, KeepsTheTipEndOnOtherInstruments) {
   fs::remove_all(dir);
 }
 
-}  // namespace
-}  // namespace lapose
-
-namespace lapose {
-namespace {
-
 // Signed distance of a found side from the true edge line (px, mean of the
 // segment's ends; + outside the shaft, i.e. the pair too wide).
 double SideError(const ImageSegment& found, const EdgeLine2d& truth, const EdgeLine2d& other) {
@@ -250,12 +245,12 @@ ImageSegment Segment(const EdgeLine2d& e) { return {{e.u0_px, e.v0_px}, {e.u1_px
 // The shipped edge refiner (models/lapose-edge-refiner.onnx) on frames it
 // never saw (a scope placement and seed no training set has, shadows and
 // textured floors): (1) a true side displaced by 3 px outward or inward comes
-// back to within a pixel (measured 0.39 px mean); (2) in the whole C++ path
+// back to within a pixel (measured 0.40 px mean); (2) in the whole C++ path
 // with the shipped detector's points (stateless: no incision prior, so the
 // wrong pairs it would repair stay and are in both means), the refined pair
-// lies closer to the true sides (measured 2.73 → 2.02 px per side) and the
-// depth error falls (5.66 → 3.76 mm). The floors leave some margin for a
-// retrained model.
+// lies closer to the true sides (measured 2.73 → 1.39 px per side; 2.02
+// with one pass and an 8 px limit) and the depth error falls (5.66 →
+// 3.03 mm). The floors leave some margin for a retrained model.
 TEST(ShippedModel, TheEdgeRefinerPutsTheSidesOnTheSilhouette) {
   EdgeRefinerOptions eo;
   eo.model = "model";
@@ -317,8 +312,33 @@ TEST(ShippedModel, TheEdgeRefinerPutsTheSidesOnTheSilhouette) {
   RecordProperty("z_error_mm_without", std::to_string(mean(z_without)));
   RecordProperty("z_error_mm_with", std::to_string(mean(z_with)));
   EXPECT_LT(mean(displaced_after), 1.0);
-  EXPECT_LT(mean(side_with), 0.85 * mean(side_without));
+  EXPECT_LT(mean(side_with), 0.7 * mean(side_without));
   EXPECT_LT(mean(z_with), mean(z_without));
+}
+
+// Misuse says what is wrong and what to give instead.
+TEST(ShippedModel, TheEdgeRefinerRefusesOtherFilesAndBadOptions) {
+  EdgeRefinerOptions o;
+  o.model = "none";
+  EXPECT_EQ(MakeEdgeRefiner(o), nullptr);
+  auto message = [](const EdgeRefinerOptions& opts) {
+    try {
+      MakeEdgeRefiner(opts);
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  o.model = ResolveModelPath("model");  // the detector, not an edge refiner
+  EXPECT_NE(message(o).find("is not lapose-edge-refiner-v1"), std::string::npos) << message(o);
+  o.model = "/nonexistent/edge.onnx";
+  EXPECT_NE(message(o).find("no such file"), std::string::npos) << message(o);
+  o.model = "model";
+  o.passes = 0;
+  EXPECT_NE(message(o).find("passes"), std::string::npos) << message(o);
+  o.passes = 2;
+  o.max_move_px = 0;
+  EXPECT_NE(message(o).find("max_move_px"), std::string::npos) << message(o);
 }
 
 }  // namespace

@@ -108,7 +108,8 @@ Json TrackerOptions::ToJson() const {
                      {"ramp_foot_min_rise", geometry.edges.ramp_foot_min_rise}}},
           {"edge_refiner", {{"model", geometry.edge_refiner.model},
                             {"strips_per_side", geometry.edge_refiner.strips_per_side},
-                            {"max_move_px", geometry.edge_refiner.max_move_px}}},
+                            {"max_move_px", geometry.edge_refiner.max_move_px},
+                            {"passes", geometry.edge_refiner.passes}}},
           {"max_point_residual_px", geometry.max_point_residual_px},
           {"mirror_retry_residual_px", geometry.mirror_retry_residual_px},
           {"fuse_points_sigma_px", geometry.fuse_points_sigma_px},
@@ -183,6 +184,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
     g.Get("model", &geometry.edge_refiner.model);
     g.Get("strips_per_side", &geometry.edge_refiner.strips_per_side);
     g.Get("max_move_px", &geometry.edge_refiner.max_move_px);
+    g.Get("passes", &geometry.edge_refiner.passes);
     g.Finish();
   });
   f.Get("max_point_residual_px", &geometry.max_point_residual_px);
