@@ -38,12 +38,16 @@ struct IncisionOptions {
   double prior_sigma_deg = 0.5;
   // Observations (poses) the estimate is fitted to: the most recent ones.
   int window_frames = 900;
-  // No estimate before this many observations. (Measured, mean orientation
-  // error: unseen-scope set with learned points 15: 1.95°, 30: 2.06°, 50:
-  // 2.29°; benchmark with learned points 15: 1.75°, 30: 1.19°; with oracle
-  // points 15: 0.60°, 30: 0.61°. An early, poor estimate can cost more than
-  // it gives.)
-  int min_frames = 30;
+  // No estimate before this many observations (also the count of newest
+  // observations the move test below reads). With the learned edge refiner
+  // the early poses are good enough to place it sooner. Measured, mean
+  // orientation error, median of the four replicate runs (live, learned
+  // points): 10: 0.63°, **15: 0.54°** (every run equal or better than at
+  // 30), 20: 0.61°, 30: 0.62°; benchmark, learned points 15: 0.30°, 30:
+  // 0.31°; oracle points 0.255° / 0.268°; held-out instruments 0.40° /
+  // 0.49°. Before the edge refiner, 30 was the better choice (an early,
+  // poor estimate cost more than it gave: benchmark 15: 1.75°, 30: 1.19°).
+  int min_frames = 15;
   // Refit after this many new observations (a refit over 900 poses measured
   // noisy by 2.3° takes about 0.2 ms on this 2-core machine).
   int refit_every_frames = 10;
