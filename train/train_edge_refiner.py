@@ -49,18 +49,19 @@ def read_camera(path):
     return K, dist.reshape(-1)
 
 
-def displacement(rng):
+def displacement(rng, max_px=10.0):
     """Signed px across the side: where the hand-made refinement leaves a
-    side (most within 1-2 px; shadow borders and faded rims 2-10 px)."""
+    side (most within 1-2 px; shadow borders and faded rims 2-10 px, on a
+    near, wide shaft more)."""
     r = rng.random()
     if r < 0.6:
         return rng.normal(0, 1.5)
     if r < 0.85:
         return rng.normal(0, 4.0)
-    return rng.uniform(-10, 10)
+    return rng.uniform(-max_px, max_px)
 
 
-def cut_strips(data_dir, path, per_side, seed):
+def cut_strips(data_dir, path, per_side, seed, max_displacement_px=10.0):
     """(strips [N, ALONG, ACROSS, 3] uint8, offset px [N], |displacement| px
     [N], sequence id [N]); cached at `path`."""
     if os.path.exists(path):
@@ -116,7 +117,7 @@ def cut_strips(data_dir, path, per_side, seed):
                 n = np.array([-t[1], t[0]])
                 if np.dot(n, n_true) < 0:
                     n = -n
-                p = q - displacement(rng) * n_true + rng.uniform(-4, 4) * t_true
+                p = q - displacement(rng, max_displacement_px) * n_true + rng.uniform(-4, 4) * t_true
                 # Where p + k n crosses the true side (the line through q along t_true).
                 cross = lambda u, v: u[0] * v[1] - u[1] * v[0]  # noqa: E731
                 off = cross(q - p, t_true) / cross(n, t_true)
@@ -157,7 +158,7 @@ def predict(model, strips, batch=1024):
     return np.concatenate(out)
 
 
-def evaluate(model, strips, offsets):
+def evaluate(model, strips, offsets, max_offset_px=le.MAX_OFFSET_PX):
     """Offset error before (the displacement the strip was cut with) and
     after (the network's), px; refused = |prediction| > MAX_OFFSET_PX."""
     pred = predict(model, strips)
@@ -167,11 +168,11 @@ def evaluate(model, strips, offsets):
     return dict(strips=int(len(strips)), before_mean_px=float(before.mean()), after_mean_px=float(err.mean()),
                 after_median_px=float(np.median(err)), after_p95_px=float(np.percentile(err, 95)),
                 after_mean_px_within_3px=float(err[near].mean()) if near.any() else None,
-                refused=int((np.abs(pred[:, 0]) > le.MAX_OFFSET_PX).sum()),
+                refused=int((np.abs(pred[:, 0]) > max_offset_px).sum()),
                 scale_median_px=float(np.median(np.exp(pred[:, 1]))))
 
 
-def export_onnx(model, path, extra):
+def export_onnx(model, path, extra, max_offset_px=le.MAX_OFFSET_PX):
     import onnx
     model.eval()
     x = torch.zeros(1, 3, le.STRIP_ALONG, le.STRIP_ACROSS)
@@ -179,7 +180,7 @@ def export_onnx(model, path, extra):
                       do_constant_folding=True, dynamic_axes={"strips": {0: "n"}, "offset_logscale": {0: "n"}})
     m = onnx.load(path)
     meta = {"lapose_format": "lapose-edge-refiner-v1", "strip_along": str(le.STRIP_ALONG),
-            "strip_across": str(le.STRIP_ACROSS), "max_offset_px": str(le.MAX_OFFSET_PX),
+            "strip_across": str(le.STRIP_ACROSS), "max_offset_px": str(max_offset_px),
             "input_layout": "NCHW BGR, pixel/255, strips across a side, shaft on the right "
                             "(train/lapose_edge_refiner.py)",
             "output": "offset (px along the strip's inward normal), log Laplace scale (px)"}
@@ -206,6 +207,9 @@ def main():
     ap.add_argument("--test", default="", help="a dataset the network never saw: its strip error in validation.json")
     ap.add_argument("--out", required=True)
     ap.add_argument("--strips-per-side", type=int, default=16, help="strips cut across each side of each frame")
+    ap.add_argument("--max-displacement-px", type=float, default=10.0,
+                    help="the widest displacement a training strip is cut with (px; the largest offset the model "
+                         "returns is 1.2x this, in its metadata)")
     ap.add_argument("--steps", type=int, default=4000)
     ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--lr", type=float, default=2e-3)
@@ -236,12 +240,12 @@ def main():
     if args.export_only:
         if not os.path.exists(ckpt_path):
             raise SystemExit(f"--export-only: no checkpoint at {ckpt_path}")
-        export_onnx(model, os.path.join(args.out, "model.onnx"), meta())
+        export_onnx(model, os.path.join(args.out, "model.onnx"), meta(), 1.2 * args.max_displacement_px)
         log(f"exported {os.path.join(args.out, 'model.onnx')} from step {step}")
         return
 
-    parts = [cut_strips(d, os.path.join(args.out, f"strips-{i}.npz"), args.strips_per_side, args.seed + i)
-             for i, d in enumerate(args.data)]
+    parts = [cut_strips(d, os.path.join(args.out, f"strips-{i}.npz"), args.strips_per_side, args.seed + i,
+                        args.max_displacement_px) for i, d in enumerate(args.data)]
     strips = np.concatenate([p[0] for p in parts])
     offsets = np.concatenate([p[1] for p in parts])
     seqs = np.concatenate([p[2] + 100000 * i for i, p in enumerate(parts)])
@@ -302,14 +306,14 @@ def main():
     result = dict(validation=evaluate(model, strips[val_idx], offsets[val_idx]))
     if args.test:
         ts, to, _ = cut_strips(args.test, os.path.join(args.out, "strips-test.npz"), args.strips_per_side,
-                               args.seed + 1000)
+                               args.seed + 1000, args.max_displacement_px)
         result["test"] = dict(evaluate(model, ts, to), data=args.test)
         log(f"test {args.test}: offset {result['test']['before_mean_px']:.2f} -> "
             f"{result['test']['after_mean_px']:.3f} px mean (median {result['test']['after_median_px']:.3f})")
     with open(os.path.join(args.out, "validation.json"), "w") as f:
         json.dump(result, f, indent=2)
     onnx_path = os.path.join(args.out, "model.onnx")
-    export_onnx(model, onnx_path, meta())
+    export_onnx(model, onnx_path, meta(), 1.2 * args.max_displacement_px)
     result["parity_max_offset_diff_px"] = onnx_parity(model, onnx_path, strips[val_idx[:2000]])
     with open(os.path.join(args.out, "validation.json"), "w") as f:
         json.dump(result, f, indent=2)
