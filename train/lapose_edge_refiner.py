@@ -29,7 +29,6 @@ import torch.nn as nn
 
 STRIP_ALONG = 16
 STRIP_ACROSS = 48
-MAX_OFFSET_PX = 12.0  # a larger offset is refused: the strip did not hold the side
 
 
 def strip_maps(p, t, n):

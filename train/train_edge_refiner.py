@@ -49,6 +49,10 @@ def read_camera(path):
     return K, dist.reshape(-1)
 
 
+def cross2(u, v):
+    return u[0] * v[1] - u[1] * v[0]
+
+
 def displacement(rng, max_px=10.0):
     """Signed px across the side: where the hand-made refinement leaves a
     side (most within 1-2 px; shadow borders and faded rims 2-10 px, on a
@@ -119,8 +123,7 @@ def cut_strips(data_dir, path, per_side, seed, max_displacement_px=10.0):
                     n = -n
                 p = q - displacement(rng, max_displacement_px) * n_true + rng.uniform(-4, 4) * t_true
                 # Where p + k n crosses the true side (the line through q along t_true).
-                cross = lambda u, v: u[0] * v[1] - u[1] * v[0]  # noqa: E731
-                off = cross(q - p, t_true) / cross(n, t_true)
+                off = cross2(q - p, t_true) / cross2(n, t_true)
                 strips.append(le.cut_strip(img, p, t, n))
                 offsets.append(off)
                 # Sequence numbers restart per scope: number them over the set.
@@ -158,9 +161,9 @@ def predict(model, strips, batch=1024):
     return np.concatenate(out)
 
 
-def evaluate(model, strips, offsets, max_offset_px=le.MAX_OFFSET_PX):
+def evaluate(model, strips, offsets, max_offset_px):
     """Offset error before (the displacement the strip was cut with) and
-    after (the network's), px; refused = |prediction| > MAX_OFFSET_PX."""
+    after (the network's), px; refused = |prediction| > max_offset_px."""
     pred = predict(model, strips)
     err = np.abs(pred[:, 0] - offsets)
     before = np.abs(offsets)
@@ -172,7 +175,7 @@ def evaluate(model, strips, offsets, max_offset_px=le.MAX_OFFSET_PX):
                 scale_median_px=float(np.median(np.exp(pred[:, 1]))))
 
 
-def export_onnx(model, path, extra, max_offset_px=le.MAX_OFFSET_PX):
+def export_onnx(model, path, extra, max_offset_px):
     import onnx
     model.eval()
     x = torch.zeros(1, 3, le.STRIP_ALONG, le.STRIP_ACROSS)
@@ -237,10 +240,13 @@ def main():
     ckpt_path = os.path.join(args.out, "checkpoint.pt")
     step, log_rows, rng = resume(ckpt_path, model, opt, args.seed)
     meta = lambda: training_metadata(args, step, strips_per_side=args.strips_per_side)  # noqa: E731
+    # The largest offset the C++ path takes from this model (its metadata):
+    # a fifth beyond the widest displacement it was trained on.
+    max_offset_px = 1.2 * args.max_displacement_px
     if args.export_only:
         if not os.path.exists(ckpt_path):
             raise SystemExit(f"--export-only: no checkpoint at {ckpt_path}")
-        export_onnx(model, os.path.join(args.out, "model.onnx"), meta(), 1.2 * args.max_displacement_px)
+        export_onnx(model, os.path.join(args.out, "model.onnx"), meta(), max_offset_px)
         log(f"exported {os.path.join(args.out, 'model.onnx')} from step {step}")
         return
 
@@ -289,7 +295,7 @@ def main():
             log(f"step {step}/{args.steps} NLL {row['loss']:.3f}, L1 {row['l1']:.3f} px, lr {row['lr']:.2e}, "
                 f"{row['time_s']:.0f} s")
         if step % args.eval_every == 0 or step == args.steps:
-            v = evaluate(model, strips[val_idx], offsets[val_idx])
+            v = evaluate(model, strips[val_idx], offsets[val_idx], max_offset_px)
             log_rows.append(dict(kind="val", step=step, val_px=v["after_mean_px"]))
             log(f"validation @ {step}: offset {v['before_mean_px']:.2f} -> {v['after_mean_px']:.3f} px mean "
                 f"(median {v['after_median_px']:.3f}, p95 {v['after_p95_px']:.2f}; displaced <= 3 px: "
@@ -303,17 +309,17 @@ def main():
     if stop["flag"]:
         log(f"stopped at step {step}; run the same command again to resume")
         sys.exit(130)
-    result = dict(validation=evaluate(model, strips[val_idx], offsets[val_idx]))
+    result = dict(validation=evaluate(model, strips[val_idx], offsets[val_idx], max_offset_px))
     if args.test:
         ts, to, _ = cut_strips(args.test, os.path.join(args.out, "strips-test.npz"), args.strips_per_side,
                                args.seed + 1000, args.max_displacement_px)
-        result["test"] = dict(evaluate(model, ts, to), data=args.test)
+        result["test"] = dict(evaluate(model, ts, to, max_offset_px), data=args.test)
         log(f"test {args.test}: offset {result['test']['before_mean_px']:.2f} -> "
             f"{result['test']['after_mean_px']:.3f} px mean (median {result['test']['after_median_px']:.3f})")
     with open(os.path.join(args.out, "validation.json"), "w") as f:
         json.dump(result, f, indent=2)
     onnx_path = os.path.join(args.out, "model.onnx")
-    export_onnx(model, onnx_path, meta(), 1.2 * args.max_displacement_px)
+    export_onnx(model, onnx_path, meta(), max_offset_px)
     result["parity_max_offset_diff_px"] = onnx_parity(model, onnx_path, strips[val_idx[:2000]])
     with open(os.path.join(args.out, "validation.json"), "w") as f:
         json.dump(result, f, indent=2)

@@ -7,7 +7,7 @@
 #include <opencv2/imgproc.hpp>
 #include <vector>
 
-#include "lapose/pixel_detection/pixel_detection.h"  // ResolveModelPath, ReadOnnxMetadata
+#include "lapose/pixel_detection/pixel_detection.h"  // ResolveModelPath and the ONNX helpers
 #include "lapose/util/error.h"
 
 namespace lapose {
@@ -37,11 +37,7 @@ struct EdgeRefiner::Impl {
 
 namespace {
 std::string NeedKey(const std::map<std::string, std::string>& meta, const std::string& key, const std::string& path) {
-  auto it = meta.find(key);
-  if (it == meta.end())
-    throw InputError("edge refiner '" + path + "': metadata has no '" + key +
-                     "' (re-export it with train/train_edge_refiner.py --export-only)");
-  return it->second;
+  return NeedOnnxMetadata(meta, key, path, "edge refiner", "train/train_edge_refiner.py --export-only");
 }
 
 struct SidePlan {
@@ -68,13 +64,7 @@ EdgeRefiner::EdgeRefiner(const EdgeRefinerOptions& options) : impl_(std::make_un
   m.max_offset_px = std::stod(NeedKey(meta, "max_offset_px", m.path));
   if (m.along < 2 || m.across < 8 || !(m.max_offset_px > 0))
     throw InputError("edge refiner '" + m.path + "': implausible strip_along/strip_across/max_offset_px metadata");
-  try {
-    m.net = cv::dnn::readNetFromONNX(m.path);
-    m.net.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
-    m.net.setPreferableTarget(cv::dnn::DNN_TARGET_CPU);
-  } catch (const cv::Exception& e) {
-    throw InputError("edge refiner '" + m.path + "': OpenCV DNN cannot load it: " + e.msg);
-  }
+  m.net = LoadOnnxNet(m.path, "edge refiner");
 }
 
 EdgeRefiner::~EdgeRefiner() = default;
@@ -92,7 +82,6 @@ EdgeRefinement EdgeRefiner::Refine(const cv::Mat& bgr, ImageSegment* left, Image
     const EdgeRefinement r = impl_->Once(bgr, left, right, active);
     for (int k = 0; k < 2; ++k) {
       if (!active[k]) continue;
-      total.strips_used[k] = r.strips_used[k];
       active[k] = false;
       if (!r.moved[k]) continue;
       total.moved[k] = true;
@@ -177,7 +166,6 @@ EdgeRefinement EdgeRefiner::Impl::Once(const cv::Mat& bgr, ImageSegment* left, I
       w.push_back(1.0 / (b * b));
     }
     const int n = static_cast<int>(s.size());
-    out.strips_used[k] = n;
     if (n < m.o.min_strips) continue;
     // Offset along the side as a line in s, weighted by the network's own
     // scale and Huber-reweighted (1 px): a strip on the head or on another

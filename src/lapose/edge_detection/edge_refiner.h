@@ -70,7 +70,6 @@ struct EdgeRefinerOptions {
 
 struct EdgeRefinement {
   bool moved[2] = {false, false};        // left, right
-  int strips_used[2] = {0, 0};
   double move_px[2][2] = {{0, 0}, {0, 0}};  // per side, signed move at its tip and base ends (+ into the shaft)
 };
 

@@ -34,18 +34,6 @@ Json Stats(std::vector<double> v) {
   return {{"mean", mean}, {"std", std::sqrt(var / v.size())}, {"p95", q(0.95)}, {"median", q(0.5)}};
 }
 
-// Mean signed distance (px) of `found`'s two ends from the line `truth`,
-// positive on the side away from the shaft's other edge `other`.
-double SignedEdgeError(const ImageSegment& found, const EdgeLine2d& truth, const EdgeLine2d& other) {
-  const cv::Point2d a(truth.u0_px, truth.v0_px), b(truth.u1_px, truth.v1_px);
-  const double len = cv::norm(b - a);
-  if (len <= 0) return 0;
-  cv::Point2d n(-(b - a).y / len, (b - a).x / len);
-  const cv::Point2d other_mid(0.5 * (other.u0_px + other.u1_px), 0.5 * (other.v0_px + other.v1_px));
-  if ((other_mid - a).dot(n) > 0) n = -n;
-  return 0.5 * ((found.tip_px - a).dot(n) + (found.base_px - a).dot(n));
-}
-
 // Angle (deg) between `found` and the line `truth`.
 double EdgeAngleErrorDeg(const ImageSegment& found, const EdgeLine2d& truth) {
   const cv::Point2d d = found.base_px - found.tip_px, t(truth.u1_px - truth.u0_px, truth.v1_px - truth.v0_px);
@@ -82,6 +70,16 @@ cv::Mat DebugPicture(const cv::Mat& bgr, const GroundTruthRow& gt, const std::ve
 }
 
 }  // namespace
+
+double SignedEdgeError(const ImageSegment& found, const EdgeLine2d& truth, const EdgeLine2d& other) {
+  const cv::Point2d a(truth.u0_px, truth.v0_px), b(truth.u1_px, truth.v1_px);
+  const double len = cv::norm(b - a);
+  if (len <= 0) return 0;
+  cv::Point2d n(-(b - a).y / len, (b - a).x / len);
+  const cv::Point2d other_mid(0.5 * (other.u0_px + other.u1_px), 0.5 * (other.v0_px + other.v1_px));
+  if ((other_mid - a).dot(n) > 0) n = -n;
+  return 0.5 * ((found.tip_px - a).dot(n) + (found.base_px - a).dot(n));
+}
 
 void GeometryPipelineOptions::Check() const {
   if (!(fuse_points_sigma_px >= 0 && fuse_edges_sigma_px >= 0 && fuse_junction_sigma_px >= 0))

@@ -126,6 +126,11 @@ struct GeometryResult {
   bool incision_prior_used = false;
 };
 
+// Mean signed distance (px) of `found`'s two ends from the true edge line
+// `truth`, positive on the side away from the shaft's other edge `other`
+// (the pair too wide): per_frame.csv's left_edge_err_px / right_edge_err_px.
+double SignedEdgeError(const ImageSegment& found, const EdgeLine2d& truth, const EdgeLine2d& other);
+
 // One frame through contour → edges → tip → pose.
 // `point_index[i]` is the number (0-4) of points[i] among the five; empty
 // means 0, 1, 2, ... `point_spacing_mm` (0: unknown) bounds the shaft's

@@ -128,23 +128,11 @@ bool WalkFields(const std::string& b, F on_field) {
 double Sigmoid(double x) { return 1.0 / (1.0 + std::exp(-x)); }
 
 std::string Need(const std::map<std::string, std::string>& meta, const std::string& key, const std::string& path) {
-  auto it = meta.find(key);
-  if (it == meta.end())
-    throw InputError("model '" + path + "': metadata has no '" + key + "' (re-export it with train/train_detector.py)");
-  return it->second;
+  return NeedOnnxMetadata(meta, key, path, "model", "train/train_detector.py");
 }
 
 // `path` exists (MakePixelDetector checked it).
-cv::dnn::Net LoadNet(const std::string& path) {
-  try {
-    cv::dnn::Net net = cv::dnn::readNetFromONNX(path);
-    net.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
-    net.setPreferableTarget(cv::dnn::DNN_TARGET_CPU);
-    return net;
-  } catch (const cv::Exception& e) {
-    throw InputError("model '" + path + "': OpenCV DNN cannot load it: " + e.msg);
-  }
-}
+cv::dnn::Net LoadNet(const std::string& path) { return LoadOnnxNet(path, "model"); }
 
 class HeatmapDetector final : public PixelDetector {
  public:
@@ -596,6 +584,25 @@ bool OrientPointsByShading(const cv::Mat& bgr, double min_contrast, PixelDetecti
     }
   }
   return true;
+}
+
+std::string NeedOnnxMetadata(const std::map<std::string, std::string>& meta, const std::string& key,
+                             const std::string& path, const std::string& what, const std::string& trainer) {
+  auto it = meta.find(key);
+  if (it == meta.end())
+    throw InputError(what + " '" + path + "': metadata has no '" + key + "' (re-export it with " + trainer + ")");
+  return it->second;
+}
+
+cv::dnn::Net LoadOnnxNet(const std::string& path, const std::string& what) {
+  try {
+    cv::dnn::Net net = cv::dnn::readNetFromONNX(path);
+    net.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
+    net.setPreferableTarget(cv::dnn::DNN_TARGET_CPU);
+    return net;
+  } catch (const cv::Exception& e) {
+    throw InputError(what + " '" + path + "': OpenCV DNN cannot load it: " + e.msg);
+  }
 }
 
 std::map<std::string, std::string> ReadOnnxMetadata(const std::string& path) {

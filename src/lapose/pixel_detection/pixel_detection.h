@@ -24,6 +24,7 @@
 #include <map>
 #include <memory>
 #include <opencv2/core.hpp>
+#include <opencv2/dnn.hpp>
 #include <string>
 #include <vector>
 
@@ -166,6 +167,15 @@ std::string ResolveModelPath(const std::string& model, const std::string& shippe
 // OpenCV's importer does not expose it, and the ONNX protobuf schema is not
 // needed to read one top-level repeated field, so this walks the wire format.
 std::map<std::string, std::string> ReadOnnxMetadata(const std::string& path);
+
+// meta[key], or an InputError "<what> '<path>': metadata has no '<key>'
+// (re-export it with <trainer>)". Shared by every lapose ONNX model.
+std::string NeedOnnxMetadata(const std::map<std::string, std::string>& meta, const std::string& key,
+                             const std::string& path, const std::string& what, const std::string& trainer);
+
+// An ONNX file through OpenCV DNN on the CPU; an InputError naming `what`
+// and the file when OpenCV cannot load it.
+cv::dnn::Net LoadOnnxNet(const std::string& path, const std::string& what);
 
 // DetectorOptions::tip_runner_up_margin_logit, exposed for tests: the index
 // in `tip_peaks` (most confident first, frame px) of the peak to take as

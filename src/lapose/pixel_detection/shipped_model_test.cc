@@ -229,17 +229,6 @@ TEST(ShippedModel, KeepsTheTipEndOnOtherInstruments) {
   fs::remove_all(dir);
 }
 
-// Signed distance of a found side from the true edge line (px, mean of the
-// segment's ends; + outside the shaft, i.e. the pair too wide).
-double SideError(const ImageSegment& found, const EdgeLine2d& truth, const EdgeLine2d& other) {
-  const cv::Point2d a(truth.u0_px, truth.v0_px), b(truth.u1_px, truth.v1_px);
-  cv::Point2d n(-(b - a).y, (b - a).x);
-  n /= cv::norm(n);
-  const cv::Point2d other_mid(0.5 * (other.u0_px + other.u1_px), 0.5 * (other.v0_px + other.v1_px));
-  if ((other_mid - a).dot(n) > 0) n = -n;
-  return 0.5 * ((found.tip_px - a).dot(n) + (found.base_px - a).dot(n));
-}
-
 ImageSegment Segment(const EdgeLine2d& e) { return {{e.u0_px, e.v0_px}, {e.u1_px, e.v1_px}}; }
 
 // The shipped edge refiner (models/lapose-edge-refiner.onnx) on frames it
@@ -280,7 +269,7 @@ TEST(ShippedModel, TheEdgeRefinerPutsTheSidesOnTheSilhouette) {
       left.tip_px += shift * n;
       left.base_px += shift * n;
       const EdgeRefinement moved = refiner->Refine(bgr, &left, &right);
-      if (moved.moved[0]) displaced_after.push_back(std::abs(SideError(left, row.edge_left, row.edge_right)));
+      if (moved.moved[0]) displaced_after.push_back(std::abs(SignedEdgeError(left, row.edge_left, row.edge_right)));
     }
     const PixelDetection p = det->Detect(bgr);
     std::vector<cv::Point2d> pts;
@@ -291,10 +280,10 @@ TEST(ShippedModel, TheEdgeRefinerPutsTheSidesOnTheSilhouette) {
     const GeometryResult a = RunGeometry(bgr, pts, cam, geometry, idx, 0.0, mask);
     const GeometryResult b = RunGeometry(bgr, pts, cam, geometry, idx, 0.0, mask, nullptr, refiner.get());
     if (!a.ok || !b.ok) continue;
-    side_without.push_back(std::abs(SideError(a.edges.left, row.edge_left, row.edge_right)) +
-                           std::abs(SideError(a.edges.right, row.edge_right, row.edge_left)));
-    side_with.push_back(std::abs(SideError(b.edges.left, row.edge_left, row.edge_right)) +
-                        std::abs(SideError(b.edges.right, row.edge_right, row.edge_left)));
+    side_without.push_back(std::abs(SignedEdgeError(a.edges.left, row.edge_left, row.edge_right)) +
+                           std::abs(SignedEdgeError(a.edges.right, row.edge_right, row.edge_left)));
+    side_with.push_back(std::abs(SignedEdgeError(b.edges.left, row.edge_left, row.edge_right)) +
+                        std::abs(SignedEdgeError(b.edges.right, row.edge_right, row.edge_left)));
     z_without.push_back(std::abs(a.pose.tip_in_cam_mm.z() - row.tip_in_cam_mm.z()));
     z_with.push_back(std::abs(b.pose.tip_in_cam_mm.z() - row.tip_in_cam_mm.z()));
   }
