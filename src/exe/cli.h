@@ -10,6 +10,7 @@
 #include "lapose/edge_detection/edge_refiner.h"
 #include "lapose/pixel_detection/pixel_detection.h"
 #include "lapose/pose_estimation/depth_smoothing.h"
+#include "lapose/tip_detection/tip_detection.h"
 
 namespace lapose {
 
@@ -71,6 +72,14 @@ inline void AddEdgeRefinerFlags(CLI::App& app, EdgeRefinerOptions* o) {
   app.add_option("--edge-refiner-max-move-px", o->max_move_px,
                  "a side the edge refiner would move farther than this (px, at either end) stays where it was")
       ->capture_default_str();
+}
+
+inline void AddTipFlags(CLI::App& app, TipDetectionOptions* o) {
+  app.add_option("--tip-rim-fit", o->rim_fit,
+                 "place the junction by fitting the rim's arc across the shaft in linear light (false: the median "
+                 "profile's steepest step, 1-1.5 px toward the handle)")
+      ->capture_default_str();
+  app.add_option("--tip-gamma", o->rim_gamma, "the video's encoding gamma for the rim fit (1: none)")->capture_default_str();
 }
 
 inline void AddOrientFlag(CLI::App& app, DetectorOptions* d) {

@@ -198,6 +198,7 @@ int RunEval(int argc, char** argv) {
                "(default: from the earlier frames only, as a live run)");
   AddDepthSmoothingFlags(app, &e.depth_smoothing);
   AddEdgeRefinerFlags(app, &p.edge_refiner);
+  AddTipFlags(app, &p.tip);
   app.add_option("--contour", contour,
                  "canny_paper, canny_fast, canny_chroma, segmentation (the learned detector's shaft mask) or mask "
                  "(the dataset's shaft masks: a perfect segmentation)")

@@ -126,6 +126,7 @@ void AddModuleFlags(CLI::App& app, TrackerOptions* o, std::string* contour) {
   app.add_option("--detector-format", o->detector.format, "auto, heatmap (lapose) or yolo")->capture_default_str();
   AddRefinerFlags(app, &o->detector);
   AddEdgeRefinerFlags(app, &o->geometry.edge_refiner);
+  AddTipFlags(app, &o->geometry.tip);
   AddDetectorInputFlag(app, &o->detector);
   AddOrientFlag(app, &o->detector);
   app.add_option("--confidence-threshold", o->detector.confidence_threshold,
@@ -167,7 +168,7 @@ TrackerOptions DefaultTrackerOptions() {
 
 // The reference paper's configuration: full-frame Canny variant, literal
 // Algorithm 1, edges as found (no pairing, mirror rule or refinement, no
-// learned edge refiner).
+// learned edge refiner, no rim fit at the tip).
 TrackerOptions PaperTrackerOptions() {
   TrackerOptions o;
   o.geometry.contour.variant = ContourVariant::kCannyPaper;
@@ -179,6 +180,7 @@ TrackerOptions PaperTrackerOptions() {
   o.geometry.edges.polarity_filter = false;
   o.geometry.choose_pair_by_points = false;
   o.geometry.edge_refiner.model = "none";
+  o.geometry.tip.rim_fit = false;
   return o;
 }
 

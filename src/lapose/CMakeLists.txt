@@ -55,6 +55,7 @@ if(LAPOSE_BUILD_TESTS)
     pose_estimation/depth_smoothing_test.cc
     pose_estimation/pose_estimation_test.cc
     contour_detection/contour_detection_test.cc
+    tip_detection/tip_detection_test.cc
     edge_detection/edge_detection_test.cc
     eval/evaluation_test.cc
     pixel_detection/pixel_detection_test.cc

@@ -618,6 +618,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   std::map<int, Eigen::Vector3d> incision_truth;
   int frames_with_prior = 0;
   int sides_searched = 0, sides_refined = 0;  // edge pairs found ×2, and the sides the learned edge refiner moved
+  int junctions = 0, junctions_rim_fitted = 0;  // the tip module's junctions, and those its rim fit placed
   // One frame's points: the learned detector's, or the ground truth's with
   // noise (seeded per frame, so a second pass over a frame sees the same).
   auto detect = [&](const GroundTruthRow& gt, const cv::Mat& bgr, PixelDetection* det_out, std::vector<cv::Point2d>* pts_out,
@@ -775,6 +776,10 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
       sides_searched += 2;
       sides_refined += r.edge_refinement.moved[0] + r.edge_refinement.moved[1];
     }
+    if (r.tip.ok) {
+      ++junctions;
+      junctions_rim_fitted += r.tip.rim_fitted;
+    }
     if (eval.debug_error_mm > 0 && debug_written < eval.debug_max_frames && gt.NumPointsPresent() >= 2 &&
         (!r.ok || (r.pose.tip_in_cam_mm - gt.tip_in_cam_mm).norm() > eval.debug_error_mm)) {
       const fs::path dir = fs::path(out_dir) / "debug";
@@ -883,6 +888,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
                          {"sides_of_pairs", sides_searched}};
   else
     s["edge_refiner"] = "none";
+  s["tip"] = {{"rim_fit", pipe.tip.rim_fit}, {"junctions", junctions}, {"rim_fitted", junctions_rim_fitted}};
   s["oracle_noise_px"] = eval.oracle_noise_px;
   s["oracle_dropout"] = eval.oracle_dropout;
   s["frames"] = rows.size();
@@ -990,6 +996,11 @@ std::string FormatSummary(const Json& s) {
     const Json& er = s["edge_refiner"];
     std::snprintf(buf, sizeof(buf), "edge refiner: %s, moved %d of %d sides\n", er["model"].get<std::string>().c_str(),
                   er["sides_moved"].get<int>(), er["sides_of_pairs"].get<int>());
+    os << buf;
+  }
+  if (s.contains("tip") && s["tip"]["rim_fit"].get<bool>()) {
+    std::snprintf(buf, sizeof(buf), "tip rim fit: %d of %d junctions\n", s["tip"]["rim_fitted"].get<int>(),
+                  s["tip"]["junctions"].get<int>());
     os << buf;
   }
   if (s.contains("point_error_px")) {

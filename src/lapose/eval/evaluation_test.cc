@@ -372,12 +372,15 @@ TEST(Evaluate, WritesPerFrameAndSummaryWithTheDocumentedKeys) {
   const Json s = Evaluate(Dataset::Open(data), EvalOptions{}, p, out, false);
   EXPECT_EQ(s["frames"].get<int>(), 3);
   for (const char* k : {"frames_with_pose", "detection_rate", "error_mm", "orientation_error_deg", "stage_ms",
-                        "tip_reprojection_px", "pose_point_error_px", "incision"})
+                        "tip_reprojection_px", "pose_point_error_px", "incision", "tip"})
     EXPECT_TRUE(s.contains(k)) << k;
+  EXPECT_TRUE(s["tip"]["rim_fit"].get<bool>());
+  EXPECT_LE(s["tip"]["rim_fitted"].get<int>(), s["tip"]["junctions"].get<int>());
   // Three clean frames: the pose's tip projects within a few px of point 1,
   // and the pose's own point 1 is that same projection.
   if (s["frames_with_pose"].get<int>() > 0) {
     EXPECT_LT(s["tip_reprojection_px"]["median"].get<double>(), 5.0);
+    EXPECT_GT(s["tip"]["rim_fitted"].get<int>(), 0);
     EXPECT_NEAR(s["pose_point_error_px"]["p1"]["mean"].get<double>(), s["tip_reprojection_px"]["mean"].get<double>(),
                 1e-9);
     EXPECT_LT(s["pose_point_error_px"]["p2"]["median"].get<double>(), 10.0);

@@ -14,9 +14,96 @@ void TipDetectionOptions::Check() const {
   if (!(band_fraction > 0 && band_fraction <= 1)) throw InputError("tip.band_fraction must be in (0, 1]");
   if (!(step_half_px >= 1 && step_half_px <= 20)) throw InputError("tip.step_half_px must be in [1, 20]");
   if (!(min_contrast >= 0)) throw InputError("tip.min_contrast must be >= 0");
+  if (!(rim_gamma >= 0.5 && rim_gamma <= 4)) throw InputError("tip.rim_gamma must be in [0.5, 4] (2.2 for sRGB-like video)");
+  if (!(rim_step_half_px >= 0.5 && rim_step_half_px <= 10)) throw InputError("tip.rim_step_half_px must be in [0.5, 10]");
+  if (!(rim_min_columns >= 3)) throw InputError("tip.rim_min_columns must be >= 3");
 }
 
-TipDetector::TipDetector(const TipDetectionOptions& options) : o_(options) { o_.Check(); }
+TipDetector::TipDetector(const TipDetectionOptions& options) : o_(options) {
+  o_.Check();
+  for (int g = 0; g < 256; ++g) lut_[g] = static_cast<float>(255.0 * std::pow(g / 255.0, o_.rim_gamma));
+}
+
+bool TipDetector::FitRim(const cv::Mat& grey, const cv::Point2d& mt, const cv::Point2d& u, double t0,
+                         double half_width_px, double* t_mid, int* columns) const {
+  const cv::Point2d v(-u.y, u.x);
+  const double w = half_width_px;
+  if (!(w >= 3)) return false;
+  // The arc at the band's edge lies up to 1 - sqrt(1 - 0.6^2) = 0.2 half-widths
+  // behind its midline point, and the first answer between the two: a window
+  // of 0.3 half-widths + 4 px either side holds every column's step.
+  const double step = 0.25, reach = 0.3 * w + 4;
+  const int n = static_cast<int>(2 * reach / step) + 1, h = std::max(1, static_cast<int>(o_.rim_step_half_px / step));
+  const double o_max = o_.band_fraction * w, o_step = std::max(1.0, 2 * o_max / 64);
+  struct Column {
+    double o, t, rise;
+  };
+  std::vector<Column> cols;
+  std::vector<float> prof(n);
+  const auto inside = [&](const cv::Point2d& q) {
+    return q.x >= 0 && q.y >= 0 && q.x <= grey.cols - 2 && q.y <= grey.rows - 2;
+  };
+  for (double o = -o_max; o <= o_max + 1e-9; o += o_step) {
+    const cv::Point2d c0 = mt + (t0 - reach) * u + o * v, c1 = mt + (t0 + reach) * u + o * v;
+    if (!inside(c0) || !inside(c1)) continue;
+    for (int i = 0; i < n; ++i) prof[i] = SampleGreyLut(grey, c0 + (i * step) * u, lut_);
+    // Rise toward the tip: the next box's mean minus the previous box's.
+    int best = -1;
+    double best_rise = 0;
+    std::vector<double> rise(n, 0);
+    for (int i = h; i + h < n; ++i) {
+      double a = 0, b = 0;
+      for (int k = 1; k <= h; ++k) {
+        a += prof[i - k];
+        b += prof[i + k];
+      }
+      rise[i] = (b - a) / h;
+      if (best < 0 || rise[i] > best_rise) {
+        best = i;
+        best_rise = rise[i];
+      }
+    }
+    if (best <= h || best + h + 1 >= n || !(best_rise > 0)) continue;  // no step, or at the window's end
+    const double prev = rise[best - 1], next = rise[best + 1];
+    const double den = prev - 2 * best_rise + next;
+    const double off = den < 0 ? std::clamp(0.5 * (prev - next) / den, -0.5, 0.5) : 0.0;
+    cols.push_back({o, t0 - reach + (best + off) * step, best_rise});
+  }
+  if (static_cast<int>(cols.size()) < o_.rim_min_columns) return false;
+  // Columns without a clear step (a highlight, the specular stripe's own edge)
+  // are left out: a rise under 40 % of the clearest column's.
+  double max_rise = 0;
+  for (const Column& c : cols) max_rise = std::max(max_rise, c.rise);
+  std::vector<Column> kept;
+  for (const Column& c : cols)
+    if (c.rise >= 0.4 * max_rise) kept.push_back(c);
+  if (static_cast<int>(kept.size()) < o_.rim_min_columns) return false;
+  // t = t_mid - c g(o) + e o, fitted by iteratively reweighted least squares
+  // with Huber weights (0.5 px): a column caught by a highlight barely counts.
+  cv::Vec3d x(t0, 0, 0);
+  std::vector<double> wt(kept.size(), 1.0);
+  for (int it = 0; it < 5; ++it) {
+    cv::Matx33d A = cv::Matx33d::zeros();
+    cv::Vec3d bvec(0, 0, 0);
+    for (size_t j = 0; j < kept.size(); ++j) {
+      const double r = std::min(0.99, std::abs(kept[j].o) / w);
+      const cv::Vec3d f(1.0, -(1.0 - std::sqrt(1.0 - r * r)), kept[j].o);
+      A += wt[j] * (f * f.t());
+      bvec += wt[j] * kept[j].t * f;
+    }
+    if (!cv::solve(A, bvec, x, cv::DECOMP_CHOLESKY)) return false;
+    for (size_t j = 0; j < kept.size(); ++j) {
+      const double r = std::min(0.99, std::abs(kept[j].o) / w);
+      const double res = kept[j].t - (x[0] - x[1] * (1.0 - std::sqrt(1.0 - r * r)) + x[2] * kept[j].o);
+      wt[j] = std::abs(res) <= 0.5 ? 1.0 : 0.5 / std::abs(res);
+    }
+  }
+  // The arc's depth is the rim's minor semi-axis: at most the half-width.
+  if (!(std::abs(x[1]) <= 1.2 * w) || !(std::abs(x[0] - t0) <= std::max(3.0, 0.3 * w))) return false;
+  *t_mid = x[0];
+  *columns = static_cast<int>(kept.size());
+  return true;
+}
 
 TipDetectionResult TipDetector::Process(const cv::Mat& grey, const ImageSegment& left, const ImageSegment& right) const {
   TipDetectionResult out;
@@ -84,8 +171,14 @@ TipDetectionResult TipDetector::Process(const cv::Mat& grey, const ImageSegment&
     const double den = resp[best - 1] - 2 * resp[best] + resp[best + 1];
     if (den < 0) off = 0.5 * (resp[best - 1] - resp[best + 1]) / den;
   }
-  out.junction_px = mt + (-o_.search_behind_px + (best + off) * step) * u;
-  // The step's centre sits half a sample past the last dark sample.
+  const double t0 = -o_.search_behind_px + (best + off) * step;
+  out.junction_px = mt + t0 * u;
+  double t_mid = 0;
+  if (o_.rim_fit && FitRim(grey, mt, u, t0, half_width(out.junction_px), &t_mid, &out.rim_columns)) {
+    out.junction_px = mt + t_mid * u;
+    out.rim_fitted = true;
+    out.rim_shift_px = t_mid - t0;
+  }
   out.ok = true;
   return out;
 }

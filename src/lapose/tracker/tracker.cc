@@ -110,6 +110,7 @@ Json TrackerOptions::ToJson() const {
                             {"strips_per_side", geometry.edge_refiner.strips_per_side},
                             {"max_move_px", geometry.edge_refiner.max_move_px},
                             {"passes", geometry.edge_refiner.passes}}},
+          {"tip", {{"rim_fit", geometry.tip.rim_fit}, {"rim_gamma", geometry.tip.rim_gamma}}},
           {"max_point_residual_px", geometry.max_point_residual_px},
           {"mirror_retry_residual_px", geometry.mirror_retry_residual_px},
           {"fuse_points_sigma_px", geometry.fuse_points_sigma_px},
@@ -185,6 +186,12 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
     g.Get("strips_per_side", &geometry.edge_refiner.strips_per_side);
     g.Get("max_move_px", &geometry.edge_refiner.max_move_px);
     g.Get("passes", &geometry.edge_refiner.passes);
+    g.Finish();
+  });
+  f.GetObject("tip", [&](const Json& s, const std::string& w) {
+    JsonFields g(s, w);
+    g.Get("rim_fit", &geometry.tip.rim_fit);
+    g.Get("rim_gamma", &geometry.tip.rim_gamma);
     g.Finish();
   });
   f.Get("max_point_residual_px", &geometry.max_point_residual_px);
