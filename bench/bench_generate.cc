@@ -15,6 +15,7 @@
 #include "lapose/edge_detection/edge_detection.h"
 #include "lapose/edge_detection/edge_refiner.h"
 #include "lapose/pixel_detection/pixel_detection.h"
+#include "lapose/tip_detection/tip_detection.h"
 #include "lapose/util/memory.h"
 #include "lapose/synth/generator.h"
 
@@ -182,6 +183,29 @@ void BM_EdgeRefiner1080p(benchmark::State& state) {
   state.counters["sides_moved"] = static_cast<double>(moved) / std::max<int64_t>(1, state.iterations());
 }
 BENCHMARK(BM_EdgeRefiner1080p)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// Module 4 on the same frame's default edge pair: arg 0 the median profile's
+// step alone (rim_fit off), 1 with the rim fit (the default).
+void BM_Tip1080p(benchmark::State& state) {
+  const ModuleFrame& f = TheModuleFrame();
+  const ContourResult c = ContourDetector(ContourOptions{}).Process(f.bgr, f.points, f.grey);
+  const EdgeSearchResult e = EdgeDetector(EdgeSearchOptions{}).Process(c.edges, f.points, f.grey);
+  if (!e.ok) {
+    state.SkipWithError("no edge pair on the benchmark frame");
+    return;
+  }
+  TipDetectionOptions o;
+  o.rim_fit = state.range(0) == 1;
+  const TipDetector d(o);
+  int fitted = 0;
+  for (auto _ : state) {
+    const TipDetectionResult r = d.Process(f.grey, e.left, e.right);
+    fitted += r.rim_fitted;
+    benchmark::DoNotOptimize(r.junction_px.x);
+  }
+  state.counters["rim_fitted"] = static_cast<double>(fitted) / std::max<int64_t>(1, state.iterations());
+}
+BENCHMARK(BM_Tip1080p)->DenseRange(0, 1)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 // Module 1, the shipped models on the same frame (letterbox, network,
 // decoding, point-1 refiner), OpenCV's default threads (all cores).
