@@ -104,6 +104,7 @@ BENCHMARK(BM_FloorTexture)->DenseRange(0, 3)->Unit(benchmark::kMillisecond)->Use
 struct ModuleFrame {
   cv::Mat bgr, grey;
   std::vector<cv::Point2d> points;
+  EdgeSearchResult edges;  // the default contour's and edge search's pair
   ModuleFrame() {
     const Scene& s = TheScene();
     ToolGeometry tool(s.o.tool);
@@ -116,6 +117,8 @@ struct ModuleFrame {
     const GroundTruthRow gt = MakeGroundTruth(s.cam, q.pose, true, s.o.tool.shaft_radius_mm, 10.0, f.labels);
     for (const auto& p : gt.points)
       if (p.present) points.emplace_back(p.u_px, p.v_px);
+    const ContourResult c = ContourDetector(ContourOptions{}).Process(bgr, points, grey);
+    edges = EdgeDetector(EdgeSearchOptions{}).Process(c.edges, points, grey);
   }
 };
 const ModuleFrame& TheModuleFrame() {
@@ -164,8 +167,7 @@ BENCHMARK(BM_EdgeSearch1080p)->DenseRange(0, 5)->Unit(benchmark::kMillisecond)->
 // the network on them as one batch, and the two line fits.
 void BM_EdgeRefiner1080p(benchmark::State& state) {
   const ModuleFrame& f = TheModuleFrame();
-  const ContourResult c = ContourDetector(ContourOptions{}).Process(f.bgr, f.points, f.grey);
-  const EdgeSearchResult e = EdgeDetector(EdgeSearchOptions{}).Process(c.edges, f.points, f.grey);
+  const EdgeSearchResult& e = f.edges;
   if (!e.ok) {
     state.SkipWithError("no edge pair on the benchmark frame");
     return;
@@ -188,8 +190,7 @@ BENCHMARK(BM_EdgeRefiner1080p)->Unit(benchmark::kMillisecond)->UseRealTime();
 // step alone (rim_fit off), 1 with the rim fit (the default).
 void BM_Tip1080p(benchmark::State& state) {
   const ModuleFrame& f = TheModuleFrame();
-  const ContourResult c = ContourDetector(ContourOptions{}).Process(f.bgr, f.points, f.grey);
-  const EdgeSearchResult e = EdgeDetector(EdgeSearchOptions{}).Process(c.edges, f.points, f.grey);
+  const EdgeSearchResult& e = f.edges;
   if (!e.ok) {
     state.SkipWithError("no edge pair on the benchmark frame");
     return;
