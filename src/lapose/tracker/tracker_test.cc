@@ -351,6 +351,8 @@ TEST(TrackerOptions, PrintedConfigReadsBackToTheSameOptions) {
   o.geometry.incision.window_frames = 400;
   o.geometry.mirror_asymmetry_px = 5;
   o.geometry.second_chance_asymmetry_px = 7;
+  o.geometry.tip.rim_fit = false;
+  o.geometry.tip.rim_gamma = 2.4;
   TrackerOptions back;
   back.UpdateFromJson(o.ToJson(), "test");
   EXPECT_EQ(back.ToJson().dump(), o.ToJson().dump());
@@ -367,6 +369,8 @@ TEST(TrackerOptions, PrintedConfigReadsBackToTheSameOptions) {
   EXPECT_EQ(back.geometry.incision.window_frames, 400);
   EXPECT_DOUBLE_EQ(back.geometry.mirror_asymmetry_px, 5);
   EXPECT_DOUBLE_EQ(back.geometry.second_chance_asymmetry_px, 7);
+  EXPECT_FALSE(back.geometry.tip.rim_fit);
+  EXPECT_DOUBLE_EQ(back.geometry.tip.rim_gamma, 2.4);
   Json bad = o.ToJson();
   bad["predict_frames"] = 3;  // not a key: refused by name
   EXPECT_THROW(back.UpdateFromJson(bad, "test"), InputError);
