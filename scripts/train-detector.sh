@@ -3,7 +3,7 @@
 #   1. generate the two training sets and the held-out test sets,
 #   2. train the detector (resumes from runs/detector/checkpoint.pt if
 #      interrupted), then the point-1 refiner (runs/refiner/checkpoint.pt),
-#      then the edge refiner on its own 1080p set (runs/edge-refiner/),
+#      then the edge refiner on its own two 1080p sets (runs/edge-refiner/),
 #   3. export them to ONNX and install them as models/lapose-detector.onnx,
 #      models/lapose-refiner.onnx and models/lapose-edge-refiner.onnx,
 #   4. evaluate it through the C++ path (lapose eval / detect) and check
@@ -16,7 +16,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 lapose=./build/lapose
 steps=${STEPS:-7000}
-for c in train-a train-b train-edges detector-test detector-negatives; do
+for c in train-a train-b train-edges train-edges-variety detector-test detector-negatives; do
   if [ ! -f "data/$c/manifest.json" ]; then
     "$lapose" generate --config "configs/$c.yaml" --out "data/$c" --overwrite
   fi
@@ -33,8 +33,8 @@ cp runs/detector/model.onnx models/lapose-detector.onnx
   --steps "${REFINER_STEPS:-15000}" --batch 64 --lr 2e-3 --eval-every 1000 --log-every 100 --val-frames 600 --seed 11
 cp runs/refiner/model.onnx models/lapose-refiner.onnx
 # Exits 1 if the exported model and PyTorch differ by 0.1 px or more.
-/usr/bin/python3 train/train_edge_refiner.py --data data/train-edges --test data/detector-test --out runs/edge-refiner \
-  --steps "${EDGE_REFINER_STEPS:-8000}" --seed 13
+/usr/bin/python3 train/train_edge_refiner.py --data data/train-edges --data data/train-edges-variety \
+  --test data/detector-test --out runs/edge-refiner --steps "${EDGE_REFINER_STEPS:-8000}" --seed 13
 cp runs/edge-refiner/model.onnx models/lapose-edge-refiner.onnx
 "$lapose" eval --data data/detector-test --detector model --out results/detector-test
 "$lapose" eval --data data/detector-negatives --detector model --out results/detector-negatives

@@ -2,14 +2,15 @@
 """Trains the edge refiner (train/lapose_edge_refiner.py) and exports it to ONNX.
 
   /usr/bin/python3 train/train_edge_refiner.py --data data/train-edges \
-      --test data/detector-test --out runs/edge-refiner --steps 4000 --seed 13
+      --data data/train-edges-variety --test data/detector-test \
+      --out runs/edge-refiner --steps 8000 --seed 13     (the shipped model)
   (resumes from runs/edge-refiner/checkpoint.pt when it exists)
 
 Training samples are strips cut across the true silhouette of the shaft's
 two sides in generated 1920x1080 frames (the exact tangent lines of the
 cylinder, projected with the scope's distortion), each displaced across the
 side the way the hand-made refinement misses it (mostly within a pixel or
-two, some by up to 10 px) and turned by a fraction of a degree; the target
+two, some by up to --max-displacement-px, default 20) and turned by a fraction of a degree; the target
 is the silhouette's offset along the strip's normal. Strips are cut once
 into OUT/strips-*.npz; photometric augmentations (gain, colour cast,
 contrast, noise) are drawn per batch. Every tenth sequence is validation;
@@ -53,10 +54,10 @@ def cross2(u, v):
     return u[0] * v[1] - u[1] * v[0]
 
 
-def displacement(rng, max_px=10.0):
+def displacement(rng, max_px=20.0):
     """Signed px across the side: where the hand-made refinement leaves a
-    side (most within 1-2 px; shadow borders and faded rims 2-10 px, on a
-    near, wide shaft more)."""
+    side (most within 1-2 px; shadow borders and faded rims 2-10 px, a
+    wholly wrong line on a near, wide shaft up to 20)."""
     r = rng.random()
     if r < 0.6:
         return rng.normal(0, 1.5)
@@ -65,9 +66,12 @@ def displacement(rng, max_px=10.0):
     return rng.uniform(-max_px, max_px)
 
 
-def cut_strips(data_dir, path, per_side, seed, max_displacement_px=10.0):
+def cut_strips(data_dir, path, per_side, seed, max_displacement_px=20.0, recompress_fraction=0.0):
     """(strips [N, ALONG, ACROSS, 3] uint8, offset px [N], |displacement| px
-    [N], sequence id [N]); cached at `path`."""
+    [N], sequence id [N]); cached at `path`. A `recompress_fraction` of the
+    frames is JPEG-encoded again at quality 20-70 before its strips are cut:
+    8x8-block quantisation and 4:2:0 chroma, as scope video's codecs leave
+    them (the generator's frames are JPEG at 90)."""
     if os.path.exists(path):
         z = np.load(path)
         return z["strips"], z["offsets"], z["sequence"]
@@ -89,6 +93,10 @@ def cut_strips(data_dir, path, per_side, seed, max_displacement_px=10.0):
         mask = cv2.imread(os.path.join(data_dir, r["mask"]), cv2.IMREAD_UNCHANGED) if r.get("mask") else None
         if img is None:
             raise SystemExit(f"{data_dir}/{r['image']}: cannot read image")
+        if recompress_fraction > 0 and rng.random() < recompress_fraction:
+            quality = int(rng.integers(20, 71))
+            ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, quality])
+            img = cv2.imdecode(buf, cv2.IMREAD_COLOR)
         K, dist = cams[int(r["camera"])]
         tip = np.array([float(r[k]) for k in ("tip_x_mm", "tip_y_mm", "tip_z_mm")])
         axis = np.array([float(r[k]) for k in ("axis_x", "axis_y", "axis_z")])
@@ -210,9 +218,12 @@ def main():
     ap.add_argument("--test", default="", help="a dataset the network never saw: its strip error in validation.json")
     ap.add_argument("--out", required=True)
     ap.add_argument("--strips-per-side", type=int, default=16, help="strips cut across each side of each frame")
-    ap.add_argument("--max-displacement-px", type=float, default=10.0,
+    ap.add_argument("--max-displacement-px", type=float, default=20.0,
                     help="the widest displacement a training strip is cut with (px; the largest offset the model "
                          "returns is 1.2x this, in its metadata)")
+    ap.add_argument("--recompress-fraction", type=float, default=0.0,
+                    help="fraction of training frames JPEG-encoded again at quality 20-70 before strips are cut "
+                         "(video compression; the test set stays as generated)")
     ap.add_argument("--steps", type=int, default=4000)
     ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--lr", type=float, default=2e-3)
@@ -251,7 +262,7 @@ def main():
         return
 
     parts = [cut_strips(d, os.path.join(args.out, f"strips-{i}.npz"), args.strips_per_side, args.seed + i,
-                        args.max_displacement_px) for i, d in enumerate(args.data)]
+                        args.max_displacement_px, args.recompress_fraction) for i, d in enumerate(args.data)]
     strips = np.concatenate([p[0] for p in parts])
     offsets = np.concatenate([p[1] for p in parts])
     seqs = np.concatenate([p[2] + 100000 * i for i, p in enumerate(parts)])

@@ -52,7 +52,12 @@ struct EdgeRefinerOptions {
   // A side moves by at most this much at either end (px, all passes
   // together); a larger move is refused and the side stays (its strips then
   // saw something other than this side).
-  double max_move_px = 14.0;
+  // 24: the shipped model is trained on strips displaced up to ±20 px and
+  // returns offsets up to 24 px (its max_offset_px metadata). Measured with
+  // it (live replicates, median of run means Z; benchmark, learned points):
+  // 20 px 0.53 / 0.73 mm, 24 px 0.45 / 0.73, 30 px 0.46 / 0.73; benchmark
+  // 14 px 0.76 (the first model, trained to ±10 px: 14).
+  double max_move_px = 24.0;
   // Passes: a side that moved more than repeat_move_px (px) at either end
   // was looked at off centre, where the network is least precise, and is
   // looked at again from where it landed, up to `passes` times in all.
@@ -60,9 +65,10 @@ struct EdgeRefinerOptions {
   // orientation): 1 pass, 8 px: 0.82 mm, 0.84°; 1 pass, 5 px: 0.99 mm;
   // 1 pass, 14 px: 0.70 mm, 0.71°; 2 passes, 8 px: 0.82 mm; **2 passes,
   // 14 px: 0.62 mm, 0.62°**; 2 passes, 20 px: 0.62 mm; 3 passes, 20 px:
-  // 0.61 mm, 0.61°. The strips reach ±24 px across, so a side 8-14 px off
-  // is still in view (benchmark, learned points: 0.86 → 0.78 mm; oracle
-  // points unchanged, 0.34 mm).
+  // 0.61 mm, 0.61° (all with the first model, trained to ±10 px). The
+  // strips reach ±24 px across, so a side 8-20 px off is still in view
+  // (benchmark, learned points: 0.86 → 0.78 mm; oracle points unchanged,
+  // 0.34 mm).
   int passes = 2;
   double repeat_move_px = 3.0;
   void Check() const;
