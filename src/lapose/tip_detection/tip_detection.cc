@@ -25,14 +25,16 @@ TipDetector::TipDetector(const TipDetectionOptions& options) : o_(options) {
 }
 
 bool TipDetector::FitRim(const cv::Mat& grey, const cv::Point2d& mt, const cv::Point2d& u, double t0,
-                         double half_width_px, double* t_mid, int* columns) const {
+                         double half_width_px, double* t_mid) const {
   const cv::Point2d v(-u.y, u.x);
   const double w = half_width_px;
   if (!(w >= 3)) return false;
-  // The arc at the band's edge lies up to 1 - sqrt(1 - 0.6^2) = 0.2 half-widths
-  // behind its midline point, and the first answer between the two: a window
-  // of 0.3 half-widths + 4 px either side holds every column's step.
-  const double step = 0.25, reach = 0.3 * w + 4;
+  // The arc at the band's edge lies up to 1 - sqrt(1 - band^2) half-widths
+  // (0.2 for the default band of 0.6) behind its midline point, and the first
+  // answer between the two: a window that much + 0.1 half-widths + 4 px
+  // either side holds every column's step.
+  const double band = std::min(0.99, o_.band_fraction);
+  const double step = 0.25, reach = (1.0 - std::sqrt(1.0 - band * band) + 0.1) * w + 4;
   const int n = static_cast<int>(2 * reach / step) + 1, h = std::max(1, static_cast<int>(o_.rim_step_half_px / step));
   const double o_max = o_.band_fraction * w, o_step = std::max(1.0, 2 * o_max / 64);
   struct Column {
@@ -40,6 +42,7 @@ bool TipDetector::FitRim(const cv::Mat& grey, const cv::Point2d& mt, const cv::P
   };
   std::vector<Column> cols;
   std::vector<float> prof(n);
+  std::vector<double> rise(n, 0);
   const auto inside = [&](const cv::Point2d& q) {
     return q.x >= 0 && q.y >= 0 && q.x <= grey.cols - 2 && q.y <= grey.rows - 2;
   };
@@ -50,7 +53,6 @@ bool TipDetector::FitRim(const cv::Mat& grey, const cv::Point2d& mt, const cv::P
     // Rise toward the tip: the next box's mean minus the previous box's.
     int best = -1;
     double best_rise = 0;
-    std::vector<double> rise(n, 0);
     for (int i = h; i + h < n; ++i) {
       double a = 0, b = 0;
       for (int k = 1; k <= h; ++k) {
@@ -101,7 +103,6 @@ bool TipDetector::FitRim(const cv::Mat& grey, const cv::Point2d& mt, const cv::P
   // The arc's depth is the rim's minor semi-axis: at most the half-width.
   if (!(std::abs(x[1]) <= 1.2 * w) || !(std::abs(x[0] - t0) <= std::max(3.0, 0.3 * w))) return false;
   *t_mid = x[0];
-  *columns = static_cast<int>(kept.size());
   return true;
 }
 
@@ -174,10 +175,9 @@ TipDetectionResult TipDetector::Process(const cv::Mat& grey, const ImageSegment&
   const double t0 = -o_.search_behind_px + (best + off) * step;
   out.junction_px = mt + t0 * u;
   double t_mid = 0;
-  if (o_.rim_fit && FitRim(grey, mt, u, t0, half_width(out.junction_px), &t_mid, &out.rim_columns)) {
+  if (o_.rim_fit && FitRim(grey, mt, u, t0, half_width(out.junction_px), &t_mid)) {
     out.junction_px = mt + t_mid * u;
     out.rim_fitted = true;
-    out.rim_shift_px = t_mid - t0;
   }
   out.ok = true;
   return out;

@@ -65,8 +65,6 @@ struct TipDetectionResult {
   cv::Point2d junction_px;
   double contrast = 0;  // grey-level rise at the junction
   bool rim_fitted = false;  // junction_px is the rim fit's (else the median profile's step)
-  double rim_shift_px = 0;  // the rim fit's move along the midline (+ toward the tip)
-  int rim_columns = 0;      // columns the fit used
 };
 
 class TipDetector {
@@ -77,7 +75,7 @@ class TipDetector {
  private:
   // The rim fit about station t0 (px along u from mt); false if it does not hold.
   bool FitRim(const cv::Mat& grey, const cv::Point2d& mt, const cv::Point2d& u, double t0, double half_width_px,
-              double* t_mid, int* columns) const;
+              double* t_mid) const;
 
   TipDetectionOptions o_;
   float lut_[256];  // grey level -> linear light, by o_.rim_gamma
