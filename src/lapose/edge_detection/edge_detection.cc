@@ -318,7 +318,7 @@ EdgeDetector::EdgeDetector(const EdgeSearchOptions& options) : o_(options) {
   // outline, only in linear values; in gamma-encoded grey levels the
   // steepest point moves toward the darker side (a dark shaft then looks
   // about 0.35 px narrower on the benchmark, 1 % in depth).
-  for (int v = 0; v < 256; ++v) to_linear_[v] = static_cast<float>(255.0 * std::pow(v / 255.0, o_.refine_gamma));
+  LinearLightLut(o_.refine_gamma, to_linear_.data());
 }
 
 namespace {
@@ -361,10 +361,7 @@ double FindStep(const cv::Mat& grey, const cv::Point2d& centre, const cv::Point2
       if (dl[i] > dl[best]) best = i;
     peak_of = dl;
   }
-  const float dm = peak_of[best - 1], d0 = peak_of[best], dp = peak_of[best + 1];
-  const float den = dm - 2 * d0 + dp;
-  const double off = den < 0 ? 0.5 * (dm - dp) / den : 0.0;
-  return -band_px + (best + off) * kStep;
+  return -band_px + (best + ParabolaPeakOffset(peak_of[best - 1], peak_of[best], peak_of[best + 1])) * kStep;
 }
 
 // A pair (left tip, left base, right tip, right base) narrower than

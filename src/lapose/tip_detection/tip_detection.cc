@@ -21,7 +21,7 @@ void TipDetectionOptions::Check() const {
 
 TipDetector::TipDetector(const TipDetectionOptions& options) : o_(options) {
   o_.Check();
-  for (int g = 0; g < 256; ++g) lut_[g] = static_cast<float>(255.0 * std::pow(g / 255.0, o_.rim_gamma));
+  LinearLightLut(o_.rim_gamma, lut_);
 }
 
 bool TipDetector::FitRim(const cv::Mat& grey, const cv::Point2d& mt, const cv::Point2d& u, double t0,
@@ -39,6 +39,7 @@ bool TipDetector::FitRim(const cv::Mat& grey, const cv::Point2d& mt, const cv::P
   const double o_max = o_.band_fraction * w, o_step = std::max(1.0, 2 * o_max / 64);
   struct Column {
     double o, t, rise;
+    double g = 0;  // the arc's shape at o: 1 - sqrt(1 - (o/w)^2)
   };
   std::vector<Column> cols;
   std::vector<float> prof(n);
@@ -66,9 +67,7 @@ bool TipDetector::FitRim(const cv::Mat& grey, const cv::Point2d& mt, const cv::P
       }
     }
     if (best <= h || best + h + 1 >= n || !(best_rise > 0)) continue;  // no step, or at the window's end
-    const double prev = rise[best - 1], next = rise[best + 1];
-    const double den = prev - 2 * best_rise + next;
-    const double off = den < 0 ? std::clamp(0.5 * (prev - next) / den, -0.5, 0.5) : 0.0;
+    const double off = ParabolaPeakOffset(rise[best - 1], best_rise, rise[best + 1]);
     cols.push_back({o, t0 - reach + (best + off) * step, best_rise});
   }
   if (static_cast<int>(cols.size()) < o_.rim_min_columns) return false;
@@ -77,8 +76,12 @@ bool TipDetector::FitRim(const cv::Mat& grey, const cv::Point2d& mt, const cv::P
   double max_rise = 0;
   for (const Column& c : cols) max_rise = std::max(max_rise, c.rise);
   std::vector<Column> kept;
-  for (const Column& c : cols)
-    if (c.rise >= 0.4 * max_rise) kept.push_back(c);
+  for (Column c : cols) {
+    if (c.rise < 0.4 * max_rise) continue;
+    const double r = std::min(0.99, std::abs(c.o) / w);
+    c.g = 1.0 - std::sqrt(1.0 - r * r);
+    kept.push_back(c);
+  }
   if (static_cast<int>(kept.size()) < o_.rim_min_columns) return false;
   // t = t_mid - c g(o) + e o, fitted by iteratively reweighted least squares
   // with Huber weights (0.5 px): a column caught by a highlight barely counts.
@@ -88,15 +91,13 @@ bool TipDetector::FitRim(const cv::Mat& grey, const cv::Point2d& mt, const cv::P
     cv::Matx33d A = cv::Matx33d::zeros();
     cv::Vec3d bvec(0, 0, 0);
     for (size_t j = 0; j < kept.size(); ++j) {
-      const double r = std::min(0.99, std::abs(kept[j].o) / w);
-      const cv::Vec3d f(1.0, -(1.0 - std::sqrt(1.0 - r * r)), kept[j].o);
+      const cv::Vec3d f(1.0, -kept[j].g, kept[j].o);
       A += wt[j] * (f * f.t());
       bvec += wt[j] * kept[j].t * f;
     }
     if (!cv::solve(A, bvec, x, cv::DECOMP_CHOLESKY)) return false;
     for (size_t j = 0; j < kept.size(); ++j) {
-      const double r = std::min(0.99, std::abs(kept[j].o) / w);
-      const double res = kept[j].t - (x[0] - x[1] * (1.0 - std::sqrt(1.0 - r * r)) + x[2] * kept[j].o);
+      const double res = kept[j].t - (x[0] - x[1] * kept[j].g + x[2] * kept[j].o);
       wt[j] = std::abs(res) <= 0.5 ? 1.0 : 0.5 / std::abs(res);
     }
   }
@@ -168,10 +169,8 @@ TipDetectionResult TipDetector::Process(const cv::Mat& grey, const ImageSegment&
     return out;
   }
   double off = 0;
-  if (best > 0 && best + 1 < n && resp[best - 1] > -1e8 && resp[best + 1] > -1e8) {
-    const double den = resp[best - 1] - 2 * resp[best] + resp[best + 1];
-    if (den < 0) off = 0.5 * (resp[best - 1] - resp[best + 1]) / den;
-  }
+  if (best > 0 && best + 1 < n && resp[best - 1] > -1e8 && resp[best + 1] > -1e8)
+    off = ParabolaPeakOffset(resp[best - 1], resp[best], resp[best + 1]);
   const double t0 = -o_.search_behind_px + (best + off) * step;
   out.junction_px = mt + t0 * u;
   double t_mid = 0;

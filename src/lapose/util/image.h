@@ -1,9 +1,24 @@
 // Small image helpers shared by the modules.
 #pragma once
 
+#include <cmath>
 #include <opencv2/core.hpp>
 
 namespace lapose {
+
+// lut[g] = 255 (g / 255)^gamma: a gamma-encoded grey level as linear light.
+// Optics and motion blur act on light, so a blurred step is symmetric (its
+// steepest point on the true outline) only in linear values.
+inline void LinearLightLut(double gamma, float lut[256]) {
+  for (int g = 0; g < 256; ++g) lut[g] = static_cast<float>(255.0 * std::pow(g / 255.0, gamma));
+}
+
+// Sub-pixel offset (in samples, within ±0.5) of the peak of a parabola
+// through a sampled maximum `peak` and its neighbours; 0 where they are flat.
+inline double ParabolaPeakOffset(double prev, double peak, double next) {
+  const double den = prev - 2 * peak + next;
+  return den < 0 ? 0.5 * (prev - next) / den : 0.0;
+}
 
 // Bilinear sample of map(grey) of a CV_8U image at a sub-pixel position q
 // (the mapping applied to each of the four pixels before interpolating); the
