@@ -69,6 +69,13 @@ inline void AddEdgeRefinerFlags(CLI::App& app, EdgeRefinerOptions* o) {
   app.add_option("--edge-refiner-passes", o->passes,
                  "look again at a side that the edge refiner moved more than 3 px, up to this many passes in all")
       ->capture_default_str();
+  app.add_option("--edge-refiner-strips", o->strips_per_side,
+                 "strips the edge refiner looks at per side, spread from behind the head to the side's far end")
+      ->capture_default_str();
+  app.add_option("--edge-refiner-undistort", o->undistorted_fit,
+                 "fit each side's line in the undistorted image (false: in the distorted frame, where a straight "
+                 "edge is a curve)")
+      ->capture_default_str();
   app.add_option("--edge-refiner-max-move-px", o->max_move_px,
                  "a side the edge refiner would move farther than this (px, at either end) stays where it was")
       ->capture_default_str();

@@ -32,7 +32,8 @@ struct EdgeRefiner::Impl {
   cv::dnn::Net net;
   // One pass: strips across the `active` sides, the network, the fits;
   // moves those sides (by at most max_offset_px at either end).
-  EdgeRefinement Once(const cv::Mat& bgr, ImageSegment* left, ImageSegment* right, const bool active[2]);
+  EdgeRefinement Once(const cv::Mat& bgr, const CameraModel* camera, ImageSegment* left, ImageSegment* right,
+                      const bool active[2]);
 };
 
 namespace {
@@ -71,7 +72,8 @@ EdgeRefiner::~EdgeRefiner() = default;
 
 const std::string& EdgeRefiner::path() const { return impl_->path; }
 
-EdgeRefinement EdgeRefiner::Refine(const cv::Mat& bgr, ImageSegment* left, ImageSegment* right) {
+EdgeRefinement EdgeRefiner::Refine(const cv::Mat& bgr, ImageSegment* left, ImageSegment* right,
+                                   const CameraModel* camera) {
   CV_Assert(bgr.type() == CV_8UC3);
   const EdgeRefinerOptions& o = impl_->o;
   ImageSegment* sides[2] = {left, right};
@@ -79,7 +81,7 @@ EdgeRefinement EdgeRefiner::Refine(const cv::Mat& bgr, ImageSegment* left, Image
   EdgeRefinement total;
   bool active[2] = {true, true};
   for (int pass = 0; pass < o.passes && (active[0] || active[1]); ++pass) {
-    const EdgeRefinement r = impl_->Once(bgr, left, right, active);
+    const EdgeRefinement r = impl_->Once(bgr, camera, left, right, active);
     for (int k = 0; k < 2; ++k) {
       if (!active[k]) continue;
       active[k] = false;
@@ -101,8 +103,8 @@ EdgeRefinement EdgeRefiner::Refine(const cv::Mat& bgr, ImageSegment* left, Image
   return total;
 }
 
-EdgeRefinement EdgeRefiner::Impl::Once(const cv::Mat& bgr, ImageSegment* left, ImageSegment* right,
-                                       const bool active[2]) {
+EdgeRefinement EdgeRefiner::Impl::Once(const cv::Mat& bgr, const CameraModel* camera, ImageSegment* left,
+                                       ImageSegment* right, const bool active[2]) {
   const Impl& m = *this;
   EdgeRefinement out;
   ImageSegment* sides[2] = {left, right};
@@ -167,6 +169,28 @@ EdgeRefinement EdgeRefiner::Impl::Once(const cv::Mat& bgr, ImageSegment* left, I
     }
     const int n = static_cast<int>(s.size());
     if (n < m.o.min_strips) continue;
+    // The line is fitted where straight 3D edges are straight: in the
+    // undistorted image. A shaft edge is a curve in a distorted frame (1-3 px
+    // of sagitta over a long side under the test scope's k1 = -0.09), and a
+    // straight fit there, whose ends the pose then undistorts, misplaces the
+    // ends by part of that sagitta, unequally on the two sides: a tilt
+    // error of the axis toward the camera (measured in models/README.md,
+    // "Edge refiner"). Without distortion (or without a camera) this frame
+    // is the strips' own and the fit is the same.
+    const bool undistort = m.o.undistorted_fit && camera != nullptr && camera->HasDistortion();
+    auto to_fit = [&](const cv::Point2d& q) { return undistort ? camera->UndistortPixel(q) : q; };
+    const cv::Point2d a0 = to_fit(p.tip), b0 = to_fit(p.tip + p.length * p.t);
+    const double len_u = cv::norm(b0 - a0);
+    if (!(len_u > 1)) continue;
+    const cv::Point2d t_u = (b0 - a0) / len_u;
+    cv::Point2d n_u(-t_u.y, t_u.x);
+    if (n_u.dot(p.n) < 0) n_u = -n_u;
+    std::vector<double> su(n), du(n);
+    for (int i = 0; i < n; ++i) {
+      const cv::Point2d q = to_fit(p.tip + s[i] * p.t + off[i] * p.n) - a0;
+      su[i] = q.dot(t_u);
+      du[i] = q.dot(n_u);
+    }
     // Offset along the side as a line in s, weighted by the network's own
     // scale and Huber-reweighted (1 px): a strip on the head or on another
     // object is outvoted, not averaged in. Over a short span the tilt is
@@ -176,25 +200,34 @@ EdgeRefinement EdgeRefiner::Impl::Once(const cv::Mat& bgr, ImageSegment* left, I
     std::vector<double> rw = w;
     for (int iter = 0; iter < 4; ++iter) {
       double sw = 0, ss = 0;
-      for (int i = 0; i < n; ++i) sw += rw[i], ss += rw[i] * s[i];
+      for (int i = 0; i < n; ++i) sw += rw[i], ss += rw[i] * su[i];
       s_mean = ss / sw;
       double so = 0, sso = 0, s2 = 0;
       for (int i = 0; i < n; ++i) {
-        so += rw[i] * off[i];
-        sso += rw[i] * (s[i] - s_mean) * off[i];
-        s2 += rw[i] * (s[i] - s_mean) * (s[i] - s_mean);
+        so += rw[i] * du[i];
+        sso += rw[i] * (su[i] - s_mean) * du[i];
+        s2 += rw[i] * (su[i] - s_mean) * (su[i] - s_mean);
       }
       alpha = so / sw;
       beta = fit_tilt && s2 > 0 ? sso / s2 : 0.0;
       for (int i = 0; i < n; ++i) {
-        const double r = std::abs(off[i] - alpha - beta * (s[i] - s_mean));
+        const double r = std::abs(du[i] - alpha - beta * (su[i] - s_mean));
         rw[i] = w[i] * (r > 1.0 ? 1.0 / r : 1.0);
       }
     }
-    const double move_tip = alpha + beta * (0.0 - s_mean), move_base = alpha + beta * (p.length - s_mean);
+    // The fitted line's points beside the old ends, back in the frame.
+    auto to_frame = [&](const cv::Point2d& u) {
+      return undistort ? camera->Project(Eigen::Vector3d((u.x - camera->cx()) / camera->fx(),
+                                                         (u.y - camera->cy()) / camera->fy(), 1.0))
+                       : u;
+    };
+    const cv::Point2d tip_new = to_frame(a0 + (alpha + beta * (0.0 - s_mean)) * n_u);
+    const cv::Point2d base_new = to_frame(b0 + (alpha + beta * (len_u - s_mean)) * n_u);
+    const double move_tip = (tip_new - sides[k]->tip_px).dot(p.n);
+    const double move_base = (base_new - (p.tip + p.length * p.t)).dot(p.n);
     if (!(std::abs(move_tip) <= m.max_offset_px && std::abs(move_base) <= m.max_offset_px)) continue;
-    sides[k]->tip_px += move_tip * p.n;
-    sides[k]->base_px += move_base * p.n;
+    sides[k]->tip_px = tip_new;
+    sides[k]->base_px = base_new;
     out.moved[k] = true;
     out.move_px[k][0] = move_tip;
     out.move_px[k][1] = move_base;

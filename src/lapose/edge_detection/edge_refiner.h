@@ -28,6 +28,7 @@
 #include <opencv2/core.hpp>
 #include <string>
 
+#include "lapose/camera/camera.h"
 #include "lapose/pose_estimation/pose_estimation.h"
 
 namespace lapose {
@@ -71,6 +72,10 @@ struct EdgeRefinerOptions {
   // 0.34 mm).
   int passes = 2;
   double repeat_move_px = 3.0;
+  // Fit each side's line in the undistorted image (needs the frame's
+  // camera; see Refine): a straight 3D edge is straight there, a curve in
+  // the distorted frame. false: fit in the frame, as before (for A/B).
+  bool undistorted_fit = true;
   void Check() const;
 };
 
@@ -87,8 +92,10 @@ class EdgeRefiner {
   EdgeRefiner(const EdgeRefiner&) = delete;
   EdgeRefiner& operator=(const EdgeRefiner&) = delete;
   // Moves each side of the pair onto the silhouette its strips show. `bgr`
-  // is the full-resolution frame.
-  EdgeRefinement Refine(const cv::Mat& bgr, ImageSegment* left, ImageSegment* right);
+  // is the full-resolution frame; `camera` (may be null: none known) is the
+  // frame's calibration, whose distortion the line fits undo.
+  EdgeRefinement Refine(const cv::Mat& bgr, ImageSegment* left, ImageSegment* right,
+                        const CameraModel* camera = nullptr);
   const std::string& path() const;
 
  private:

@@ -81,6 +81,28 @@ double SignedEdgeError(const ImageSegment& found, const EdgeLine2d& truth, const
   return 0.5 * ((found.tip_px - a).dot(n) + (found.base_px - a).dot(n));
 }
 
+std::pair<double, double> PairWidthErrorAtEnds(const CameraModel& camera, const ImageSegment& left,
+                                               const ImageSegment& right, const EdgeLine2d& truth_left,
+                                               const EdgeLine2d& truth_right) {
+  const auto u = [&](double x, double y) { return camera.UndistortPixel(cv::Point2d(x, y)); };
+  const cv::Point2d la = u(truth_left.u0_px, truth_left.v0_px), lb = u(truth_left.u1_px, truth_left.v1_px);
+  const cv::Point2d ra = u(truth_right.u0_px, truth_right.v0_px), rb = u(truth_right.u1_px, truth_right.v1_px);
+  // Signed distance of p from the true line a-b, + away from the other line.
+  const auto outside = [](const cv::Point2d& p, const cv::Point2d& a, const cv::Point2d& b, const cv::Point2d& other) {
+    const double len = cv::norm(b - a);
+    if (len <= 0) return 0.0;
+    cv::Point2d n(-(b - a).y / len, (b - a).x / len);
+    if ((other - a).dot(n) > 0) n = -n;
+    return (p - a).dot(n);
+  };
+  const cv::Point2d lmid = 0.5 * (la + lb), rmid = 0.5 * (ra + rb);
+  const double tip = outside(camera.UndistortPixel(left.tip_px), la, lb, rmid) +
+                     outside(camera.UndistortPixel(right.tip_px), ra, rb, lmid);
+  const double base = outside(camera.UndistortPixel(left.base_px), la, lb, rmid) +
+                      outside(camera.UndistortPixel(right.base_px), ra, rb, lmid);
+  return {tip, base};
+}
+
 void GeometryPipelineOptions::Check() const {
   if (!(fuse_points_sigma_px >= 0 && fuse_edges_sigma_px >= 0 && fuse_junction_sigma_px >= 0))
     throw InputError("fuse_points_sigma_px, fuse_edges_sigma_px and fuse_junction_sigma_px must be >= 0 (px; 0: no fusion)");
@@ -227,7 +249,7 @@ bool GeometryEdgeStage(const GeometryPipelineOptions& o, GeometryWork* w) {
   // silhouette (after every rule above, which choose the pair; it only
   // moves sides, and refuses moves larger than it was trained for).
   if (w->edge_refiner && r.edges.ok && !w->bgr.empty())
-    r.edge_refinement = w->edge_refiner->Refine(w->bgr, &r.edges.left, &r.edges.right);
+    r.edge_refinement = w->edge_refiner->Refine(w->bgr, &r.edges.left, &r.edges.right, w->camera);
   r.edges_ms = Ms(t1, Clock::now());
   if (!r.edges.ok) {
     r.failed_stage = "edges";
@@ -553,6 +575,7 @@ void RunGeometryInto(const cv::Mat& bgr, const std::vector<cv::Point2d>& points,
   w->points = points;
   w->incision = incision;
   w->edge_refiner = edge_refiner;
+  w->camera = &camera;
   w->point_index = point_index;
   w->spacing_mm = spacing_mm;
   if (GeometryContourStage(bgr, shaft_mask, o, w) && GeometryEdgeStage(o, w)) GeometryTipPoseStage(camera, o, w);
@@ -605,7 +628,8 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   csv << "frame,camera,background,path,fully_visible,status,failed_stage,reason,gt_x_mm,gt_y_mm,gt_z_mm,est_x_mm,est_y_mm,"
          "est_z_mm,err_x_mm,err_y_mm,err_z_mm,err_mm,orientation_err_deg,point_residual_px,detect_ms,contour_ms,edges_ms,tip_ms,"
          "pose_ms,points_found,p1_err_px,p2_err_px,p3_err_px,p4_err_px,p5_err_px,left_edge_err_px,right_edge_err_px,"
-         "edge_angle_err_deg,err_along_axis_mm,gt_axis_x,gt_axis_y,gt_axis_z,est_axis_x,est_axis_y,est_axis_z,incision_prior,tip_reprojection_px\n";
+         "edge_angle_err_deg,err_along_axis_mm,gt_axis_x,gt_axis_y,gt_axis_z,est_axis_x,est_axis_y,est_axis_z,incision_prior,tip_reprojection_px,"
+         "width_err_tip_px,width_err_base_px,pair_length_px\n";
   std::vector<double> ex, ey, ez, ee, eo, t_det, t_con, t_edg, t_tip, t_pose;
   std::array<std::vector<double>, 5> pose_point_px;
   int with_pose = 0, fully_visible = 0, fully_visible_with_pose = 0;
@@ -851,6 +875,17 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
         if (k == 0) csv << pose_point_px[0].back();
       }
     }
+    // The pair's width error at its two ends, in the undistorted image where
+    // the true edges are straight: their difference is what tilts the axis
+    // toward or away from the camera (orientation's largest part).
+    csv << ',';
+    if (r.edges.ok && gt.edges_valid) {
+      const CameraModel& cam = data.cameras()[gt.camera];
+      const auto ends = PairWidthErrorAtEnds(cam, r.edges.left, r.edges.right, gt.edge_left, gt.edge_right);
+      csv << ends.first << ',' << ends.second << ',' << cv::norm(r.edges.left.base_px - r.edges.left.tip_px);
+    } else {
+      csv << ",,";
+    }
     csv << '\n';
     const int gt_points = gt.NumPointsPresent();
     if (gt_points >= 2) {
@@ -884,6 +919,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   s["detector"] = detector ? detector->Describe() : std::string("oracle");
   if (edge_refiner)
     s["edge_refiner"] = {{"model", edge_refiner->path()},
+                         {"undistorted_fit", pipe.edge_refiner.undistorted_fit},
                          {"sides_moved", sides_refined},
                          {"sides_of_pairs", sides_searched}};
   else

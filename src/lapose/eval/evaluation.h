@@ -9,6 +9,7 @@
 #pragma once
 
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "lapose/contour_detection/contour_detection.h"
@@ -130,6 +131,12 @@ struct GeometryResult {
 // `truth`, positive on the side away from the shaft's other edge `other`
 // (the pair too wide): per_frame.csv's left_edge_err_px / right_edge_err_px.
 double SignedEdgeError(const ImageSegment& found, const EdgeLine2d& truth, const EdgeLine2d& other);
+// The found pair's width error (px, + too wide) at its tip and base ends,
+// measured in the undistorted image against the true edge lines:
+// per_frame.csv's width_err_tip_px / width_err_base_px.
+std::pair<double, double> PairWidthErrorAtEnds(const CameraModel& camera, const ImageSegment& left,
+                                               const ImageSegment& right, const EdgeLine2d& truth_left,
+                                               const EdgeLine2d& truth_right);
 
 // One frame through contour → edges → tip → pose.
 // `point_index[i]` is the number (0-4) of points[i] among the five; empty
@@ -156,6 +163,7 @@ struct GeometryWork {
   double mask_width_px = 0.0;
   const IncisionEstimator* incision = nullptr;  // the caller's, read by the tip/pose stage (may be null)
   EdgeRefiner* edge_refiner = nullptr;          // the caller's, run by the edge stage (may be null: off)
+  const CameraModel* camera = nullptr;          // the frame's calibration, for the edge refiner (may be null)
   ContourResult contour;
   GeometryResult result;
 };

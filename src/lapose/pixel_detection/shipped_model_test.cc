@@ -13,6 +13,7 @@
 #include "lapose/eval/evaluation.h"
 #include "lapose/pixel_detection/pixel_detection.h"
 #include "lapose/synth/generator.h"
+#include "lapose/synth/test_scene.h"
 #include "lapose/util/error.h"
 
 namespace lapose {
@@ -303,6 +304,52 @@ TEST(ShippedModel, TheEdgeRefinerPutsTheSidesOnTheSilhouette) {
   EXPECT_LT(mean(displaced_after), 1.0);
   EXPECT_LT(mean(side_with), 0.7 * mean(side_without));
   EXPECT_LT(mean(z_with), mean(z_without));
+}
+
+// Under a barrel-distorting scope (k1 = -0.12, the strongest of the
+// training scopes) a shaft edge is a curve in the frame. Started from the
+// true edges' chords, the refiner's lines, fitted in the undistorted image,
+// keep the pair's width right at both ends; fitted in the frame they take
+// part of the curve's sagitta, unequally at the two ends, which tilts the
+// axis toward or away from the camera.
+TEST(ShippedModel, TheEdgeRefinerFitsStraightEdgesInTheUndistortedImage) {
+  CameraModel cam;
+  const std::vector<TestFrame> frames = CleanTestFrames(24, 31, &cam, {-0.12, 0.03, 0, 0, 0});
+  ASSERT_TRUE(cam.HasDistortion());
+  ASSERT_GE(frames.size(), 12u);
+  EdgeRefinerOptions eo;
+  const std::unique_ptr<EdgeRefiner> refiner = MakeEdgeRefiner(eo);
+  ASSERT_TRUE(refiner);
+  const PoseEstimator pose_estimator{PoseEstimationOptions{}};
+  std::vector<double> ends_frame, ends_undistorted, tilt_frame, tilt_undistorted;
+  for (const TestFrame& f : frames) {
+    for (const bool with_camera : {false, true}) {
+      ImageSegment left = Segment(f.gt.edge_left), right = Segment(f.gt.edge_right);
+      refiner->Refine(f.bgr, &left, &right, with_camera ? &cam : nullptr);
+      const auto [tip, base] = PairWidthErrorAtEnds(cam, left, right, f.gt.edge_left, f.gt.edge_right);
+      PoseEstimationInput in;
+      in.left = left;
+      in.right = right;
+      in.junction_px = cv::Point2d(f.gt.points[0].u_px, f.gt.points[0].v_px);
+      const PoseEstimate pose = pose_estimator.Process(in, cam);
+      ASSERT_TRUE(pose.ok) << pose.reason;
+      const double angle_deg =
+          std::acos(std::clamp(pose.axis_in_cam.dot(f.gt.axis_in_cam), -1.0, 1.0)) * 180.0 / M_PI;
+      (with_camera ? ends_undistorted : ends_frame).push_back(0.5 * (std::abs(tip) + std::abs(base)));
+      (with_camera ? tilt_undistorted : tilt_frame).push_back(angle_deg);
+    }
+  }
+  auto mean = [](const std::vector<double>& v) {
+    double s = 0;
+    for (double x : v) s += x;
+    return s / v.size();
+  };
+  RecordProperty("width_error_at_ends_px_frame_fit", std::to_string(mean(ends_frame)));
+  RecordProperty("width_error_at_ends_px_undistorted_fit", std::to_string(mean(ends_undistorted)));
+  RecordProperty("axis_error_deg_frame_fit", std::to_string(mean(tilt_frame)));
+  RecordProperty("axis_error_deg_undistorted_fit", std::to_string(mean(tilt_undistorted)));
+  EXPECT_LT(mean(ends_undistorted), 0.6 * mean(ends_frame));
+  EXPECT_LT(mean(tilt_undistorted), 0.8 * mean(tilt_frame));
 }
 
 // Misuse says what is wrong and what to give instead.

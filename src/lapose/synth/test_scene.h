@@ -16,10 +16,12 @@ struct TestFrame {
   ToolPose pose;
 };
 
-inline std::vector<TestFrame> CleanTestFrames(int count, uint64_t seed, CameraModel* camera) {
+// `distortion`: the scope's coefficients (OpenCV order; none by default).
+inline std::vector<TestFrame> CleanTestFrames(int count, uint64_t seed, CameraModel* camera,
+                                              const std::vector<double>& distortion = {}) {
   GeneratorOptions g;
   g.scopes.resize(1);
-  g.scopes[0].distortion = {};
+  g.scopes[0].distortion = distortion;
   g.scopes[0].circular_field_probability = 0;
   g.render.shadows = false;
   g.render.read_noise = g.render.shot_noise = 0;

@@ -108,6 +108,7 @@ Json TrackerOptions::ToJson() const {
                      {"ramp_foot_min_rise", geometry.edges.ramp_foot_min_rise}}},
           {"edge_refiner", {{"model", geometry.edge_refiner.model},
                             {"strips_per_side", geometry.edge_refiner.strips_per_side},
+                            {"undistorted_fit", geometry.edge_refiner.undistorted_fit},
                             {"max_move_px", geometry.edge_refiner.max_move_px},
                             {"passes", geometry.edge_refiner.passes}}},
           {"tip", {{"rim_fit", geometry.tip.rim_fit}, {"rim_gamma", geometry.tip.rim_gamma}}},
@@ -184,6 +185,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
     JsonFields g(s, w);
     g.Get("model", &geometry.edge_refiner.model);
     g.Get("strips_per_side", &geometry.edge_refiner.strips_per_side);
+    g.Get("undistorted_fit", &geometry.edge_refiner.undistorted_fit);
     g.Get("max_move_px", &geometry.edge_refiner.max_move_px);
     g.Get("passes", &geometry.edge_refiner.passes);
     g.Finish();
@@ -386,6 +388,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
   });
   std::thread edges = stage(q_edges, &q_pose, 2, "edges", false, [&](Work& w) {
     w.geo.edge_refiner = impl_->edge_refiner.get();
+    w.geo.camera = &impl_->camera;
     if (!GeometryEdgeStage(o.geometry, &w.geo)) {
       w.failed = true;
       w.failed_stage = w.geo.result.failed_stage;
@@ -444,6 +447,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
       GeometryPipelineOptions predicted_options = o.geometry;
       predicted_options.fuse_points_sigma_px = 0;
       g.edge_refiner = impl_->predicted_edge_refiner.get();
+      g.camera = &impl_->camera;
       if (g.points.size() >= 2 && GeometryContourStage(w.frame.bgr, cv::Mat(), predicted_options, &g) &&
           GeometryEdgeStage(predicted_options, &g) && GeometryTipPoseStage(impl_->camera, predicted_options, &g)) {
         w.geo = std::move(g);
