@@ -164,7 +164,10 @@ BENCHMARK(BM_EdgeSearch1080p)->DenseRange(0, 5)->Unit(benchmark::kMillisecond)->
 
 // The learned edge refiner (the shipped models/lapose-edge-refiner.onnx) on
 // the pair the default edge search finds there: cutting 2 × 8 strips,
-// the network on them as one batch, and the two line fits.
+// the network on them as one batch, and the two line fits; arg 1 fits them
+// in the undistorted image of a barrel-distorting scope (k1 = -0.12, the
+// frame's own intrinsics otherwise), as the pipeline does with one: the
+// undistortion's cost (the frame itself is rendered without distortion).
 void BM_EdgeRefiner1080p(benchmark::State& state) {
   const ModuleFrame& f = TheModuleFrame();
   const EdgeSearchResult& e = f.edges;
@@ -175,16 +178,18 @@ void BM_EdgeRefiner1080p(benchmark::State& state) {
   EdgeRefinerOptions o;
   o.model = "model";
   auto refiner = MakeEdgeRefiner(o);
+  const CameraModel& c = TheScene().cam.model;
+  const CameraModel distorted(c.width(), c.height(), c.fx(), c.fy(), c.cx(), c.cy(), {-0.12, 0.03, 0, 0, 0});
   int moved = 0;
   for (auto _ : state) {
     ImageSegment left = e.left, right = e.right;
-    const EdgeRefinement r = refiner->Refine(f.bgr, &left, &right);
+    const EdgeRefinement r = refiner->Refine(f.bgr, &left, &right, state.range(0) == 1 ? &distorted : nullptr);
     moved += r.moved[0] + r.moved[1];
     benchmark::DoNotOptimize(left.tip_px.x);
   }
   state.counters["sides_moved"] = static_cast<double>(moved) / std::max<int64_t>(1, state.iterations());
 }
-BENCHMARK(BM_EdgeRefiner1080p)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_EdgeRefiner1080p)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 // Module 4 on the same frame's default edge pair: arg 0 the median profile's
 // step alone (rim_fit off), 1 with the rim fit (the default).

@@ -19,7 +19,8 @@
 // t the side's unit direction toward the handle, n its unit normal into the
 // shaft. The network gives (offset, log scale) per strip: the silhouette at
 // p + offset·n, with a Laplace scale in px. Each side becomes the weighted
-// line fit (weights 1/scale², Huber-reweighted) through its strips' points.
+// line fit (weights 1/scale², Huber-reweighted) through its strips' points,
+// in the undistorted image when the frame's camera is given.
 //
 // Not thread-safe (the network keeps buffers): one instance per thread.
 #pragma once
@@ -40,7 +41,11 @@ struct EdgeRefinerOptions {
   // contour (an exact outline) and with --paper-edges.
   std::string model = "model";
   // Strips per side, evenly spaced between the start (below) and the side's
-  // base end or the frame's border.
+  // base end or the frame's border. Measured with the undistorted fit (live
+  // replicates, median of run means; benchmark, learned points): 8: Z
+  // 0.451 mm, 0.352° (0.383 mm, 0.63°); 16: 0.448 mm, 0.345° (0.365 mm,
+  // 0.67°). Strips continued 300 px beyond the base end: 0.465 mm, 0.358°
+  // (0.363 mm, 0.55°). Eight cost half as much as sixteen.
   int strips_per_side = 8;
   // The first strip sits this many pair widths from the tip end: the head's
   // insulation ring and clevis are wider than the shaft (the network was
