@@ -170,9 +170,10 @@ EdgeRefinement EdgeRefiner::Impl::Once(const cv::Mat& bgr, const CameraModel* ca
     const int n = static_cast<int>(s.size());
     if (n < m.o.min_strips) continue;
     // The line is fitted where straight 3D edges are straight: in the
-    // undistorted image. A shaft edge is a curve in a distorted frame (1-3 px
-    // of sagitta over a long side under the test scope's k1 = -0.09), and a
-    // straight fit there, whose ends the pose then undistorts, misplaces the
+    // undistorted image. A shaft edge is a curve in a distorted frame (up to
+    // 3 px of sagitta over a 600-900 px side under the test scope's k1 =
+    // -0.09, 4 px under -0.12; none on a line through the image centre), and
+    // a straight fit there, whose ends the pose then undistorts, misplaces the
     // ends by part of that sagitta, unequally on the two sides: a tilt
     // error of the axis toward the camera (measured in models/README.md,
     // "Edge refiner"). Without distortion (or without a camera) this frame
