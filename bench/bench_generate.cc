@@ -125,6 +125,11 @@ const ModuleFrame& TheModuleFrame() {
   static const ModuleFrame f;
   return f;
 }
+// False (and the benchmark marked skipped) when the frame gave no edge pair.
+bool HasEdges(const ModuleFrame& f, benchmark::State& state) {
+  if (!f.edges.ok) state.SkipWithError("no edge pair on the benchmark frame");
+  return f.edges.ok;
+}
 
 void BM_Contour1080p(benchmark::State& state) {
   const ModuleFrame& f = TheModuleFrame();
@@ -170,11 +175,8 @@ BENCHMARK(BM_EdgeSearch1080p)->DenseRange(0, 5)->Unit(benchmark::kMillisecond)->
 // undistortion's cost (the frame itself is rendered without distortion).
 void BM_EdgeRefiner1080p(benchmark::State& state) {
   const ModuleFrame& f = TheModuleFrame();
+  if (!HasEdges(f, state)) return;
   const EdgeSearchResult& e = f.edges;
-  if (!e.ok) {
-    state.SkipWithError("no edge pair on the benchmark frame");
-    return;
-  }
   EdgeRefinerOptions o;
   o.model = "model";
   auto refiner = MakeEdgeRefiner(o);
@@ -195,11 +197,8 @@ BENCHMARK(BM_EdgeRefiner1080p)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->U
 // step alone (rim_fit off), 1 with the rim fit (the default).
 void BM_Tip1080p(benchmark::State& state) {
   const ModuleFrame& f = TheModuleFrame();
+  if (!HasEdges(f, state)) return;
   const EdgeSearchResult& e = f.edges;
-  if (!e.ok) {
-    state.SkipWithError("no edge pair on the benchmark frame");
-    return;
-  }
   TipDetectionOptions o;
   o.rim_fit = state.range(0) == 1;
   const TipDetector d(o);

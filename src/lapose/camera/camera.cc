@@ -140,6 +140,16 @@ cv::Point2d CameraModel::UndistortPixel(const cv::Point2d& pixel) const {
   return {fx() * n.x() + cx(), fy() * n.y() + cy()};
 }
 
+std::vector<cv::Point2d> CameraModel::UndistortPixels(const std::vector<cv::Point2d>& pixels) const {
+  std::vector<cv::Point2d> out = UndistortToNormalized(pixels);
+  for (cv::Point2d& n : out) n = {fx() * n.x + cx(), fy() * n.y + cy()};
+  return out;
+}
+
+cv::Point2d CameraModel::DistortPixel(const cv::Point2d& ideal) const {
+  return Project(Eigen::Vector3d((ideal.x - cx()) / fx(), (ideal.y - cy()) / fy(), 1.0));
+}
+
 Eigen::Vector3d CameraModel::BackProject(const cv::Point2d& pixel) const {
   const Eigen::Vector2d n = UndistortToNormalized(pixel);
   return Eigen::Vector3d(n.x(), n.y(), 1.0).normalized();

@@ -52,8 +52,12 @@ class CameraModel {
   // Normalised image coordinates (x/z, y/z) of a distorted pixel.
   std::vector<cv::Point2d> UndistortToNormalized(const std::vector<cv::Point2d>& pixels) const;
   Eigen::Vector2d UndistortToNormalized(const cv::Point2d& pixel) const;
-  // Distorted pixel -> pixel of the ideal camera with the same K.
+  // Distorted pixel -> pixel of the ideal camera with the same K (one
+  // undistortion call for the whole vector in the second form).
   cv::Point2d UndistortPixel(const cv::Point2d& pixel) const;
+  std::vector<cv::Point2d> UndistortPixels(const std::vector<cv::Point2d>& pixels) const;
+  // The inverse: pixel of the ideal camera -> distorted pixel.
+  cv::Point2d DistortPixel(const cv::Point2d& ideal_pixel) const;
   // Unit viewing ray (camera frame) through a distorted pixel.
   Eigen::Vector3d BackProject(const cv::Point2d& pixel) const;
 

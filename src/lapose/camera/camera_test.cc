@@ -38,6 +38,29 @@ TEST(Camera, ProjectBackProjectRoundTripWithDistortion) {
   }
 }
 
+// UndistortPixel(s) and DistortPixel are inverses; the vector form agrees
+// with the single-pixel one.
+TEST(Camera, UndistortAndDistortPixelsRoundTrip) {
+  const CameraModel cam = DistortedScope();
+  std::mt19937 rng(4);
+  std::uniform_real_distribution<double> u(0, 1919), v(0, 1079);
+  std::vector<cv::Point2d> px(100);
+  for (cv::Point2d& p : px) p = {u(rng), v(rng)};
+  const std::vector<cv::Point2d> ideal = cam.UndistortPixels(px);
+  ASSERT_EQ(ideal.size(), px.size());
+  double moved = 0;
+  for (size_t i = 0; i < px.size(); ++i) {
+    const cv::Point2d one = cam.UndistortPixel(px[i]);
+    EXPECT_NEAR(one.x, ideal[i].x, 1e-9);
+    EXPECT_NEAR(one.y, ideal[i].y, 1e-9);
+    const cv::Point2d back = cam.DistortPixel(ideal[i]);
+    EXPECT_NEAR(back.x, px[i].x, 1e-6);
+    EXPECT_NEAR(back.y, px[i].y, 1e-6);
+    moved = std::max(moved, cv::norm(ideal[i] - px[i]));
+  }
+  EXPECT_GT(moved, 5.0);  // the scope does distort: not an identity
+}
+
 TEST(Camera, SaveLoadRoundTripAndOpenCvSampleFormat) {
   const auto dir = std::filesystem::temp_directory_path();
   const std::string path = (dir / "lapose_cam.yaml").string();

@@ -179,8 +179,12 @@ EdgeRefinement EdgeRefiner::Impl::Once(const cv::Mat& bgr, const CameraModel* ca
     // "Edge refiner"). Without distortion (or without a camera) this frame
     // is the strips' own and the fit is the same.
     const bool undistort = m.o.undistorted_fit && camera != nullptr && camera->HasDistortion();
-    auto to_fit = [&](const cv::Point2d& q) { return undistort ? camera->UndistortPixel(q) : q; };
-    const cv::Point2d a0 = to_fit(p.tip), b0 = to_fit(p.tip + p.length * p.t);
+    const cv::Point2d base = p.tip + p.length * p.t;
+    // The side's two ends, then each strip's silhouette point.
+    std::vector<cv::Point2d> pts = {p.tip, base};
+    for (int i = 0; i < n; ++i) pts.push_back(p.tip + s[i] * p.t + off[i] * p.n);
+    if (undistort) pts = camera->UndistortPixels(pts);
+    const cv::Point2d a0 = pts[0], b0 = pts[1];
     const double len_u = cv::norm(b0 - a0);
     if (!(len_u > 1)) continue;
     const cv::Point2d t_u = (b0 - a0) / len_u;
@@ -188,7 +192,7 @@ EdgeRefinement EdgeRefiner::Impl::Once(const cv::Mat& bgr, const CameraModel* ca
     if (n_u.dot(p.n) < 0) n_u = -n_u;
     std::vector<double> su(n), du(n);
     for (int i = 0; i < n; ++i) {
-      const cv::Point2d q = to_fit(p.tip + s[i] * p.t + off[i] * p.n) - a0;
+      const cv::Point2d q = pts[2 + i] - a0;
       su[i] = q.dot(t_u);
       du[i] = q.dot(n_u);
     }
@@ -217,15 +221,11 @@ EdgeRefinement EdgeRefiner::Impl::Once(const cv::Mat& bgr, const CameraModel* ca
       }
     }
     // The fitted line's points beside the old ends, back in the frame.
-    auto to_frame = [&](const cv::Point2d& u) {
-      return undistort ? camera->Project(Eigen::Vector3d((u.x - camera->cx()) / camera->fx(),
-                                                         (u.y - camera->cy()) / camera->fy(), 1.0))
-                       : u;
-    };
-    const cv::Point2d tip_new = to_frame(a0 + (alpha + beta * (0.0 - s_mean)) * n_u);
-    const cv::Point2d base_new = to_frame(b0 + (alpha + beta * (len_u - s_mean)) * n_u);
-    const double move_tip = (tip_new - sides[k]->tip_px).dot(p.n);
-    const double move_base = (base_new - (p.tip + p.length * p.t)).dot(p.n);
+    cv::Point2d tip_new = a0 + (alpha + beta * (0.0 - s_mean)) * n_u;
+    cv::Point2d base_new = b0 + (alpha + beta * (len_u - s_mean)) * n_u;
+    if (undistort) tip_new = camera->DistortPixel(tip_new), base_new = camera->DistortPixel(base_new);
+    const double move_tip = (tip_new - p.tip).dot(p.n);
+    const double move_base = (base_new - base).dot(p.n);
     if (!(std::abs(move_tip) <= m.max_offset_px && std::abs(move_base) <= m.max_offset_px)) continue;
     sides[k]->tip_px = tip_new;
     sides[k]->base_px = base_new;

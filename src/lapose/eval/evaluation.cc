@@ -69,37 +69,31 @@ cv::Mat DebugPicture(const cv::Mat& bgr, const GroundTruthRow& gt, const std::ve
   return out;
 }
 
+// Signed distance of p from the line a-b, + on the side away from `other`.
+double OutsideDistance(const cv::Point2d& p, const cv::Point2d& a, const cv::Point2d& b, const cv::Point2d& other) {
+  const double len = cv::norm(b - a);
+  if (len <= 0) return 0;
+  cv::Point2d n(-(b - a).y / len, (b - a).x / len);
+  if ((other - a).dot(n) > 0) n = -n;
+  return (p - a).dot(n);
+}
 }  // namespace
 
 double SignedEdgeError(const ImageSegment& found, const EdgeLine2d& truth, const EdgeLine2d& other) {
   const cv::Point2d a(truth.u0_px, truth.v0_px), b(truth.u1_px, truth.v1_px);
-  const double len = cv::norm(b - a);
-  if (len <= 0) return 0;
-  cv::Point2d n(-(b - a).y / len, (b - a).x / len);
   const cv::Point2d other_mid(0.5 * (other.u0_px + other.u1_px), 0.5 * (other.v0_px + other.v1_px));
-  if ((other_mid - a).dot(n) > 0) n = -n;
-  return 0.5 * ((found.tip_px - a).dot(n) + (found.base_px - a).dot(n));
+  return 0.5 * (OutsideDistance(found.tip_px, a, b, other_mid) + OutsideDistance(found.base_px, a, b, other_mid));
 }
 
 std::pair<double, double> PairWidthErrorAtEnds(const CameraModel& camera, const ImageSegment& left,
                                                const ImageSegment& right, const EdgeLine2d& truth_left,
                                                const EdgeLine2d& truth_right) {
-  const auto u = [&](double x, double y) { return camera.UndistortPixel(cv::Point2d(x, y)); };
-  const cv::Point2d la = u(truth_left.u0_px, truth_left.v0_px), lb = u(truth_left.u1_px, truth_left.v1_px);
-  const cv::Point2d ra = u(truth_right.u0_px, truth_right.v0_px), rb = u(truth_right.u1_px, truth_right.v1_px);
-  // Signed distance of p from the true line a-b, + away from the other line.
-  const auto outside = [](const cv::Point2d& p, const cv::Point2d& a, const cv::Point2d& b, const cv::Point2d& other) {
-    const double len = cv::norm(b - a);
-    if (len <= 0) return 0.0;
-    cv::Point2d n(-(b - a).y / len, (b - a).x / len);
-    if ((other - a).dot(n) > 0) n = -n;
-    return (p - a).dot(n);
-  };
-  const cv::Point2d lmid = 0.5 * (la + lb), rmid = 0.5 * (ra + rb);
-  const double tip = outside(camera.UndistortPixel(left.tip_px), la, lb, rmid) +
-                     outside(camera.UndistortPixel(right.tip_px), ra, rb, lmid);
-  const double base = outside(camera.UndistortPixel(left.base_px), la, lb, rmid) +
-                      outside(camera.UndistortPixel(right.base_px), ra, rb, lmid);
+  const std::vector<cv::Point2d> u = camera.UndistortPixels(
+      {{truth_left.u0_px, truth_left.v0_px}, {truth_left.u1_px, truth_left.v1_px}, {truth_right.u0_px, truth_right.v0_px},
+       {truth_right.u1_px, truth_right.v1_px}, left.tip_px, left.base_px, right.tip_px, right.base_px});
+  const cv::Point2d lmid = 0.5 * (u[0] + u[1]), rmid = 0.5 * (u[2] + u[3]);
+  const double tip = OutsideDistance(u[4], u[0], u[1], rmid) + OutsideDistance(u[6], u[2], u[3], lmid);
+  const double base = OutsideDistance(u[5], u[0], u[1], rmid) + OutsideDistance(u[7], u[2], u[3], lmid);
   return {tip, base};
 }
 
