@@ -14,6 +14,24 @@ of offset are expected), and the angle between the detected shaft direction
 (point 1 toward the farthest detected point) and the annotated one.
 With two instruments annotated, point 1 is matched to the nearer one.
 Writes OUT/invivo.json and prints a summary.
+
+The whole pipeline (modules 1-5) on the same frames, in 2D:
+
+  ./build/lapose track --input ../shared/data/real-invivo-laparoscopy-2012/frames --camera CAM.yaml \
+      --mode offline --jsonl invivo.jsonl
+  /usr/bin/python3 train/eval_invivo.py --annotations .../annotations.xml --track invivo.jsonl \
+      --camera CAM.yaml --out results/invivo-track
+
+scores, per annotated frame, whether the pipeline gave a pose, the pose's
+tip projected into the frame (`tip_px`: the junction as the tip module
+places it, through the edge pair) against the annotated head point, and the
+pose's axis projected into the frame against the annotated direction; and
+module 1 from the same run's points (`points_px`), as above. The frames come
+without intrinsics, so CAM.yaml is a nominal 384x288 scope: the projected
+tip lies on the ray the pipeline measured and the projected axis on its
+edge pair's midline plane, so both 2D answers barely depend on the focal
+length chosen (the incision prior, learned from the run's poses, can turn
+the axis within that plane).
 """
 import argparse
 import csv
@@ -39,67 +57,160 @@ def read_annotations(path):
     return frames
 
 
+def angle_diff_deg(a, b):
+    return math.degrees(abs((a - b + math.pi) % (2 * math.pi) - math.pi))
+
+
+def stats(v):
+    v = np.array([x for x in v if x == x])
+    if v.size == 0:
+        return dict(n=0)
+    return dict(n=int(v.size), mean=float(v.mean()), median=float(np.median(v)), p90=float(np.percentile(v, 90)))
+
+
+def score(frames, ann, what):
+    """frames: [(index, tip (u, v) or None, direction angle (rad) or None)];
+    `what` names the answer ("detected": >= 2 points; "pose": a pose)."""
+    frames_with_tool = found = 0
+    dist, dist_rel, angle, lateral, per_frame = [], [], [], [], []
+    for idx, tip, direction in frames:
+        tools = ann.get(idx, [])
+        if not tools:
+            continue
+        frames_with_tool += 1
+        found += direction is not None
+        rec = {"frame": idx, what: direction is not None}
+        if tip is not None:
+            t = min(tools, key=lambda t: math.hypot(t["x"] - tip[0], t["y"] - tip[1]))
+            d = math.hypot(t["x"] - tip[0], t["y"] - tip[1])
+            dist.append(d)
+            dist_rel.append(d / t["scale"] if t["scale"] > 0 else float("nan"))
+            rec["tip_distance_px"] = d
+            if direction is not None:
+                rec["angle_error_deg"] = angle_diff_deg(direction, t["angle"])
+                angle.append(rec["angle_error_deg"])
+                # The head point's distance from the answer's shaft line
+                # (px): whether the line runs through the instrument at all;
+                # the head point sits off the junction along the shaft by
+                # design, not across it.
+                rec["head_off_line_px"] = abs(math.cos(direction) * (t["y"] - tip[1]) -
+                                              math.sin(direction) * (t["x"] - tip[0]))
+                lateral.append(rec["head_off_line_px"])
+        per_frame.append(rec)
+    return dict(frames_with_tool=frames_with_tool, rate=found / max(1, frames_with_tool),
+                tip_distance_px=stats(dist), tip_distance_over_head_scale=stats(dist_rel),
+                angle_error_deg=stats(angle), head_off_line_px=stats(lateral),
+                within_20px=float(np.mean(np.array(dist) < 20)) if dist else 0.0,
+                angle_within_15deg=float(np.mean(np.array(angle) < 15)) if angle else 0.0,
+                # The shaft found but its ends swapped (tip and handle): the
+                # failure a prior on which end is the tip would fix, unlike a
+                # miss.
+                angle_reversed_over_165deg=float(np.mean(np.array(angle) > 165)) if angle else 0.0), per_frame
+
+
+def module1_answer(pts):
+    """(point 1, direction point 1 -> farthest point) from up to five points
+    [(u, v) or None]; None where fewer than two points."""
+    p1 = pts[0]
+    found = [p for p in pts if p is not None]
+    if p1 is None or len(found) < 2:
+        return p1, None
+    far = max(found, key=lambda p: math.hypot(p[0] - p1[0], p[1] - p1[1]))
+    return p1, math.atan2(far[1] - p1[1], far[0] - p1[0])
+
+
+def read_detect_csv(path):
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    out = []
+    for r in rows:
+        idx = int(os.path.splitext(os.path.basename(r["image"]))[0])
+        pts = [(float(r[f"p{k}_u"]), float(r[f"p{k}_v"])) if float(r[f"p{k}_conf"]) > 0 else None
+               for k in range(1, 6)]
+        out.append((idx, *module1_answer(pts)))
+    return out
+
+
+def read_track_jsonl(path, camera):
+    """(module 1 frames, pipeline frames) from `lapose track --jsonl` over
+    the frames folder (input_index = the folder's sorted order)."""
+    import cv2
+    fs = cv2.FileStorage(camera, cv2.FILE_STORAGE_READ)
+    if not fs.isOpened():
+        raise SystemExit(f"--camera {camera}: cannot read it (an OpenCV calibration YAML)")
+    K = fs.getNode("camera_matrix").mat()
+    dist = fs.getNode("distortion_coefficients").mat()
+    fs.release()
+    if K is None:
+        raise SystemExit(f"--camera {camera}: no camera_matrix")
+    dist = np.zeros(5) if dist is None else dist.reshape(-1)
+    names = sorted(os.listdir(FRAMES_DIR)) if FRAMES_DIR else None
+    m1, pipe = [], []
+    with open(path) as f:
+        for n, line in enumerate(f, 1):
+            try:
+                r = json.loads(line)
+            except json.JSONDecodeError as e:
+                raise SystemExit(f"{path}:{n}: not JSON ({e}); give the file lapose track --jsonl wrote")
+            i = int(r["input_index"])
+            idx = int(os.path.splitext(names[i])[0]) if names else i
+            pts = [(p[0], p[1]) if p else None for p in (r.get("points_px") or [None] * 5)]
+            m1.append((idx, *module1_answer(pts)))
+            if r.get("status") in ("ok", "held") and r.get("tip_px") and r.get("axis_in_cam"):
+                tip = np.array(r["tip_in_cam_mm"], float)
+                ends = np.stack([tip, tip + 10.0 * np.array(r["axis_in_cam"], float)])
+                uv, _ = cv2.projectPoints(ends.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, dist)
+                uv = uv.reshape(-1, 2)
+                pipe.append((idx, tuple(r["tip_px"]), math.atan2(uv[1, 1] - uv[0, 1], uv[1, 0] - uv[0, 0])))
+            else:
+                pipe.append((idx, None, None))
+    return m1, pipe
+
+
+FRAMES_DIR = ""
+
+
 def main():
+    global FRAMES_DIR
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--annotations", required=True)
-    ap.add_argument("--detections", required=True, help="CSV written by lapose detect on the frames folder")
+    src = ap.add_mutually_exclusive_group(required=True)
+    src.add_argument("--detections", help="CSV written by lapose detect on the frames folder")
+    src.add_argument("--track", help="JSON Lines written by lapose track --jsonl on the frames folder")
+    ap.add_argument("--camera", help="with --track: the calibration YAML the run used")
+    ap.add_argument("--frames", default="", help="with --track: the frames folder the run read (default: "
+                    "frames/ beside --annotations), to map input_index to file names")
     ap.add_argument("--out", required=True)
     args = ap.parse_args()
     ann = read_annotations(args.annotations)
     if not ann:
         raise SystemExit(f"{args.annotations}: no <frame> entries")
-    with open(args.detections) as f:
-        rows = list(csv.DictReader(f))
-    frames_with_tool = detected = 0
-    dist, dist_rel, angle = [], [], []
-    per_frame = []
-    for r in rows:
-        idx = int(os.path.splitext(os.path.basename(r["image"]))[0])
-        tools = ann.get(idx, [])
-        if not tools:
-            continue
-        frames_with_tool += 1
-        pts = [(float(r[f"p{k}_u"]), float(r[f"p{k}_v"])) for k in range(1, 6) if float(r[f"p{k}_conf"]) > 0]
-        present = [float(r[f"p{k}_conf"]) > 0 for k in range(1, 6)]
-        ok = sum(present) >= 2
-        detected += ok
-        rec = dict(frame=idx, detected=bool(ok))
-        if present[0]:
-            p1 = (float(r["p1_u"]), float(r["p1_v"]))
-            t = min(tools, key=lambda t: math.hypot(t["x"] - p1[0], t["y"] - p1[1]))
-            d = math.hypot(t["x"] - p1[0], t["y"] - p1[1])
-            dist.append(d)
-            dist_rel.append(d / t["scale"] if t["scale"] > 0 else float("nan"))
-            rec["p1_distance_px"] = d
-            if ok:
-                far = max(pts, key=lambda p: math.hypot(p[0] - p1[0], p[1] - p1[1]))
-                a = math.atan2(far[1] - p1[1], far[0] - p1[0])
-                diff = abs((a - t["angle"] + math.pi) % (2 * math.pi) - math.pi)
-                angle.append(math.degrees(diff))
-                rec["angle_error_deg"] = math.degrees(diff)
-        per_frame.append(rec)
-
-    def stats(v):
-        v = np.array([x for x in v if x == x])
-        if v.size == 0:
-            return dict(n=0)
-        return dict(n=int(v.size), mean=float(v.mean()), median=float(np.median(v)), p90=float(np.percentile(v, 90)))
-
-    rep = dict(frames=len(rows), frames_with_tool=frames_with_tool,
-               detection_rate=detected / max(1, frames_with_tool),
-               p1_distance_px=stats(dist), p1_distance_over_head_scale=stats(dist_rel),
-               angle_error_deg=stats(angle),
-               within_20px=float(np.mean(np.array(dist) < 20)) if dist else 0.0,
-               angle_within_15deg=float(np.mean(np.array(angle) < 15)) if angle else 0.0,
-               # The shaft found but its points ordered the wrong way (tip
-               # and handle swapped): the failure a prior on which end is
-               # the tip would fix, unlike a miss.
-               angle_reversed_over_165deg=float(np.mean(np.array(angle) > 165)) if angle else 0.0,
-               source="Sznitman et al., MICCAI 2012 (annotated laparoscopy frames, 384x288)")
+    source = "Sznitman et al., MICCAI 2012 (annotated laparoscopy frames, 384x288)"
+    if args.detections:
+        rep, per_frame = score(read_detect_csv(args.detections), ann, "detected")
+        rep = dict(frames=len(per_frame), frames_with_tool=rep["frames_with_tool"], detection_rate=rep["rate"],
+                   p1_distance_px=rep["tip_distance_px"], p1_distance_over_head_scale=rep["tip_distance_over_head_scale"],
+                   angle_error_deg=rep["angle_error_deg"], head_off_line_px=rep["head_off_line_px"],
+                   within_20px=rep["within_20px"],
+                   angle_within_15deg=rep["angle_within_15deg"],
+                   angle_reversed_over_165deg=rep["angle_reversed_over_165deg"], source=source)
+        out = dict(summary=rep, per_frame=per_frame)
+    else:
+        if not args.camera:
+            raise SystemExit("--track needs --camera: the calibration YAML given to lapose track")
+        FRAMES_DIR = args.frames or os.path.join(os.path.dirname(os.path.abspath(args.annotations)), "frames")
+        if not os.path.isdir(FRAMES_DIR):
+            raise SystemExit(f"{FRAMES_DIR}: no such folder (give --frames, the folder lapose track read)")
+        m1_frames, pipe_frames = read_track_jsonl(args.track, args.camera)
+        m1, _ = score(m1_frames, ann, "detected")
+        pipe, per_frame = score(pipe_frames, ann, "pose")
+        rep = dict(module1=m1, pipeline=pipe, source=source,
+                   note="pipeline: the pose's tip and axis projected with --camera (nominal intrinsics)")
+        out = dict(summary=rep, per_frame=per_frame)
     os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, "invivo.json"), "w") as f:
-        json.dump(dict(summary=rep, per_frame=per_frame), f, indent=2)
-    print(json.dumps(rep, indent=2))
+        json.dump(out, f, indent=2)
+    print(json.dumps(out["summary"], indent=2))
 
 
 if __name__ == "__main__":

@@ -67,7 +67,11 @@ inline void AddEdgeRefinerFlags(CLI::App& app, EdgeRefinerOptions* o) {
                  "shipped models/lapose-edge-refiner.onnx), none, or PATH.onnx")
       ->capture_default_str();
   app.add_option("--edge-refiner-passes", o->passes,
-                 "look again at a side that the edge refiner moved more than 3 px, up to this many passes in all")
+                 "look again at a side that the edge refiner moved more than --edge-refiner-repeat-move-px, up to "
+                 "this many passes in all")
+      ->capture_default_str();
+  app.add_option("--edge-refiner-repeat-move-px", o->repeat_move_px,
+                 "a side the edge refiner moved more than this (px, at either end) is looked at again (0: always)")
       ->capture_default_str();
   app.add_option("--edge-refiner-strips", o->strips_per_side,
                  "strips the edge refiner looks at per side, spread from behind the head to the side's far end")

@@ -76,6 +76,11 @@ if(LAPOSE_BUILD_TESTS)
   add_test(NAME DetectorTrainingSmokeAndParity
            COMMAND bash ${PROJECT_SOURCE_DIR}/train/smoke_test.sh $<TARGET_FILE:lapose>)
   set_tests_properties(DetectorTrainingSmokeAndParity PROPERTIES TIMEOUT 900 ENVIRONMENT "OPENCV_LOG_LEVEL=ERROR")
+  # train/eval_invivo.py --track (the whole pipeline scored in 2D, as on the
+  # real in-vivo frames) on generated frames with annotations from their truth.
+  add_test(NAME InvivoScorerOnKnownFrames
+           COMMAND bash ${PROJECT_SOURCE_DIR}/train/eval_invivo_test.sh $<TARGET_FILE:lapose>)
+  set_tests_properties(InvivoScorerOnKnownFrames PROPERTIES TIMEOUT 300 ENVIRONMENT "OPENCV_LOG_LEVEL=ERROR")
 endif()
 
 if(LAPOSE_BUILD_TESTS)

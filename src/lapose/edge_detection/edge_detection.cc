@@ -295,6 +295,7 @@ void EdgeSearchOptions::Check() const {
   if (!(theta_rotate_step_deg > 0)) throw InputError("edges.theta_rotate_step_deg must be positive");
   if (!(lambda_shift_px > 0 && lambda_shift_step_px > 0))
     throw InputError("edges.lambda_shift_px and lambda_shift_step_px must be positive");
+  if (!(min_length_px >= 2)) throw InputError("edges.min_length_px must be at least 2 (px)");
   if (theta_rotate_deg / theta_rotate_step_deg > 2000 || lambda_shift_px / lambda_shift_step_px > 2000)
     throw InputError("edges: the search grid is too fine (over 2000 steps)");
   if (!(refine_band_px > 0.5 && refine_band_px < 20 && refine_band_mirrored_px > 0.5 && refine_band_mirrored_px < 20))

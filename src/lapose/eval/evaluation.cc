@@ -914,6 +914,8 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   if (edge_refiner)
     s["edge_refiner"] = {{"model", edge_refiner->path()},
                          {"undistorted_fit", pipe.edge_refiner.undistorted_fit},
+                         {"passes", pipe.edge_refiner.passes},
+                         {"repeat_move_px", pipe.edge_refiner.repeat_move_px},
                          {"sides_moved", sides_refined},
                          {"sides_of_pairs", sides_searched}};
   else

@@ -102,6 +102,7 @@ Json TrackerOptions::ToJson() const {
           {"edges", {{"theta_rotate_deg", geometry.edges.theta_rotate_deg},
                      {"theta_rotate_step_deg", geometry.edges.theta_rotate_step_deg},
                      {"lambda_shift_px", geometry.edges.lambda_shift_px},
+                     {"min_length_px", geometry.edges.min_length_px},
                      {"lambda_shift_step_px", geometry.edges.lambda_shift_step_px},
                      {"subpixel_refine", geometry.edges.subpixel_refine},
                      {"refine_gamma", geometry.edges.refine_gamma},
@@ -110,7 +111,8 @@ Json TrackerOptions::ToJson() const {
                             {"strips_per_side", geometry.edge_refiner.strips_per_side},
                             {"undistorted_fit", geometry.edge_refiner.undistorted_fit},
                             {"max_move_px", geometry.edge_refiner.max_move_px},
-                            {"passes", geometry.edge_refiner.passes}}},
+                            {"passes", geometry.edge_refiner.passes},
+                            {"repeat_move_px", geometry.edge_refiner.repeat_move_px}}},
           {"tip", {{"rim_fit", geometry.tip.rim_fit}, {"rim_gamma", geometry.tip.rim_gamma}}},
           {"max_point_residual_px", geometry.max_point_residual_px},
           {"mirror_retry_residual_px", geometry.mirror_retry_residual_px},
@@ -175,6 +177,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
     g.Get("theta_rotate_deg", &geometry.edges.theta_rotate_deg);
     g.Get("theta_rotate_step_deg", &geometry.edges.theta_rotate_step_deg);
     g.Get("lambda_shift_px", &geometry.edges.lambda_shift_px);
+    g.Get("min_length_px", &geometry.edges.min_length_px);
     g.Get("lambda_shift_step_px", &geometry.edges.lambda_shift_step_px);
     g.Get("subpixel_refine", &geometry.edges.subpixel_refine);
     g.Get("refine_gamma", &geometry.edges.refine_gamma);
@@ -188,6 +191,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
     g.Get("undistorted_fit", &geometry.edge_refiner.undistorted_fit);
     g.Get("max_move_px", &geometry.edge_refiner.max_move_px);
     g.Get("passes", &geometry.edge_refiner.passes);
+    g.Get("repeat_move_px", &geometry.edge_refiner.repeat_move_px);
     g.Finish();
   });
   f.GetObject("tip", [&](const Json& s, const std::string& w) {
