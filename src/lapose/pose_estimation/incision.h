@@ -40,14 +40,20 @@ struct IncisionOptions {
   int window_frames = 900;
   // No estimate before this many observations (also the count of newest
   // observations the move test below reads). With the learned edge refiner
-  // the early poses are good enough to place it sooner. Measured, mean
+  // the early poses are good enough to place it sooner. Measured with the
+  // undistorted edge fits (mean orientation, live; replicates = median of
+  // the four runs' means): 15: replicates 0.352° (the first 20 frames of
+  // each run 0.8-1.6°), benchmark 0.634°, held-out instruments 0.268°,
+  // oracle points 0.219°; **8: 0.327° (first 20 frames 0.55-1.0°), 0.637°,
+  // 0.280°, 0.201°**; 5: 0.336°; 10: 0.333°. Depth unchanged (replicates
+  // 0.451 / 0.452 mm). Measured before, with the first edge refiner, mean
   // orientation error, median of the four replicate runs (live, learned
   // points): 10: 0.63°, **15: 0.54°** (every run equal or better than at
   // 30), 20: 0.61°, 30: 0.62°; benchmark, learned points 15: 0.30°, 30:
   // 0.31°; oracle points 0.255° / 0.268°; held-out instruments 0.40° /
   // 0.49°. Before the edge refiner, 30 was the better choice (an early,
   // poor estimate cost more than it gave: benchmark 15: 1.75°, 30: 1.19°).
-  int min_frames = 15;
+  int min_frames = 8;
   // Refit after this many new observations (a refit over 900 poses measured
   // noisy by 2.3° takes about 0.2 ms on this 2-core machine).
   int refit_every_frames = 10;

@@ -294,7 +294,7 @@ TEST(Incision, OptionsCheckNamesTheBadValue) {
     EXPECT_NE(std::string(e.what()).find("prior_sigma_deg"), std::string::npos);
   }
   o = IncisionOptions();
-  o.window_frames = 10;
+  o.window_frames = o.min_frames - 1;  // a window that can never hold the warm-up
   EXPECT_THROW(o.Check(), InputError);
   o = IncisionOptions();
   o.tilt_distance_exponent = 1.5;
