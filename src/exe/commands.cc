@@ -187,6 +187,10 @@ int RunEval(int argc, char** argv) {
   app.add_option("--oracle-dropout", e.oracle_dropout, "oracle: probability of dropping each of points 3-5")->capture_default_str();
   app.add_option("--seed", e.seed, "oracle noise seed")->capture_default_str();
   app.add_option("--max-frames", e.max_frames, "evaluate at most N frames, spread over the dataset (0: all)")->capture_default_str();
+  app.add_option("--min-working-width", e.min_working_width_px,
+                 "scopes narrower than this (px) are evaluated upscaled to it, as lapose track runs them (pixel "
+                 "errors then in working pixels); 0: never")
+      ->capture_default_str();
   app.add_option("--camera", e.camera, "only this scope (-1: all)")->capture_default_str();
   app.add_option("--debug-error-mm", e.debug_error_mm,
                  "write DIR/debug/FRAME_CAMERA.jpg (contour edges, true and estimated edge lines) for frames whose tip "

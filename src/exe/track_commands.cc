@@ -117,11 +117,19 @@ void PrintSummary(const TrackSummary& s, const char* who) {
     std::fprintf(stderr, "%s: %lld frames had more than one instrument in view; each tracked the one with the most "
                  "confident tip (see the reason column)\n",
                  who, static_cast<long long>(s.frames_with_several_instruments));
+  if (s.working_size != s.input_size)
+    std::fprintf(stderr, "%s: %dx%d frames upscaled to %dx%d for the pipeline (--min-working-width; outputs in the "
+                 "frames' own pixels)\n",
+                 who, s.input_size.width, s.input_size.height, s.working_size.width, s.working_size.height);
   if (!s.end_reason.empty()) std::fprintf(stderr, "%s: input ended: %s\n", who, s.end_reason.c_str());
 }
 
 // Flags shared by track and bench for the modules.
 void AddModuleFlags(CLI::App& app, TrackerOptions* o, std::string* contour) {
+  app.add_option("--min-working-width", o->min_working_width_px,
+                 "frames narrower than this (px) are upscaled to it for the pipeline, which was tuned on 1080p "
+                 "(640x360 frames: 27 mm -> 1.3 mm depth error); 0: never")
+      ->capture_default_str();
   app.add_option("--detector", o->detector.model, "model: 'model' (the shipped one) or PATH.onnx")->capture_default_str();
   app.add_option("--detector-format", o->detector.format, "auto, heatmap (lapose) or yolo")->capture_default_str();
   AddRefinerFlags(app, &o->detector);

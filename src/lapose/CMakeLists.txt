@@ -4,6 +4,7 @@ set(LAPOSE_SOURCES
   util/progress.cc
   util/memory.cc
   camera/camera.cc
+  camera/working_resolution.cc
   synth/tool_model.cc
   synth/motion.cc
   synth/background.cc

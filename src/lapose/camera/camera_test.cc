@@ -4,8 +4,10 @@
 
 #include <filesystem>
 #include <fstream>
+#include <opencv2/imgproc.hpp>
 #include <random>
 
+#include "lapose/camera/working_resolution.h"
 #include "lapose/util/error.h"
 
 namespace lapose {
@@ -99,6 +101,47 @@ TEST(Camera, BadFilesAreClearErrors) {
   std::ofstream(negative) << "%YAML:1.0\nimage_width: 640\nimage_height: 480\ncamera_matrix: !!opencv-matrix\n"
                              "   rows: 3\n   cols: 3\n   dt: d\n   data: [ -5., 0., 319.5, 0., 500., 239.5, 0., 0., 1. ]\n";
   EXPECT_THROW(CameraModel::Load(negative), InputError);
+}
+
+}  // namespace
+}  // namespace lapose
+
+namespace lapose {
+namespace {
+
+// The working resolution keeps every ray: a 3D point projects to input
+// pixel p in the input camera and to ToWorking(p) in the working camera,
+// with distortion; frames at or above the minimum width are left alone.
+TEST(WorkingResolution, UpscalesNarrowFramesAndKeepsEveryRay) {
+  const CameraModel input(640, 360, 417.0, 417.0, 319.5, 179.5, {-0.09, 0.02, 0.0, 0.0, 0.0});
+  const WorkingResolution w(input, 1280);
+  ASSERT_TRUE(w.scaled());
+  EXPECT_EQ(w.working_size(), cv::Size(1280, 720));
+  EXPECT_EQ(w.camera().width(), 1280);
+  EXPECT_DOUBLE_EQ(w.camera().cx(), 639.5);  // the image centre stays the centre
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> xy(-30, 30), z(60, 160);
+  for (int i = 0; i < 50; ++i) {
+    const Eigen::Vector3d p(xy(rng), xy(rng), z(rng));
+    const cv::Point2d in = input.Project(p), work = w.camera().Project(p);
+    EXPECT_NEAR(cv::norm(w.ToWorking(in) - work), 0.0, 1e-9);
+    EXPECT_NEAR(cv::norm(w.ToInput(work) - in), 0.0, 1e-9);
+  }
+  // A frame's content lands where ToWorking says: a bright pixel's centre.
+  cv::Mat frame(360, 640, CV_8UC3, cv::Scalar::all(0));
+  frame.at<cv::Vec3b>(100, 200) = cv::Vec3b(255, 255, 255);
+  const cv::Mat up = w.Frame(frame);
+  ASSERT_EQ(up.size(), cv::Size(1280, 720));
+  cv::Mat grey;
+  cv::extractChannel(up, grey, 0);
+  cv::Moments m = cv::moments(grey);
+  EXPECT_NEAR(m.m10 / m.m00, w.ToWorking({200, 100}).x, 0.01);
+  EXPECT_NEAR(m.m01 / m.m00, w.ToWorking({200, 100}).y, 0.01);
+  // Another size passes through; wide frames and 0 are never scaled.
+  EXPECT_EQ(w.Frame(cv::Mat(100, 100, CV_8UC3)).size(), cv::Size(100, 100));
+  EXPECT_FALSE(WorkingResolution(CameraModel::FromHorizontalFov(1920, 1080, 70), 1280).scaled());
+  EXPECT_FALSE(WorkingResolution(input, 0).scaled());
+  EXPECT_THROW(WorkingResolution(input, -1), InputError);
 }
 
 }  // namespace

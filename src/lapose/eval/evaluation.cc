@@ -12,6 +12,7 @@
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 
+#include "lapose/camera/working_resolution.h"
 #include "lapose/eval/plots.h"
 #include "lapose/util/error.h"
 #include "lapose/util/progress.h"
@@ -139,6 +140,7 @@ void EvalOptions::Check() const {
   if (!(oracle_dropout >= 0 && oracle_dropout <= 1)) throw InputError("--oracle-dropout must be in [0, 1]");
   if (max_frames < 0) throw InputError("--max-frames must be >= 0");
   if (!(debug_error_mm >= 0)) throw InputError("--debug-error-mm must be >= 0");
+  if (!(min_working_width_px >= 0)) throw InputError("--min-working-width must be >= 0 (px; 0: never upscale)");
   if (debug_max_frames < 0) throw InputError("--debug-max-frames must be >= 0");
   depth_smoothing.Check();
 }
@@ -602,6 +604,32 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     rows = sub;
   }
   if (rows.empty()) throw InputError("no frames to evaluate (check --camera)");
+  // Scopes narrower than the working width are evaluated as the tracker
+  // runs them: frames upscaled, camera and ground-truth pixels with them
+  // (camera/working_resolution.h); pixel errors are then working pixels.
+  std::vector<WorkingResolution> works;
+  std::vector<CameraModel> cams;
+  for (const CameraModel& c : data.cameras()) {
+    works.emplace_back(c, eval.min_working_width_px);
+    cams.push_back(works.back().camera());
+  }
+  std::vector<GroundTruthRow> scaled_rows;
+  scaled_rows.reserve(rows.size());  // rows point into it: no reallocation
+  for (const GroundTruthRow*& r : rows) {
+    const WorkingResolution& w = works.at(static_cast<size_t>(r->camera));
+    if (!w.scaled()) continue;
+    GroundTruthRow g = *r;
+    for (ShaftPoint2d& q : g.points) {
+      const cv::Point2d m = w.ToWorking({q.u_px, q.v_px});
+      q.u_px = m.x, q.v_px = m.y;
+    }
+    for (EdgeLine2d* e : {&g.edge_left, &g.edge_right}) {
+      const cv::Point2d a = w.ToWorking({e->u0_px, e->v0_px}), b = w.ToWorking({e->u1_px, e->v1_px});
+      e->u0_px = a.x, e->v0_px = a.y, e->u1_px = b.x, e->v1_px = b.y;
+    }
+    scaled_rows.push_back(std::move(g));
+    r = &scaled_rows.back();
+  }
   std::unique_ptr<PixelDetector> detector;
   if (eval.detector != "oracle") {
     DetectorOptions d = eval.detector_options;
@@ -639,13 +667,16 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   int junctions = 0, junctions_rim_fitted = 0;  // the tip module's junctions, and those its rim fit placed
   // One frame's points: the learned detector's, or the ground truth's with
   // noise (seeded per frame, so a second pass over a frame sees the same).
-  auto detect = [&](const GroundTruthRow& gt, const cv::Mat& bgr, PixelDetection* det_out, std::vector<cv::Point2d>* pts_out,
+  auto detect = [&](const GroundTruthRow& gt, const cv::Mat& bgr_in, PixelDetection* det_out, std::vector<cv::Point2d>* pts_out,
                     std::vector<int>* idx_out) {
     PixelDetection& det = *det_out;
     std::vector<cv::Point2d>& pts = *pts_out;
     std::vector<int>& idx = *idx_out;
     if (detector) {
-      det = detector->Detect(bgr);
+      // On the frame as read (`bgr` is its working-resolution copy), as the
+      // tracker does: module 1 sees what it would without the upscaling.
+      det = detector->Detect(bgr_in);
+      det.ToWorking(works.at(static_cast<size_t>(gt.camera)));
       det.PresentPoints(&pts, &idx);
     } else {
       Rng rng(MixSeed(eval.seed, gt.frame, gt.camera, 0x0AC1E));
@@ -668,7 +699,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
       if (gt.mask.empty()) throw InputError("--contour mask: dataset '" + data.dir() + "' has no masks");
       cv::Mat labels = cv::imread((fs::path(data.dir()) / gt.mask).string(), cv::IMREAD_UNCHANGED);
       if (labels.empty()) throw InputError("cannot read mask '" + gt.mask + "'");
-      mask = ShaftMaskView(labels == 1);  // the shaft only: its outline is the edge evidence
+      mask = ShaftMaskView(works.at(static_cast<size_t>(gt.camera)).Frame(labels, true) == 1);  // the shaft only: its outline is the edge evidence
     }
     return mask;
   };
@@ -706,17 +737,17 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     Progress pass_progress(label, static_cast<int64_t>(rows.size()), show_progress);
     for (size_t i = 0; i < rows.size(); ++i) {
       const GroundTruthRow* row = rows[i];
-      const cv::Mat bgr = read_frame(*row);
+      const cv::Mat bgr_in = read_frame(*row), bgr = works.at(static_cast<size_t>(row->camera)).Frame(bgr_in);
       std::vector<cv::Point2d> pts;
       std::vector<int> idx;
       PixelDetection det;
-      detect(*row, bgr, &det, &pts, &idx);
+      detect(*row, bgr_in, &det, &pts, &idx);
       IncisionEstimator* causal_estimator = nullptr;
       IncisionSchedule* learning =
           learn ? &learn->try_emplace(row->camera, pipe.incision).first->second : nullptr;
       const IncisionEstimator* prior = learning ? &learning->causal() : prior_for(i, &causal, &causal_estimator);
       GeometryWork work;
-      RunGeometryInto(bgr, pts, data.cameras()[row->camera], pipe, idx, spacing_mm, mask_for(*row, det), prior,
+      RunGeometryInto(bgr, pts, cams[row->camera], pipe, idx, spacing_mm, mask_for(*row, det), prior,
                       edge_refiner.get(), &work);
       const GeometryResult& r = work.result;
       if (r.ok && r.pose_without_prior.ok) {
@@ -760,12 +791,12 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   Progress progress("eval", static_cast<int64_t>(rows.size()), show_progress);
   for (size_t i = 0; i < rows.size(); ++i) {
     const GroundTruthRow& gt = *rows[i];
-    const cv::Mat bgr = read_frame(gt);
+    const cv::Mat bgr_in = read_frame(gt), bgr = works.at(static_cast<size_t>(gt.camera)).Frame(bgr_in);
     const auto td0 = Clock::now();
     std::vector<cv::Point2d> pts;
     std::vector<int> idx;
     PixelDetection det;
-    detect(gt, bgr, &det, &pts, &idx);
+    detect(gt, bgr_in, &det, &pts, &idx);
     several_instruments += detector && det.NumInstruments() > 1;
     const double det_ms = Ms(td0, Clock::now());
     const ShaftMaskView mask = mask_for(gt, det);
@@ -776,7 +807,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     if (pipe.incision.prior_sigma_deg > 0) incision_truth[gt.camera] = gt.incision_in_cam_mm;
     IncisionEstimator* incision = nullptr;
     const IncisionEstimator* prior = prior_for(i, &incisions, &incision);
-    RunGeometryInto(bgr, pts, data.cameras()[gt.camera], pipe, idx, spacing_mm, mask, prior, edge_refiner.get(), &work);
+    RunGeometryInto(bgr, pts, cams[gt.camera], pipe, idx, spacing_mm, mask, prior, edge_refiner.get(), &work);
     GeometryResult& r = work.result;
     if (smoothing && r.ok && raw_samples[i].measured) {
       // The same pose as the pose pass's (same frame, same prior): scaled
@@ -864,7 +895,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
       for (int k = 0; k < 5; ++k) {
         const Eigen::Vector3d P = r.pose.tip_in_cam_mm + (k * data.point_spacing_mm()) * r.pose.axis_in_cam;
         if (!gt.points[k].present || P.z() <= 1) continue;
-        const cv::Point2d q = data.cameras()[gt.camera].Project(P);
+        const cv::Point2d q = cams[gt.camera].Project(P);
         pose_point_px[k].push_back(std::hypot(q.x - gt.points[k].u_px, q.y - gt.points[k].v_px));
         if (k == 0) csv << pose_point_px[0].back();
       }
@@ -874,7 +905,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     // toward or away from the camera (orientation's largest part).
     csv << ',';
     if (r.edges.ok && gt.edges_valid) {
-      const CameraModel& cam = data.cameras()[gt.camera];
+      const CameraModel& cam = cams[gt.camera];
       const auto ends = PairWidthErrorAtEnds(cam, r.edges.left, r.edges.right, gt.edge_left, gt.edge_right);
       csv << ends.first << ',' << ends.second << ',' << cv::norm(r.edges.left.base_px - r.edges.left.tip_px);
     } else {
@@ -922,6 +953,13 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     s["edge_refiner"] = "none";
   s["tip"] = {{"rim_fit", pipe.tip.rim_fit}, {"junctions", junctions}, {"rim_fitted", junctions_rim_fitted}};
   s["oracle_noise_px"] = eval.oracle_noise_px;
+  {
+    Json wr = Json::array();
+    for (const WorkingResolution& w : works)
+      wr.push_back({{"input", {w.input_size().width, w.input_size().height}},
+                    {"working", {w.working_size().width, w.working_size().height}}});
+    s["working_resolution"] = wr;  // per scope; pixel errors are in working pixels
+  }
   s["oracle_dropout"] = eval.oracle_dropout;
   s["frames"] = rows.size();
   s["frames_with_pose"] = with_pose;

@@ -197,6 +197,9 @@ struct EvalOptions {
   // depth_smoothing.h; the tracker's --smooth-depth-s): a pass computes the
   // poses first, the measured pass scores the smoothed ones. Off by default.
   DepthSmoothingOptions depth_smoothing;
+  // Scopes narrower than this (px) are evaluated upscaled to it, as the
+  // tracker runs them (TrackerOptions::min_working_width_px); 0: never.
+  double min_working_width_px = 1280.0;
   void Check() const;
 };
 

@@ -45,6 +45,17 @@ void PixelDetection::PresentPoints(std::vector<cv::Point2d>* pts, std::vector<in
   }
 }
 
+void PixelDetection::ToWorking(const WorkingResolution& w) {
+  if (!w.scaled()) return;
+  for (ShaftPoint& p : points)
+    if (p.present) p.px = w.ToWorking(p.px);
+  for (ShaftPoint& p : other_tips) p.px = w.ToWorking(p.px);
+  // cell = (px + 0.5) c − 0.5 with px + 0.5 = (working px + 0.5) / s: the
+  // same form with c / s (the working size keeps the aspect, so one s).
+  if (!mask_logits.empty()) mask_logits.cells_per_px /= w.scale_x();
+  if (!shaft_mask.empty()) shaft_mask = w.Frame(shaft_mask, true);
+}
+
 void DetectorOptions::Check() const {
   if (model.empty()) throw InputError("--detector: empty model path");
   if (refiner.empty()) throw InputError("--refiner: empty (give model, none or PATH.onnx)");

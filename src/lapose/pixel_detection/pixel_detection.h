@@ -28,6 +28,8 @@
 #include <string>
 #include <vector>
 
+#include "lapose/camera/working_resolution.h"
+
 namespace lapose {
 
 struct ShaftPoint {
@@ -83,6 +85,10 @@ struct PixelDetection {
   // Stops at the first gap after point 1 is missing (a point list must
   // start at the tip to be usable by the edge search).
   void PresentPoints(std::vector<cv::Point2d>* points, std::vector<int>* index) const;
+  // Re-expresses this detection, made on a frame of w's input size, in w's
+  // working pixels (points, other tips, mask and logits' cell mapping), for
+  // geometry stages that run on the upscaled frame.
+  void ToWorking(const WorkingResolution& w);
 };
 
 struct DetectorOptions {

@@ -14,6 +14,8 @@
 #include "lapose/pixel_detection/pixel_detection.h"
 #include "lapose/synth/generator.h"
 #include "lapose/synth/test_scene.h"
+#include "lapose/tracker/frame_source.h"
+#include "lapose/tracker/tracker.h"
 #include "lapose/util/error.h"
 
 namespace lapose {
@@ -375,6 +377,63 @@ TEST(ShippedModel, TheEdgeRefinerRefusesOtherFilesAndBadOptions) {
   o.passes = 2;
   o.max_move_px = 0;
   EXPECT_NE(message(o).find("max_move_px"), std::string::npos) << message(o);
+}
+
+}  // namespace
+}  // namespace lapose
+
+namespace lapose {
+namespace {
+
+// An ordinary 640x360 scope, tracked with the shipped models: upscaled to
+// the working width (TrackerOptions::min_working_width_px, default 1280)
+// the pose holds (measured on the unseen-scope set at 640x360: depth 27 mm
+// -> 1.30 mm mean, orientation 62° -> 2.15°; here median 12.3 -> 0.52 mm);
+// the pixel outputs are the frames' own.
+TEST(ShippedModel, TracksAnOrdinary640x360ScopeAtTheWorkingResolution) {
+  GeneratorOptions g = FreshFrames();
+  g.image_width = 640;
+  g.image_height = 360;
+  const fs::path dir = fs::temp_directory_path() / "lapose_working_resolution_test";
+  fs::remove_all(dir);
+  ASSERT_TRUE(GenerateDataset(g, dir.string(), true, false).complete);
+  const Dataset ds = Dataset::Open(dir.string());
+  auto run = [&](double min_width_px, std::vector<double>* z_err_mm, std::vector<double>* tip_err_px) {
+    TrackerOptions o;  // as lapose track's defaults (src/exe/track_commands.cc)
+    o.mode = "offline";
+    o.geometry.contour.variant = ContourVariant::kCannyChroma;
+    o.geometry.edges.impl = EdgeSearchImpl::kMap;
+    o.geometry.use_point_spacing = false;
+    o.geometry.ApplyContourDefaults();
+    o.min_working_width_px = min_width_px;
+    Tracker tracker(o, ds.cameras()[0]);
+    auto source = OpenFrameSource(dir.string());
+    const TrackSummary s = tracker.Run(*source, [&](const TrackRecord& r, const cv::Mat&) {
+      const GroundTruthRow& gt = ds.rows().at(static_cast<size_t>(r.input_index));
+      if (r.status != "ok" || !gt.visible) return;
+      z_err_mm->push_back(std::abs(r.tip_in_cam_mm.z() - gt.tip_in_cam_mm.z()));
+      if (gt.points[0].present)
+        tip_err_px->push_back(cv::norm(r.tip_px - cv::Point2d(gt.points[0].u_px, gt.points[0].v_px)));
+    });
+    return s;
+  };
+  std::vector<double> z_up, tip_up, z_native, tip_native;
+  const TrackSummary s = run(1280, &z_up, &tip_up);
+  EXPECT_EQ(s.input_size, cv::Size(640, 360));
+  EXPECT_EQ(s.working_size, cv::Size(1280, 720));
+  run(0, &z_native, &tip_native);
+  ASSERT_GE(z_up.size(), 20u);
+  auto median = [](std::vector<double> v) {
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  };
+  const double z_up_mm = median(z_up), z_native_mm = z_native.empty() ? 1e9 : median(z_native);
+  RecordProperty("median_z_err_mm_upscaled", std::to_string(z_up_mm));
+  RecordProperty("median_z_err_mm_native", std::to_string(z_native_mm));
+  EXPECT_LT(z_up_mm, 2.0);
+  EXPECT_LT(z_up_mm, 0.5 * z_native_mm);
+  EXPECT_LT(median(tip_up), 1.0);  // in the 640x360 frame's own pixels
+  fs::remove_all(dir);
 }
 
 }  // namespace

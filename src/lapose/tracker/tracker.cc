@@ -23,6 +23,8 @@ using Clock = std::chrono::steady_clock;
 
 struct Work {
   SourceFrame frame;
+  cv::Mat bgr;          // the frame at the working resolution (the stages' input)
+  bool scaled = false;  // bgr is frame.bgr upscaled (pixel outputs map back)
   int64_t frame_id = 0, capture_us = 0;
   PixelDetection detection;
   GeometryWork geo;
@@ -75,6 +77,7 @@ void TrackerOptions::Check() const {
   if (!(pace_fps >= 0)) throw InputError("--pace-fps must be >= 0");
   if (hold_last_good_frames < 0) throw InputError("--hold-frames must be >= 0");
   if (predict_from_last_pose_frames < 0) throw InputError("--predict-frames must be >= 0");
+  if (!(min_working_width_px >= 0)) throw InputError("--min-working-width must be >= 0 (px; 0: never upscale)");
   if (!(filter_min_cutoff_hz > 0 && filter_beta >= 0 && filter_d_cutoff_hz > 0))
     throw InputError("filter: need min_cutoff_hz > 0, beta >= 0, d_cutoff_hz > 0");
   detector.Check();
@@ -87,6 +90,7 @@ Json TrackerOptions::ToJson() const {
           {"pace_fps", pace_fps},
           {"hold_last_good_frames", hold_last_good_frames},
           {"predict_from_last_pose_frames", predict_from_last_pose_frames},
+          {"min_working_width_px", min_working_width_px},
           {"filter", {{"enabled", filter}, {"min_cutoff_hz", filter_min_cutoff_hz}, {"beta", filter_beta},
                       {"d_cutoff_hz", filter_d_cutoff_hz}}},
           {"detector", {{"model", detector.model}, {"refiner", detector.refiner},
@@ -144,6 +148,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
   f.Get("pace_fps", &pace_fps);
   f.Get("hold_last_good_frames", &hold_last_good_frames);
   f.Get("predict_from_last_pose_frames", &predict_from_last_pose_frames);
+  f.Get("min_working_width_px", &min_working_width_px);
   f.GetObject("filter", [&](const Json& s, const std::string& w) {
     JsonFields g(s, w);
     g.Get("enabled", &filter);
@@ -248,12 +253,16 @@ Json TrackSummary::ToJson() const {
           {"fps", fps},
           {"latency_ms", {{"p50", latency_p50_ms}, {"p95", latency_p95_ms}}},
           {"stage_ms", {{"detect", detect_ms}, {"contour", contour_ms}, {"edges", edges_ms}, {"tip_pose", tip_pose_ms}}},
+          {"working_resolution", {{"input", {input_size.width, input_size.height}},
+                                  {"working", {working_size.width, working_size.height}}}},
           {"end_reason", end_reason}};
 }
 
 struct Tracker::Impl {
   TrackerOptions o;
-  CameraModel camera;
+  CameraModel input_camera;  // as given: the frames' own
+  WorkingResolution work;
+  CameraModel camera;        // at the working resolution: what the stages use
   std::unique_ptr<PixelDetector> detector;
   // The edge refiner's network is not thread-safe: one for the edge stage,
   // one for the pose stage's measurement around predicted points (null: off).
@@ -269,7 +278,9 @@ Tracker::Tracker(const TrackerOptions& options, const CameraModel& camera, std::
     throw InputError("the tracker has no ground-truth masks: use --contour segmentation (the detector's mask) or a "
                      "Canny variant");
   impl_->o = options;
-  impl_->camera = camera;
+  impl_->input_camera = camera;
+  impl_->work = WorkingResolution(camera, options.min_working_width_px);
+  impl_->camera = impl_->work.camera();
   if (!detector) {
     DetectorOptions d = options.detector;
     d.compute_mask = options.geometry.contour.variant == ContourVariant::kSegmentation;  // the width bound reads mask_logits
@@ -314,7 +325,9 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
   };
   int64_t frames_read = 0;
   const double spacing = o.geometry.use_point_spacing ? impl_->detector->point_spacing_mm() : 0.0;
-  const cv::Size calib_size(impl_->camera.width(), impl_->camera.height());
+  const cv::Size input_size = impl_->work.input_size();
+  const cv::Size calib_size(impl_->camera.width(), impl_->camera.height());  // the working size
+  const WorkingResolution& work = impl_->work;
 
   // Runs `body` on each item of `in`, then passes it to `out`. A throwing
   // body marks the frame failed (it is reported, not lost) and the run goes on.
@@ -367,23 +380,29 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
   });
 
   std::thread detect = stage(q_detect, &q_contour, 0, "detect", false, [&](Work& w) {
+    const bool right_size = w.frame.bgr.size() == input_size;
+    w.scaled = right_size && work.scaled();
+    w.bgr = right_size ? work.Frame(w.frame.bgr) : w.frame.bgr;
+    // Module 1 on the frame as it came (its network input is a downscale
+    // either way); the geometry on the upscaled one.
     w.detection = impl_->detector->Detect(w.frame.bgr);
+    if (w.scaled) w.detection.ToWorking(work);
     w.detection.PresentPoints(&w.geo.points, &w.geo.point_index);
     w.geo.spacing_mm = spacing;
     if (w.detection.NumPresent() == 0) {
       w.failed = true;
       w.failed_stage = "detect";
       w.reason = "no instrument detected";
-    } else if (w.frame.bgr.size() != calib_size) {
+    } else if (!right_size) {
       w.failed = true;
       w.failed_stage = "detect";
       w.reason = "frame size " + std::to_string(w.frame.bgr.cols) + "x" + std::to_string(w.frame.bgr.rows) +
-                 " differs from the calibration's " + std::to_string(calib_size.width) + "x" +
-                 std::to_string(calib_size.height);
+                 " differs from the calibration's " + std::to_string(input_size.width) + "x" +
+                 std::to_string(input_size.height);
     }
   });
   std::thread contour = stage(q_contour, &q_edges, 1, "contour", false, [&](Work& w) {
-    if (!GeometryContourStage(w.frame.bgr, ShaftMaskView(w.detection.shaft_mask, w.detection.mask_logits), o.geometry,
+    if (!GeometryContourStage(w.bgr, ShaftMaskView(w.detection.shaft_mask, w.detection.mask_logits), o.geometry,
                               &w.geo)) {
       w.failed = true;
       w.failed_stage = w.geo.result.failed_stage;
@@ -431,7 +450,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
       w.reason = w.geo.result.reason;
     }
     bool tracked = false;
-    if (w.failed && w.failed_stage == "detect" && w.detection.NumPresent() == 0 && w.frame.bgr.size() == calib_size &&
+    if (w.failed && w.failed_stage == "detect" && w.detection.NumPresent() == 0 && w.bgr.size() == calib_size &&
         have_measured && w.frame_id - measured_frame <= o.predict_from_last_pose_frames) {
       GeometryWork g;
       g.incision = incision_prior;
@@ -452,7 +471,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
       predicted_options.fuse_points_sigma_px = 0;
       g.edge_refiner = impl_->predicted_edge_refiner.get();
       g.camera = &impl_->camera;
-      if (g.points.size() >= 2 && GeometryContourStage(w.frame.bgr, cv::Mat(), predicted_options, &g) &&
+      if (g.points.size() >= 2 && GeometryContourStage(w.bgr, cv::Mat(), predicted_options, &g) &&
           GeometryEdgeStage(predicted_options, &g) && GeometryTipPoseStage(impl_->camera, predicted_options, &g)) {
         w.geo = std::move(g);
         w.failed = false;
@@ -526,12 +545,19 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
         axis_filter.Reset();
       }
     }
+    if (w.scaled) {
+      // Outputs in the input's pixels.
+      for (ShaftPoint& p : r.points) p.px = work.ToInput(p.px);
+      for (ImageSegment* s : {&r.left, &r.right}) s->tip_px = work.ToInput(s->tip_px), s->base_px = work.ToInput(s->base_px);
+      r.junction_px = work.ToInput(r.junction_px);
+      if (r.point_residual_px > 0) r.point_residual_px /= work.scale_x();
+    }
     if (r.has_pose && r.tip_in_cam_mm.z() > 1) {
-      r.tip_px = impl_->camera.Project(r.tip_in_cam_mm);
+      r.tip_px = impl_->input_camera.Project(r.tip_in_cam_mm);
       r.has_tip_px = true;
     }
     if (r.instruments > 1) {
-      const cv::Point2d& q = w.detection.other_tips.front().px;
+      const cv::Point2d q = w.scaled ? work.ToInput(w.detection.other_tips.front().px) : w.detection.other_tips.front().px;
       char note[160];
       std::snprintf(note, sizeof(note), "%d instruments in view: tracking the one with the most confident tip (another tip at %.0f, %.0f px)",
                     r.instruments, q.x, q.y);
@@ -570,6 +596,8 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
   for (int64_t d : summary.dropped_per_queue) summary.frames_dropped += d;
   summary.unreadable_frames = source.unreadable_frames();
   summary.end_reason = (cancel && *cancel) ? "interrupted" : source.end_reason();
+  summary.input_size = work.input_size();
+  summary.working_size = work.working_size();
   learning.Finish();
   // The incision reported: this run's last estimate, or the given
   // schedule's for the last frame.

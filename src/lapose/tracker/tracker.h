@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "lapose/camera/camera.h"
+#include "lapose/camera/working_resolution.h"
 #include "lapose/eval/evaluation.h"
 #include "lapose/pixel_detection/pixel_detection.h"
 #include "lapose/pose_estimation/incision.h"
@@ -47,6 +48,12 @@ struct TrackerOptions {
   // this frame around them. A pose found so is measured from this frame's
   // edges; status "tracked". 0: never (the detector alone decides).
   int predict_from_last_pose_frames = 3;
+  // Frames narrower than this (px) are upscaled to it, and the camera with
+  // them, for the geometry stages, which were tuned on 1080p
+  // (camera/working_resolution.h: 640x360 frames 27 mm, 62° -> 1.30 mm,
+  // 2.15°; 960x540 5.4 mm, 4.0° -> 0.55 mm, 0.29°). The detector sees the
+  // frame as it came. Outputs stay in the input's pixels. 0: never.
+  double min_working_width_px = 1280.0;
   // One-Euro filter on the tip and axis (Casiez et al. 2012); off by default
   // and off for evaluation, which must see raw per-frame poses.
   bool filter = false;
@@ -115,6 +122,9 @@ struct TrackSummary {
   double latency_p50_ms = 0, latency_p95_ms = 0;
   double detect_ms = 0, contour_ms = 0, edges_ms = 0, tip_pose_ms = 0;  // medians
   std::string end_reason;
+  // The frames' size and the size the pipeline worked at (the same unless
+  // TrackerOptions::min_working_width_px upscaled them).
+  cv::Size input_size, working_size;
   Json ToJson() const;
 };
 
