@@ -3,7 +3,8 @@
 #   1. generate the two training sets and the held-out test sets,
 #   2. train the detector (resumes from runs/detector/checkpoint.pt if
 #      interrupted), then the point-1 refiner (runs/refiner/checkpoint.pt),
-#      then the edge refiner on its own two 1080p sets (runs/edge-refiner/),
+#      then the edge refiner on its own two 1080p sets and two small-frame
+#      sets upscaled to the working resolution (runs/edge-refiner/),
 #   3. export them to ONNX and install them as models/lapose-detector.onnx,
 #      models/lapose-refiner.onnx and models/lapose-edge-refiner.onnx,
 #   4. evaluate it through the C++ path (lapose eval / detect) and check
@@ -16,10 +17,14 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 lapose=./build/lapose
 steps=${STEPS:-7000}
-for c in train-a train-b train-edges train-edges-variety detector-test detector-negatives; do
+for c in train-a train-b train-edges train-edges-variety train-edges-640 train-edges-960 detector-test detector-negatives; do
   if [ ! -f "data/$c/manifest.json" ]; then
     "$lapose" generate --config "configs/$c.yaml" --out "data/$c" --overwrite
   fi
+done
+# The small-frame sets as the tracker's geometry sees them (1280 wide).
+for c in train-edges-640 train-edges-960; do
+  [ -f "data/${c}up/ground_truth.csv" ] || /usr/bin/python3 train/upscale_dataset.py "data/$c" "data/${c}up" --width 1280
 done
 /usr/bin/python3 train/train_detector.py --data data/train-a --data data/train-b --out runs/detector \
   --cache runs/cache --steps "$steps" --batch 8 --lr 1.5e-3 --eval-every 1500 --checkpoint-every 500 \
@@ -34,7 +39,7 @@ cp runs/detector/model.onnx models/lapose-detector.onnx
 cp runs/refiner/model.onnx models/lapose-refiner.onnx
 # Exits 1 if the exported model and PyTorch differ by 0.1 px or more.
 /usr/bin/python3 train/train_edge_refiner.py --data data/train-edges --data data/train-edges-variety \
-  --test data/detector-test --out runs/edge-refiner --steps "${EDGE_REFINER_STEPS:-8000}" --seed 13
+  --data data/train-edges-640up --data data/train-edges-960up --test data/detector-test --out runs/edge-refiner --steps "${EDGE_REFINER_STEPS:-8000}" --seed 13
 cp runs/edge-refiner/model.onnx models/lapose-edge-refiner.onnx
 "$lapose" eval --data data/detector-test --detector model --out results/detector-test
 "$lapose" eval --data data/detector-negatives --detector model --out results/detector-negatives

@@ -46,4 +46,24 @@ grep -q "PyTorch vs OpenCV DNN: max offset difference" "$work/edge.log"
 "$lapose" eval --data "$work/data" --edge-refiner "$work/edge/model.onnx" --out "$work/eval-edge" --max-frames 6 \
   > "$work/eval-edge.txt"
 test -s "$work/eval-edge/summary.json"
+# train/upscale_dataset.py (the small-frame training sets) against the C++
+# working resolution: the 480x270 set evaluated upscaled by lapose eval
+# itself, and its copy upscaled on disk evaluated as it is, must agree
+# (only the copy's JPEG re-encoding differs).
+/usr/bin/python3 "$here/upscale_dataset.py" "$work/data" "$work/data-up" --width 1280 > /dev/null 2>&1
+"$lapose" eval --data "$work/data" --out "$work/eval-small" --max-frames 12 > /dev/null
+"$lapose" eval --data "$work/data-up" --min-working-width 0 --out "$work/eval-up" --max-frames 12 > /dev/null
+/usr/bin/python3 - "$work" <<'PY'
+import json, sys
+w = sys.argv[1]
+a = json.load(open(f"{w}/eval-small/summary.json"))
+b = json.load(open(f"{w}/eval-up/summary.json"))
+assert a["working_resolution"][0]["working"] == b["working_resolution"][0]["input"] == [1280, 720], \
+    (a["working_resolution"], b["working_resolution"])
+za, zb = a["error_mm"]["z"]["median"], b["error_mm"]["z"]["median"]
+oa, ob = a["orientation_error_deg"]["median"], b["orientation_error_deg"]["median"]
+print(f"upscaled in C++: Z {za:.3f} mm, {oa:.3f} deg; on disk: Z {zb:.3f} mm, {ob:.3f} deg")
+assert a["frames_with_pose"] == b["frames_with_pose"] > 0, (a["frames_with_pose"], b["frames_with_pose"])
+assert abs(za - zb) < 0.1 + 0.2 * max(za, zb) and abs(oa - ob) < 0.1 + 0.2 * max(oa, ob)
+PY
 echo "smoke test passed"
