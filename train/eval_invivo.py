@@ -40,6 +40,7 @@ import math
 import os
 import re
 
+import cv2
 import numpy as np
 
 
@@ -131,10 +132,9 @@ def read_detect_csv(path):
     return out
 
 
-def read_track_jsonl(path, camera):
+def read_track_jsonl(path, camera, frames_dir):
     """(module 1 frames, pipeline frames) from `lapose track --jsonl` over
-    the frames folder (input_index = the folder's sorted order)."""
-    import cv2
+    frames_dir (input_index = the folder's sorted order)."""
     fs = cv2.FileStorage(camera, cv2.FILE_STORAGE_READ)
     if not fs.isOpened():
         raise SystemExit(f"--camera {camera}: cannot read it (an OpenCV calibration YAML)")
@@ -144,7 +144,7 @@ def read_track_jsonl(path, camera):
     if K is None:
         raise SystemExit(f"--camera {camera}: no camera_matrix")
     dist = np.zeros(5) if dist is None else dist.reshape(-1)
-    names = sorted(os.listdir(FRAMES_DIR)) if FRAMES_DIR else None
+    names = sorted(os.listdir(frames_dir))
     m1, pipe = [], []
     with open(path) as f:
         for n, line in enumerate(f, 1):
@@ -153,7 +153,7 @@ def read_track_jsonl(path, camera):
             except json.JSONDecodeError as e:
                 raise SystemExit(f"{path}:{n}: not JSON ({e}); give the file lapose track --jsonl wrote")
             i = int(r["input_index"])
-            idx = int(os.path.splitext(names[i])[0]) if names else i
+            idx = int(os.path.splitext(names[i])[0])
             pts = [(p[0], p[1]) if p else None for p in (r.get("points_px") or [None] * 5)]
             m1.append((idx, *module1_answer(pts)))
             if r.get("status") in ("ok", "held") and r.get("tip_px") and r.get("axis_in_cam"):
@@ -167,11 +167,7 @@ def read_track_jsonl(path, camera):
     return m1, pipe
 
 
-FRAMES_DIR = ""
-
-
 def main():
-    global FRAMES_DIR
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--annotations", required=True)
     src = ap.add_mutually_exclusive_group(required=True)
@@ -198,10 +194,10 @@ def main():
     else:
         if not args.camera:
             raise SystemExit("--track needs --camera: the calibration YAML given to lapose track")
-        FRAMES_DIR = args.frames or os.path.join(os.path.dirname(os.path.abspath(args.annotations)), "frames")
-        if not os.path.isdir(FRAMES_DIR):
-            raise SystemExit(f"{FRAMES_DIR}: no such folder (give --frames, the folder lapose track read)")
-        m1_frames, pipe_frames = read_track_jsonl(args.track, args.camera)
+        frames_dir = args.frames or os.path.join(os.path.dirname(os.path.abspath(args.annotations)), "frames")
+        if not os.path.isdir(frames_dir):
+            raise SystemExit(f"{frames_dir}: no such folder (give --frames, the folder lapose track read)")
+        m1_frames, pipe_frames = read_track_jsonl(args.track, args.camera, frames_dir)
         m1, _ = score(m1_frames, ann, "detected")
         pipe, per_frame = score(pipe_frames, ann, "pose")
         rep = dict(module1=m1, pipeline=pipe, source=source,

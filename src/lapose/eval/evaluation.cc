@@ -608,15 +608,14 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   // runs them: frames upscaled, camera and ground-truth pixels with them
   // (camera/working_resolution.h); pixel errors are then working pixels.
   std::vector<WorkingResolution> works;
-  std::vector<CameraModel> cams;
-  for (const CameraModel& c : data.cameras()) {
-    works.emplace_back(c, eval.min_working_width_px);
-    cams.push_back(works.back().camera());
-  }
+  for (const CameraModel& c : data.cameras()) works.emplace_back(c, eval.min_working_width_px);
+  auto work_of = [&](const GroundTruthRow& gt) -> const WorkingResolution& {
+    return works.at(static_cast<size_t>(gt.camera));
+  };
   std::vector<GroundTruthRow> scaled_rows;
   scaled_rows.reserve(rows.size());  // rows point into it: no reallocation
   for (const GroundTruthRow*& r : rows) {
-    const WorkingResolution& w = works.at(static_cast<size_t>(r->camera));
+    const WorkingResolution& w = work_of(*r);
     if (!w.scaled()) continue;
     GroundTruthRow g = *r;
     for (ShaftPoint2d& q : g.points) {
@@ -676,7 +675,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
       // On the frame as read (`bgr` is its working-resolution copy), as the
       // tracker does: module 1 sees what it would without the upscaling.
       det = detector->Detect(bgr_in);
-      det.ToWorking(works.at(static_cast<size_t>(gt.camera)));
+      det.ToWorking(work_of(gt));
       det.PresentPoints(&pts, &idx);
     } else {
       Rng rng(MixSeed(eval.seed, gt.frame, gt.camera, 0x0AC1E));
@@ -699,7 +698,8 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
       if (gt.mask.empty()) throw InputError("--contour mask: dataset '" + data.dir() + "' has no masks");
       cv::Mat labels = cv::imread((fs::path(data.dir()) / gt.mask).string(), cv::IMREAD_UNCHANGED);
       if (labels.empty()) throw InputError("cannot read mask '" + gt.mask + "'");
-      mask = ShaftMaskView(works.at(static_cast<size_t>(gt.camera)).Frame(labels, true) == 1);  // the shaft only: its outline is the edge evidence
+      // The shaft only: its outline is the edge evidence.
+      mask = ShaftMaskView(work_of(gt).Frame(labels, true) == 1);
     }
     return mask;
   };
@@ -737,7 +737,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     Progress pass_progress(label, static_cast<int64_t>(rows.size()), show_progress);
     for (size_t i = 0; i < rows.size(); ++i) {
       const GroundTruthRow* row = rows[i];
-      const cv::Mat bgr_in = read_frame(*row), bgr = works.at(static_cast<size_t>(row->camera)).Frame(bgr_in);
+      const cv::Mat bgr_in = read_frame(*row), bgr = work_of(*row).Frame(bgr_in);
       std::vector<cv::Point2d> pts;
       std::vector<int> idx;
       PixelDetection det;
@@ -747,7 +747,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
           learn ? &learn->try_emplace(row->camera, pipe.incision).first->second : nullptr;
       const IncisionEstimator* prior = learning ? &learning->causal() : prior_for(i, &causal, &causal_estimator);
       GeometryWork work;
-      RunGeometryInto(bgr, pts, cams[row->camera], pipe, idx, spacing_mm, mask_for(*row, det), prior,
+      RunGeometryInto(bgr, pts, work_of(*row).camera(), pipe, idx, spacing_mm, mask_for(*row, det), prior,
                       edge_refiner.get(), &work);
       const GeometryResult& r = work.result;
       if (r.ok && r.pose_without_prior.ok) {
@@ -791,7 +791,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   Progress progress("eval", static_cast<int64_t>(rows.size()), show_progress);
   for (size_t i = 0; i < rows.size(); ++i) {
     const GroundTruthRow& gt = *rows[i];
-    const cv::Mat bgr_in = read_frame(gt), bgr = works.at(static_cast<size_t>(gt.camera)).Frame(bgr_in);
+    const cv::Mat bgr_in = read_frame(gt), bgr = work_of(gt).Frame(bgr_in);
     const auto td0 = Clock::now();
     std::vector<cv::Point2d> pts;
     std::vector<int> idx;
@@ -807,7 +807,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     if (pipe.incision.prior_sigma_deg > 0) incision_truth[gt.camera] = gt.incision_in_cam_mm;
     IncisionEstimator* incision = nullptr;
     const IncisionEstimator* prior = prior_for(i, &incisions, &incision);
-    RunGeometryInto(bgr, pts, cams[gt.camera], pipe, idx, spacing_mm, mask, prior, edge_refiner.get(), &work);
+    RunGeometryInto(bgr, pts, work_of(gt).camera(), pipe, idx, spacing_mm, mask, prior, edge_refiner.get(), &work);
     GeometryResult& r = work.result;
     if (smoothing && r.ok && raw_samples[i].measured) {
       // The same pose as the pose pass's (same frame, same prior): scaled
@@ -895,7 +895,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
       for (int k = 0; k < 5; ++k) {
         const Eigen::Vector3d P = r.pose.tip_in_cam_mm + (k * data.point_spacing_mm()) * r.pose.axis_in_cam;
         if (!gt.points[k].present || P.z() <= 1) continue;
-        const cv::Point2d q = cams[gt.camera].Project(P);
+        const cv::Point2d q = work_of(gt).camera().Project(P);
         pose_point_px[k].push_back(std::hypot(q.x - gt.points[k].u_px, q.y - gt.points[k].v_px));
         if (k == 0) csv << pose_point_px[0].back();
       }
@@ -905,8 +905,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     // toward or away from the camera (orientation's largest part).
     csv << ',';
     if (r.edges.ok && gt.edges_valid) {
-      const CameraModel& cam = cams[gt.camera];
-      const auto ends = PairWidthErrorAtEnds(cam, r.edges.left, r.edges.right, gt.edge_left, gt.edge_right);
+      const auto ends = PairWidthErrorAtEnds(work_of(gt).camera(), r.edges.left, r.edges.right, gt.edge_left, gt.edge_right);
       csv << ends.first << ',' << ends.second << ',' << cv::norm(r.edges.left.base_px - r.edges.left.tip_px);
     } else {
       csv << ",,";

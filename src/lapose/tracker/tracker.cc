@@ -325,9 +325,8 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
   };
   int64_t frames_read = 0;
   const double spacing = o.geometry.use_point_spacing ? impl_->detector->point_spacing_mm() : 0.0;
-  const cv::Size input_size = impl_->work.input_size();
-  const cv::Size calib_size(impl_->camera.width(), impl_->camera.height());  // the working size
   const WorkingResolution& work = impl_->work;
+  const cv::Size input_size = work.input_size(), working_size = work.working_size();
 
   // Runs `body` on each item of `in`, then passes it to `out`. A throwing
   // body marks the frame failed (it is reported, not lost) and the run goes on.
@@ -382,7 +381,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
   std::thread detect = stage(q_detect, &q_contour, 0, "detect", false, [&](Work& w) {
     const bool right_size = w.frame.bgr.size() == input_size;
     w.scaled = right_size && work.scaled();
-    w.bgr = right_size ? work.Frame(w.frame.bgr) : w.frame.bgr;
+    w.bgr = work.Frame(w.frame.bgr);  // another size passes through (and fails below)
     // Module 1 on the frame as it came (its network input is a downscale
     // either way); the geometry on the upscaled one.
     w.detection = impl_->detector->Detect(w.frame.bgr);
@@ -450,7 +449,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
       w.reason = w.geo.result.reason;
     }
     bool tracked = false;
-    if (w.failed && w.failed_stage == "detect" && w.detection.NumPresent() == 0 && w.bgr.size() == calib_size &&
+    if (w.failed && w.failed_stage == "detect" && w.detection.NumPresent() == 0 && w.bgr.size() == working_size &&
         have_measured && w.frame_id - measured_frame <= o.predict_from_last_pose_frames) {
       GeometryWork g;
       g.incision = incision_prior;
@@ -458,7 +457,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
         const Eigen::Vector3d p = measured_tip + (k * predict_spacing_mm) * measured_axis;
         if (p.z() <= 1) break;
         const cv::Point2d q = impl_->camera.Project(p);
-        if (q.x < 0 || q.y < 0 || q.x > calib_size.width - 1 || q.y > calib_size.height - 1) break;
+        if (q.x < 0 || q.y < 0 || q.x > working_size.width - 1 || q.y > working_size.height - 1) break;
         g.points.push_back(q);
         g.point_index.push_back(k);
       }
