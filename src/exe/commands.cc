@@ -267,6 +267,10 @@ int RunEval(int argc, char** argv) {
   app.add_option("--mirror-prior-margin-deg", p.mirror_prior_margin_deg,
                  "a mirrored pair must point at the incision better by this much (deg)")
       ->capture_default_str();
+  app.add_option("--pair-base-asymmetry-weight", p.edges.pair_base_asymmetry_weight,
+                 "pairing by symmetry: weight of the pair's asymmetry at its base end, about the points' line through "
+                 "points 2-5, against its tip end's about point 1 (1: both alike)")
+      ->capture_default_str();
   app.add_option("--mask-width-floor", p.mask_width_floor,
                  "without the point spacing: refuse edge pairs narrower than this fraction of the learned mask's width "
                  "(0: off)")

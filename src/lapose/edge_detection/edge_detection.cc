@@ -308,6 +308,8 @@ void EdgeSearchOptions::Check() const {
         "0 <= offset_px < min_inward_px and min_centring_px >= 0 (px)");
   if (!(refine_gamma >= 1 && refine_gamma <= 3))
     throw InputError("edges.refine_gamma must be in [1, 3] (1: grey levels as they are; 2.2: sRGB video)");
+  if (!(pair_base_asymmetry_weight >= 0 && pair_base_asymmetry_weight <= 1))
+    throw InputError("edges.pair_base_asymmetry_weight must be in [0, 1] (1: both ends alike)");
   if (!(refine_min_relative_step > 0 && refine_min_relative_step <= 1))
     throw InputError("edges.refine_min_relative_step must be in (0, 1]");
 }
@@ -366,12 +368,26 @@ double FindStep(const cv::Mat& grey, const cv::Point2d& centre, const cv::Point2
 }
 
 // A pair (left tip, left base, right tip, right base) narrower than
-// `min_width_px` at either end, measured across the line through `line_point`
-// with unit normal `perp` (left side negative, right positive).
+// `min_width_px` at its middle (the mean of its two ends' widths), measured
+// across the line through `line_point` with unit normal `perp` (left side
+// negative, right positive). At the middle, not at the narrower end: both
+// bounds are averages along the shaft (the points' mean spacing, the mask's
+// median width), and a shaft tilted away from the scope is a fifth narrower
+// at its tip than in the middle. Held at the narrower end, the bound refused
+// true pairs wherever the mask came out wide (it bleeds by up to a third on
+// a dark floor): the search then took a pair on clutter 12-45 px outside
+// both sides, 40-75 mm off in depth (benchmark, replicate sets). The
+// narrower end must still reach 0.8 of the bound: a true pair's two ends
+// differ by at most 1.5× in width (the base at two thirds of the tip's
+// depth), so its narrower end is at least 0.8 of its mean, while a stripe
+// edge paired with a steeply diverging line is not. Sides that cross
+// (negative width at an end) count as narrower always.
 bool NarrowerThan(const cv::Point2d& lt, const cv::Point2d& lb, const cv::Point2d& rt, const cv::Point2d& rb,
                   const cv::Point2d& line_point, const cv::Point2d& perp, double min_width_px) {
   auto offset = [&](const cv::Point2d& q) { return (q - line_point).dot(perp); };
-  return std::min(offset(rt) - offset(lt), offset(rb) - offset(lb)) < min_width_px;
+  const double tip_px = offset(rt) - offset(lt), base_px = offset(rb) - offset(lb);
+  const double narrower_px = std::min(tip_px, base_px);
+  return narrower_px < 0 || narrower_px < 0.8 * min_width_px || 0.5 * (tip_px + base_px) < min_width_px;
 }
 
 // `e` reflected about the line through `line_point` with unit normal `perp`.
@@ -514,7 +530,7 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
       for (int r : cand[1]) {
         if (too_narrow(segs[0][l].tip, segs[0][l].base, segs[1][r].tip, segs[1][r].base)) continue;
         const double asym = std::abs(offset(segs[0][l].tip) + offset(segs[1][r].tip)) +
-                            std::abs(offset(segs[0][l].base) + offset(segs[1][r].base));
+                            o_.pair_base_asymmetry_weight * std::abs(offset(segs[0][l].base) + offset(segs[1][r].base));
         const double cost = asym + o_.pair_score_weight_px * ((1 - score[0][l] / best[0]) + (1 - score[1][r] / best[1]));
         pairs.emplace_back(cost, l, r);
         if (cost < best_cost) {

@@ -74,6 +74,17 @@ struct EdgeSearchOptions {
   double pair_min_relative_score = 0.1;
   // Cost of a pair = asymmetry (px) + pair_score_weight_px × (1 − relative score), per side.
   double pair_score_weight_px = 30.0;
+  // The asymmetry is measured at the pair's two ends: at the tip, about
+  // point 1 (which the refiner places to about 1 px), and at the base, about
+  // the points' line there, which rests on points 2-5 (less certain: on an
+  // instrument unlike the training set's they can lie 10-15 px off the axis,
+  // and the true pair then looked more asymmetric than a stripe edge's).
+  // The base's share of the asymmetry is weighted by this (1: both alike).
+  // Learned points, mean depth error / orientation: held-out instruments
+  // 0.56 mm 0.30° at 1, 0.48 mm 0.32° at 0.5 (0.25: 0.48 mm 0.32°);
+  // benchmark 0.26 mm at both, 0.58° → 0.56°; replicate sets within 0.01 mm.
+  // Oracle points (spacing used) choose by reprojection and are unchanged.
+  double pair_base_asymmetry_weight = 0.5;
   // How many runner-up pairs to return (EdgeSearchResult::alternatives).
   int max_alternatives = 15;
   // When one side's best score is below this fraction of the other's (a dark
@@ -140,10 +151,11 @@ class EdgeDetector {
   // `points`: the present shaft points in order, point 1 first (at least two).
   // `edges`: F' (CV_8U, non-zero on edges). `grey`: the frame in grey levels,
   // used by the sub-pixel refinement (may be empty when refinement is off).
-  // `min_width_px` (optional): the narrowest the shaft can appear here. With
-  // points spaced s mm along the axis appearing p px apart, a shaft of radius
-  // r appears at least 2r·p/s px wide (foreshortening only shortens p), so
-  // the specular stripe's two edges cannot pass for the shaft's.
+  // `min_width_px` (optional): the narrowest the shaft can appear here, at
+  // the pair's middle. With points spaced s mm along the axis appearing p px
+  // apart, a shaft of radius r appears at least 2r·p/s px wide
+  // (foreshortening only shortens p), so the specular stripe's two edges
+  // cannot pass for the shaft's.
   EdgeSearchResult Process(const cv::Mat& edges, const std::vector<cv::Point2d>& points, const cv::Mat& grey,
                            double min_width_px = 0.0) const;
   // Distance of a pair's midline from the points' line (px, mean of its two

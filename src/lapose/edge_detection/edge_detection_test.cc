@@ -235,6 +235,33 @@ TEST(EdgeDetection, APairNarrowerThanTheWidthFloorIsRefusedNotReturned) {
   EXPECT_NE(floored.reason.find("45 px wide"), std::string::npos) << floored.reason;
 }
 
+TEST(EdgeDetection, TheWidthFloorIsHeldAtThePairsMiddle) {
+  // A shaft tilted away from the scope: 54 px wide at its tip end, 66 px at
+  // its base end (60 in the middle), and fainter clutter 90 px apart
+  // outside it. A floor of 57 px (a learned mask that came out wide) must
+  // let the true pair through, which it is at its middle; held at the
+  // narrower end (53 px), it refused the shaft.
+  cv::Mat edges(400, 800, CV_8U, cv::Scalar(0));
+  cv::line(edges, {200, 173}, {600, 167}, cv::Scalar(255));
+  cv::line(edges, {200, 227}, {600, 233}, cv::Scalar(255));
+  for (int x = 150; x < 650; x += 10) {
+    cv::line(edges, {x, 155}, {x + 3, 155}, cv::Scalar(255));
+    cv::line(edges, {x, 245}, {x + 3, 245}, cv::Scalar(255));
+  }
+  const std::vector<cv::Point2d> pts = {{200, 200}, {300, 200}, {400, 200}, {500, 200}, {600, 200}};
+  EdgeSearchOptions o;
+  o.subpixel_refine = false;
+  const EdgeSearchResult r = EdgeDetector(o).Process(edges, pts, cv::Mat(), 57.0);
+  ASSERT_TRUE(r.ok) << r.reason;
+  EXPECT_NEAR(LineDistance({200, 173}, r.left) + LineDistance({600, 167}, r.left), 0, 2.0);
+  EXPECT_NEAR(LineDistance({200, 227}, r.right) + LineDistance({600, 233}, r.right), 0, 2.0);
+  // A floor above its middle width (64 px) refuses it: the 90-px clutter
+  // pair is what clears that floor.
+  const EdgeSearchResult high = EdgeDetector(o).Process(edges, pts, cv::Mat(), 64.0);
+  ASSERT_TRUE(high.ok) << high.reason;
+  EXPECT_LT(LineDistance({400, 155}, high.left) + LineDistance({400, 245}, high.right), 2.0);
+}
+
 TEST(EdgeDetection, TheWidthFloorHoldsAfterTheMirrorRule) {
   // One strong edge 10 px from the points' line (a specular stripe's) and a
   // faint, broken one 35 px away on the other side (the shaft's, in

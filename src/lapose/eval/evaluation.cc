@@ -197,6 +197,7 @@ bool GeometryContourStage(const cv::Mat& bgr, const ShaftMaskView& shaft_mask, c
     w->contour = contour_detector.Process(bgr, w->points, w->grey);
   if (o.contour.variant != ContourVariant::kMask && o.mask_width_floor > 0 && !shaft_mask.empty())
     w->mask_width_px = MaskWidthAcross(shaft_mask, w->points);
+  r.mask_width_px = w->mask_width_px;
   r.contour_ms = Ms(t0, Clock::now());
   return true;
 }
@@ -650,7 +651,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
          "est_z_mm,err_x_mm,err_y_mm,err_z_mm,err_mm,orientation_err_deg,point_residual_px,detect_ms,contour_ms,edges_ms,tip_ms,"
          "pose_ms,points_found,p1_err_px,p2_err_px,p3_err_px,p4_err_px,p5_err_px,left_edge_err_px,right_edge_err_px,"
          "edge_angle_err_deg,err_along_axis_mm,gt_axis_x,gt_axis_y,gt_axis_z,est_axis_x,est_axis_y,est_axis_z,incision_prior,tip_reprojection_px,"
-         "width_err_tip_px,width_err_base_px,pair_length_px\n";
+         "width_err_tip_px,width_err_base_px,pair_length_px,mask_width_px\n";
   std::vector<double> ex, ey, ez, ee, eo, t_det, t_con, t_edg, t_tip, t_pose;
   std::array<std::vector<double>, 5> pose_point_px;
   int with_pose = 0, fully_visible = 0, fully_visible_with_pose = 0;
@@ -910,6 +911,8 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     } else {
       csv << ",,";
     }
+    csv << ',';
+    if (r.mask_width_px > 0) csv << r.mask_width_px;
     csv << '\n';
     const int gt_points = gt.NumPointsPresent();
     if (gt_points >= 2) {

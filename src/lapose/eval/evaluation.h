@@ -58,8 +58,9 @@ struct GeometryPipelineOptions {
   // at their true distances along it (measured: docs/detector.md).
   bool use_point_spacing = true;
   // Without the spacing, a learned shaft mask bounds the width instead: edge
-  // pairs narrower than this fraction of the mask's median width are
-  // refused (the mask, from a half-resolution map, misses up to ~15 px of a
+  // pairs narrower at their middle than this fraction of the mask's median
+  // width are refused (EdgeDetector::Process; the mask also bleeds up to a
+  // third wide on a dark floor; from a half-resolution map, it misses up to ~15 px of a
   // shaded side, so the bound is loose; the specular stripe is a third of
   // the shaft; on the unseen-scope test set 0.75 beat 0.6 and 0.85). 0 disables.
   double mask_width_floor = 0.75;
@@ -125,6 +126,9 @@ struct GeometryResult {
   // estimator learns from), and whether the prior shaped `pose`.
   PoseEstimate pose_without_prior;
   bool incision_prior_used = false;
+  // The learned mask's median width across the points' line (px; 0: no
+  // mask read), from which the edge stage bounded the pair's width.
+  double mask_width_px = 0.0;
 };
 
 // Mean signed distance (px) of `found`'s two ends from the true edge line

@@ -107,6 +107,7 @@ Json TrackerOptions::ToJson() const {
                      {"theta_rotate_step_deg", geometry.edges.theta_rotate_step_deg},
                      {"lambda_shift_px", geometry.edges.lambda_shift_px},
                      {"min_length_px", geometry.edges.min_length_px},
+                     {"pair_base_asymmetry_weight", geometry.edges.pair_base_asymmetry_weight},
                      {"lambda_shift_step_px", geometry.edges.lambda_shift_step_px},
                      {"subpixel_refine", geometry.edges.subpixel_refine},
                      {"refine_gamma", geometry.edges.refine_gamma},
@@ -183,6 +184,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
     g.Get("theta_rotate_step_deg", &geometry.edges.theta_rotate_step_deg);
     g.Get("lambda_shift_px", &geometry.edges.lambda_shift_px);
     g.Get("min_length_px", &geometry.edges.min_length_px);
+    g.Get("pair_base_asymmetry_weight", &geometry.edges.pair_base_asymmetry_weight);
     g.Get("lambda_shift_step_px", &geometry.edges.lambda_shift_step_px);
     g.Get("subpixel_refine", &geometry.edges.subpixel_refine);
     g.Get("refine_gamma", &geometry.edges.refine_gamma);
