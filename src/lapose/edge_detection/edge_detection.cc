@@ -386,8 +386,8 @@ bool NarrowerThan(const cv::Point2d& lt, const cv::Point2d& lb, const cv::Point2
                   const cv::Point2d& line_point, const cv::Point2d& perp, double min_width_px) {
   auto offset = [&](const cv::Point2d& q) { return (q - line_point).dot(perp); };
   const double tip_px = offset(rt) - offset(lt), base_px = offset(rb) - offset(lb);
-  const double narrower_px = std::min(tip_px, base_px);
-  return narrower_px < 0 || narrower_px < 0.8 * min_width_px || 0.5 * (tip_px + base_px) < min_width_px;
+  const double bound_px = std::max(min_width_px, 0.0);  // >= 0: crossing sides fail the first test
+  return std::min(tip_px, base_px) < 0.8 * bound_px || 0.5 * (tip_px + base_px) < bound_px;
 }
 
 // `e` reflected about the line through `line_point` with unit normal `perp`.

@@ -197,7 +197,6 @@ bool GeometryContourStage(const cv::Mat& bgr, const ShaftMaskView& shaft_mask, c
     w->contour = contour_detector.Process(bgr, w->points, w->grey);
   if (o.contour.variant != ContourVariant::kMask && o.mask_width_floor > 0 && !shaft_mask.empty())
     w->mask_width_px = MaskWidthAcross(shaft_mask, w->points);
-  r.mask_width_px = w->mask_width_px;
   r.contour_ms = Ms(t0, Clock::now());
   return true;
 }
@@ -912,7 +911,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
       csv << ",,";
     }
     csv << ',';
-    if (r.mask_width_px > 0) csv << r.mask_width_px;
+    if (work.mask_width_px > 0) csv << work.mask_width_px;
     csv << '\n';
     const int gt_points = gt.NumPointsPresent();
     if (gt_points >= 2) {

@@ -126,9 +126,6 @@ struct GeometryResult {
   // estimator learns from), and whether the prior shaped `pose`.
   PoseEstimate pose_without_prior;
   bool incision_prior_used = false;
-  // The learned mask's median width across the points' line (px; 0: no
-  // mask read), from which the edge stage bounded the pair's width.
-  double mask_width_px = 0.0;
 };
 
 // Mean signed distance (px) of `found`'s two ends from the true edge line
