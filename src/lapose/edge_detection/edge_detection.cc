@@ -1,6 +1,7 @@
 #include "lapose/edge_detection/edge_detection.h"
 
 #include <algorithm>
+#include <limits>
 #include <cmath>
 #include <numeric>
 #include <tuple>
@@ -597,6 +598,25 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
   }
   out.ok = true;
   return out;
+}
+
+bool EdgeDetector::RefinedPairImplausible(const ImageSegment& searched_left, const ImageSegment& searched_right,
+                                          const ImageSegment& left, const ImageSegment& right,
+                                          const std::vector<cv::Point2d>& points, double min_width_px) {
+  if (points.size() < 2) return false;
+  cv::Point2d p0, d;
+  PointsLine(points, &p0, &d);
+  const cv::Point2d perp(-d.y, d.x);
+  auto offset = [&](const cv::Point2d& q) { return (q - p0).dot(perp); };
+  // Wider end over narrower end; +inf when the sides cross.
+  auto taper = [&](const ImageSegment& l, const ImageSegment& r) {
+    const double tip_px = offset(r.tip_px) - offset(l.tip_px), base_px = offset(r.base_px) - offset(l.base_px);
+    const double narrow = std::min(tip_px, base_px);
+    return narrow > 0 ? std::max(tip_px, base_px) / narrow : std::numeric_limits<double>::infinity();
+  };
+  const double after = taper(left, right);
+  if (!std::isfinite(after) || after > kMaxTaperGrowth * taper(searched_left, searched_right)) return true;
+  return min_width_px > 0 && NarrowerThan(left.tip_px, left.base_px, right.tip_px, right.base_px, p0, perp, min_width_px);
 }
 
 void EdgeDetector::ShiftOffShadowRamps(const cv::Mat& grey, const std::vector<cv::Point2d>& points,

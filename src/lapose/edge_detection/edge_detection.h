@@ -162,6 +162,18 @@ class EdgeDetector {
   // ends; the line the search and MirrorPairs use).
   static double MidlineOffsetPx(const ImageSegment& left, const ImageSegment& right,
                                 const std::vector<cv::Point2d>& points);
+  // Whether a pair moved after the search (`left`, `right`; from `searched_*`)
+  // is no shaft's: its sides cross, its ends' width ratio (wider / narrower,
+  // widths across the points' line) grew by more than kMaxTaperGrowth, or it
+  // is narrower than `min_width_px` at its middle (0: no floor; Process()'s
+  // rule). For the pipeline, after the edge refiner: it corrects each side
+  // by a few px, which changes the taper little (at most 1.15x on the
+  // replicate sets), while a side turned onto other structure changes it by
+  // 1.7-2.2x.
+  static constexpr double kMaxTaperGrowth = 1.35;
+  static bool RefinedPairImplausible(const ImageSegment& searched_left, const ImageSegment& searched_right,
+                                     const ImageSegment& left, const ImageSegment& right,
+                                     const std::vector<cv::Point2d>& points, double min_width_px);
   // For each pair, each side with its mirror image about the points' line
   // as the other side, the mirrored side refined with the mirrored band,
   // in order: candidates for a caller that can tell when a side's edge is

@@ -385,5 +385,27 @@ TEST(EdgeDetection, NoEdgesOrNoPointsMeansNoLines) {
   EXPECT_THROW(o.Check(), InputError);
 }
 
+TEST(EdgeDetection, ARefinedPairThatTurnsASideIsImplausible) {
+  // The searched pair: 54 px wide at the tip end, 66 px at the base end
+  // (taper 1.22, a shaft tilted away from the scope).
+  const std::vector<cv::Point2d> pts = {{200, 200}, {300, 200}, {400, 200}, {500, 200}, {600, 200}};
+  const ImageSegment left{{200, 173}, {600, 167}}, right{{200, 227}, {600, 233}};
+  // A refinement that moves both sides by a pixel or two keeps its taper:
+  // plausible, with or without a floor below its width.
+  const ImageSegment left_moved{{200, 174.5}, {600, 168}}, right_moved{{200, 226}, {600, 231.5}};
+  EXPECT_FALSE(EdgeDetector::RefinedPairImplausible(left, right, left_moved, right_moved, pts, 0.0));
+  EXPECT_FALSE(EdgeDetector::RefinedPairImplausible(left, right, left_moved, right_moved, pts, 50.0));
+  // ... but not below a floor over its middle width (57 px here).
+  EXPECT_TRUE(EdgeDetector::RefinedPairImplausible(left, right, left_moved, right_moved, pts, 60.0));
+  // One side turned by 20 px at its tip end: 34 / 66 px, taper 1.94 = 1.59x
+  // the searched pair's (seed 9031 frame 131 in kind).
+  const ImageSegment left_turned{{200, 193}, {600, 167}};
+  EXPECT_TRUE(EdgeDetector::RefinedPairImplausible(left, right, left_turned, right, pts, 0.0));
+  // Turned by 6 px: 48 / 66 px, taper 1.375 = 1.13x, still a shaft's.
+  EXPECT_FALSE(EdgeDetector::RefinedPairImplausible(left, right, {{200, 179}, {600, 167}}, right, pts, 0.0));
+  // Sides that cross are never a shaft's.
+  EXPECT_TRUE(EdgeDetector::RefinedPairImplausible(left, right, {{200, 240}, {600, 167}}, right, pts, 0.0));
+}
+
 }  // namespace
 }  // namespace lapose

@@ -87,6 +87,9 @@ struct EdgeRefinerOptions {
 struct EdgeRefinement {
   bool moved[2] = {false, false};        // left, right
   double move_px[2][2] = {{0, 0}, {0, 0}};  // per side, signed move at its tip and base ends (+ into the shaft)
+  // Set by the pipeline (evaluation.cc): the moves left a pair no shaft
+  // makes (EdgeDetector::RefinedPairImplausible), and the frame has none.
+  bool implausible = false;
 };
 
 class EdgeRefiner {

@@ -216,6 +216,7 @@ bool GeometryEdgeStage(const GeometryPipelineOptions& o, GeometryWork* w) {
       min_width_px = 0.8 * 2 * o.pose.shaft_radius_mm * px_per_step / w->spacing_mm;
     }
   }
+  const double spacing_floor_px = min_width_px;  // 0 without the points' spacing
   if (min_width_px <= 0 && w->mask_width_px > 0) min_width_px = o.mask_width_floor * w->mask_width_px;
   // Runner-up pairs are only worth refining when the last stage can judge
   // them: by the points' reprojection (needs the spacing) or by agreement
@@ -244,8 +245,24 @@ bool GeometryEdgeStage(const GeometryPipelineOptions& o, GeometryWork* w) {
   // Last, the learned refiner places the chosen pair's sides on the
   // silhouette (after every rule above, which choose the pair; it only
   // moves sides, and refuses moves larger than it was trained for).
-  if (w->edge_refiner && r.edges.ok && !w->bgr.empty())
+  if (w->edge_refiner && r.edges.ok && !w->bgr.empty()) {
+    const ImageSegment searched_left = r.edges.left, searched_right = r.edges.right;
     r.edge_refinement = w->edge_refiner->Refine(w->bgr, &r.edges.left, &r.edges.right, w->camera);
+    // The refiner may move each side by up to 24 px at either end; where it
+    // turns a side onto something else the pair comes out tapered as no
+    // shaft is, and the search's pair it started from is then seldom the
+    // shaft's either (seed 9031 frame 131: the search's left side 12.5 px
+    // outside, 26 mm off in depth; the refiners turned that side, the ends'
+    // width ratio 1.06 -> 2.3 (shipped model) and -> 1.8 (blur-trained),
+    // 144 mm off): no pair for this frame.
+    if ((r.edge_refinement.moved[0] || r.edge_refinement.moved[1]) &&
+        EdgeDetector::RefinedPairImplausible(searched_left, searched_right, r.edges.left, r.edges.right, points,
+                                             spacing_floor_px)) {
+      r.edge_refinement.implausible = true;
+      r.edges.ok = false;
+      r.edges.reason = "the edge refiner turned a side: the pair tapers as no shaft does";
+    }
+  }
   r.edges_ms = Ms(t1, Clock::now());
   if (!r.edges.ok) {
     r.failed_stage = "edges";
@@ -663,6 +680,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   std::map<int, Eigen::Vector3d> incision_truth;
   int frames_with_prior = 0;
   int sides_searched = 0, sides_refined = 0;  // edge pairs found ×2, and the sides the learned edge refiner moved
+  int refinements_refused = 0;                // pairs the refiner left implausible (frames without a pair)
   int junctions = 0, junctions_rim_fitted = 0;  // the tip module's junctions, and those its rim fit placed
   // One frame's points: the learned detector's, or the ground truth's with
   // noise (seeded per frame, so a second pass over a frame sees the same).
@@ -821,9 +839,10 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     if (incision && r.ok && r.pose_without_prior.ok)
       incision->Add(r.pose_without_prior.tip_in_cam_mm, r.pose_without_prior.axis_in_cam);
     frames_with_prior += r.ok && r.incision_prior_used;
-    if (r.edges.ok) {
+    if (r.edges.ok || r.edge_refinement.implausible) {
       sides_searched += 2;
       sides_refined += r.edge_refinement.moved[0] + r.edge_refinement.moved[1];
+      refinements_refused += r.edge_refinement.implausible;
     }
     if (r.tip.ok) {
       ++junctions;
@@ -949,6 +968,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
                          {"passes", pipe.edge_refiner.passes},
                          {"repeat_move_px", pipe.edge_refiner.repeat_move_px},
                          {"sides_moved", sides_refined},
+                         {"pairs_refused_implausible", refinements_refused},
                          {"sides_of_pairs", sides_searched}};
   else
     s["edge_refiner"] = "none";
@@ -1065,8 +1085,9 @@ std::string FormatSummary(const Json& s) {
   os << buf;
   if (s.contains("edge_refiner") && s["edge_refiner"].is_object()) {
     const Json& er = s["edge_refiner"];
-    std::snprintf(buf, sizeof(buf), "edge refiner: %s, moved %d of %d sides\n", er["model"].get<std::string>().c_str(),
-                  er["sides_moved"].get<int>(), er["sides_of_pairs"].get<int>());
+    std::snprintf(buf, sizeof(buf), "edge refiner: %s, moved %d of %d sides (%d pairs refused: left implausible)\n",
+                  er["model"].get<std::string>().c_str(), er["sides_moved"].get<int>(), er["sides_of_pairs"].get<int>(),
+                  er.value("pairs_refused_implausible", 0));
     os << buf;
   }
   if (s.contains("tip") && s["tip"]["rim_fit"].get<bool>()) {
