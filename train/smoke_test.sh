@@ -39,7 +39,7 @@ test -s "$work/refiner/model.onnx" && test -s "$work/refiner/curves.png"
   --refiner-checkpoint "$work/refiner/checkpoint.pt" --input "$work/data" --cpp "$work/cpp_refined.csv" \
   --threshold 0.01 --tolerance-px 0.1
 /usr/bin/python3 "$here/train_edge_refiner.py" --data "$work/data" --test "$work/data" --out "$work/edge" --steps 4 \
-  --batch 16 --strips-per-side 4 --eval-every 2 --checkpoint-every 2 --log-every 1 --val-every-seq 2 --seed 1 --recompress-fraction 0.5 \
+  --batch 16 --strips-per-side 4 --eval-every 2 --checkpoint-every 2 --log-every 1 --val-every-seq 2 --seed 1 --recompress-fraction 0.5 --blur-fraction 0.5 \
   | tee "$work/edge.log"
 test -s "$work/edge/model.onnx" && test -s "$work/edge/curves.png" && test -s "$work/edge/validation.json"
 grep -q "PyTorch vs OpenCV DNN: max offset difference" "$work/edge.log"

@@ -3,8 +3,9 @@
 
   /usr/bin/python3 train/train_edge_refiner.py --data data/train-edges \
       --data data/train-edges-variety --test data/detector-test \
-      --out runs/edge-refiner --steps 8000 --seed 13     (the shipped model)
-  (resumes from runs/edge-refiner/checkpoint.pt when it exists)
+      --out runs/edge-refiner --steps 8000 --seed 13
+  (resumes from runs/edge-refiner/checkpoint.pt when it exists; the shipped
+  model's data sets and flags: scripts/train-detector.sh)
 
 Training samples are strips cut across the true silhouette of the shaft's
 two sides in generated 1920x1080 frames (the exact tangent lines of the
@@ -13,7 +14,8 @@ side the way the hand-made refinement misses it (mostly within a pixel or
 two, some by up to --max-displacement-px, default 20) and turned by a fraction of a degree; the target
 is the silhouette's offset along the strip's normal. Strips are cut once
 into OUT/strips-*.npz; photometric augmentations (gain, colour cast,
-contrast, noise) are drawn per batch. Every tenth sequence is validation;
+contrast, noise) are drawn per batch, and with --blur-fraction a motion
+blur across the side (motion_blur below). Every tenth sequence is validation;
 --test cuts strips the same way from a set the network never saw.
 
 Writes into --out: checkpoint.pt, train_log.csv, curves.png, model.onnx,
@@ -143,6 +145,41 @@ def cut_strips(data_dir, path, per_side, seed, max_displacement_px=20.0, recompr
     return strips, offsets, seqs
 
 
+def motion_blur(strips, rng, fraction, max_px):
+    """A `fraction` of the strips smeared across the side by a box of 2 to
+    `max_px` px, in linear light (the sensor integrates light, then the
+    camera applies its gamma), borders replicated. Why: a side moving across
+    itself during the 1/60 s exposure is a ramp as wide as the motion, and
+    the frames hold few such sides (a tip at 25 mm/s smears ~6 px at 1080p;
+    the quick end of a trainee's moves, 50+ mm/s, 10-25 px), so the network
+    put a heavily blurred side at the ramp's foot, 3-5 px inside
+    (models/README.md). A box symmetric about the silhouette keeps the
+    coverage's midpoint, and so the label; smearing the background with it
+    is the scope moving as well."""
+    if fraction <= 0:
+        return strips
+    pick = np.where(rng.random(len(strips)) < fraction)[0]
+    if len(pick) == 0:
+        return strips
+    out = strips.copy()
+    lengths = rng.uniform(2.0, max_px, len(pick))
+    for i, length in zip(pick, lengths):
+        lin = (strips[i].astype(np.float32) / 255.0) ** 2.2
+        # A box of fractional length: whole taps of weight 1 and two end taps
+        # carrying the remainder, so the smear's width varies continuously.
+        half = length / 2.0
+        c = int(np.ceil(half))
+        k = 2 * c + 1
+        kernel = np.zeros(k, np.float32)
+        for j in range(k):
+            lo, hi = j - c - 0.5, j - c + 0.5
+            kernel[j] = max(0.0, min(hi, half) - max(lo, -half))
+        kernel /= kernel.sum()
+        lin = cv2.filter2D(lin, -1, kernel.reshape(1, -1), borderType=cv2.BORDER_REPLICATE)
+        out[i] = np.clip(255.0 * lin ** (1 / 2.2) + 0.5, 0, 255).astype(np.uint8)
+    return out
+
+
 def augment(strips, rng):
     """Photometric only (geometry would move the label): gain, colour cast,
     contrast about the strip's mean, sensor noise; and the strip read
@@ -224,6 +261,10 @@ def main():
     ap.add_argument("--recompress-fraction", type=float, default=0.0,
                     help="fraction of training frames JPEG-encoded again at quality 20-70 before strips are cut "
                          "(video compression; the test set stays as generated)")
+    ap.add_argument("--blur-fraction", type=float, default=0.0,
+                    help="fraction of training strips smeared across the side (motion blur, linear light; the "
+                         "label stays); 0: none")
+    ap.add_argument("--max-blur-px", type=float, default=16.0, help="the widest smear (px)")
     ap.add_argument("--steps", type=int, default=4000)
     ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--lr", type=float, default=2e-3)
@@ -236,6 +277,10 @@ def main():
     ap.add_argument("--export-only", action="store_true", help="export OUT/checkpoint.pt to OUT/model.onnx and stop")
     args = ap.parse_args()
     args.init = ""
+    if not 0.0 <= args.blur_fraction <= 1.0:
+        raise SystemExit(f"--blur-fraction {args.blur_fraction}: must be in [0, 1]")
+    if not 2.0 <= args.max_blur_px <= 0.5 * le.STRIP_ACROSS:
+        raise SystemExit(f"--max-blur-px {args.max_blur_px}: must be in [2, {le.STRIP_ACROSS // 2}] (half the strip)")
 
     ld.keep_freed_memory()
     torch.set_num_threads(args.threads)
@@ -282,7 +327,7 @@ def main():
         for g in opt.param_groups:
             g["lr"] = cosine_lr(step, args.steps, args.lr, warmup)
         pick = rng.choice(train_idx, args.batch)
-        x = le.to_tensor(augment(strips[pick], rng))
+        x = le.to_tensor(augment(motion_blur(strips[pick], rng, args.blur_fraction, args.max_blur_px), rng))
         y = torch.from_numpy(offsets[pick])
         out = model(x)
         # Laplace negative log-likelihood: an L1 on the offset that also
