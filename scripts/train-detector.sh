@@ -3,8 +3,9 @@
 #   1. generate the two training sets and the held-out test sets,
 #   2. train the detector (resumes from runs/detector/checkpoint.pt if
 #      interrupted), then the point-1 refiner (runs/refiner/checkpoint.pt),
-#      then the edge refiner on its own two 1080p sets and two small-frame
-#      sets upscaled to the working resolution (runs/edge-refiner/),
+#      then the edge refiner on its own three 1080p sets (one of quick
+#      moves) and two small-frame sets upscaled to the working resolution,
+#      with motion blur (runs/edge-refiner/),
 #   3. export them to ONNX and install them as models/lapose-detector.onnx,
 #      models/lapose-refiner.onnx and models/lapose-edge-refiner.onnx,
 #   4. evaluate it through the C++ path (lapose eval / detect) and check
@@ -17,7 +18,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 lapose=./build/lapose
 steps=${STEPS:-7000}
-for c in train-a train-b train-edges train-edges-variety train-edges-640 train-edges-960 detector-test detector-negatives; do
+for c in train-a train-b train-edges train-edges-variety train-edges-640 train-edges-960 train-edges-fast detector-test detector-negatives; do
   if [ ! -f "data/$c/manifest.json" ]; then
     "$lapose" generate --config "configs/$c.yaml" --out "data/$c" --overwrite
   fi
@@ -38,8 +39,11 @@ cp runs/detector/model.onnx models/lapose-detector.onnx
   --steps "${REFINER_STEPS:-15000}" --batch 64 --lr 2e-3 --eval-every 1000 --log-every 100 --val-frames 600 --seed 11
 cp runs/refiner/model.onnx models/lapose-refiner.onnx
 # Exits 1 if the exported model and PyTorch differ by 0.1 px or more.
+# Motion blur: the fast set (50 mm/s) and 30 % of the strips smeared across
+# the side (models/README.md, "Motion blur").
 /usr/bin/python3 train/train_edge_refiner.py --data data/train-edges --data data/train-edges-variety \
-  --data data/train-edges-640up --data data/train-edges-960up --test data/detector-test --out runs/edge-refiner --steps "${EDGE_REFINER_STEPS:-8000}" --seed 13
+  --data data/train-edges-640up --data data/train-edges-960up --data data/train-edges-fast --test data/detector-test \
+  --out runs/edge-refiner --steps "${EDGE_REFINER_STEPS:-8000}" --seed 13 --blur-fraction 0.3 --max-blur-px 16
 cp runs/edge-refiner/model.onnx models/lapose-edge-refiner.onnx
 "$lapose" eval --data data/detector-test --detector model --out results/detector-test
 "$lapose" eval --data data/detector-negatives --detector model --out results/detector-negatives

@@ -167,10 +167,12 @@ class EdgeDetector {
   // widths across the points' line) grew by more than kMaxTaperGrowth, or it
   // is narrower than `min_width_px` at its middle (0: no floor; Process()'s
   // rule). For the pipeline, after the edge refiner: it corrects each side
-  // by a few px, which changes the taper little (at most 1.15x on the
-  // replicate sets), while a side turned onto other structure changes it by
-  // 1.7-2.2x.
-  static constexpr double kMaxTaperGrowth = 1.35;
+  // by a few px, which changes the taper little (the shipped model: at most
+  // 1.23x on the four replicate sets and the benchmark, 1.51x on the held-out
+  // instruments; on the real in-vivo frames 95 % under 1.33x, 4 of 321 over
+  // 1.6x), while a side turned onto other structure changed it 1.67x (blur-
+  // trained model) and 2.2x (the model before it).
+  static constexpr double kMaxTaperGrowth = 1.6;
   static bool RefinedPairImplausible(const ImageSegment& searched_left, const ImageSegment& searched_right,
                                      const ImageSegment& left, const ImageSegment& right,
                                      const std::vector<cv::Point2d>& points, double min_width_px);

@@ -397,12 +397,13 @@ TEST(EdgeDetection, ARefinedPairThatTurnsASideIsImplausible) {
   EXPECT_FALSE(EdgeDetector::RefinedPairImplausible(left, right, left_moved, right_moved, pts, 50.0));
   // ... but not below a floor over its middle width (57 px here).
   EXPECT_TRUE(EdgeDetector::RefinedPairImplausible(left, right, left_moved, right_moved, pts, 60.0));
-  // One side turned by 20 px at its tip end: 34 / 66 px, taper 1.94 = 1.59x
+  // One side turned by 22 px at its tip end: 32 / 66 px, taper 2.06 = 1.69x
   // the searched pair's (seed 9031 frame 131 in kind).
-  const ImageSegment left_turned{{200, 193}, {600, 167}};
+  const ImageSegment left_turned{{200, 195}, {600, 167}};
   EXPECT_TRUE(EdgeDetector::RefinedPairImplausible(left, right, left_turned, right, pts, 0.0));
-  // Turned by 6 px: 48 / 66 px, taper 1.375 = 1.13x, still a shaft's.
-  EXPECT_FALSE(EdgeDetector::RefinedPairImplausible(left, right, {{200, 179}, {600, 167}}, right, pts, 0.0));
+  // Turned by 14 px: 40 / 66 px, taper 1.65 = 1.35x, still within a
+  // shaft's (a real close-up's refined pairs reach that).
+  EXPECT_FALSE(EdgeDetector::RefinedPairImplausible(left, right, {{200, 187}, {600, 167}}, right, pts, 0.0));
   // Sides that cross are never a shaft's.
   EXPECT_TRUE(EdgeDetector::RefinedPairImplausible(left, right, {{200, 240}, {600, 167}}, right, pts, 0.0));
 }

@@ -253,7 +253,7 @@ bool GeometryEdgeStage(const GeometryPipelineOptions& o, GeometryWork* w) {
     // shaft is, and the search's pair it started from is then seldom the
     // shaft's either (seed 9031 frame 131: the search's left side 12.5 px
     // outside, 26 mm off in depth; the refiners turned that side, the ends'
-    // width ratio 1.06 -> 2.3 (shipped model) and -> 1.8 (blur-trained),
+    // width ratio 1.06 -> 2.3 (the model before) and -> 1.8 (blur-trained),
     // 144 mm off): no pair for this frame.
     if ((r.edge_refinement.moved[0] || r.edge_refinement.moved[1]) &&
         EdgeDetector::RefinedPairImplausible(searched_left, searched_right, r.edges.left, r.edges.right, points,

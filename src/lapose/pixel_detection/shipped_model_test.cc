@@ -308,6 +308,65 @@ TEST(ShippedModel, TheEdgeRefinerPutsTheSidesOnTheSilhouette) {
   EXPECT_LT(mean(z_with), mean(z_without));
 }
 
+// Motion blur: a tool moving at 70 mm/s (beyond the quick end of a
+// trainee's moves) smears each side across itself over the 1/60 s exposure.
+// Started from the true pair widened by 2 px a side, the refined pair's
+// width error on the frames smeared across the shaft by 5 px or more (6 of
+// 48). The refiner trained without blurred strips put such sides at the
+// ramp's foot and the pairs came out 4.4 px narrow on average; the one
+// trained on them (models/README.md, "Motion blur"), 1.0 px.
+TEST(ShippedModel, TheEdgeRefinerKeepsMotionBlurredPairsWide) {
+  EdgeRefinerOptions eo;
+  eo.model = "model";
+  const std::unique_ptr<EdgeRefiner> refiner = MakeEdgeRefiner(eo);
+  ASSERT_TRUE(refiner);
+  GeneratorOptions g = FreshFrames();
+  g.seed = 737373;
+  g.frames = 48;
+  g.fps = 10;
+  g.motion.speed_mm_s = 70;
+  g.appearance.paths = {"sinusoid"};  // sideways sweeps: the smear is across the shaft
+  const fs::path dir = fs::temp_directory_path() / "lapose_shipped_edge_refiner_blur_test";
+  fs::remove_all(dir);
+  ASSERT_TRUE(GenerateDataset(g, dir.string(), true, false).complete);
+  const Dataset ds = Dataset::Open(dir.string());
+  const auto& rows = ds.rows();
+  std::vector<double> width_err_px;
+  for (size_t i = 1; i + 1 < rows.size(); ++i) {
+    const auto& row = rows[i];
+    if (!row.edges_valid || rows[i - 1].sequence != row.sequence || rows[i + 1].sequence != row.sequence) continue;
+    // The tip's image speed across the shaft, from the neighbouring frames,
+    // times the exposure: the smear across the sides (px).
+    const CameraModel& cam = ds.cameras()[row.camera];
+    const cv::Point2d v = (cam.Project(rows[i + 1].tip_in_cam_mm) - cam.Project(rows[i - 1].tip_in_cam_mm)) *
+                          (1.0 / (rows[i + 1].time_s - rows[i - 1].time_s));
+    ImageSegment left = Segment(row.edge_left), right = Segment(row.edge_right);
+    cv::Point2d along = left.base_px - left.tip_px;
+    along /= cv::norm(along);
+    const double smear_px = std::abs(v.dot(cv::Point2d(-along.y, along.x))) / 60.0;
+    if (smear_px < 5) continue;
+    cv::Point2d n(-along.y, along.x);
+    if ((right.tip_px - left.tip_px).dot(n) > 0) n = -n;  // n: outward from the left side
+    left.tip_px += 2 * n;
+    left.base_px += 2 * n;
+    right.tip_px -= 2 * n;
+    right.base_px -= 2 * n;
+    const cv::Mat bgr = cv::imread((dir / row.image).string());
+    const EdgeRefinement moved = refiner->Refine(bgr, &left, &right, &cam);
+    if (!moved.moved[0] || !moved.moved[1]) continue;
+    width_err_px.push_back(SignedEdgeError(left, row.edge_left, row.edge_right) +
+                           SignedEdgeError(right, row.edge_right, row.edge_left));
+  }
+  fs::remove_all(dir);
+  ASSERT_GE(width_err_px.size(), 6u);
+  double mean = 0;
+  for (double e : width_err_px) mean += e / width_err_px.size();
+  RecordProperty("blurred_frames", std::to_string(width_err_px.size()));
+  RecordProperty("width_error_px_mean", std::to_string(mean));
+  EXPECT_GT(mean, -2.0) << "the refined pairs of " << width_err_px.size() << " blurred frames are narrow by " << -mean
+                        << " px on average";
+}
+
 // Under a barrel-distorting scope (k1 = -0.12, the strongest of the
 // training scopes) a shaft edge is a curve in the frame. Started from the
 // true edges' chords, the refiner's lines, fitted in the undistorted image,
