@@ -1,10 +1,11 @@
 #include "lapose/edge_detection/edge_detection.h"
 
 #include <algorithm>
-#include <limits>
 #include <cmath>
+#include <limits>
 #include <numeric>
 #include <tuple>
+#include <utility>
 #include <opencv2/imgproc.hpp>
 
 #include "lapose/util/error.h"
@@ -383,10 +384,18 @@ double FindStep(const cv::Mat& grey, const cv::Point2d& centre, const cv::Point2
 // depth), so its narrower end is at least 0.8 of its mean, while a stripe
 // edge paired with a steeply diverging line is not. Sides that cross
 // (negative width at an end) count as narrower always.
+// A pair's widths at its tip and base ends (left tip, left base, right tip,
+// right base), across the line through `line_point` with unit normal `perp`;
+// negative where the sides cross.
+std::pair<double, double> EndWidthsPx(const cv::Point2d& lt, const cv::Point2d& lb, const cv::Point2d& rt,
+                                      const cv::Point2d& rb, const cv::Point2d& line_point, const cv::Point2d& perp) {
+  auto offset = [&](const cv::Point2d& q) { return (q - line_point).dot(perp); };
+  return {offset(rt) - offset(lt), offset(rb) - offset(lb)};
+}
+
 bool NarrowerThan(const cv::Point2d& lt, const cv::Point2d& lb, const cv::Point2d& rt, const cv::Point2d& rb,
                   const cv::Point2d& line_point, const cv::Point2d& perp, double min_width_px) {
-  auto offset = [&](const cv::Point2d& q) { return (q - line_point).dot(perp); };
-  const double tip_px = offset(rt) - offset(lt), base_px = offset(rb) - offset(lb);
+  const auto [tip_px, base_px] = EndWidthsPx(lt, lb, rt, rb, line_point, perp);
   const double bound_px = std::max(min_width_px, 0.0);  // >= 0: crossing sides fail the first test
   return std::min(tip_px, base_px) < 0.8 * bound_px || 0.5 * (tip_px + base_px) < bound_px;
 }
@@ -607,10 +616,9 @@ bool EdgeDetector::RefinedPairImplausible(const ImageSegment& searched_left, con
   cv::Point2d p0, d;
   PointsLine(points, &p0, &d);
   const cv::Point2d perp(-d.y, d.x);
-  auto offset = [&](const cv::Point2d& q) { return (q - p0).dot(perp); };
   // Wider end over narrower end; +inf when the sides cross.
   auto taper = [&](const ImageSegment& l, const ImageSegment& r) {
-    const double tip_px = offset(r.tip_px) - offset(l.tip_px), base_px = offset(r.base_px) - offset(l.base_px);
+    const auto [tip_px, base_px] = EndWidthsPx(l.tip_px, l.base_px, r.tip_px, r.base_px, p0, perp);
     const double narrow = std::min(tip_px, base_px);
     return narrow > 0 ? std::max(tip_px, base_px) / narrow : std::numeric_limits<double>::infinity();
   };

@@ -343,9 +343,9 @@ TEST(ShippedModel, TheEdgeRefinerKeepsMotionBlurredPairsWide) {
     ImageSegment left = Segment(row.edge_left), right = Segment(row.edge_right);
     cv::Point2d along = left.base_px - left.tip_px;
     along /= cv::norm(along);
-    const double smear_px = std::abs(v.dot(cv::Point2d(-along.y, along.x))) / 60.0;
-    if (smear_px < 5) continue;
     cv::Point2d n(-along.y, along.x);
+    const double smear_px = std::abs(v.dot(n)) / 60.0;
+    if (smear_px < 5) continue;
     if ((right.tip_px - left.tip_px).dot(n) > 0) n = -n;  // n: outward from the left side
     left.tip_px += 2 * n;
     left.base_px += 2 * n;
