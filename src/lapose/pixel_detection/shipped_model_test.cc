@@ -27,9 +27,10 @@ namespace fs = std::filesystem;
 // 1080p with the refiner and better than without it (<= 6 px without; <= 3
 // px once the C++ path's tip and pose modules have placed it: the estimated
 // tip projected), every point within 3 px of the shaft's midline (median),
-// and no points on tool-free frames. (The floor of
-// a 3 px median over all five points is not met yet: points 2-5 are placed
-// on the midline but not at their true distances along it; models/README.md.)
+// and no points on tool-free frames. (The floor of a 3 px median
+// over all five points is held through the tracker below; the detector's own
+// points 2-5 are placed on the midline but not at their true distances along
+// it, and do not meet it; models/README.md.)
 // 24 frames at 1080p from a scope placement no training set has.
 GeneratorOptions FreshFrames() {
   GeneratorOptions g;
@@ -63,7 +64,7 @@ TEST(ShippedModel, FindsTheShaftPointsOnFreshFrames) {
   auto unrefined = MakePixelDetector(unrefined_options);
   int with_tool = 0, detected = 0, several = 0;
   long mask_px = 0, mask_disagree = 0;
-  std::vector<double> err, err_unrefined, perp, pipeline_err;
+  std::vector<double> err, err_unrefined, perp, pipeline_err, pipeline_all_err, detector_all_err;
   const GeometryPipelineOptions geometry;  // the defaults, as the tracker runs them
   for (const auto& row : ds.rows()) {
     const cv::Mat bgr = cv::imread((dir / row.image).string());
@@ -103,6 +104,18 @@ TEST(ShippedModel, FindsTheShaftPointsOnFreshFrames) {
       if (r.ok) {
         const cv::Point2d q = ds.cameras()[row.camera].Project(r.pose.tip_in_cam_mm);
         pipeline_err.push_back(std::hypot(q.x - row.points[0].u_px, q.y - row.points[0].v_px));
+        // All five points as this one frame's pose places them (the axis at
+        // the model's spacing, projected; no incision prior, which needs a
+        // run): the C++ path's answer to the network's points 2-5, which
+        // are tens of px off along the shaft.
+        for (int k = 0; k < 5; ++k) {
+          const Eigen::Vector3d P = r.pose.tip_in_cam_mm + (k * det->point_spacing_mm()) * r.pose.axis_in_cam;
+          if (!row.points[k].present || P.z() <= 1) continue;
+          const cv::Point2d pk = ds.cameras()[row.camera].Project(P);
+          pipeline_all_err.push_back(std::hypot(pk.x - row.points[k].u_px, pk.y - row.points[k].v_px));
+          if (d.points[k].present)
+            detector_all_err.push_back(std::hypot(d.points[k].px.x - row.points[k].u_px, d.points[k].px.y - row.points[k].v_px));
+        }
       }
     }
   }
@@ -128,6 +141,15 @@ TEST(ShippedModel, FindsTheShaftPointsOnFreshFrames) {
   RecordProperty("tip_median_px_detector", std::to_string(err[err.size() / 2]));
   RecordProperty("tip_median_px_pipeline", std::to_string(pipeline_err[pipeline_err.size() / 2]));
   EXPECT_LE(pipeline_err[pipeline_err.size() / 2], 3.0);
+  // All five points, recorded (the floor on them is held through the
+  // tracker, TheTrackerPlacesAllFivePointsOnFreshFrames): the detector's own
+  // (measured 40.6 px median) and one frame's pose without the incision
+  // prior (2.99 px).
+  ASSERT_GE(pipeline_all_err.size(), 2 * pipeline_err.size());
+  std::nth_element(pipeline_all_err.begin(), pipeline_all_err.begin() + pipeline_all_err.size() / 2, pipeline_all_err.end());
+  std::nth_element(detector_all_err.begin(), detector_all_err.begin() + detector_all_err.size() / 2, detector_all_err.end());
+  RecordProperty("all_points_median_px_single_frame_pose", std::to_string(pipeline_all_err[pipeline_all_err.size() / 2]));
+  RecordProperty("all_points_median_px_detector", std::to_string(detector_all_err[detector_all_err.size() / 2]));
   EXPECT_LE(perp[perp.size() / 2], 3.0);
   EXPECT_EQ(several, 0);  // one instrument rendered: no second one reported
 
@@ -444,6 +466,58 @@ TEST(ShippedModel, TheEdgeRefinerRefusesOtherFilesAndBadOptions) {
 namespace lapose {
 namespace {
 
+// The tracker as `lapose track` runs it by default (src/exe/track_commands.cc),
+// offline.
+TrackerOptions TrackDefaults() {
+  TrackerOptions o;
+  o.mode = "offline";
+  o.geometry.contour.variant = ContourVariant::kCannyChroma;
+  o.geometry.edges.impl = EdgeSearchImpl::kMap;
+  o.geometry.use_point_spacing = false;
+  o.geometry.ApplyContourDefaults();
+  return o;
+}
+
+// The CI floor over all five points (median <= 3 px on fresh
+// frames), held through the C++ path as `lapose track` runs it: the pose's
+// axis points at the model's spacing, projected (TrackRecord::pose_points_px).
+// The detector's own points 2-5 are tens of px off along the shaft and do
+// not meet it (recorded beside; models/README.md).
+TEST(ShippedModel, TheTrackerPlacesAllFivePointsOnFreshFrames) {
+  const GeneratorOptions g = FreshFrames();
+  const fs::path dir = fs::temp_directory_path() / "lapose_five_points_test";
+  fs::remove_all(dir);
+  ASSERT_TRUE(GenerateDataset(g, dir.string(), true, false).complete);
+  const Dataset ds = Dataset::Open(dir.string());
+  Tracker tracker(TrackDefaults(), ds.cameras()[0]);
+  auto source = OpenFrameSource(dir.string());
+  std::vector<double> pose_err_px, detector_err_px;
+  int with_tool = 0, with_points = 0;
+  tracker.Run(*source, [&](const TrackRecord& r, const cv::Mat&) {
+    const GroundTruthRow& gt = ds.rows().at(static_cast<size_t>(r.input_index));
+    if (gt.NumPointsPresent() < 2) return;
+    ++with_tool;
+    with_points += r.status == "ok";
+    for (int k = 0; k < 5; ++k) {
+      if (!gt.points[k].present) continue;
+      const cv::Point2d t(gt.points[k].u_px, gt.points[k].v_px);
+      if (r.status == "ok" && r.has_pose_point_px[k]) pose_err_px.push_back(cv::norm(r.pose_points_px[k] - t));
+      if (r.points[k].present) detector_err_px.push_back(cv::norm(r.points[k].px - t));
+    }
+  });
+  auto median = [](std::vector<double> v) {
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  };
+  ASSERT_GT(with_tool, 10);
+  EXPECT_GE(with_points, with_tool * 9 / 10);
+  ASSERT_GE(pose_err_px.size(), 3u * with_points);
+  RecordProperty("all_points_median_px_tracker", std::to_string(median(pose_err_px)));
+  RecordProperty("all_points_median_px_detector", std::to_string(median(detector_err_px)));
+  EXPECT_LE(median(pose_err_px), 3.0);
+  fs::remove_all(dir);
+}
+
 // An ordinary 640x360 scope, tracked with the shipped models: upscaled to
 // the working width (TrackerOptions::min_working_width_px, default 1280)
 // the pose holds (measured on the unseen-scope set at 640x360: depth 27 mm
@@ -458,12 +532,7 @@ TEST(ShippedModel, TracksAnOrdinary640x360ScopeAtTheWorkingResolution) {
   ASSERT_TRUE(GenerateDataset(g, dir.string(), true, false).complete);
   const Dataset ds = Dataset::Open(dir.string());
   auto run = [&](double min_width_px, std::vector<double>* z_err_mm, std::vector<double>* tip_err_px) {
-    TrackerOptions o;  // as lapose track's defaults (src/exe/track_commands.cc)
-    o.mode = "offline";
-    o.geometry.contour.variant = ContourVariant::kCannyChroma;
-    o.geometry.edges.impl = EdgeSearchImpl::kMap;
-    o.geometry.use_point_spacing = false;
-    o.geometry.ApplyContourDefaults();
+    TrackerOptions o = TrackDefaults();
     o.min_working_width_px = min_width_px;
     Tracker tracker(o, ds.cameras()[0]);
     auto source = OpenFrameSource(dir.string());

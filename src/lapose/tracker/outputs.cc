@@ -68,6 +68,12 @@ std::string TrackJsonLine(const TrackRecord& r) {
   for (const auto& p : r.points)
     pts.push_back(p.present ? Json{p.px.x, p.px.y, p.confidence} : Json(nullptr));
   j["points_px"] = pts;
+  if (r.has_pose) {
+    Json pose_pts = Json::array();
+    for (int k = 0; k < 5; ++k)
+      pose_pts.push_back(r.has_pose_point_px[k] ? Json{r.pose_points_px[k].x, r.pose_points_px[k].y} : Json(nullptr));
+    j["pose_points_px"] = pose_pts;
+  }
   if (!r.reason.empty()) j["reason"] = r.reason;
   return j.dump() + "\n";
 }

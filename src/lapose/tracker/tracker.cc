@@ -557,6 +557,19 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
       r.tip_px = impl_->input_camera.Project(r.tip_in_cam_mm);
       r.has_tip_px = true;
     }
+    if (r.has_pose) {
+      const CameraModel& cam = impl_->input_camera;
+      for (int k = 0; k < 5; ++k) {
+        const Eigen::Vector3d p = r.tip_in_cam_mm + (k * predict_spacing_mm) * r.axis_in_cam;
+        if (p.z() <= 1) continue;
+        const cv::Point2d q = cam.Project(p);
+        // Outside the frame the distortion model no longer holds (it can fold
+        // a far point back inside), and a point there is absent by convention.
+        if (q.x < 0 || q.y < 0 || q.x > cam.width() - 1 || q.y > cam.height() - 1) continue;
+        r.pose_points_px[k] = q;
+        r.has_pose_point_px[k] = true;
+      }
+    }
     if (r.instruments > 1) {
       const cv::Point2d q = w.scaled ? work.ToInput(w.detection.other_tips.front().px) : w.detection.other_tips.front().px;
       char note[160];

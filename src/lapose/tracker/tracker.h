@@ -97,6 +97,15 @@ struct TrackRecord {
   // 1.57 against 1.72). Set with a pose.
   bool has_tip_px = false;
   cv::Point2d tip_px;
+  // All five points as the pose places them: the axis points k x the
+  // detector's point spacing from the pose's tip (k = 0..4), projected into
+  // the frame (distorted px). Where the detector's points 2-5 are tens of px
+  // off along the shaft (it has to guess the spacing from one 320x192 look),
+  // these are within 1-3 px (unseen-scope set, live: 0.28 / 0.62 / 1.19 /
+  // 1.85 / 2.45 px mean; docs/tracker.md). A point behind the camera or
+  // outside the frame is absent (conventions.md). Set with a pose.
+  std::array<bool, 5> has_pose_point_px{};
+  std::array<cv::Point2d, 5> pose_points_px{};
   // Per-stage wall time (ms) and the end-to-end latency: capture → pose.
   double detect_ms = 0, contour_ms = 0, edges_ms = 0, tip_pose_ms = 0, latency_ms = 0;
   // Stage start/end times (µs from the run's start) for timeline plots:

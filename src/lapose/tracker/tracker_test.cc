@@ -131,14 +131,33 @@ TEST(Tracker, OfflineProcessesEveryFrameInOrderWithAccuratePoses) {
   ASSERT_EQ(recs.size(), frames.size());
   EXPECT_EQ(s.frames_dropped, 0);
   int ok = 0;
+  std::vector<double> pose_point_err_px;
   for (size_t i = 0; i < recs.size(); ++i) {
     EXPECT_EQ(recs[i].frame_id, static_cast<int64_t>(i));
     EXPECT_GE(recs[i].latency_ms, recs[i].detect_ms);
     if (recs[i].status != "ok") continue;
     ++ok;
     EXPECT_LT((recs[i].tip_in_cam_mm - sc.frames[i].gt.tip_in_cam_mm).norm(), 3.0) << i;
+    // All five points as the pose places them, against the true ones (the
+    // test frames' spacing is the lookup detector's, 10 mm).
+    for (int k = 0; k < 5; ++k) {
+      const auto& t = sc.frames[i].gt.points[k];
+      if (!recs[i].has_pose_point_px[k] || !t.present) continue;
+      pose_point_err_px.push_back(std::hypot(recs[i].pose_points_px[k].x - t.u_px, recs[i].pose_points_px[k].y - t.v_px));
+    }
+    // A true point outside the frame is never placed there.
+    for (int k = 0; k < 5; ++k)
+      if (recs[i].has_pose_point_px[k]) {
+        EXPECT_GE(recs[i].pose_points_px[k].x, 0.0);
+        EXPECT_LE(recs[i].pose_points_px[k].x, frames[i].cols - 1.0);
+      }
   }
   EXPECT_GE(ok, static_cast<int>(recs.size()) - 1);
+  ASSERT_GE(pose_point_err_px.size(), 3u * ok);
+  std::sort(pose_point_err_px.begin(), pose_point_err_px.end());
+  RecordProperty("pose_point_median_px", std::to_string(pose_point_err_px[pose_point_err_px.size() / 2]));
+  RecordProperty("pose_point_max_px", std::to_string(pose_point_err_px.back()));
+  EXPECT_LE(pose_point_err_px[pose_point_err_px.size() / 2], 0.5);  // measured 0.02 px (clean frames, true points)
   EXPECT_EQ(s.frames_with_pose, ok);
 }
 
@@ -462,6 +481,8 @@ TEST(TrackWriter, WritesCsvAndJsonLinesWithoutInventingPoses) {
   ok.axis_in_cam = {0, 0.6, 0.8};
   ok.has_tip_px = true;
   ok.tip_px = {640.5, 360.25};
+  ok.has_pose_point_px = {true, true, true, false, false};
+  ok.pose_points_px[2] = {700.25, 420.5};
   TrackRecord lost;
   lost.frame_id = 1;
   lost.status = "no_pose";
@@ -489,6 +510,11 @@ TEST(TrackWriter, WritesCsvAndJsonLinesWithoutInventingPoses) {
   EXPECT_FALSE(Json::parse(l1).contains("tip_in_cam_mm"));
   EXPECT_DOUBLE_EQ(Json::parse(l0)["tip_px"][1].get<double>(), 360.25);
   EXPECT_FALSE(Json::parse(l1).contains("tip_px"));
+  const Json pose_points = Json::parse(l0)["pose_points_px"];
+  ASSERT_EQ(pose_points.size(), 5u);
+  EXPECT_DOUBLE_EQ(pose_points[2][0].get<double>(), 700.25);
+  EXPECT_TRUE(pose_points[3].is_null());
+  EXPECT_FALSE(Json::parse(l1).contains("pose_points_px"));
   EXPECT_THROW(TrackWriter((dir / "no" / "such" / "dir.csv").string(), "csv"), InputError);
   fs::remove_all(dir);
 }
