@@ -129,6 +129,11 @@ void DrawTrackOverlay(cv::Mat& img, const TrackRecord& r, const CameraModel& cam
       cv::line(img, P(camera.Project(a)), P(camera.Project(b)), colour, thick, cv::LINE_AA, 4);
       cv::circle(img, P(camera.Project(a)), static_cast<int>(9 * scale * 16), colour, thick, cv::LINE_AA, 4);
     }
+    // Points 2-5 as the pose places them (pose_points_px): ticks on the axis,
+    // beside the detector's rings, which can sit far from them along it.
+    for (int k = 1; k < 5; ++k)
+      if (r.has_pose_point_px[k])
+        cv::circle(img, P(r.pose_points_px[k]), static_cast<int>(3 * scale * 16), cv::Scalar(60, 60, 255), cv::FILLED, cv::LINE_AA, 4);
     (void)shaft_radius_mm;
   }
   char hud[256];

@@ -531,6 +531,28 @@ namespace {
 // runner's bookkeeping under both queue policies.
 // The streaming smoother gives what the whole-sequence function gives, in
 // frame order, each record with its own frame, none lost or invented.
+// The overlay marks points 2-5 where the pose places them, and only where
+// they are placed.
+TEST(TrackOverlay, MarksThePosePointsOnTheAxis) {
+  const Scene& sc = TestScene();
+  TrackRecord r;
+  r.status = "ok";
+  r.has_pose = true;
+  r.tip_in_cam_mm = {0, 0, 100};
+  r.axis_in_cam = {1, 0, 0};
+  r.has_pose_point_px = {true, true, true, false, false};
+  r.pose_points_px[1] = {400.0, 300.0};
+  r.pose_points_px[2] = {500.0, 500.0};  // off the drawn axis, to tell the tick from the line
+  cv::Mat img(sc.camera.height(), sc.camera.width(), CV_8UC3, cv::Scalar::all(0));
+  DrawTrackOverlay(img, r, sc.camera, 30.0, 2.5);
+  EXPECT_EQ(img.at<cv::Vec3b>(500, 500), cv::Vec3b(60, 60, 255));
+  EXPECT_EQ(img.at<cv::Vec3b>(300, 400), cv::Vec3b(60, 60, 255));
+  r.has_pose_point_px[2] = false;
+  img.setTo(cv::Scalar::all(0));
+  DrawTrackOverlay(img, r, sc.camera, 30.0, 2.5);
+  EXPECT_EQ(img.at<cv::Vec3b>(500, 500), cv::Vec3b(0, 0, 0));
+}
+
 TEST(DepthSmoothingSink, StreamsTheWholeSequenceResultInOrderWithEachFrame) {
   DepthSmoothingOptions o;
   o.half_window_s = 0.1;
