@@ -54,16 +54,29 @@ test -s "$work/eval-edge/summary.json"
 "$lapose" eval --data "$work/data" --out "$work/eval-small" --max-frames 12 > /dev/null
 "$lapose" eval --data "$work/data-up" --min-working-width 0 --out "$work/eval-up" --max-frames 12 > /dev/null
 /usr/bin/python3 - "$work" <<'PY'
-import json, sys
+import csv, json, statistics, sys
 w = sys.argv[1]
 a = json.load(open(f"{w}/eval-small/summary.json"))
 b = json.load(open(f"{w}/eval-up/summary.json"))
 assert a["working_resolution"][0]["working"] == b["working_resolution"][0]["input"] == [1280, 720], \
     (a["working_resolution"], b["working_resolution"])
-za, zb = a["error_mm"]["z"]["median"], b["error_mm"]["z"]["median"]
-oa, ob = a["orientation_error_deg"]["median"], b["orientation_error_deg"]["median"]
-print(f"upscaled in C++: Z {za:.3f} mm, {oa:.3f} deg; on disk: Z {zb:.3f} mm, {ob:.3f} deg")
 assert a["frames_with_pose"] == b["frames_with_pose"] > 0, (a["frames_with_pose"], b["frames_with_pose"])
-assert abs(za - zb) < 0.1 + 0.2 * max(za, zb) and abs(oa - ob) < 0.1 + 0.2 * max(oa, ob)
+# Frame by frame (paired): the medians of two 12-frame runs differ by the
+# copy's JPEG noise alone by up to 0.3 mm; paired differences do not. A
+# wrong scale moves every pair's length (1 %: 3 px), a shifted grid both
+# sides' signed errors.
+ra = list(csv.DictReader(open(f"{w}/eval-small/per_frame.csv")))
+rb = list(csv.DictReader(open(f"{w}/eval-up/per_frame.csv")))
+def paired(col):
+    return [float(x[col]) - float(y[col]) for x, y in zip(ra, rb) if x[col] and y[col]]
+dl, dz = paired("pair_length_px"), paired("err_z_mm")
+de = [statistics.median(paired(c)) for c in ("left_edge_err_px", "right_edge_err_px")]
+print(f"upscaled in C++ vs on disk, per frame: pair length max |d| {max(map(abs, dl)):.3f} px, "
+      f"edge errors median d {de[0]:+.3f} / {de[1]:+.3f} px, depth error median d {statistics.median(dz):+.3f} mm")
+# Measured: 0.12 px, +0.05 / +0.00 px, +0.04 mm; the copy shifted by 1 px
+# (at 1280): 0.26 px, +0.64 / -0.67 px, +0.11 mm.
+assert len(dl) == a["frames_with_pose"] and max(map(abs, dl)) < 0.5, dl
+assert max(map(abs, de)) < 0.3, de
+assert abs(statistics.median(dz)) < 0.15, dz
 PY
 echo "smoke test passed"

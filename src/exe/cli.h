@@ -74,7 +74,12 @@ inline void AddEdgeRefinerFlags(CLI::App& app, EdgeRefinerOptions* o) {
                  "a side the edge refiner moved more than this (px, at either end) is looked at again (0: always)")
       ->capture_default_str();
   app.add_option("--edge-refiner-strips", o->strips_per_side,
-                 "strips the edge refiner looks at per side, spread from behind the head to the side's far end")
+                 "strips the edge refiner looks at per side, spread from behind the head to the side's far end or "
+                 "--edge-refiner-max-span-widths")
+      ->capture_default_str();
+  app.add_option("--edge-refiner-max-span-widths", o->max_span_widths,
+                 "the edge refiner's strips reach at most this many pair widths from the tip (far up the shaft the "
+                 "refined pair comes out too narrow and tilts the axis; 0: to the side's far end)")
       ->capture_default_str();
   app.add_option("--edge-refiner-undistort", o->undistorted_fit,
                  "fit each side's line in the undistorted image (false: in the distorted frame, where a straight "

@@ -6,6 +6,7 @@
 #include <tuple>
 
 #include "lapose/contour_detection/contour_detection.h"
+#include "lapose/edge_detection/edge_refiner.h"
 #include "lapose/synth/test_scene.h"
 #include "lapose/util/error.h"
 #include "lapose/util/random.h"
@@ -406,6 +407,27 @@ TEST(EdgeDetection, ARefinedPairThatTurnsASideIsImplausible) {
   EXPECT_FALSE(EdgeDetector::RefinedPairImplausible(left, right, {{200, 187}, {600, 167}}, right, pts, 0.0));
   // Sides that cross are never a shaft's.
   EXPECT_TRUE(EdgeDetector::RefinedPairImplausible(left, right, {{200, 240}, {600, 167}}, right, pts, 0.0));
+}
+
+// The edge refiner's strips stay within max_span_widths pair widths of the
+// tip (far up the shaft the refined pair comes out too narrow; see
+// EdgeRefinerOptions), spread evenly from behind the head; 0 reaches the
+// side's far end as before.
+TEST(EdgeRefinerStrips, StayWithinTheSpanFromTheTip) {
+  EdgeRefinerOptions o;  // 8 strips, from 0.6 to 8 pair widths
+  const std::vector<double> s = StripStationsPx(1000, 50, o);
+  ASSERT_EQ(s.size(), 8u);
+  EXPECT_NEAR(s.front(), 30 + 0.5 / 8 * 370, 1e-9);
+  EXPECT_NEAR(s.back(), 30 + 7.5 / 8 * 370, 1e-9);
+  EXPECT_LE(s.back(), 8 * 50.0);
+  for (size_t i = 1; i < s.size(); ++i) EXPECT_NEAR(s[i] - s[i - 1], 370 / 8.0, 1e-9);
+  // A side shorter than the span: the strips spread over the whole of it.
+  EXPECT_NEAR(StripStationsPx(300, 50, o).back(), 30 + 7.5 / 8 * 270, 1e-9);
+  o.max_span_widths = 0;
+  EXPECT_NEAR(StripStationsPx(1000, 50, o).back(), 30 + 7.5 / 8 * 970, 1e-9);
+  EXPECT_TRUE(StripStationsPx(0, 50, o).empty());
+  o.max_span_widths = 1.2;  // inside the head margin + 1
+  EXPECT_THROW(o.Check(), InputError);
 }
 
 }  // namespace

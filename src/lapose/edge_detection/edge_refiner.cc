@@ -17,6 +17,9 @@ void EdgeRefinerOptions::Check() const {
   if (strips_per_side < 2 || strips_per_side > 64) throw InputError("edge_refiner.strips_per_side must be in [2, 64]");
   if (!(tip_margin_widths >= 0)) throw InputError("edge_refiner.tip_margin_widths must be >= 0 (pair widths)");
   if (!(border_px >= 0)) throw InputError("edge_refiner.border_px must be >= 0 (px)");
+  if (!(max_span_widths == 0 || max_span_widths >= tip_margin_widths + 1))
+    throw InputError("edge_refiner.max_span_widths must be 0 (the strips reach the side's base end) or at least "
+                     "tip_margin_widths + 1 (pair widths from the tip)");
   if (min_strips < 1 || min_strips > strips_per_side)
     throw InputError("edge_refiner.min_strips must be in [1, strips_per_side]");
   if (!(max_move_px > 0)) throw InputError("edge_refiner.max_move_px must be > 0 (px)");
@@ -103,6 +106,16 @@ EdgeRefinement EdgeRefiner::Refine(const cv::Mat& bgr, ImageSegment* left, Image
   return total;
 }
 
+std::vector<double> StripStationsPx(double side_length_px, double pair_width_px, const EdgeRefinerOptions& o) {
+  std::vector<double> s;
+  if (!(side_length_px > 0) || !(pair_width_px >= 0)) return s;
+  const double s0 = std::min(o.tip_margin_widths * pair_width_px, side_length_px);
+  const double end = o.max_span_widths > 0 ? std::min(side_length_px, std::max(o.max_span_widths * pair_width_px, s0))
+                                           : side_length_px;
+  for (int i = 0; i < o.strips_per_side; ++i) s.push_back(s0 + (i + 0.5) / o.strips_per_side * (end - s0));
+  return s;
+}
+
 EdgeRefinement EdgeRefiner::Impl::Once(const cv::Mat& bgr, const CameraModel* camera, ImageSegment* left,
                                        ImageSegment* right, const bool active[2]) {
   const Impl& m = *this;
@@ -124,9 +137,7 @@ EdgeRefinement EdgeRefiner::Impl::Once(const cv::Mat& bgr, const CameraModel* ca
     const cv::Point2d to_other = 0.5 * (other.tip_px + other.base_px) - 0.5 * (seg.tip_px + seg.base_px);
     if (p.n.dot(to_other) < 0) p.n = -p.n;
     const double width = std::abs((other.tip_px - seg.tip_px).dot(p.n));
-    const double s0 = std::min(m.o.tip_margin_widths * width, p.length);
-    for (int i = 0; i < m.o.strips_per_side; ++i) {
-      const double s = s0 + (i + 0.5) / m.o.strips_per_side * (p.length - s0);
+    for (double s : StripStationsPx(p.length, width, m.o)) {
       const cv::Point2d c = p.tip + s * p.t;
       if (c.x >= m.o.border_px && c.x <= x_hi && c.y >= m.o.border_px && c.y <= y_hi) p.s.push_back(s);
     }

@@ -28,6 +28,7 @@
 #include <memory>
 #include <opencv2/core.hpp>
 #include <string>
+#include <vector>
 
 #include "lapose/camera/camera.h"
 #include "lapose/pose_estimation/pose_estimation.h"
@@ -41,7 +42,7 @@ struct EdgeRefinerOptions {
   // contour (an exact outline) and with --paper-edges.
   std::string model = "model";
   // Strips per side, evenly spaced between the start (below) and the side's
-  // base end or the frame's border. Measured with the undistorted fit (live
+  // base end, max_span_widths or the frame's border. Measured with the undistorted fit (live
   // replicates, median of run means; benchmark, learned points): 8: Z
   // 0.451 mm, 0.352° (0.383 mm, 0.63°); 16: 0.448 mm, 0.345° (0.365 mm,
   // 0.67°). Strips continued 300 px beyond the base end: 0.465 mm, 0.358°
@@ -51,6 +52,22 @@ struct EdgeRefinerOptions {
   // insulation ring and clevis are wider than the shaft (the network was
   // trained 2.5 mm, half a shaft width, and more behind the tip).
   double tip_margin_widths = 0.6;
+  // The strips reach at most this many pair widths from the tip (0: to the
+  // side's base end). Why: far from the tip the refined pair comes out too
+  // narrow (benchmark, learned points, medians: the base end -0.29 px, -0.34
+  // on pairs 700-1000 px long, -1.1 over 1000; the tip end +0.09), which
+  // tilts the axis away from the camera on nearly every frame alike, and the
+  // run's incision estimate learns that lean (models/README.md, "Where the
+  // strips reach"). Measured (live; replicates = median of four run means):
+  // to the base end: replicates 0.328 mm, 0.259°, benchmark 0.242 mm,
+  // 0.668°; 12: benchmark 0.247 mm, 0.654°; 10: 0.251 mm, 0.659°; **8:
+  // replicates 0.318 mm, 0.212°, benchmark 0.256 mm, 0.561°**, 640x360
+  // 1.38 -> 1.14°, 640x480 0.94 -> 0.74°, but held-out instruments 0.245
+  // -> 0.283°, quick moves 0.41 -> 0.47° and the `lapose demo` scene 0.40
+  // -> 0.51°; 6: replicates 0.343 mm, 0.222°, benchmark 0.280 mm, 0.454°;
+  // 10 and 12: replicates 0.240° / 0.252°, no gain on the benchmark or the
+  // small frames.
+  double max_span_widths = 8.0;
   // Strip centres at least this far inside the frame (px).
   double border_px = 30.0;
   // A side with fewer usable strips stays where it was.
@@ -91,6 +108,11 @@ struct EdgeRefinement {
   // makes (EdgeDetector::RefinedPairImplausible), and the frame has none.
   bool implausible = false;
 };
+
+// Where the strips sit along a side: distances from its tip end (px), from
+// tip_margin_widths to max_span_widths pair widths (or the side's length),
+// strips_per_side of them evenly spaced; before the frame-border test.
+std::vector<double> StripStationsPx(double side_length_px, double pair_width_px, const EdgeRefinerOptions& o);
 
 class EdgeRefiner {
  public:

@@ -114,6 +114,7 @@ Json TrackerOptions::ToJson() const {
                      {"ramp_foot_min_rise", geometry.edges.ramp_foot_min_rise}}},
           {"edge_refiner", {{"model", geometry.edge_refiner.model},
                             {"strips_per_side", geometry.edge_refiner.strips_per_side},
+                            {"max_span_widths", geometry.edge_refiner.max_span_widths},
                             {"undistorted_fit", geometry.edge_refiner.undistorted_fit},
                             {"max_move_px", geometry.edge_refiner.max_move_px},
                             {"passes", geometry.edge_refiner.passes},
@@ -195,6 +196,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
     JsonFields g(s, w);
     g.Get("model", &geometry.edge_refiner.model);
     g.Get("strips_per_side", &geometry.edge_refiner.strips_per_side);
+    g.Get("max_span_widths", &geometry.edge_refiner.max_span_widths);
     g.Get("undistorted_fit", &geometry.edge_refiner.undistorted_fit);
     g.Get("max_move_px", &geometry.edge_refiner.max_move_px);
     g.Get("passes", &geometry.edge_refiner.passes);
