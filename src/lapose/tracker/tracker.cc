@@ -565,8 +565,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
         const Eigen::Vector3d p = r.tip_in_cam_mm + (k * predict_spacing_mm) * r.axis_in_cam;
         if (p.z() <= 1) continue;
         const cv::Point2d q = cam.Project(p);
-        // Outside the frame the distortion model no longer holds (it can fold
-        // a far point back inside), and a point there is absent by convention.
+        // A point outside the frame is absent, never guessed (conventions.md).
         if (q.x < 0 || q.y < 0 || q.x > cam.width() - 1 || q.y > cam.height() - 1) continue;
         r.pose_points_px[k] = q;
         r.has_pose_point_px[k] = true;
