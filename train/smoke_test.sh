@@ -51,8 +51,8 @@ test -s "$work/eval-edge/summary.json"
 # itself, and its copy upscaled on disk evaluated as it is, must agree
 # (only the copy's JPEG re-encoding differs).
 /usr/bin/python3 "$here/upscale_dataset.py" "$work/data" "$work/data-up" --width 1280 > /dev/null 2>&1
-"$lapose" eval --data "$work/data" --out "$work/eval-small" --max-frames 12 > /dev/null
-"$lapose" eval --data "$work/data-up" --min-working-width 0 --out "$work/eval-up" --max-frames 12 > /dev/null
+"$lapose" eval --data "$work/data" --out "$work/eval-small" > /dev/null
+"$lapose" eval --data "$work/data-up" --min-working-width 0 --out "$work/eval-up" > /dev/null
 /usr/bin/python3 - "$work" <<'PY'
 import csv, json, statistics, sys
 w = sys.argv[1]
@@ -61,22 +61,26 @@ b = json.load(open(f"{w}/eval-up/summary.json"))
 assert a["working_resolution"][0]["working"] == b["working_resolution"][0]["input"] == [1280, 720], \
     (a["working_resolution"], b["working_resolution"])
 assert a["frames_with_pose"] == b["frames_with_pose"] > 0, (a["frames_with_pose"], b["frames_with_pose"])
-# Frame by frame (paired): the medians of two 12-frame runs differ by the
-# copy's JPEG noise alone by up to 0.3 mm; paired differences do not. A
-# wrong scale moves every pair's length (1 %: 3 px), a shifted grid both
-# sides' signed errors.
+# Frame by frame (paired), every frame of the set (48 views): the medians of
+# two 12-frame runs differ by the copy's JPEG noise alone by up to 0.3 mm;
+# paired differences do not. A wrong scale moves every pair's length (1 %:
+# 3 px), a shifted grid the two sides' signed errors in opposite directions
+# (their half difference), a blurred or sharpened copy both alike (their
+# mean).
 ra = list(csv.DictReader(open(f"{w}/eval-small/per_frame.csv")))
 rb = list(csv.DictReader(open(f"{w}/eval-up/per_frame.csv")))
 def paired(col):
     return [float(x[col]) - float(y[col]) for x, y in zip(ra, rb) if x[col] and y[col]]
 dl, dz = paired("pair_length_px"), paired("err_z_mm")
-de = [statistics.median(paired(c)) for c in ("left_edge_err_px", "right_edge_err_px")]
+left, right = paired("left_edge_err_px"), paired("right_edge_err_px")
+shift = statistics.median([(x - y) / 2 for x, y in zip(left, right)])
+width = statistics.median([(x + y) / 2 for x, y in zip(left, right)])
 print(f"upscaled in C++ vs on disk, per frame: pair length max |d| {max(map(abs, dl)):.3f} px, "
-      f"edge errors median d {de[0]:+.3f} / {de[1]:+.3f} px, depth error median d {statistics.median(dz):+.3f} mm")
-# Measured: 0.12 px, +0.05 / +0.00 px, +0.04 mm; the copy shifted by 1 px
-# (at 1280): 0.26 px, +0.64 / -0.67 px, +0.11 mm.
+      f"sides' shift d {shift:+.3f} px, width d {width:+.3f} px, depth error median d {statistics.median(dz):+.3f} mm")
+# Measured: 0.28 px, +0.03 px, -0.01 px, +0.01 mm; the copy shifted by 1 px
+# (at 1280): shift +0.65 px.
 assert len(dl) == a["frames_with_pose"] and max(map(abs, dl)) < 0.5, dl
-assert max(map(abs, de)) < 0.3, de
+assert abs(shift) < 0.25 and abs(width) < 0.25, (shift, width)
 assert abs(statistics.median(dz)) < 0.15, dz
 PY
 echo "smoke test passed"

@@ -414,7 +414,8 @@ TEST(EdgeDetection, ARefinedPairThatTurnsASideIsImplausible) {
 // EdgeRefinerOptions), spread evenly from behind the head; 0 reaches the
 // side's far end as before.
 TEST(EdgeRefinerStrips, StayWithinTheSpanFromTheTip) {
-  EdgeRefinerOptions o;  // 8 strips, from 0.6 to 8 pair widths
+  EdgeRefinerOptions o;  // from 0.6 to 8 pair widths
+  o.strips_per_side = 8;
   const std::vector<double> s = StripStationsPx(1000, 50, o);
   ASSERT_EQ(s.size(), 8u);
   EXPECT_NEAR(s.front(), 30 + 0.5 / 8 * 370, 1e-9);

@@ -46,8 +46,15 @@ struct EdgeRefinerOptions {
   // replicates, median of run means; benchmark, learned points): 8: Z
   // 0.451 mm, 0.352° (0.383 mm, 0.63°); 16: 0.448 mm, 0.345° (0.365 mm,
   // 0.67°). Strips continued 300 px beyond the base end: 0.465 mm, 0.358°
-  // (0.363 mm, 0.55°). Eight cost half as much as sixteen.
-  int strips_per_side = 8;
+  // (0.363 mm, 0.55°). Eight cost half as much as sixteen. Since the strips
+  // stop at max_span_widths (below) they lie closer together and more of
+  // them pay: with 8 widths, 8 -> **12** strips (fourth model): replicates
+  // 0.318 -> 0.316 mm, 0.212 -> 0.240° (to the far end with 8: 0.328 mm,
+  // 0.259°), each frame alone 0.950 -> 0.878° (0.881°), benchmark 0.256 ->
+  // 0.221 mm, 0.561 -> 0.486° (0.242 mm, 0.668°), held-out instruments
+  // 0.283 -> 0.249° (0.245°), quick moves 0.469 -> 0.355° (0.412°), the
+  // demo scene 0.512 -> 0.360° (0.404°), 640x360 0.79 -> 0.69 mm.
+  int strips_per_side = 12;
   // The first strip sits this many pair widths from the tip end: the head's
   // insulation ring and clevis are wider than the shaft (the network was
   // trained 2.5 mm, half a shaft width, and more behind the tip).
@@ -58,7 +65,8 @@ struct EdgeRefinerOptions {
   // on pairs 700-1000 px long, -1.1 over 1000; the tip end +0.09), which
   // tilts the axis away from the camera on nearly every frame alike, and the
   // run's incision estimate learns that lean (models/README.md, "Where the
-  // strips reach"). Measured (live; replicates = median of four run means):
+  // strips reach"). Measured with 8 strips (live; replicates = median of
+  // four run means; 12 strips: strips_per_side above):
   // to the base end: replicates 0.328 mm, 0.259°, benchmark 0.242 mm,
   // 0.668°; 12: benchmark 0.247 mm, 0.654°; 10: 0.251 mm, 0.659°; **8:
   // replicates 0.318 mm, 0.212°, benchmark 0.256 mm, 0.561°**, 640x360

@@ -101,8 +101,8 @@ struct TrackRecord {
   // detector's point spacing from the pose's tip (k = 0..4), projected into
   // the frame (distorted px). Where the detector's points 2-5 are tens of px
   // off along the shaft (it has to guess the spacing from one 320x192 look),
-  // these are within 1-3 px (unseen-scope set, live: 0.28 / 0.59 / 1.11 /
-  // 1.73 / 2.30 px mean; docs/tracker.md). A point behind the camera or
+  // these are within 1-3 px (unseen-scope set, live: 0.29 / 0.61 / 1.18 /
+  // 1.84 / 2.45 px mean; docs/tracker.md). A point behind the camera or
   // outside the frame is absent (conventions.md). Set with a pose.
   std::array<bool, 5> has_pose_point_px{};
   std::array<cv::Point2d, 5> pose_points_px{};
