@@ -501,7 +501,7 @@ TEST(ShippedModel, TheTrackerPlacesAllFivePointsOnFreshFrames) {
     for (int k = 0; k < 5; ++k) {
       if (!gt.points[k].present) continue;
       const cv::Point2d t(gt.points[k].u_px, gt.points[k].v_px);
-      if (r.status == "ok" && r.has_pose_point_px[k]) pose_err_px.push_back(cv::norm(r.pose_points_px[k] - t));
+      if (r.status == "ok" && r.pose_points_px[k]) pose_err_px.push_back(cv::norm(*r.pose_points_px[k] - t));
       if (r.points[k].present) detector_err_px.push_back(cv::norm(r.points[k].px - t));
     }
   });

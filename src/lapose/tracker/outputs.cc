@@ -71,7 +71,7 @@ std::string TrackJsonLine(const TrackRecord& r) {
   if (r.has_pose) {
     Json pose_pts = Json::array();
     for (int k = 0; k < 5; ++k)
-      pose_pts.push_back(r.has_pose_point_px[k] ? Json{r.pose_points_px[k].x, r.pose_points_px[k].y} : Json(nullptr));
+      pose_pts.push_back(r.pose_points_px[k] ? Json{r.pose_points_px[k]->x, r.pose_points_px[k]->y} : Json(nullptr));
     j["pose_points_px"] = pose_pts;
   }
   if (!r.reason.empty()) j["reason"] = r.reason;
@@ -132,8 +132,8 @@ void DrawTrackOverlay(cv::Mat& img, const TrackRecord& r, const CameraModel& cam
     // Points 2-5 as the pose places them (pose_points_px): ticks on the axis,
     // beside the detector's rings, which can sit far from them along it.
     for (int k = 1; k < 5; ++k)
-      if (r.has_pose_point_px[k])
-        cv::circle(img, P(r.pose_points_px[k]), static_cast<int>(3 * scale * 16), cv::Scalar(60, 60, 255), cv::FILLED, cv::LINE_AA, 4);
+      if (r.pose_points_px[k])
+        cv::circle(img, P(*r.pose_points_px[k]), static_cast<int>(3 * scale * 16), cv::Scalar(60, 60, 255), cv::FILLED, cv::LINE_AA, 4);
     (void)shaft_radius_mm;
   }
   char hud[256];

@@ -21,6 +21,22 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+// The axis points k x spacing_mm from the tip (k = 0..4), projected by
+// `camera`; absent behind the camera or outside `frame` (conventions.md).
+std::array<std::optional<cv::Point2d>, 5> AxisPointsPx(const CameraModel& camera, const cv::Size& frame,
+                                                       const Eigen::Vector3d& tip_in_cam_mm,
+                                                       const Eigen::Vector3d& axis_in_cam, double spacing_mm) {
+  std::array<std::optional<cv::Point2d>, 5> out;
+  for (int k = 0; k < 5; ++k) {
+    const Eigen::Vector3d p = tip_in_cam_mm + (k * spacing_mm) * axis_in_cam;
+    if (p.z() <= 1) continue;
+    const cv::Point2d q = camera.Project(p);
+    if (q.x < 0 || q.y < 0 || q.x > frame.width - 1 || q.y > frame.height - 1) continue;
+    out[k] = q;
+  }
+  return out;
+}
+
 struct Work {
   SourceFrame frame;
   cv::Mat bgr;          // the frame at the working resolution (the stages' input)
@@ -457,12 +473,10 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
         have_measured && w.frame_id - measured_frame <= o.predict_from_last_pose_frames) {
       GeometryWork g;
       g.incision = incision_prior;
-      for (int k = 0; k < 5; ++k) {
-        const Eigen::Vector3d p = measured_tip + (k * predict_spacing_mm) * measured_axis;
-        if (p.z() <= 1) break;
-        const cv::Point2d q = impl_->camera.Project(p);
-        if (q.x < 0 || q.y < 0 || q.x > working_size.width - 1 || q.y > working_size.height - 1) break;
-        g.points.push_back(q);
+      // From point 1 up to the first one out of view.
+      const auto predicted = AxisPointsPx(impl_->camera, working_size, measured_tip, measured_axis, predict_spacing_mm);
+      for (int k = 0; k < 5 && predicted[k]; ++k) {
+        g.points.push_back(*predicted[k]);
         g.point_index.push_back(k);
       }
       // The predicted points are at the true spacing: the width bound and
@@ -561,15 +575,8 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
     }
     if (r.has_pose) {
       const CameraModel& cam = impl_->input_camera;
-      for (int k = 0; k < 5; ++k) {
-        const Eigen::Vector3d p = r.tip_in_cam_mm + (k * predict_spacing_mm) * r.axis_in_cam;
-        if (p.z() <= 1) continue;
-        const cv::Point2d q = cam.Project(p);
-        // A point outside the frame is absent, never guessed (conventions.md).
-        if (q.x < 0 || q.y < 0 || q.x > cam.width() - 1 || q.y > cam.height() - 1) continue;
-        r.pose_points_px[k] = q;
-        r.has_pose_point_px[k] = true;
-      }
+      r.pose_points_px =
+          AxisPointsPx(cam, cv::Size(cam.width(), cam.height()), r.tip_in_cam_mm, r.axis_in_cam, predict_spacing_mm);
     }
     if (r.instruments > 1) {
       const cv::Point2d q = w.scaled ? work.ToInput(w.detection.other_tips.front().px) : w.detection.other_tips.front().px;

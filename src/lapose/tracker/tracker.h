@@ -18,6 +18,7 @@
 #include <atomic>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -104,8 +105,7 @@ struct TrackRecord {
   // these are within 1-3 px (unseen-scope set, live: 0.29 / 0.61 / 1.18 /
   // 1.84 / 2.45 px mean; docs/tracker.md). A point behind the camera or
   // outside the frame is absent (conventions.md). Set with a pose.
-  std::array<bool, 5> has_pose_point_px{};
-  std::array<cv::Point2d, 5> pose_points_px{};
+  std::array<std::optional<cv::Point2d>, 5> pose_points_px{};
   // Per-stage wall time (ms) and the end-to-end latency: capture → pose.
   double detect_ms = 0, contour_ms = 0, edges_ms = 0, tip_pose_ms = 0, latency_ms = 0;
   // Stage start/end times (µs from the run's start) for timeline plots:

@@ -142,14 +142,14 @@ TEST(Tracker, OfflineProcessesEveryFrameInOrderWithAccuratePoses) {
     // test frames' spacing is the lookup detector's, 10 mm).
     for (int k = 0; k < 5; ++k) {
       const auto& t = sc.frames[i].gt.points[k];
-      if (!recs[i].has_pose_point_px[k] || !t.present) continue;
-      pose_point_err_px.push_back(std::hypot(recs[i].pose_points_px[k].x - t.u_px, recs[i].pose_points_px[k].y - t.v_px));
+      if (!recs[i].pose_points_px[k] || !t.present) continue;
+      pose_point_err_px.push_back(std::hypot(recs[i].pose_points_px[k]->x - t.u_px, recs[i].pose_points_px[k]->y - t.v_px));
     }
     // A true point outside the frame is never placed there.
     for (int k = 0; k < 5; ++k)
-      if (recs[i].has_pose_point_px[k]) {
-        EXPECT_GE(recs[i].pose_points_px[k].x, 0.0);
-        EXPECT_LE(recs[i].pose_points_px[k].x, frames[i].cols - 1.0);
+      if (recs[i].pose_points_px[k]) {
+        EXPECT_GE(recs[i].pose_points_px[k]->x, 0.0);
+        EXPECT_LE(recs[i].pose_points_px[k]->x, frames[i].cols - 1.0);
       }
   }
   EXPECT_GE(ok, static_cast<int>(recs.size()) - 1);
@@ -481,8 +481,8 @@ TEST(TrackWriter, WritesCsvAndJsonLinesWithoutInventingPoses) {
   ok.axis_in_cam = {0, 0.6, 0.8};
   ok.has_tip_px = true;
   ok.tip_px = {640.5, 360.25};
-  ok.has_pose_point_px = {true, true, true, false, false};
-  ok.pose_points_px[2] = {700.25, 420.5};
+  ok.pose_points_px[0] = ok.pose_points_px[1] = cv::Point2d();
+  ok.pose_points_px[2] = cv::Point2d(700.25, 420.5);
   TrackRecord lost;
   lost.frame_id = 1;
   lost.status = "no_pose";
@@ -540,14 +540,14 @@ TEST(TrackOverlay, MarksThePosePointsOnTheAxis) {
   r.has_pose = true;
   r.tip_in_cam_mm = {0, 0, 100};
   r.axis_in_cam = {1, 0, 0};
-  r.has_pose_point_px = {true, true, true, false, false};
-  r.pose_points_px[1] = {400.0, 300.0};
-  r.pose_points_px[2] = {500.0, 500.0};  // off the drawn axis, to tell the tick from the line
+  r.pose_points_px[0] = cv::Point2d();
+  r.pose_points_px[1] = cv::Point2d(400.0, 300.0);
+  r.pose_points_px[2] = cv::Point2d(500.0, 500.0);  // off the drawn axis, to tell the tick from the line
   cv::Mat img(sc.camera.height(), sc.camera.width(), CV_8UC3, cv::Scalar::all(0));
   DrawTrackOverlay(img, r, sc.camera, 30.0, 2.5);
   EXPECT_EQ(img.at<cv::Vec3b>(500, 500), cv::Vec3b(60, 60, 255));
   EXPECT_EQ(img.at<cv::Vec3b>(300, 400), cv::Vec3b(60, 60, 255));
-  r.has_pose_point_px[2] = false;
+  r.pose_points_px[2].reset();
   img.setTo(cv::Scalar::all(0));
   DrawTrackOverlay(img, r, sc.camera, 30.0, 2.5);
   EXPECT_EQ(img.at<cv::Vec3b>(500, 500), cv::Vec3b(0, 0, 0));
