@@ -100,7 +100,10 @@ BENCHMARK(BM_FloorTexture)->DenseRange(0, 3)->Unit(benchmark::kMillisecond)->Use
 
 // Module 2 on one rendered 1080p abdomen frame, points from its ground truth.
 // arg: 0 canny_paper (whole frame), 1 canny_fast, 2 canny_chroma,
-// 3 canny_chroma + AddBrightnessEdges (its second chance).
+// 3 canny_chroma + AddBrightnessEdges (its second chance), 4 segmentation
+// (the shipped detector's mask logits rasterized around the points, then
+// the chroma edges near its outline: the contour stage as the pipeline runs
+// it; the network itself is module 1's time, BM_Detect1080p).
 struct ModuleFrame {
   cv::Mat bgr, grey;
   std::vector<cv::Point2d> points;
@@ -135,16 +138,34 @@ void BM_Contour1080p(benchmark::State& state) {
   const ModuleFrame& f = TheModuleFrame();
   ContourOptions o;
   const int v = static_cast<int>(state.range(0));
-  o.variant = v == 0 ? ContourVariant::kCannyPaper : v == 1 ? ContourVariant::kCannyFast : ContourVariant::kCannyChroma;
+  o.variant = v == 0   ? ContourVariant::kCannyPaper
+              : v == 1 ? ContourVariant::kCannyFast
+              : v == 4 ? ContourVariant::kSegmentation
+                       : ContourVariant::kCannyChroma;
   const ContourDetector d(o);
+  ShaftMaskLogits logits;
+  if (v == 4) {
+    DetectorOptions detector_options;
+    detector_options.compute_mask = false;
+    logits = MakePixelDetector(detector_options)->Detect(f.bgr).mask_logits;
+    if (logits.empty()) {
+      state.SkipWithError("the shipped detector gave no mask");
+      return;
+    }
+  }
   for (auto _ : state) {
-    ContourResult c = d.Process(f.bgr, f.points, f.grey);
+    ContourResult c;
+    if (v == 4)
+      c = d.ProcessSegmentation(f.bgr, logits.FrameMask(f.bgr.size(), d.PointsBox(f.points, f.bgr.size())), f.points,
+                                f.grey);
+    else
+      c = d.Process(f.bgr, f.points, f.grey);
     if (v == 3) d.AddBrightnessEdges(f.grey, &c);
     benchmark::DoNotOptimize(c.edges.data);
   }
   state.counters["points"] = static_cast<double>(f.points.size());
 }
-BENCHMARK(BM_Contour1080p)->DenseRange(0, 3)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Contour1080p)->DenseRange(0, 4)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 // Module 3 on the chroma contour of the same frame. arg: 0 literal, 1 fast,
 // 2 map, 3 map without runner-up pairs (what the tracker runs without the

@@ -42,29 +42,55 @@ ContourDetector::ContourDetector(const ContourOptions& options) : o_(options) { 
 
 ContourResult ContourDetector::ProcessMask(const cv::Mat& shaft_mask) const {
   if (shaft_mask.empty() || shaft_mask.type() != CV_8U) throw std::invalid_argument("ProcessMask: expected a CV_8U mask");
+  return Outline(shaft_mask, cv::Rect(0, 0, shaft_mask.cols, shaft_mask.rows));
+}
+
+ContourResult ContourDetector::Outline(const cv::Mat& shaft_mask, const cv::Rect& within) const {
   ContourResult out;
   out.edges = cv::Mat::zeros(shaft_mask.size(), CV_8U);
   // Only the mask's box (+2 px) is filtered: the morphology of a whole 1080p
   // frame costs milliseconds for a shaft that covers a few percent of it.
   const cv::Rect frame(0, 0, shaft_mask.cols, shaft_mask.rows);
-  const cv::Rect box = cv::boundingRect(shaft_mask);
+  const cv::Rect area = within & frame;
+  if (area.area() == 0) return out;
+  const cv::Rect box = cv::boundingRect(shaft_mask(area)) + area.tl();
   if (box.area() == 0) return out;
-  out.roi = cv::Rect(box.tl() - cv::Point(2, 2), box.br() + cv::Point(2, 2)) & frame;
+  out.roi = cv::Rect(box.tl() - cv::Point(2, 2), box.br() + cv::Point(2, 2)) & area;
   cv::Mat bin = shaft_mask(out.roi) != 0;
   // Outline: the last pixels inside and the first outside (a 2-px band whose
   // centre line is the mask's boundary). The inner ring alone would sit half
   // a pixel inside each edge: a shaft 1 px too narrow, ~2 mm too deep.
+  // The border replicated: where `within` cuts the mask, the cut is no outline.
   cv::Mat eroded, dilated;
-  cv::erode(bin, eroded, cv::Mat::ones(3, 3, CV_8U), cv::Point(-1, -1), 1, cv::BORDER_CONSTANT, 0);
-  cv::dilate(bin, dilated, cv::Mat::ones(3, 3, CV_8U), cv::Point(-1, -1), 1, cv::BORDER_CONSTANT, 0);
+  cv::erode(bin, eroded, cv::Mat::ones(3, 3, CV_8U), cv::Point(-1, -1), 1, cv::BORDER_REPLICATE);
+  cv::dilate(bin, dilated, cv::Mat::ones(3, 3, CV_8U), cv::Point(-1, -1), 1, cv::BORDER_REPLICATE);
   out.edges(out.roi).setTo(255, dilated & ~eroded);
   return out;
+}
+
+cv::Rect ContourDetector::PointsBox(const std::vector<cv::Point2d>& points, cv::Size frame_size) const {
+  if (points.empty()) return cv::Rect();
+  double x0 = 1e18, y0 = 1e18, x1 = -1e18, y1 = -1e18;
+  for (const auto& p : points) {
+    x0 = std::min(x0, p.x);
+    y0 = std::min(y0, p.y);
+    x1 = std::max(x1, p.x);
+    y1 = std::max(y1, p.y);
+  }
+  const double m = o_.roi_margin_px;
+  return cv::Rect(cv::Point(cvFloor(x0 - m), cvFloor(y0 - m)), cv::Point(cvCeil(x1 + m) + 1, cvCeil(y1 + m) + 1)) &
+         cv::Rect(0, 0, frame_size.width, frame_size.height);
 }
 
 ContourResult ContourDetector::ProcessSegmentation(const cv::Mat& bgr, const cv::Mat& shaft_mask,
                                                    const std::vector<cv::Point2d>& points,
                                                    const cv::Mat& grey_frame) const {
-  const ContourResult outline = ProcessMask(shaft_mask);
+  if (shaft_mask.empty() || shaft_mask.type() != CV_8U || shaft_mask.size() != bgr.size())
+    throw std::invalid_argument("ProcessSegmentation: expected a CV_8U mask of the frame's size");
+  // Only around the shaft points, as kCannyChroma: the edge search never
+  // looks farther, and a stray blob of the mask elsewhere would grow the box.
+  const cv::Rect near_points = PointsBox(points, bgr.size());
+  const ContourResult outline = Outline(shaft_mask, near_points);
   if (outline.roi.area() == 0) return Process(bgr, points, grey_frame);  // no mask: the Canny variant alone
   if (o_.segmentation_band_px <= 0) return outline;                       // the learned outline alone
   // The image's own edges (chroma Canny, or brightness Canny on grey
@@ -72,9 +98,8 @@ ContourResult ContourDetector::ProcessSegmentation(const cv::Mat& bgr, const cv:
   // mask removes the stripe and shadow edges, the image gives the sub-pixel
   // position that a mask upsampled from the network's half resolution lacks.
   const int band = std::max(1, static_cast<int>(std::lround(o_.segmentation_band_px)));
-  const cv::Rect frame(0, 0, bgr.cols, bgr.rows);
   const cv::Rect roi =
-      cv::Rect(outline.roi.tl() - cv::Point(band, band), outline.roi.br() + cv::Point(band, band)) & frame;
+      cv::Rect(outline.roi.tl() - cv::Point(band, band), outline.roi.br() + cv::Point(band, band)) & near_points;
   ContourResult canny = CannyInRoi(bgr, roi, grey_frame);
   cv::Mat near_outline;
   cv::dilate(outline.edges(roi), near_outline, cv::Mat::ones(2 * band + 1, 2 * band + 1, CV_8U));
@@ -84,10 +109,12 @@ ContourResult ContourDetector::ProcessSegmentation(const cv::Mat& bgr, const cv:
   cv::Mat gated = canny.edges(roi) & near_outline;
   // Too few image edges along the outline (a shaft edge without contrast):
   // the outline itself is the better evidence.
-  if (cv::countNonZero(gated) < o_.segmentation_min_edge_fraction * cv::countNonZero(outline.edges(roi)) / 2)
+  if (cv::countNonZero(gated) < o_.segmentation_min_edge_fraction * cv::countNonZero(outline.edges(roi)) / 2) {
     outline.edges(roi).copyTo(out.edges(roi));
-  else
+  } else {
     gated.copyTo(out.edges(roi));
+    out.band = near_outline;  // the second chance's brightness edges keep to the band as well
+  }
   return out;
 }
 
@@ -110,16 +137,7 @@ ContourResult ContourDetector::Process(const cv::Mat& bgr, const std::vector<cv:
     return out;
   }
   out.edges = cv::Mat(bgr.size(), CV_8U, cv::Scalar(0));
-  if (points.empty()) return out;
-  double x0 = 1e18, y0 = 1e18, x1 = -1e18, y1 = -1e18;
-  for (const auto& p : points) {
-    x0 = std::min(x0, p.x);
-    y0 = std::min(y0, p.y);
-    x1 = std::max(x1, p.x);
-    y1 = std::max(y1, p.y);
-  }
-  const double m = o_.roi_margin_px;
-  const cv::Rect roi = cv::Rect(cv::Point(cvFloor(x0 - m), cvFloor(y0 - m)), cv::Point(cvCeil(x1 + m) + 1, cvCeil(y1 + m) + 1)) & frame;
+  const cv::Rect roi = PointsBox(points, bgr.size());
   if (roi.area() == 0) return out;
   return CannyInRoi(bgr, roi, grey_frame);
 }
@@ -134,8 +152,12 @@ void ContourDetector::AddBrightnessEdges(const cv::Mat& grey, ContourResult* con
   const int pad = o_.median_ksize / 2 + 2;
   const cv::Rect padded = cv::Rect(roi.tl() - cv::Point(pad, pad), roi.br() + cv::Point(pad, pad)) & frame;
   const cv::Mat e = BrightnessCanny(grey(padded), o_.second_chance_canny_low, o_.second_chance_canny_high);
+  cv::Mat added = e(cv::Rect(roi.tl() - padded.tl(), roi.size()));
+  // kSegmentation: only near the learned outline, as its first edges (the
+  // faint brightness edges include the specular stripe's, mid-shaft).
+  if (!contour->band.empty() && contour->band.size() == roi.size() && roi == contour->roi) added = added & contour->band;
   cv::Mat dst = contour->edges(roi);
-  cv::bitwise_or(dst, e(cv::Rect(roi.tl() - padded.tl(), roi.size())), dst);
+  cv::bitwise_or(dst, added, dst);
 }
 
 cv::Mat ContourDetector::BrightnessCanny(const cv::Mat& grey, double canny_low, double canny_high) const {
@@ -159,7 +181,9 @@ ContourResult ContourDetector::CannyInRoi(const cv::Mat& bgr, const cv::Rect& ro
   const cv::Rect padded = cv::Rect(roi.tl() - cv::Point(pad, pad), roi.br() + cv::Point(pad, pad)) & frame;
   cv::Mat grey, blur, e1, e2;
   const cv::Rect inner(roi.tl() - padded.tl(), roi.size());
-  if (o_.variant == ContourVariant::kCannyChroma) {
+  // kSegmentation gates these same edges by the learned outline: the colour
+  // edges find a dark shaft's side on dark tissue, where brightness has none.
+  if (o_.variant == ContourVariant::kCannyChroma || o_.variant == ContourVariant::kSegmentation) {
     // Two colour maps from one Lab conversion: chroma |a| + |b|, and
     // saturation = chroma relative to lightness. A shadow on tissue lowers
     // chroma and lightness together, so saturation has no edge at the

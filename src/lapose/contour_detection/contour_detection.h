@@ -35,9 +35,10 @@ namespace lapose {
 // brightness edges to the colour edges, and where the shaft passes over an
 // achromatic part of the scene the edge stage adds them (AddBrightnessEdges).
 // kSegmentation: the paper's FasterSAM segmentation variant, with our own
-// network's shaft mask: the frame's Canny edges kept only near the mask's
-// outline (the mask, from a half-resolution map, is a few px off at 1080p;
-// the image edges are not), the outline itself where the image has none.
+// network's shaft mask: kCannyChroma's edges kept only near the mask's
+// outline (the mask, from a half-resolution map, is up to ~10 px off at
+// 1080p; the image edges are not), the outline itself where the image has
+// none.
 enum class ContourVariant { kCannyPaper, kCannyFast, kMask, kCannyChroma, kSegmentation };
 // kMask and kSegmentation take a mask instead of the frame.
 inline bool UsesMask(ContourVariant v) { return v == ContourVariant::kMask || v == ContourVariant::kSegmentation; }
@@ -89,6 +90,10 @@ struct ContourResult {
   cv::Mat edges;  // CV_8U, 255 on edges, same size as the frame
   cv::Rect roi;   // the area that was filtered (the whole frame for kCannyPaper)
   bool brightness_added = false;  // AddBrightnessEdges ran
+  // kSegmentation: where edges may lie (255 within segmentation_band_px of
+  // the learned outline), roi-sized; AddBrightnessEdges keeps to it too.
+  // Empty for the other variants.
+  cv::Mat band;
 };
 
 class ContourDetector {
@@ -102,7 +107,11 @@ class ContourDetector {
   // kMask: the outline of `shaft_mask` (non-zero on the shaft, CV_8U, frame size).
   ContourResult ProcessMask(const cv::Mat& shaft_mask) const;
   // kSegmentation: the Canny edges of the frame near the outline of the
-  // learned mask (see segmentation_band_px).
+  // learned mask (see segmentation_band_px), within PointsBox. `shaft_mask`:
+  // CV_8U, frame size; only its part in PointsBox is read.
+  // The box the Canny variants (and kSegmentation) filter: the points'
+  // bounding box plus roi_margin_px, clipped to the frame.
+  cv::Rect PointsBox(const std::vector<cv::Point2d>& points, cv::Size frame_size) const;
   ContourResult ProcessSegmentation(const cv::Mat& bgr, const cv::Mat& shaft_mask,
                                     const std::vector<cv::Point2d>& points, const cv::Mat& grey = cv::Mat()) const;
   // kCannyChroma's second chance: OR brightness edges (kCannyFast's filtering,
@@ -115,6 +124,8 @@ class ContourDetector {
   const ContourOptions& options() const { return o_; }
 
  private:
+  // The outline of `shaft_mask` within `within` (frame coordinates).
+  ContourResult Outline(const cv::Mat& shaft_mask, const cv::Rect& within) const;
   ContourResult CannyInRoi(const cv::Mat& bgr, const cv::Rect& roi, const cv::Mat& grey) const;
   // The paper's brightness steps on a grey patch: median, the two blends,
   // Canny on each with these thresholds, OR-ed.

@@ -124,6 +124,37 @@ TEST(ContourDetection, AMostlyGreyBoxKeepsItsColourEdges) {
   EXPECT_GT(EdgesIn(chroma, 245, 256), 150);  // and the brightness edge at the wall
 }
 
+TEST(ContourDetection, SegmentationKeepsTheColourEdgesNearTheLearnedOutline) {
+  // A dark grey shaft (rows 250-350) with a bright stripe (rows 290-310) on
+  // dark blue tissue of nearly its grey level: only a colour edge at its
+  // borders. The learned mask is 8 px too wide on each side, as the
+  // network's are on dark floors.
+  cv::Mat img(600, 800, CV_8UC3, cv::Scalar(110, 30, 20));
+  cv::rectangle(img, cv::Rect(0, 250, 800, 100), cv::Scalar(30, 30, 30), cv::FILLED);
+  cv::rectangle(img, cv::Rect(0, 290, 800, 20), cv::Scalar(235, 235, 235), cv::FILLED);
+  cv::Mat mask = cv::Mat::zeros(img.size(), CV_8U);
+  cv::rectangle(mask, cv::Rect(100, 242, 600, 116), cv::Scalar(255), cv::FILLED);
+  ContourOptions o;
+  o.variant = ContourVariant::kSegmentation;
+  const ContourDetector detector(o);
+  ContourResult c = detector.ProcessSegmentation(img, mask, {{200, 300}, {600, 300}});
+  auto edges_in = [&](int y0, int y1) { return cv::countNonZero(c.edges.rowRange(y0, y1).colRange(300, 500)); };
+  // The image's borders, not the mask's outline (rows 242 and 357) nor the stripe.
+  EXPECT_GT(edges_in(245, 256), 150);
+  EXPECT_GT(edges_in(345, 356), 150);
+  EXPECT_EQ(edges_in(238, 244), 0);
+  EXPECT_EQ(edges_in(356, 362), 0);
+  EXPECT_EQ(edges_in(260, 340), 0);
+  // The edge stage's second chance adds brightness edges within the band
+  // only: the stripe's stay out.
+  cv::Mat grey;
+  cv::cvtColor(img, grey, cv::COLOR_BGR2GRAY);
+  detector.AddBrightnessEdges(grey, &c);
+  EXPECT_TRUE(c.brightness_added);
+  EXPECT_EQ(edges_in(280, 320), 0);
+  EXPECT_GT(edges_in(245, 256), 150);
+}
+
 TEST(ContourDetection, OptionsAreChecked) {
   ContourOptions o;
   o.median_ksize = 24;

@@ -178,7 +178,8 @@ bool GeometryContourStage(const cv::Mat& bgr, const ShaftMaskView& shaft_mask, c
     r.reason = bgr.empty() ? "empty frame" : "fewer than two shaft points detected";
     return false;
   }
-  if (UsesMask(o.contour.variant) && shaft_mask.frame.empty()) {
+  const bool no_mask = o.contour.variant == ContourVariant::kMask ? shaft_mask.frame.empty() : shaft_mask.empty();
+  if (UsesMask(o.contour.variant) && no_mask) {
     r.failed_stage = "contour";
     r.reason = std::string("the ") + ContourVariantName(o.contour.variant) + " contour variant needs a shaft mask";
     return false;
@@ -188,10 +189,14 @@ bool GeometryContourStage(const cv::Mat& bgr, const ShaftMaskView& shaft_mask, c
   w->bgr = bgr;
   const ContourDetector contour_detector(o.contour);
   if (o.contour.variant == ContourVariant::kSegmentation) {
-    w->contour = contour_detector.ProcessSegmentation(bgr, shaft_mask.frame, w->points, w->grey);
-    w->shaft_mask = shaft_mask.frame;
-  }
-  else if (o.contour.variant == ContourVariant::kMask)
+    // The detector's logits rasterized around the points only (a frame-size
+    // mask from the detector costs up to 10 ms where the network sees faint
+    // shaft far from the tool; lapose bench).
+    const cv::Mat mask = !shaft_mask.frame.empty()
+                             ? shaft_mask.frame
+                             : shaft_mask.logits.FrameMask(bgr.size(), contour_detector.PointsBox(w->points, bgr.size()));
+    w->contour = contour_detector.ProcessSegmentation(bgr, mask, w->points, w->grey);
+  } else if (o.contour.variant == ContourVariant::kMask)
     w->contour = contour_detector.ProcessMask(shaft_mask.frame);
   else
     w->contour = contour_detector.Process(bgr, w->points, w->grey);
@@ -219,10 +224,13 @@ bool GeometryEdgeStage(const GeometryPipelineOptions& o, GeometryWork* w) {
   const double spacing_floor_px = min_width_px;  // 0 without the points' spacing
   if (min_width_px <= 0 && w->mask_width_px > 0) min_width_px = o.mask_width_floor * w->mask_width_px;
   // Runner-up pairs are only worth refining when the last stage can judge
-  // them: by the points' reprojection (needs the spacing) or by agreement
-  // with a learned mask (segmentation contour).
+  // them: by the points' reprojection (needs the spacing). (Judging them by
+  // their agreement with the learned mask, tried for the segmentation
+  // contour, made it six times worse: the mask is up to 1.3x the shaft's
+  // width on dark floors, so it picked a tissue edge ~10 px outside;
+  // models/README.md, "Segmentation contour".)
   EdgeSearchOptions edge_options = o.edges;
-  const bool pairs_judged = (o.choose_pair_by_points && w->spacing_mm > 0) || !w->shaft_mask.empty();
+  const bool pairs_judged = o.choose_pair_by_points && w->spacing_mm > 0;
   if (!pairs_judged) edge_options.max_alternatives = 0;
   const EdgeDetector edge_detector(edge_options);
   r.edges = edge_detector.Process(w->contour.edges, points, w->grey, min_width_px);
@@ -230,7 +238,9 @@ bool GeometryEdgeStage(const GeometryPipelineOptions& o, GeometryWork* w) {
     return e.ok ? EdgeDetector::MidlineOffsetPx(e.left, e.right, points) : 1e18;
   };
   const bool astray = o.second_chance_asymmetry_px > 0 && midline_offset(r.edges) > o.second_chance_asymmetry_px;
-  if ((!r.edges.ok || astray) && o.contour.variant == ContourVariant::kCannyChroma && !w->contour.brightness_added) {
+  const bool colour_edges =
+      o.contour.variant == ContourVariant::kCannyChroma || o.contour.variant == ContourVariant::kSegmentation;
+  if ((!r.edges.ok || astray) && colour_edges && !w->contour.brightness_added) {
     // No shaft-wide pair in the chroma edges, or one off the points' line:
     // try again with brightness edges added (the contour module's second
     // chance, see AddBrightnessEdges), and keep the better-centred pair.
@@ -272,32 +282,6 @@ bool GeometryEdgeStage(const GeometryPipelineOptions& o, GeometryWork* w) {
   return true;
 }
 
-namespace {
-// How well the strip between two edge lines matches the learned shaft mask:
-// F1 of the strip against the mask inside a slab three widths wide around it.
-// A pair on the stripe or on a shadow edge covers half the shaft, or shaft
-// and shadow; the true pair covers the mask and nothing else.
-double MaskAgreement(const ImageSegment& l, const ImageSegment& r, const cv::Mat& mask) {
-  const std::vector<cv::Point2d> quad = {l.tip_px, l.base_px, r.base_px, r.tip_px};
-  const std::vector<cv::Point2d> slab = {l.tip_px + (l.tip_px - r.tip_px), l.base_px + (l.base_px - r.base_px),
-                                         r.base_px + (r.base_px - l.base_px), r.tip_px + (r.tip_px - l.tip_px)};
-  std::vector<cv::Point> q, sl;
-  for (const auto& p : quad) q.emplace_back(cvRound(p.x), cvRound(p.y));
-  for (const auto& p : slab) sl.emplace_back(cvRound(p.x), cvRound(p.y));
-  const cv::Rect box = cv::boundingRect(sl) & cv::Rect(0, 0, mask.cols, mask.rows);
-  if (box.area() == 0) return 0;
-  cv::Mat qm = cv::Mat::zeros(box.size(), CV_8U), sm = cv::Mat::zeros(box.size(), CV_8U);
-  for (auto& p : q) p -= box.tl();
-  for (auto& p : sl) p -= box.tl();
-  cv::fillConvexPoly(qm, q, cv::Scalar(255));
-  cv::fillConvexPoly(sm, sl, cv::Scalar(255));
-  const cv::Mat m = mask(box) != 0;
-  const double inter = cv::countNonZero(qm & m), strip = cv::countNonZero(qm), in_slab = cv::countNonZero(sm & m);
-  if (strip <= 0 || in_slab <= 0) return 0;
-  const double precision = inter / strip, recall = inter / in_slab;
-  return precision + recall > 0 ? 2 * precision * recall / (precision + recall) : 0;
-}
-}  // namespace
 
 namespace {
 // Pixel offsets (projection − detection) of the points from the pose's
@@ -485,21 +469,7 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
   double residual = -1;
   const bool primary_ok = solve(r.edges.left, r.edges.right, &r.tip, &r.pose, &residual);
   if (primary_ok && spacing_mm > 0) r.point_residual_px = residual;
-  if (!w->shaft_mask.empty() && !r.edges.alternatives.empty()) {
-    // With a learned mask, the pair that agrees with it best.
-    double best = primary_ok ? MaskAgreement(r.edges.left, r.edges.right, w->shaft_mask) : -1;
-    for (const auto& alt : r.edges.alternatives) {
-      const double score = MaskAgreement(alt.first, alt.second, w->shaft_mask);
-      if (score <= best) continue;
-      TipDetectionResult tip;
-      PoseEstimate pose;
-      double res;
-      if (solve(alt.first, alt.second, &tip, &pose, &res)) {
-        best = score;
-        keep(alt, tip, pose, spacing_mm > 0 ? res : -1, false);
-      }
-    }
-  } else if (o.choose_pair_by_points && spacing_mm > 0 && !r.edges.alternatives.empty()) {
+  if (o.choose_pair_by_points && spacing_mm > 0 && !r.edges.alternatives.empty()) {
     double best = primary_ok ? residual : 1e18;
     for (const auto& alt : r.edges.alternatives) take_if_better(alt, false, &best);
   }
@@ -650,7 +620,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   if (eval.detector != "oracle") {
     DetectorOptions d = eval.detector_options;
     d.model = eval.detector;
-    d.compute_mask = pipe.contour.variant == ContourVariant::kSegmentation;  // the width bound reads mask_logits
+    d.compute_mask = false;  // the width bound and the segmentation contour read mask_logits
     detector = MakePixelDetector(d);
   } else if (pipe.contour.variant == ContourVariant::kSegmentation) {
     throw InputError("--contour segmentation needs a learned detector's mask (--detector model or PATH.onnx); "

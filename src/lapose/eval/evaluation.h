@@ -159,7 +159,6 @@ struct GeometryWork {
   double spacing_mm = 0.0;
   cv::Mat bgr;   // the frame (set by the contour stage; the edge refiner reads it)
   cv::Mat grey;
-  cv::Mat shaft_mask;  // the learned mask (kSegmentation), for choosing among edge pairs
   // The learned mask's median width across the points' line (px; 0: no mask).
   double mask_width_px = 0.0;
   const IncisionEstimator* incision = nullptr;  // the caller's, read by the tip/pose stage (may be null)

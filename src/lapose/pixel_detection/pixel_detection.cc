@@ -28,6 +28,20 @@ bool ShaftMaskLogits::On(int x, int y) const {
   return v > 0;
 }
 
+cv::Mat ShaftMaskLogits::FrameMask(cv::Size frame, const cv::Rect& roi_in) const {
+  cv::Mat out = cv::Mat::zeros(frame, CV_8U);
+  const cv::Rect roi = roi_in & cv::Rect(0, 0, frame.width, frame.height);
+  if (logits.empty() || roi.empty()) return out;
+  // Inverse map frame pixel (u, v) -> cell (u + 0.5)·c - 0.5, c = cells_per_px.
+  const double c = cells_per_px;
+  cv::Mat m = (cv::Mat_<double>(2, 3) << c, 0, (roi.x + 0.5) * c - 0.5, 0, c, (roi.y + 0.5) * c - 0.5);
+  cv::Mat up;
+  cv::warpAffine(logits, up, m, roi.size(), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP, cv::BORDER_REPLICATE);
+  cv::Mat dst = out(roi);
+  cv::compare(up, 0.0f, dst, cv::CMP_GT);  // 255 where p > 0.5, in one pass (no temporary mask)
+  return out;
+}
+
 int PixelDetection::NumPresent() const {
   int n = 0;
   for (const auto& p : points) n += p.present;
@@ -311,7 +325,7 @@ class HeatmapDetector final : public PixelDetector {
       cv::Mat(mask->size[2], mask->size[3], CV_32F, const_cast<float*>(mask->ptr<float>(0, 0)))(cv::Rect(0, 0, cw, ch))
           .copyTo(det.mask_logits.logits);
       det.mask_logits.cells_per_px = s / stride_;
-      if (o_.compute_mask) det.shaft_mask = UpsampleMask(det.mask_logits.logits, s, bgr.size());
+      if (o_.compute_mask) det.shaft_mask = UpsampleMask(det.mask_logits, s, bgr.size());
     }
     return det;
   }
@@ -320,29 +334,19 @@ class HeatmapDetector final : public PixelDetector {
   // Bilinear upsampling of the shaft logits, thresholded at 0 (p = 0.5),
   // only over the cells that might be shaft (logit > -2) plus a border.
   // `content`: the shaft logits over the frame's content (mask_logits).
-  cv::Mat UpsampleMask(const cv::Mat& content, double s, cv::Size frame) const {
-    cv::Mat out = cv::Mat::zeros(frame, CV_8U);
+  cv::Mat UpsampleMask(const ShaftMaskLogits& content, double s, cv::Size frame) const {
     std::vector<cv::Point> cells;
-    cv::findNonZero(content > -2.0f, cells);
-    if (cells.empty()) return out;
+    cv::findNonZero(content.logits > -2.0f, cells);
+    if (cells.empty()) return cv::Mat::zeros(frame, CV_8U);
     cv::Rect box = cv::boundingRect(cells);
     // Cell x covers frame pixels around ((x + 0.5)·stride)/s − 0.5.
     auto to_frame = [&](double cell) { return ((cell + 0.5) * stride_) / s - 0.5; };
     const double half = stride_ / s;
-    cv::Rect roi(cv::Point(static_cast<int>(std::floor(to_frame(box.x) - half)),
-                           static_cast<int>(std::floor(to_frame(box.y) - half))),
-                 cv::Point(static_cast<int>(std::ceil(to_frame(box.x + box.width - 1) + half)) + 1,
-                           static_cast<int>(std::ceil(to_frame(box.y + box.height - 1) + half)) + 1));
-    roi &= cv::Rect(0, 0, frame.width, frame.height);
-    if (roi.empty()) return out;
-    // Inverse map frame pixel (u, v) → cell ((u + 0.5)·s)/stride − 0.5.
-    const double a = s / stride_;
-    cv::Mat m = (cv::Mat_<double>(2, 3) << a, 0, (roi.x + 0.5) * a - 0.5, 0, a, (roi.y + 0.5) * a - 0.5);
-    cv::Mat up;
-    cv::warpAffine(content, up, m, roi.size(), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP, cv::BORDER_REPLICATE);
-    cv::Mat dst = out(roi);
-    cv::compare(up, 0.0f, dst, cv::CMP_GT);  // 255 where p > 0.5, in one pass (no temporary mask)
-    return out;
+    const cv::Rect roi(cv::Point(static_cast<int>(std::floor(to_frame(box.x) - half)),
+                                 static_cast<int>(std::floor(to_frame(box.y) - half))),
+                       cv::Point(static_cast<int>(std::ceil(to_frame(box.x + box.width - 1) + half)) + 1,
+                                 static_cast<int>(std::ceil(to_frame(box.y + box.height - 1) + half)) + 1));
+    return content.FrameMask(frame, roi);
   }
 
   DetectorOptions o_;

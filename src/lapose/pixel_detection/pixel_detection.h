@@ -47,6 +47,10 @@ struct ShaftMaskLogits {
   double cells_per_px = 0.0;  // cell = (px + 0.5) · cells_per_px − 0.5
   bool empty() const { return logits.empty(); }
   bool On(int x, int y) const;
+  // The mask as a frame-size CV_8U image (255 where the bilinear logit > 0,
+  // as On), computed only inside `roi` (0 elsewhere): what the segmentation
+  // contour reads, at the cost of the shaft's neighbourhood only.
+  cv::Mat FrameMask(cv::Size frame, const cv::Rect& roi) const;
 };
 
 // A shaft mask for the geometry: the frame-size mask when there is one,

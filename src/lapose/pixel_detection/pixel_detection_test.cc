@@ -196,6 +196,39 @@ TEST(OrientPointsByShading, PullsTheFirstReflectedPointPastTheBorderOntoIt) {
   EXPECT_FALSE(d.points[4].present);  // past it: dropped
 }
 
+// The segmentation contour reads the mask rasterized around the points:
+// it must be the per-pixel lookup the width bound uses, inside the box, and
+// nothing outside it.
+TEST(ShaftMaskLogits, FrameMaskIsThePixelLookupInsideItsBoxOnly) {
+  ShaftMaskLogits m;
+  m.logits = cv::Mat(24, 40, CV_32F);
+  for (int y = 0; y < m.logits.rows; ++y)
+    for (int x = 0; x < m.logits.cols; ++x)  // a diagonal band of "shaft", logit 0 on its borders
+      m.logits.at<float>(y, x) = static_cast<float>(6.0 - std::abs(x - 1.5 * y));
+  m.cells_per_px = 1.0 / 6;  // a 240x144 frame
+  const cv::Size frame(240, 144);
+  const cv::Rect box(30, 20, 150, 100);
+  const cv::Mat mask = m.FrameMask(frame, box);
+  ASSERT_EQ(mask.size(), frame);
+  ASSERT_EQ(mask.type(), CV_8U);
+  int on = 0, disagree = 0, outside = 0;
+  for (int y = 0; y < frame.height; ++y)
+    for (int x = 0; x < frame.width; ++x) {
+      const bool v = mask.at<uint8_t>(y, x) != 0;
+      if (!box.contains({x, y})) {
+        outside += v;
+        continue;
+      }
+      on += v;
+      disagree += v != m.On(x, y);
+    }
+  EXPECT_EQ(outside, 0);
+  EXPECT_GT(on, 2000);
+  // Up to the warp's 1/32-cell interpolation grid at the band's borders.
+  EXPECT_LT(disagree, on / 100);
+  EXPECT_EQ(cv::countNonZero(m.FrameMask(frame, cv::Rect(300, 0, 10, 10))), 0);  // a box off the frame
+}
+
 TEST(DetectorOptions, RefusesBadValues) {
   DetectorOptions o;
   o.format = "tflite";

@@ -64,8 +64,12 @@ TEST(ShippedModel, FindsTheShaftPointsOnFreshFrames) {
   auto unrefined = MakePixelDetector(unrefined_options);
   int with_tool = 0, detected = 0, several = 0;
   long mask_px = 0, mask_disagree = 0;
-  std::vector<double> err, err_unrefined, perp, pipeline_err, pipeline_all_err, detector_all_err;
+  std::vector<double> err, err_unrefined, perp, pipeline_err, pipeline_all_err, detector_all_err, segmentation_err;
   const GeometryPipelineOptions geometry;  // the defaults, as the tracker runs them
+  // The segmentation variant of the contour: the network's mask gates the
+  // image's colour edges (the paper's FasterSAM variant, with our mask).
+  GeometryPipelineOptions segmentation = geometry;
+  segmentation.contour.variant = ContourVariant::kSegmentation;
   for (const auto& row : ds.rows()) {
     const cv::Mat bgr = cv::imread((dir / row.image).string());
     const PixelDetection d = det->Detect(bgr);
@@ -101,6 +105,12 @@ TEST(ShippedModel, FindsTheShaftPointsOnFreshFrames) {
       std::vector<int> idx;
       d.PresentPoints(&pts, &idx);
       const GeometryResult r = RunGeometry(bgr, pts, ds.cameras()[row.camera], geometry, idx, 0.0, d.shaft_mask);
+      const GeometryResult rs = RunGeometry(bgr, pts, ds.cameras()[row.camera], segmentation, idx, 0.0,
+                                            ShaftMaskView(d.shaft_mask, d.mask_logits));
+      if (rs.ok) {
+        const cv::Point2d q = ds.cameras()[row.camera].Project(rs.pose.tip_in_cam_mm);
+        segmentation_err.push_back(std::hypot(q.x - row.points[0].u_px, q.y - row.points[0].v_px));
+      }
       if (r.ok) {
         const cv::Point2d q = ds.cameras()[row.camera].Project(r.pose.tip_in_cam_mm);
         pipeline_err.push_back(std::hypot(q.x - row.points[0].u_px, q.y - row.points[0].v_px));
@@ -141,6 +151,16 @@ TEST(ShippedModel, FindsTheShaftPointsOnFreshFrames) {
   RecordProperty("tip_median_px_detector", std::to_string(err[err.size() / 2]));
   RecordProperty("tip_median_px_pipeline", std::to_string(pipeline_err[pipeline_err.size() / 2]));
   EXPECT_LE(pipeline_err[pipeline_err.size() / 2], 3.0);
+  // The segmentation contour: a pose as often and as close as the default's
+  // (measured: 24 of 24, 0.65 px median against the default's 0.62; before
+  // it used the colour edges and lost the mask's judging of pairs: 2.33 px
+  // here, and a pose on 77.5 % of the unseen-scope set).
+  RecordProperty("segmentation_poses", std::to_string(segmentation_err.size()));
+  ASSERT_GE(segmentation_err.size(), pipeline_err.size() * 9 / 10);
+  std::nth_element(segmentation_err.begin(), segmentation_err.begin() + segmentation_err.size() / 2,
+                   segmentation_err.end());
+  RecordProperty("tip_median_px_segmentation", std::to_string(segmentation_err[segmentation_err.size() / 2]));
+  EXPECT_LE(segmentation_err[segmentation_err.size() / 2], 1.5);  // 2.33 px before
   // All five points, recorded (the floor on them is held through the
   // tracker, TheTrackerPlacesAllFivePointsOnFreshFrames): the detector's own
   // (measured 40.6 px median) and one frame's pose without the incision

@@ -303,7 +303,9 @@ Tracker::Tracker(const TrackerOptions& options, const CameraModel& camera, std::
   impl_->camera = impl_->work.camera();
   if (!detector) {
     DetectorOptions d = options.detector;
-    d.compute_mask = options.geometry.contour.variant == ContourVariant::kSegmentation;  // the width bound reads mask_logits
+    // No frame-size mask: the width bound and the segmentation contour read
+    // mask_logits (the contour rasterizes them around the points only).
+    d.compute_mask = false;
     detector = MakePixelDetector(d);
   }
   impl_->detector = std::move(detector);
