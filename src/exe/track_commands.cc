@@ -47,6 +47,9 @@ class OutputSink {
     if (!o.csv.empty()) csv_ = std::make_unique<TrackWriter>(o.csv, "csv");
     if (!o.jsonl.empty()) jsonl_ = std::make_unique<TrackWriter>(o.jsonl, "jsonl");
     overlay_path_ = o.overlay;
+    // Opened now, at the calibration's size (the tracker takes no other), so
+    // that the encoder's start-up is not spent inside the first frames.
+    if (!overlay_path_.empty()) OpenOverlay(cv::Size(camera.width(), camera.height()));
     if (o.igtl_port >= 0) {
       IgtlServerOptions io;
       io.port = o.igtl_port;
@@ -73,11 +76,7 @@ class OutputSink {
     cv::Mat img = bgr.clone();
     DrawTrackOverlay(img, r, camera_, rate, radius_);
     if (!overlay_path_.empty()) {
-      if (!video_.isOpened()) {
-        video_.open(overlay_path_, cv::VideoWriter::fourcc('m', 'p', '4', 'v'), fps_, img.size());
-        if (!video_.isOpened()) throw InputError("cannot write the overlay video '" + overlay_path_ + "'");
-        size_ = img.size();
-      }
+      if (!video_.isOpened()) OpenOverlay(img.size());
       if (img.size() != size_) cv::resize(img, img, size_);  // the input changed its frame size
       video_.write(img);
     }
@@ -93,6 +92,12 @@ class OutputSink {
   }
 
  private:
+  void OpenOverlay(cv::Size size) {
+    video_.open(overlay_path_, cv::VideoWriter::fourcc('m', 'p', '4', 'v'), fps_, size);
+    if (!video_.isOpened())
+      throw InputError("cannot write the overlay video '" + overlay_path_ + "' (is its folder there and writable?)");
+    size_ = size;
+  }
   CameraModel camera_;
   double fps_, radius_;
   bool show_;

@@ -40,6 +40,26 @@ void ContourOptions::Check() const {
 
 ContourDetector::ContourDetector(const ContourOptions& options) : o_(options) { o_.Check(); }
 
+void ContourDetector::WarmUp() {
+  static const bool ready = [] {
+    // The colour variant with its brightness edges on a small grey frame:
+    // every OpenCV call the default contour makes, once.
+    // A shaft-sized box, so that OpenCV's parallel paths (and its thread
+    // pool) start here too (~10 ms once).
+    cv::Mat frame(720, 1280, CV_8UC3, cv::Scalar::all(90));
+    cv::line(frame, {200, 600}, {1000, 100}, cv::Scalar(30, 30, 200), 60);
+    ContourOptions o;
+    o.variant = ContourVariant::kCannyChroma;
+    const ContourDetector d(o);
+    ContourResult c = d.Process(frame, {{300, 540}, {800, 220}});
+    cv::Mat grey;
+    cv::cvtColor(frame, grey, cv::COLOR_BGR2GRAY);
+    d.AddBrightnessEdges(grey, &c);
+    return true;
+  }();
+  (void)ready;
+}
+
 ContourResult ContourDetector::ProcessMask(const cv::Mat& shaft_mask) const {
   if (shaft_mask.empty() || shaft_mask.type() != CV_8U) throw std::invalid_argument("ProcessMask: expected a CV_8U mask");
   return Outline(shaft_mask, cv::Rect(0, 0, shaft_mask.cols, shaft_mask.rows));

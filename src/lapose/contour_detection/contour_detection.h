@@ -99,6 +99,11 @@ struct ContourResult {
 class ContourDetector {
  public:
   explicit ContourDetector(const ContourOptions& options);
+  // OpenCV builds its Lab tables on the first BGR -> Lab conversion (~170 ms
+  // here, once per process). The tracker calls this before its first frame,
+  // where that time would hold up the pipeline (a live run dropped the frames
+  // that arrived meanwhile). Cheap after the first call; thread-safe.
+  static void WarmUp();
   // `points`: the present shaft points (px); kCannyFast needs at least one.
   // `grey` (optional): the frame already in grey levels, so the fast variant
   // does not convert it again.

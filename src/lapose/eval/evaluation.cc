@@ -627,6 +627,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
                      "with the oracle use --contour mask");
   }
   const std::unique_ptr<EdgeRefiner> edge_refiner = MakeEdgeRefiner(pipe.edge_refiner);
+  ContourDetector::WarmUp();  // so that the first frame's contour time is its own
   // Table 2 (pixel error per point) and Table 3 (detection rate per
   // background x path) of the paper, and false positives on tool-free frames.
   std::vector<double> point_err[5];

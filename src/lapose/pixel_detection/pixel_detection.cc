@@ -181,6 +181,15 @@ class HeatmapDetector final : public PixelDetector {
                                                       : 0.3;
     net_ = LoadNet(path);
     canvas_ = cv::Mat::zeros(in_h_, in_w_, CV_8UC3);
+    // OpenCV DNN allocates its buffers on the first forward passes (the
+    // first frame took ~100 ms in module 1, and a live run dropped the
+    // frames that arrived meanwhile): pay that here, at load.
+    cv::dnn::blobFromImage(canvas_, blob_, 1.0 / 255.0, cv::Size(), cv::Scalar(), false, false);
+    for (int i = 0; i < 2; ++i) {
+      net_.setInput(blob_);
+      std::vector<cv::Mat> outs;
+      net_.forward(outs, net_.getUnconnectedOutLayersNames());
+    }
   }
 
   double point_spacing_mm() const override { return spacing_mm_; }
@@ -438,6 +447,14 @@ class RefinedDetector final : public PixelDetector {
     if (crop_ < 8 || !(reference_width_ > 0) || !(max_shift_ > 0))
       throw InputError("refiner '" + path + "': implausible crop_size/reference_width/max_shift_px metadata");
     net_ = LoadNet(path);
+    // The first forward passes allocate (see HeatmapDetector): at load, with
+    // the batch of views every frame uses.
+    views_.assign(views_n_, cv::Mat::zeros(crop_, crop_, CV_8UC3));
+    cv::dnn::blobFromImages(views_, blob_, 1.0 / 255.0, cv::Size(), cv::Scalar(), false, false);
+    for (int i = 0; i < 2; ++i) {
+      net_.setInput(blob_);
+      net_.forward();
+    }
   }
   double point_spacing_mm() const override { return base_->point_spacing_mm(); }
   std::string Describe() const override {

@@ -310,6 +310,7 @@ Tracker::Tracker(const TrackerOptions& options, const CameraModel& camera, std::
   }
   impl_->detector = std::move(detector);
   impl_->edge_refiner = MakeEdgeRefiner(options.geometry.edge_refiner);
+  ContourDetector::WarmUp();  // before the first frame, not inside it
   impl_->predicted_edge_refiner = MakeEdgeRefiner(options.geometry.edge_refiner);
 }
 
