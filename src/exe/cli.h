@@ -50,6 +50,23 @@ inline void AddDetectorInputFlag(CLI::App& app, DetectorOptions* d) {
       ->expected(2);
 }
 
+// --detector-format and what a YOLO-style model cannot say about itself (it
+// carries no lapose metadata): its input size and the points' spacing.
+inline void AddDetectorFormatFlags(CLI::App& app, DetectorOptions* d) {
+  app.add_option("--detector-format", d->format, "auto, heatmap (lapose) or yolo")->capture_default_str();
+  app.add_option_function<std::vector<int>>(
+         "--yolo-input",
+         [d](const std::vector<int>& v) {
+           d->yolo_input_width = v[0];
+           d->yolo_input_height = v[1];
+         },
+         "a YOLO-style model's input W H (px, multiples of 32; default 640 640), as it was trained")
+      ->expected(2);
+  app.add_option("--yolo-point-spacing-mm", d->yolo_point_spacing_mm,
+                 "a YOLO-style model's spacing of points 1-5 along the shaft (mm), as its labels were made")
+      ->capture_default_str();
+}
+
 // --refiner and --refiner-views (DetectorOptions).
 inline void AddRefinerFlags(CLI::App& app, DetectorOptions* d) {
   app.add_option("--refiner", d->refiner, "point-1 refiner: model (the shipped models/lapose-refiner.onnx), none, or PATH.onnx")

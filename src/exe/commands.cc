@@ -174,7 +174,7 @@ int RunEval(int argc, char** argv) {
                  "where the five points come from: oracle (ground truth + noise), model (the shipped "
                  "models/lapose-detector.onnx) or PATH.onnx")
       ->capture_default_str();
-  app.add_option("--detector-format", e.detector_options.format, "auto, heatmap (lapose) or yolo")->capture_default_str();
+  AddDetectorFormatFlags(app, &e.detector_options);
   AddRefinerFlags(app, &e.detector_options);
   AddDetectorInputFlag(app, &e.detector_options);
   AddOrientFlag(app, &e.detector_options);
@@ -341,7 +341,7 @@ int RunDetect(int argc, char** argv) {
   app.add_option("--input", input, "a lapose dataset folder or a folder of .png/.jpg frames")->required();
   app.add_option("--out", out, "output CSV file")->required();
   app.add_option("--detector", d.model, "model: 'model' (the shipped one) or PATH.onnx")->capture_default_str();
-  app.add_option("--detector-format", d.format, "auto, heatmap (lapose) or yolo")->capture_default_str();
+  AddDetectorFormatFlags(app, &d);
   AddRefinerFlags(app, &d);
   AddDetectorInputFlag(app, &d);
   AddOrientFlag(app, &d);

@@ -136,7 +136,7 @@ void AddModuleFlags(CLI::App& app, TrackerOptions* o, std::string* contour) {
                  "(640x360 frames: 27 mm -> 1.3 mm depth error); 0: never")
       ->capture_default_str();
   app.add_option("--detector", o->detector.model, "model: 'model' (the shipped one) or PATH.onnx")->capture_default_str();
-  app.add_option("--detector-format", o->detector.format, "auto, heatmap (lapose) or yolo")->capture_default_str();
+  AddDetectorFormatFlags(app, &o->detector);
   AddRefinerFlags(app, &o->detector);
   AddEdgeRefinerFlags(app, &o->geometry.edge_refiner);
   AddTipFlags(app, &o->geometry.tip);

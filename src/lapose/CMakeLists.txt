@@ -82,6 +82,11 @@ if(LAPOSE_BUILD_TESTS)
   add_test(NAME InvivoScorerOnKnownFrames
            COMMAND bash ${PROJECT_SOURCE_DIR}/train/eval_invivo_test.sh $<TARGET_FILE:lapose>)
   set_tests_properties(InvivoScorerOnKnownFrames PROPERTIES TIMEOUT 300 ENVIRONMENT "OPENCV_LOG_LEVEL=ERROR")
+  # The YOLO-style detector contract (docs/detector.md): stand-in models of
+  # both output layouts exported by PyTorch, decoded through lapose detect.
+  add_test(NAME YoloDetectorContract
+           COMMAND bash ${PROJECT_SOURCE_DIR}/train/yolo_contract_test.sh $<TARGET_FILE:lapose>)
+  set_tests_properties(YoloDetectorContract PROPERTIES TIMEOUT 300 ENVIRONMENT "OPENCV_LOG_LEVEL=ERROR")
 endif()
 
 if(LAPOSE_BUILD_TESTS)

@@ -622,6 +622,9 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     d.model = eval.detector;
     d.compute_mask = false;  // the width bound and the segmentation contour read mask_logits
     detector = MakePixelDetector(d);
+    if (pipe.contour.variant == ContourVariant::kSegmentation && !detector->has_shaft_mask())
+      throw InputError("--contour segmentation needs a detector with a shaft mask (a lapose heatmap model); " +
+                       detector->Describe() + " has none: use --contour canny_chroma");
   } else if (pipe.contour.variant == ContourVariant::kSegmentation) {
     throw InputError("--contour segmentation needs a learned detector's mask (--detector model or PATH.onnx); "
                      "with the oracle use --contour mask");

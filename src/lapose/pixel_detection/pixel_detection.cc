@@ -189,8 +189,10 @@ class HeatmapDetector final : public PixelDetector {
       net_.setInput(blob_);
       std::vector<cv::Mat> outs;
       net_.forward(outs, net_.getUnconnectedOutLayersNames());
+      has_mask_ = std::any_of(outs.begin(), outs.end(), [](const cv::Mat& m) { return m.dims == 4 && m.size[1] == 2; });
     }
   }
+  bool has_shaft_mask() const override { return has_mask_; }
 
   double point_spacing_mm() const override { return spacing_mm_; }
   std::string Describe() const override {
@@ -362,6 +364,7 @@ class HeatmapDetector final : public PixelDetector {
   std::string path_;
   int in_w_ = 0, in_h_ = 0, stride_ = 2, radius_ = 2;
   double spacing_mm_ = 10.0, threshold_ = 0.3;
+  bool has_mask_ = false;
   cv::dnn::Net net_;
   cv::Mat canvas_, half_, blob_;
 };
@@ -457,6 +460,7 @@ class RefinedDetector final : public PixelDetector {
     }
   }
   double point_spacing_mm() const override { return base_->point_spacing_mm(); }
+  bool has_shaft_mask() const override { return base_->has_shaft_mask(); }
   std::string Describe() const override {
     return base_->Describe() + ", point 1 refined by " + path_ + " (" + std::to_string(crop_) + " px crop, " +
            std::to_string(views_n_) + (views_n_ == 1 ? " view)" : " views)");
@@ -516,6 +520,7 @@ class OrientedDetector final : public PixelDetector {
   OrientedDetector(std::unique_ptr<PixelDetector> base, double min_contrast)
       : base_(std::move(base)), min_contrast_(min_contrast) {}
   double point_spacing_mm() const override { return base_->point_spacing_mm(); }
+  bool has_shaft_mask() const override { return base_->has_shaft_mask(); }
   std::string Describe() const override {
     return base_->Describe() + cv::format(", points oriented by the dark shaft (%.0f grey levels)", min_contrast_);
   }

@@ -164,6 +164,9 @@ class PixelDetector {
   // Axial spacing of the five points (mm) that the model was trained with.
   virtual double point_spacing_mm() const = 0;
   virtual std::string Describe() const = 0;
+  // Whether Detect fills mask_logits (the lapose heatmap models' shaft
+  // mask), which the segmentation contour needs.
+  virtual bool has_shaft_mask() const { return false; }
 };
 
 // Loads a model; throws InputError naming the file and what is wrong.

@@ -117,7 +117,10 @@ Json TrackerOptions::ToJson() const {
                         {"tip_runner_up_margin_logit", detector.tip_runner_up_margin_logit},
                         {"min_instrument_separation_px", detector.min_instrument_separation_px},
                         {"min_instrument_offset_px", detector.min_instrument_offset_px},
-                        {"orient_min_contrast", detector.orient_min_contrast}}},
+                        {"orient_min_contrast", detector.orient_min_contrast},
+                        {"yolo_input_width", detector.yolo_input_width},
+                        {"yolo_input_height", detector.yolo_input_height},
+                        {"yolo_point_spacing_mm", detector.yolo_point_spacing_mm}}},
           {"contour", ContourVariantName(geometry.contour.variant)},
           {"edges", {{"theta_rotate_deg", geometry.edges.theta_rotate_deg},
                      {"theta_rotate_step_deg", geometry.edges.theta_rotate_step_deg},
@@ -190,6 +193,9 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
     g.Get("min_instrument_separation_px", &detector.min_instrument_separation_px);
     g.Get("min_instrument_offset_px", &detector.min_instrument_offset_px);
     g.Get("orient_min_contrast", &detector.orient_min_contrast);
+    g.Get("yolo_input_width", &detector.yolo_input_width);
+    g.Get("yolo_input_height", &detector.yolo_input_height);
+    g.Get("yolo_point_spacing_mm", &detector.yolo_point_spacing_mm);
     g.Finish();
   });
   std::string contour = ContourVariantName(geometry.contour.variant);
@@ -308,6 +314,9 @@ Tracker::Tracker(const TrackerOptions& options, const CameraModel& camera, std::
     d.compute_mask = false;
     detector = MakePixelDetector(d);
   }
+  if (options.geometry.contour.variant == ContourVariant::kSegmentation && !detector->has_shaft_mask())
+    throw InputError("--contour segmentation needs a detector with a shaft mask (a lapose heatmap model); " +
+                     detector->Describe() + " has none: use --contour canny_chroma");
   impl_->detector = std::move(detector);
   impl_->edge_refiner = MakeEdgeRefiner(options.geometry.edge_refiner);
   ContourDetector::WarmUp();  // before the first frame, not inside it

@@ -405,6 +405,22 @@ TEST(Tracker, SinkErrorsStopTheRunAndReachTheCaller) {
                std::runtime_error);
 }
 
+// The segmentation contour reads the detector's shaft mask: a detector
+// without one (a YOLO model; this lookup) is refused before any frame,
+// and the shipped model has one.
+TEST(Tracker, RefusesTheSegmentationContourWithoutAShaftMask) {
+  const Scene& sc = TestScene();
+  TrackerOptions o = TestOptions("offline");
+  o.geometry.contour.variant = ContourVariant::kSegmentation;
+  try {
+    Tracker t(o, sc.camera, std::make_unique<LookupDetector>());
+    ADD_FAILURE() << "accepted a detector without a shaft mask";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("use --contour canny_chroma"), std::string::npos) << e.what();
+  }
+  EXPECT_TRUE(MakePixelDetector(DetectorOptions())->has_shaft_mask());
+}
+
 TEST(FrameSource, RefusesWhatItCannotOpenAndSurvivesATruncatedVideo) {
   const fs::path dir = fs::temp_directory_path() / "lapose_source_test";
   fs::remove_all(dir);
