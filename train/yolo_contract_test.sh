@@ -50,19 +50,20 @@ v8[4:, :] = (v5[:, 4:5] * v5[:, 5:]).T   # the same scores, without objectness
 
 
 class Fixed(nn.Module):
-    """Outputs `boxes` whatever the frame (the input still flows through,
-    so the graph has the contract's input)."""
+    """Outputs `boxes` whatever the frame. The input still flows through, as
+    128-px cells (5 x 3 of them at 640 x 384), so the graph has the
+    contract's input and, like a real export, runs at that size only."""
 
     def __init__(self, boxes):
         super().__init__()
         self.shape = boxes.shape
-        self.fc = nn.Linear(3, boxes.size)
+        self.fc = nn.Linear(3 * 5 * 3, boxes.size)
         nn.init.zeros_(self.fc.weight)
         with torch.no_grad():
             self.fc.bias.copy_(torch.from_numpy(boxes.reshape(-1)))
 
     def forward(self, x):
-        y = F.adaptive_avg_pool2d(x, 1).flatten(1)
+        y = F.avg_pool2d(x, 128).flatten(1)
         return self.fc(y).reshape(1, *self.shape)
 
 
@@ -106,6 +107,12 @@ if "$lapose" detect --input "$work/frames" --out "$work/bad.csv" --detector "$wo
   echo "a YOLO input that is not a multiple of 32 was accepted"; exit 1
 fi
 grep -q "multiples of 32" "$work/err.txt" || { cat "$work/err.txt"; exit 1; }
+# A model run at another size than it was exported for: named at load.
+if "$lapose" detect --input "$work/frames" --out "$work/bad.csv" --detector "$work/v5.onnx" --detector-format yolo \
+    --yolo-input 320 320 2> "$work/err3.txt"; then
+  echo "a YOLO model run at the wrong input size was accepted"; exit 1
+fi
+grep -q "give the size it was exported for" "$work/err3.txt" || { cat "$work/err3.txt"; exit 1; }
 # The segmentation contour needs a shaft mask, which a YOLO model has not:
 # refused before any frame, with what to do instead.
 if "$lapose" track --input "$work/frames" --detector "$work/v5.onnx" --detector-format yolo --yolo-input 640 384 \

@@ -378,6 +378,18 @@ class YoloDetector final : public PixelDetector {
   YoloDetector(const DetectorOptions& o, const std::string& path) : o_(o), path_(path) {
     threshold_ = o.confidence_threshold > 0 ? o.confidence_threshold : 0.25;
     net_ = LoadNet(path);
+    // The first forward passes allocate (see HeatmapDetector): at load.
+    // A model exported for another input size fails here, named.
+    const cv::Mat blank(o.yolo_input_height, o.yolo_input_width, CV_8UC3, cv::Scalar::all(114));
+    try {
+      for (int i = 0; i < 2; ++i) {
+        net_.setInput(cv::dnn::blobFromImage(blank, 1.0 / 255.0, cv::Size(), cv::Scalar(), true, false));
+        net_.forward();
+      }
+    } catch (const cv::Exception& e) {
+      throw InputError("YOLO model '" + path + "' does not run at --yolo-input " + std::to_string(o.yolo_input_width) +
+                       " " + std::to_string(o.yolo_input_height) + " (give the size it was exported for): " + e.what());
+    }
   }
   double point_spacing_mm() const override { return o_.yolo_point_spacing_mm; }
   std::string Describe() const override {
