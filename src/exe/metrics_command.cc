@@ -59,15 +59,13 @@ int RunMetrics(int argc, char** argv) {
   if (!ground_truth.empty()) sessions[0].ground_truth = LoadGroundTruthTrajectory(ground_truth);
   int usable = 0;
   for (auto& s : sessions) {
-    s.metrics["instruments"] = Json::array();
-    for (const auto& t : s.instruments) {
-      Json m = ComputeMetrics(t, o);
-      usable += !m.contains("error");
+    usable += ComputeSessionMetrics(&s, o);
+    for (size_t i = 0; i < s.instruments.size(); ++i) {
+      const Json& m = s.metrics["instruments"][i];
       if (m.contains("error"))
-        std::fprintf(stderr, "metrics: %s / %s: %s\n", s.label.c_str(), t.name.c_str(), m["error"].get<std::string>().c_str());
-      s.metrics["instruments"].push_back(m);
+        std::fprintf(stderr, "metrics: %s / %s: %s\n", s.label.c_str(), s.instruments[i].name.c_str(),
+                     m["error"].get<std::string>().c_str());
     }
-    if (s.instruments.size() == 2) s.metrics["bimanual"] = ComputeBimanualMetrics(s.instruments[0], s.instruments[1], o);
   }
   fs::create_directories(out);
   WriteFileAtomically((fs::path(out) / "metrics.json").string(), SessionsToJson(sessions, o).dump(2) + "\n");

@@ -18,6 +18,7 @@
 #include "exe/commands.h"
 #include "lapose/dataset/dataset.h"
 #include "lapose/eval/plots.h"
+#include "lapose/metrics/metrics.h"
 #include "lapose/synth/generator.h"
 #include "lapose/tracker/frame_source.h"
 #include "lapose/util/progress.h"
@@ -417,7 +418,40 @@ int RunDemo(int argc, char** argv) {
   std::printf("  axis error (deg)   %.2f mean, %.2f median\n", Mean(eo), Median(eo));
   std::printf("  speed              %.1f fps, latency p50 %.1f ms / p95 %.1f ms, %lld frames dropped (live mode)\n",
               s.fps, s.latency_p50_ms, s.latency_p95_ms, static_cast<long long>(s.frames_dropped));
-  std::printf("outputs in %s: overlay.mp4, poses.csv, summary.json, dataset/ (frames + ground truth)\n", out.c_str());
+  // 3. The skills report users come for: the tracked run's motion metrics,
+  // beside those of its ground truth (lapose metrics poses.csv --ground-truth).
+  std::fprintf(stderr, "demo: 3/3 skill metrics of the tracked run beside its ground truth\n");
+  MetricsOptions mo;
+  mo.Check();
+  std::vector<Session> sessions(1);
+  sessions[0].label = "demo";
+  sessions[0].instruments = LoadPoseFile(outs.csv);
+  sessions[0].ground_truth = LoadGroundTruthTrajectory(data.string());
+  const int with_metrics = ComputeSessionMetrics(&sessions[0], mo);
+  const fs::path report = fs::path(out) / "report";
+  fs::create_directories(report);
+  WriteFileAtomically((report / "metrics.json").string(), SessionsToJson(sessions, mo).dump(2) + "\n");
+  WriteFileAtomically((report / "metrics.csv").string(), SessionsToCsv(sessions));
+  WriteFileAtomically((report / "report.html").string(), RenderReport(sessions, mo));
+  const Json truth = ComputeMetrics(sessions[0].ground_truth, mo);
+  for (const auto& m : sessions[0].metrics["instruments"]) {
+    if (m.contains("error") || truth.contains("error")) {
+      std::printf("  skill metrics      none: %s\n",
+                  (m.contains("error") ? m : truth)["error"].get<std::string>().c_str());
+      continue;
+    }
+    auto pair = [&](const char* key) { return std::make_pair(m[key].get<double>(), truth[key].get<double>()); };
+    const auto [path, path_true] = pair("path_length_mm");
+    const auto [speed, speed_true] = pair("mean_speed_mm_s");
+    const auto [economy, economy_true] = pair("economy_of_motion");
+    std::printf("  skill metrics      path %.0f mm (truth %.0f), mean speed %.1f mm/s (%.1f), economy of motion %.2f "
+                "(%.2f): report/report.html\n",
+                path, path_true, speed, speed_true, economy, economy_true);
+  }
+  if (!with_metrics) std::fprintf(stderr, "demo: the tracked run had too little motion for skill metrics\n");
+  std::printf("outputs in %s: overlay.mp4, poses.csv, summary.json, report/ (report.html, metrics.json, metrics.csv), "
+              "dataset/ (frames + ground truth)\n",
+              out.c_str());
   std::printf("next: lapose track --input YOUR_VIDEO.mp4 --camera YOUR_SCOPE.yaml --csv poses.csv --overlay out.mp4\n"
               "      (a recording: add --two-pass --smooth-depth-s 0.1 for the whole run's incision and smoothed depth)\n");
   return CancelFlag() ? 130 : 0;

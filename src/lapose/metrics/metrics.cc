@@ -398,6 +398,19 @@ Json ComputeMetrics(const Trajectory& t, const MetricsOptions& o) {
   return m;
 }
 
+int ComputeSessionMetrics(Session* session, const MetricsOptions& o) {
+  int usable = 0;
+  session->metrics["instruments"] = Json::array();
+  for (const auto& t : session->instruments) {
+    Json m = ComputeMetrics(t, o);
+    usable += !m.contains("error");
+    session->metrics["instruments"].push_back(std::move(m));
+  }
+  if (session->instruments.size() == 2)
+    session->metrics["bimanual"] = ComputeBimanualMetrics(session->instruments[0], session->instruments[1], o);
+  return usable;
+}
+
 Json ComputeBimanualMetrics(const Trajectory& a, const Trajectory& b, const MetricsOptions& o) {
   // Both speed profiles on one time base: a's resampled segments, b's speed
   // interpolated at those times where b is tracked too.

@@ -77,6 +77,11 @@ struct Session {
   Trajectory ground_truth;  // empty when none
 };
 
+// Fills session->metrics: each instrument's ComputeMetrics (an "error" key
+// where its trajectory has too little motion) and, with two instruments,
+// "bimanual". Returns how many instruments have metrics.
+int ComputeSessionMetrics(Session* session, const MetricsOptions& o);
+
 // metrics.json / metrics.csv content and the self-contained HTML report.
 Json SessionsToJson(const std::vector<Session>& sessions, const MetricsOptions& o);
 std::string SessionsToCsv(const std::vector<Session>& sessions);
