@@ -42,10 +42,9 @@ ContourDetector::ContourDetector(const ContourOptions& options) : o_(options) { 
 
 void ContourDetector::WarmUp() {
   static const bool ready = [] {
-    // The colour variant with its brightness edges on a small grey frame:
-    // every OpenCV call the default contour makes, once.
-    // A shaft-sized box, so that OpenCV's parallel paths (and its thread
-    // pool) start here too (~10 ms once).
+    // The colour variant and its brightness edges on a synthetic grey frame:
+    // every OpenCV call the default contour makes, once, over a shaft-sized
+    // box, so that the size-dependent paths start here too (~10 ms, once).
     cv::Mat frame(720, 1280, CV_8UC3, cv::Scalar::all(90));
     cv::line(frame, {200, 600}, {1000, 100}, cv::Scalar(30, 30, 200), 60);
     ContourOptions o;
