@@ -90,6 +90,8 @@ class OneEuro {
 void TrackerOptions::Check() const {
   if (mode != "live" && mode != "offline") throw InputError("--mode '" + mode + "': use live or offline");
   if (queue_capacity < 1 || queue_capacity > 64) throw InputError("--queue-capacity must be in 1..64");
+  if (output_queue_capacity < 1 || output_queue_capacity > 256)
+    throw InputError("output_queue_capacity must be in 1..256 (frames; each holds one input frame in memory)");
   if (!(pace_fps >= 0)) throw InputError("--pace-fps must be >= 0");
   if (hold_last_good_frames < 0) throw InputError("--hold-frames must be >= 0");
   if (predict_from_last_pose_frames < 0) throw InputError("--predict-frames must be >= 0");
@@ -103,6 +105,7 @@ void TrackerOptions::Check() const {
 Json TrackerOptions::ToJson() const {
   return {{"mode", mode},
           {"queue_capacity", queue_capacity},
+          {"output_queue_capacity", output_queue_capacity},
           {"pace_fps", pace_fps},
           {"hold_last_good_frames", hold_last_good_frames},
           {"predict_from_last_pose_frames", predict_from_last_pose_frames},
@@ -166,6 +169,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
   JsonFields f(j, where);
   f.Get("mode", &mode);
   f.Get("queue_capacity", &queue_capacity);
+  f.Get("output_queue_capacity", &output_queue_capacity);
   f.Get("pace_fps", &pace_fps);
   f.Get("hold_last_good_frames", &hold_last_good_frames);
   f.Get("predict_from_last_pose_frames", &predict_from_last_pose_frames);
@@ -342,6 +346,10 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
   const auto policy = live ? Queue::Policy::kKeepNewest : Queue::Policy::kBlock;
   Queue q_detect(o.queue_capacity, policy), q_contour(o.queue_capacity, policy), q_edges(o.queue_capacity, policy),
       q_pose(o.queue_capacity, policy);
+  // To the outputs' thread, in order; it blocks (never drops: a record lost
+  // here would be a gap in the files).
+  using Output = std::pair<TrackRecord, cv::Mat>;
+  BoundedQueue<Output> q_out(o.output_queue_capacity, BoundedQueue<Output>::Policy::kBlock);
   const Clock::time_point t0 = Clock::now();
   auto now_us = [&] { return std::chrono::duration_cast<std::chrono::microseconds>(Clock::now() - t0).count(); };
   std::mutex err_mu;
@@ -354,6 +362,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
     }
     stop = true;
     for (Queue* q : {&q_detect, &q_contour, &q_edges, &q_pose}) q->Close();
+    q_out.Close();
   };
   int64_t frames_read = 0;
   const double spacing = o.geometry.use_point_spacing ? impl_->detector->point_spacing_mm() : 0.0;
@@ -609,11 +618,16 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
     if (r.contour_ms > 0) t_con.push_back(r.contour_ms);
     if (r.edges_ms > 0) t_edg.push_back(r.edges_ms);
     if (r.tip_pose_ms > 0) t_pose.push_back(r.tip_pose_ms);
-    if (sink) {
+    if (sink) q_out.Push({std::move(r), w.frame.bgr});
+  });
+  std::thread output([&] {
+    Output item;
+    while (q_out.Pop(&item)) {
       try {
-        sink(r, w.frame.bgr);
+        sink(item.first, item.second);
       } catch (...) {
         fail(std::current_exception());
+        break;
       }
     }
   });
@@ -623,6 +637,8 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
   contour.join();
   edges.join();
   pose.join();
+  q_out.Close();  // the outputs drain what is left
+  output.join();
   if (error) std::rethrow_exception(error);
   summary.elapsed_s = std::chrono::duration<double>(Clock::now() - t0).count();
   summary.frames_read = frames_read;

@@ -35,6 +35,11 @@ namespace lapose {
 struct TrackerOptions {
   std::string mode = "live";  // live or offline
   int queue_capacity = 2;     // frames per queue between two stages
+  // Records (with their frames) the outputs — files, overlay video, preview,
+  // OpenIGTLink — may fall behind the last stage before it waits for them.
+  // They run on their own thread: an overlay encoder is slow on its first
+  // frames, and on the pose stage's thread it made a live run drop frames.
+  int output_queue_capacity = 16;
   // Replay a file at this rate (frames/s) as a camera would deliver it; 0:
   // as fast as frames can be read. Live mode from a file defaults to the
   // file's own fps (set by the caller); cameras pace themselves.

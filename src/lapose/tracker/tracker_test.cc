@@ -372,6 +372,9 @@ TEST(TrackerOptions, PrintedConfigReadsBackToTheSameOptions) {
   o.geometry.second_chance_asymmetry_px = 7;
   o.geometry.tip.rim_fit = false;
   o.geometry.tip.rim_gamma = 2.4;
+  o.output_queue_capacity = 5;
+  o.detector.yolo_input_width = 512;
+  o.detector.yolo_point_spacing_mm = 12.5;
   TrackerOptions back;
   back.UpdateFromJson(o.ToJson(), "test");
   EXPECT_EQ(back.ToJson().dump(), o.ToJson().dump());
@@ -390,6 +393,12 @@ TEST(TrackerOptions, PrintedConfigReadsBackToTheSameOptions) {
   EXPECT_DOUBLE_EQ(back.geometry.second_chance_asymmetry_px, 7);
   EXPECT_FALSE(back.geometry.tip.rim_fit);
   EXPECT_DOUBLE_EQ(back.geometry.tip.rim_gamma, 2.4);
+  EXPECT_EQ(back.output_queue_capacity, 5);
+  EXPECT_EQ(back.detector.yolo_input_width, 512);
+  EXPECT_DOUBLE_EQ(back.detector.yolo_point_spacing_mm, 12.5);
+  TrackerOptions no_outputs;
+  no_outputs.output_queue_capacity = 0;
+  EXPECT_THROW(no_outputs.Check(), InputError);
   Json bad = o.ToJson();
   bad["predict_frames"] = 3;  // not a key: refused by name
   EXPECT_THROW(back.UpdateFromJson(bad, "test"), InputError);
