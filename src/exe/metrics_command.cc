@@ -67,10 +67,7 @@ int RunMetrics(int argc, char** argv) {
                      m["error"].get<std::string>().c_str());
     }
   }
-  fs::create_directories(out);
-  WriteFileAtomically((fs::path(out) / "metrics.json").string(), SessionsToJson(sessions, o).dump(2) + "\n");
-  WriteFileAtomically((fs::path(out) / "metrics.csv").string(), SessionsToCsv(sessions));
-  WriteFileAtomically((fs::path(out) / "report.html").string(), RenderReport(sessions, o));
+  WriteSessionReport(sessions, o, out);
   for (const auto& s : sessions)
     for (const auto& m : s.metrics["instruments"])
       if (!m.contains("error"))

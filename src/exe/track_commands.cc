@@ -428,11 +428,7 @@ int RunDemo(int argc, char** argv) {
   sessions[0].instruments = LoadPoseFile(outs.csv);
   sessions[0].ground_truth = LoadGroundTruthTrajectory(data.string());
   const int with_metrics = ComputeSessionMetrics(&sessions[0], mo);
-  const fs::path report = fs::path(out) / "report";
-  fs::create_directories(report);
-  WriteFileAtomically((report / "metrics.json").string(), SessionsToJson(sessions, mo).dump(2) + "\n");
-  WriteFileAtomically((report / "metrics.csv").string(), SessionsToCsv(sessions));
-  WriteFileAtomically((report / "report.html").string(), RenderReport(sessions, mo));
+  WriteSessionReport(sessions, mo, (fs::path(out) / "report").string());
   const Json truth = ComputeMetrics(sessions[0].ground_truth, mo);
   for (const auto& m : sessions[0].metrics["instruments"]) {
     if (m.contains("error") || truth.contains("error")) {

@@ -69,14 +69,9 @@ EdgeRefiner::EdgeRefiner(const EdgeRefinerOptions& options) : impl_(std::make_un
   if (m.along < 2 || m.across < 8 || !(m.max_offset_px > 0))
     throw InputError("edge refiner '" + m.path + "': implausible strip_along/strip_across/max_offset_px metadata");
   m.net = LoadOnnxNet(m.path, "edge refiner");
-  // OpenCV DNN allocates on its first forward passes (the first frame's
-  // edge stage took ~30 ms more): at load, with both sides' strips in a batch.
+  // With both sides' strips in a batch, as most frames run it.
   const std::vector<cv::Mat> strips(2 * m.o.strips_per_side, cv::Mat::zeros(m.along, m.across, CV_8UC3));
-  const cv::Mat blob = cv::dnn::blobFromImages(strips, 1.0 / 255.0, cv::Size(), cv::Scalar(), false, false, CV_32F);
-  for (int i = 0; i < 2; ++i) {
-    m.net.setInput(blob);
-    m.net.forward();
-  }
+  WarmUpOnnxNet(m.net, cv::dnn::blobFromImages(strips, 1.0 / 255.0, cv::Size(), cv::Scalar(), false, false, CV_32F));
 }
 
 EdgeRefiner::~EdgeRefiner() = default;

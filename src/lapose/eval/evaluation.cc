@@ -169,6 +169,12 @@ double MaskWidthAcross(const ShaftMaskView& mask, const std::vector<cv::Point2d>
 }
 }  // namespace
 
+void CheckDetectorForContour(const ContourOptions& contour, const PixelDetector& detector) {
+  if (contour.variant == ContourVariant::kSegmentation && !detector.has_shaft_mask())
+    throw InputError("--contour segmentation needs a detector with a shaft mask (a lapose heatmap model); " +
+                     detector.Describe() + " has none: use --contour canny_chroma");
+}
+
 bool GeometryContourStage(const cv::Mat& bgr, const ShaftMaskView& shaft_mask, const GeometryPipelineOptions& o,
                           GeometryWork* w) {
   GeometryResult& r = w->result;
@@ -622,9 +628,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     d.model = eval.detector;
     d.compute_mask = false;  // the width bound and the segmentation contour read mask_logits
     detector = MakePixelDetector(d);
-    if (pipe.contour.variant == ContourVariant::kSegmentation && !detector->has_shaft_mask())
-      throw InputError("--contour segmentation needs a detector with a shaft mask (a lapose heatmap model); " +
-                       detector->Describe() + " has none: use --contour canny_chroma");
+    CheckDetectorForContour(pipe.contour, *detector);
   } else if (pipe.contour.variant == ContourVariant::kSegmentation) {
     throw InputError("--contour segmentation needs a learned detector's mask (--detector model or PATH.onnx); "
                      "with the oracle use --contour mask");

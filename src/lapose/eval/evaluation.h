@@ -167,6 +167,11 @@ struct GeometryWork {
   ContourResult contour;
   GeometryResult result;
 };
+// The contour variant's needs of the detector, checked before any frame:
+// kSegmentation reads a shaft mask, which a YOLO model has not (InputError
+// saying what to use instead).
+void CheckDetectorForContour(const ContourOptions& contour, const PixelDetector& detector);
+
 bool GeometryContourStage(const cv::Mat& bgr, const ShaftMaskView& shaft_mask, const GeometryPipelineOptions& options,
                           GeometryWork* work);
 bool GeometryEdgeStage(const GeometryPipelineOptions& options, GeometryWork* work);

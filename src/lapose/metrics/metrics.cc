@@ -398,6 +398,14 @@ Json ComputeMetrics(const Trajectory& t, const MetricsOptions& o) {
   return m;
 }
 
+void WriteSessionReport(const std::vector<Session>& sessions, const MetricsOptions& o, const std::string& dir) {
+  std::filesystem::create_directories(dir);
+  const std::filesystem::path d(dir);
+  WriteFileAtomically((d / "metrics.json").string(), SessionsToJson(sessions, o).dump(2) + "\n");
+  WriteFileAtomically((d / "metrics.csv").string(), SessionsToCsv(sessions));
+  WriteFileAtomically((d / "report.html").string(), RenderReport(sessions, o));
+}
+
 int ComputeSessionMetrics(Session* session, const MetricsOptions& o) {
   int usable = 0;
   session->metrics["instruments"] = Json::array();

@@ -86,5 +86,7 @@ int ComputeSessionMetrics(Session* session, const MetricsOptions& o);
 Json SessionsToJson(const std::vector<Session>& sessions, const MetricsOptions& o);
 std::string SessionsToCsv(const std::vector<Session>& sessions);
 std::string RenderReport(const std::vector<Session>& sessions, const MetricsOptions& o);
+// All three into `dir` (created): metrics.json, metrics.csv, report.html.
+void WriteSessionReport(const std::vector<Session>& sessions, const MetricsOptions& o, const std::string& dir);
 
 }  // namespace lapose

@@ -181,16 +181,9 @@ class HeatmapDetector final : public PixelDetector {
                                                       : 0.3;
     net_ = LoadNet(path);
     canvas_ = cv::Mat::zeros(in_h_, in_w_, CV_8UC3);
-    // OpenCV DNN allocates its buffers on the first forward passes (the
-    // first frame took ~100 ms in module 1, and a live run dropped the
-    // frames that arrived meanwhile): pay that here, at load.
     cv::dnn::blobFromImage(canvas_, blob_, 1.0 / 255.0, cv::Size(), cv::Scalar(), false, false);
-    for (int i = 0; i < 2; ++i) {
-      net_.setInput(blob_);
-      std::vector<cv::Mat> outs;
-      net_.forward(outs, net_.getUnconnectedOutLayersNames());
-      has_mask_ = std::any_of(outs.begin(), outs.end(), [](const cv::Mat& m) { return m.dims == 4 && m.size[1] == 2; });
-    }
+    const std::vector<cv::Mat> outs = WarmUpOnnxNet(net_, blob_);
+    has_mask_ = std::any_of(outs.begin(), outs.end(), [](const cv::Mat& m) { return m.dims == 4 && m.size[1] == 2; });
   }
   bool has_shaft_mask() const override { return has_mask_; }
 
@@ -378,14 +371,10 @@ class YoloDetector final : public PixelDetector {
   YoloDetector(const DetectorOptions& o, const std::string& path) : o_(o), path_(path) {
     threshold_ = o.confidence_threshold > 0 ? o.confidence_threshold : 0.25;
     net_ = LoadNet(path);
-    // The first forward passes allocate (see HeatmapDetector): at load.
     // A model exported for another input size fails here, named.
     const cv::Mat blank(o.yolo_input_height, o.yolo_input_width, CV_8UC3, cv::Scalar::all(114));
     try {
-      for (int i = 0; i < 2; ++i) {
-        net_.setInput(cv::dnn::blobFromImage(blank, 1.0 / 255.0, cv::Size(), cv::Scalar(), true, false));
-        net_.forward();
-      }
+      WarmUpOnnxNet(net_, cv::dnn::blobFromImage(blank, 1.0 / 255.0, cv::Size(), cv::Scalar(), true, false));
     } catch (const cv::Exception& e) {
       throw InputError("YOLO model '" + path + "' does not run at --yolo-input " + std::to_string(o.yolo_input_width) +
                        " " + std::to_string(o.yolo_input_height) + " (give the size it was exported for): " + e.what());
@@ -462,14 +451,10 @@ class RefinedDetector final : public PixelDetector {
     if (crop_ < 8 || !(reference_width_ > 0) || !(max_shift_ > 0))
       throw InputError("refiner '" + path + "': implausible crop_size/reference_width/max_shift_px metadata");
     net_ = LoadNet(path);
-    // The first forward passes allocate (see HeatmapDetector): at load, with
-    // the batch of views every frame uses.
+    // With the batch of views every frame uses.
     views_.assign(views_n_, cv::Mat::zeros(crop_, crop_, CV_8UC3));
     cv::dnn::blobFromImages(views_, blob_, 1.0 / 255.0, cv::Size(), cv::Scalar(), false, false);
-    for (int i = 0; i < 2; ++i) {
-      net_.setInput(blob_);
-      net_.forward();
-    }
+    WarmUpOnnxNet(net_, blob_);
   }
   double point_spacing_mm() const override { return base_->point_spacing_mm(); }
   bool has_shaft_mask() const override { return base_->has_shaft_mask(); }
@@ -652,6 +637,15 @@ cv::dnn::Net LoadOnnxNet(const std::string& path, const std::string& what) {
   } catch (const cv::Exception& e) {
     throw InputError(what + " '" + path + "': OpenCV DNN cannot load it: " + e.msg);
   }
+}
+
+std::vector<cv::Mat> WarmUpOnnxNet(cv::dnn::Net& net, const cv::Mat& blob) {
+  std::vector<cv::Mat> outs;
+  for (int i = 0; i < 2; ++i) {
+    net.setInput(blob);
+    net.forward(outs, net.getUnconnectedOutLayersNames());
+  }
+  return outs;
 }
 
 std::map<std::string, std::string> ReadOnnxMetadata(const std::string& path) {

@@ -190,6 +190,12 @@ std::string NeedOnnxMetadata(const std::map<std::string, std::string>& meta, con
 // and the file when OpenCV cannot load it.
 cv::dnn::Net LoadOnnxNet(const std::string& path, const std::string& what);
 
+// Runs `net` twice on `blob` (every output), as each model does at load:
+// OpenCV DNN allocates its buffers on the first passes (the first frame took
+// ~100 ms more, and a live run dropped the frames that arrived meanwhile).
+// Returns the last pass's outputs.
+std::vector<cv::Mat> WarmUpOnnxNet(cv::dnn::Net& net, const cv::Mat& blob);
+
 // DetectorOptions::tip_runner_up_margin_logit, exposed for tests: the index
 // in `tip_peaks` (most confident first, frame px) of the peak to take as
 // point 1, given the far end of the shaft `far_px`: 0 unless a runner-up

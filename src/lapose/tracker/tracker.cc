@@ -318,9 +318,7 @@ Tracker::Tracker(const TrackerOptions& options, const CameraModel& camera, std::
     d.compute_mask = false;
     detector = MakePixelDetector(d);
   }
-  if (options.geometry.contour.variant == ContourVariant::kSegmentation && !detector->has_shaft_mask())
-    throw InputError("--contour segmentation needs a detector with a shaft mask (a lapose heatmap model); " +
-                     detector->Describe() + " has none: use --contour canny_chroma");
+  CheckDetectorForContour(options.geometry.contour, *detector);
   impl_->detector = std::move(detector);
   impl_->edge_refiner = MakeEdgeRefiner(options.geometry.edge_refiner);
   ContourDetector::WarmUp();  // before the first frame, not inside it
