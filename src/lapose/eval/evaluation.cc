@@ -1075,9 +1075,11 @@ std::string FormatSummary(const Json& s) {
   }
   if (s.contains("point_error_px")) {
     const Json& pe = s["point_error_px"];
-    std::snprintf(buf, sizeof(buf), "detector: %s\npoints: detection (>= 2 of 5) %.1f %% of %d frames with a tool",
-                  s["detector"].get<std::string>().c_str(), 100 * s["point_detection_rate"].get<double>(),
-                  s["frames_with_tool"].get<int>());
+    // The detector's description is longer than buf (it was cut off there,
+    // and the detection rate with it).
+    os << "detector: " << s["detector"].get<std::string>() << "\n";
+    std::snprintf(buf, sizeof(buf), "points: detection (>= 2 of 5) %.1f %% of %d frames with a tool",
+                  100 * s["point_detection_rate"].get<double>(), s["frames_with_tool"].get<int>());
     os << buf;
     if (s["frames_tool_free"].get<int>() > 0) {
       std::snprintf(buf, sizeof(buf), ", false positives %.1f %% of %d tool-free frames",
