@@ -95,20 +95,25 @@ class SepConv(nn.Module):
 
 
 class ShaftNet(nn.Module):
-    def __init__(self, width=1.0):
+    def __init__(self, width=1.0, norm=True):
+        """norm=False: every BatchNorm folded into its convolution's bias, as
+        in the exported ONNX file (load_exported_backbone reads one back)."""
         super().__init__()
         c = [int(round(v * width)) for v in (16, 32, 64, 128)]
-        self.stem = conv_bn(3, c[0], 3, 2)                                   # /2
-        self.enc1 = nn.Sequential(SepConv(c[0], c[1], 2), SepConv(c[1], c[1]))  # /4
-        self.enc2 = nn.Sequential(SepConv(c[1], c[2], 2), SepConv(c[2], c[2]), SepConv(c[2], c[2]))  # /8
+        self.channels = c
+        n = norm
+        self.stem = conv_bn(3, c[0], 3, 2, norm=n)                                           # /2
+        self.enc1 = nn.Sequential(SepConv(c[0], c[1], 2, norm=n), SepConv(c[1], c[1], norm=n))  # /4
+        self.enc2 = nn.Sequential(SepConv(c[1], c[2], 2, norm=n), SepConv(c[2], c[2], norm=n),
+                                  SepConv(c[2], c[2], norm=n))  # /8
         # Dilated context at /16: a shaft spans most of the frame, and which
         # end is the tip is a question of the whole instrument.
-        self.enc3 = nn.Sequential(SepConv(c[2], c[3], 2), SepConv(c[3], c[3], d=2), SepConv(c[3], c[3], d=4),
-                                  SepConv(c[3], c[3], d=2))
-        self.dec2 = SepConv(c[3] + c[2], c[2])
-        self.dec1 = SepConv(c[2] + c[1], c[1])
-        self.dec0 = SepConv(c[1] + c[0], c[0] + 8)
-        self.head = nn.Sequential(SepConv(c[0] + 8, c[0] + 8), nn.Conv2d(c[0] + 8, NUM_POINTS + 2, 1))
+        self.enc3 = nn.Sequential(SepConv(c[2], c[3], 2, norm=n), SepConv(c[3], c[3], d=2, norm=n),
+                                  SepConv(c[3], c[3], d=4, norm=n), SepConv(c[3], c[3], d=2, norm=n))
+        self.dec2 = SepConv(c[3] + c[2], c[2], norm=n)
+        self.dec1 = SepConv(c[2] + c[1], c[1], norm=n)
+        self.dec0 = SepConv(c[1] + c[0], c[0] + 8, norm=n)
+        self.head = nn.Sequential(SepConv(c[0] + 8, c[0] + 8, norm=n), nn.Conv2d(c[0] + 8, NUM_POINTS + 2, 1))
         # Start heatmaps near zero probability (focal-loss practice), so early
         # training is not dominated by the background.
         nn.init.constant_(self.head[-1].bias[:NUM_POINTS], -4.0)
@@ -118,6 +123,12 @@ class ShaftNet(nn.Module):
         return F.interpolate(x, scale_factor=2.0, mode="bilinear", align_corners=False)
 
     def forward(self, x):
+        heat, mask, _ = self.forward_features(x)
+        return heat, mask
+
+    def forward_features(self, x):
+        """(heatmaps, mask, features): the two heads and the encoder's and
+        decoder's features (s8, s16, d8, d4) that OffsetHead reads."""
         # x: BGR in [0, 1]. Centre it here so the exported model takes plain
         # scaled pixels.
         x = (x - 0.45) * 4.0
@@ -129,7 +140,126 @@ class ShaftNet(nn.Module):
         d4 = self.dec1(torch.cat([self.up(d8), s4], 1))
         d2 = self.dec0(torch.cat([self.up(d4), s2], 1))
         out = self.head(d2)
-        return out[:, :NUM_POINTS].contiguous(), out[:, NUM_POINTS:].contiguous()
+        return out[:, :NUM_POINTS].contiguous(), out[:, NUM_POINTS:].contiguous(), dict(s8=s8, s16=s16, d8=d8, d4=d4)
+
+
+# Offsets of points 2-5 from point 1, in network-input pixels divided by
+# OFFSET_UNIT_PX, at /OFFSET_STRIDE of the input.
+OFFSET_UNIT_PX = 64.0
+OFFSET_STRIDE = 16
+
+
+class OffsetHead(nn.Module):
+    """Where points 2-5 lie, as offsets from point 1 (CenterNet's regression
+    of an object's extent at its centre), read at point 1's position.
+
+    Why not the heatmaps: the shaft looks the same along its length, so a
+    heatmap for "10 mm further along" has nothing local to peak on, and the
+    detector's own points 2-5 land tens of px short (models/README.md). An
+    offset is a metric quantity the image does hold near the tip: the
+    shaft's apparent width gives the scale (the spacing is a fixed multiple
+    of the diameter in mm) and its taper the foreshortening.
+
+    Inputs, at /8: the backbone's encoder features, its /4 decoder features
+    pooled (finer, where the width is), its own mask and heatmaps as
+    probabilities (the mask's share of a cell measures the shaft's width).
+    Its own stride-2 step and dilated context at /16: the backbone's /16
+    context was trained for the heatmaps and, frozen, carried too little of
+    the scale (models/README.md gives both heads' figures)."""
+
+    def __init__(self, backbone_channels, width=96):
+        super().__init__()
+        c = backbone_channels
+        cin = c[2] + c[1] + len(MASK_CHANNELS) + NUM_POINTS
+        self.body = nn.Sequential(SepConv(cin, width, 2, norm=False), SepConv(width, width, d=2, norm=False),
+                                  SepConv(width, width, d=4, norm=False), SepConv(width, width, d=2, norm=False),
+                                  SepConv(width, width, norm=False))
+        self.out = nn.Conv2d(width, 2 * (NUM_POINTS - 1), 1)
+        nn.init.zeros_(self.out.bias)
+
+    def forward(self, heat, mask, feats):
+        k = 8 // STRIDE  # /2 maps -> /8
+        f = torch.cat([feats["s8"], F.avg_pool2d(feats["d4"], 2), F.avg_pool2d(torch.sigmoid(mask), k),
+                       F.max_pool2d(torch.sigmoid(heat), k)], 1)
+        return self.out(self.body(f))
+
+
+class ShaftNetWithOffsets(nn.Module):
+    """The detector plus OffsetHead; outputs heatmaps, mask, offsets."""
+
+    def __init__(self, net, head):
+        super().__init__()
+        self.net = net
+        self.offsets = head
+
+    def forward(self, x):
+        heat, mask, feats = self.net.forward_features(x)
+        return heat, mask, self.offsets(heat, mask, feats)
+
+
+def load_exported_backbone(onnx_path, width=1.0):
+    """A ShaftNet (BatchNorm folded, norm=False) with the weights of an
+    exported detector: the ONNX graph's convolutions in execution order are
+    the network's nn.Conv2d modules in definition order."""
+    import onnx
+    from onnx import numpy_helper
+    m = onnx.load(onnx_path)
+    init = {i.name: numpy_helper.to_array(i) for i in m.graph.initializer}
+    convs = [n for n in m.graph.node if n.op_type == "Conv"]
+    net = ShaftNet(width, norm=False)
+    mods = [mod for mod in net.modules() if isinstance(mod, nn.Conv2d)]
+    if len(convs) != len(mods):
+        raise SystemExit(f"{onnx_path}: {len(convs)} convolutions, this network has {len(mods)}")
+    with torch.no_grad():
+        for node, mod in zip(convs, mods):
+            w = init[node.input[1]].copy()
+            if tuple(w.shape) != tuple(mod.weight.shape):
+                raise SystemExit(f"{onnx_path}: convolution {node.name} is {w.shape}, expected "
+                                 f"{tuple(mod.weight.shape)}")
+            mod.weight.copy_(torch.from_numpy(w))
+            mod.bias.copy_(torch.from_numpy(init[node.input[2]].copy()))
+    return net
+
+
+def sample_offsets(off_map, at_px):
+    """Bilinear read of an offset map [B, 8, h, w] at network-input pixels
+    at_px [B, 2]; returns offsets in input px [B, 4, 2]. Cell centres at
+    (i + 0.5) * OFFSET_STRIDE - 0.5, edges clamped (as the C++ decoding)."""
+    b, _, h, w = off_map.shape
+    gx = ((at_px[:, 0] + 0.5) / OFFSET_STRIDE - 0.5).clamp(0, w - 1)
+    gy = ((at_px[:, 1] + 0.5) / OFFSET_STRIDE - 0.5).clamp(0, h - 1)
+    # grid_sample with align_corners=True: -1..1 spans the first to last cell centre.
+    grid = torch.stack([gx / max(w - 1, 1) * 2 - 1, gy / max(h - 1, 1) * 2 - 1], -1).view(b, 1, 1, 2)
+    v = F.grid_sample(off_map, grid.to(off_map.dtype), mode="bilinear", align_corners=True)
+    return v.view(b, NUM_POINTS - 1, 2) * OFFSET_UNIT_PX
+
+
+def decode_offsets(off_map, p1_in, heat_pts=None):
+    """numpy: off_map [8, h, w], p1_in (u, v) in input px -> [(u, v)] of
+    points 2-5. With heat_pts (the heatmaps' points 2-5, (u, v) or None where
+    absent, input px) only the offsets' distance along the heatmaps' line is
+    kept (from point 1 along the sum of the heatmap points' displacements),
+    as the C++ decoding places them (pixel_detection.cc); None where the
+    heatmap point is absent."""
+    t = torch.from_numpy(np.ascontiguousarray(off_map, np.float32))[None]
+    o = sample_offsets(t, torch.tensor([[p1_in[0], p1_in[1]]], dtype=torch.float64).float())[0].numpy()
+    o = o.astype(np.float64)
+    if heat_pts is None:
+        return [(p1_in[0] + o[k, 0], p1_in[1] + o[k, 1]) for k in range(NUM_POINTS - 1)]
+    d = np.zeros(2)
+    for q in heat_pts:
+        if q is not None:
+            d += np.array(q) - np.array(p1_in)
+    n = float(np.linalg.norm(d))
+    out = []
+    for k, q in enumerate(heat_pts):
+        if q is None or n < 1e-9:
+            out.append(None if q is None else q)
+            continue
+        u = d / n
+        t_along = float(o[k] @ u)
+        out.append((p1_in[0] + u[0] * t_along, p1_in[1] + u[1] * t_along))
+    return out
 
 
 # --------------------------------------------------------------------------
@@ -318,9 +448,10 @@ class Augmenter:
         return img
 
 
-def render_sample(cache, i, aug, out_w=INPUT_W, out_h=INPUT_H):
+def render_sample(cache, i, aug, out_w=INPUT_W, out_h=INPUT_H, raw_pts=None):
     """One cached frame warped into an out_w x out_h canvas. Returns image,
-    labels (at output resolution / STRIDE), points (input px), present."""
+    labels (at output resolution / STRIDE), points (input px), present; with
+    raw_pts (cache px, [5, 2]) also those points under the same map."""
     img_c = cache["images"][i]
     lab_c = cache["labels"][i]
     ch, cw = img_c.shape[:2]
@@ -340,6 +471,9 @@ def render_sample(cache, i, aug, out_w=INPUT_W, out_h=INPUT_H):
     p = pts @ m[:, :2].T + m[:, 2]
     inside = (p[:, 0] >= 0) & (p[:, 0] <= out_w - 1) & (p[:, 1] >= 0) & (p[:, 1] <= out_h - 1)
     pres = pres & inside.astype(np.uint8)
+    if raw_pts is not None:
+        raw = raw_pts.astype(np.float64) @ m[:, :2].T + m[:, 2]
+        return img, lab, p.astype(np.float32), pres, raw.astype(np.float32)
     return img, lab, p.astype(np.float32), pres
 
 
@@ -357,9 +491,12 @@ def circular_field(img, lab, pts, pres, rng):
     pres &= (d2 <= r * r).astype(np.uint8)
 
 
-def make_sample(caches, pick, pick_free, aug, rng, mosaic_p=0.25, circle_p=0.25):
+def make_sample(caches, pick, pick_free, aug, rng, mosaic_p=0.25, circle_p=0.25, raw_of=None):
     """pick(): (cache, frame) of any frame; pick_free(): of a tool-free frame
-    (or None when there is none). Returns image, labels, points, presence."""
+    (or None when there is none). Returns image, labels, points, presence;
+    with raw_of ((cache, frame) -> [5, 2] cache px) also the tool frame's
+    raw_of points under the same maps (absent points included)."""
+    raw = None
     if aug.strong and pick_free is not None and rng.random() < mosaic_p:
         # Mosaic of four half-size tiles: one frame with its instrument and
         # three tool-free ones (the labels can describe one instrument only).
@@ -371,20 +508,28 @@ def make_sample(caches, pick, pick_free, aug, rng, mosaic_p=0.25, circle_p=0.25)
         pres = np.zeros(NUM_POINTS, np.uint8)
         for t in range(4):
             ci, fi = pick() if t == tool_tile else pick_free()
-            ti, tl, tp, tpr = render_sample(caches[ci], fi, aug, tw, th)
+            extra = raw_of(ci, fi) if (raw_of is not None and t == tool_tile) else None
+            r = render_sample(caches[ci], fi, aug, tw, th, extra)
+            ti, tl, tp, tpr = r[:4]
             ox, oy = (t % 2) * tw, (t // 2) * th
             img[oy:oy + th, ox:ox + tw] = ti
             lab[oy // STRIDE:(oy + th) // STRIDE, ox // STRIDE:(ox + tw) // STRIDE] = tl
             if t == tool_tile:
                 pts = tp + np.array([ox, oy], np.float32)
                 pres = tpr
+                if extra is not None:
+                    raw = r[4] + np.array([ox, oy], np.float32)
     else:
         ci, fi = pick()
-        img, lab, pts, pres = render_sample(caches[ci], fi, aug)
+        r = render_sample(caches[ci], fi, aug, raw_pts=raw_of(ci, fi) if raw_of is not None else None)
+        img, lab, pts, pres = r[:4]
+        raw = r[4] if raw_of is not None else None
     if aug.strong:
         img = aug.photometric(img)
         if rng.random() < circle_p:
             circular_field(img, lab, pts, pres, rng)
+    if raw_of is not None:
+        return img, lab, pts, pres, raw
     return img, lab, pts, pres
 
 

@@ -8,6 +8,9 @@ the exported ONNX); every point found by both must agree to --tolerance-px.
 
 With the point-1 refiner (lapose detect --refiner runs/refiner/model.onnx),
 give its checkpoint too: --refiner-checkpoint runs/refiner/checkpoint.pt.
+A detector with the offset head (train/train_offsets.py): --checkpoint is
+that trainer's checkpoint (backbone and head); points 2-5 are then point 1
+plus the offsets, as lapose detect places them by default.
 
 The paper lost 1.5-2 px between PyTorch and ONNX (its Table 2); we require
 < 0.1 px. Exit status 1 when any point differs by more, or when the two
@@ -47,7 +50,12 @@ def main():
     if args.input_size:
         ld.INPUT_W, ld.INPUT_H = args.input_size  # ld.letterbox reads these
     ck = torch.load(args.checkpoint)
-    model = ld.ShaftNet(ck["args"].get("width", 1.0))
+    with_offsets = any(k.startswith("offsets.") for k in ck["model"])
+    if with_offsets:  # train_offsets.py: a BatchNorm-folded backbone plus the head
+        net = ld.ShaftNet(1.0, norm=False)
+        model = ld.ShaftNetWithOffsets(net, ld.OffsetHead(net.channels, ck["args"].get("head_width", 96)))
+    else:
+        model = ld.ShaftNet(ck["args"].get("width", 1.0))
     model.load_state_dict(ck["model"])
     model.eval()
     refiner = None
@@ -69,8 +77,17 @@ def main():
                 raise SystemExit(f"cannot read {r['image']} under {args.input}")
             lb, s = ld.letterbox(img)
             x = torch.from_numpy(lb.astype(np.float32) / 255.0).permute(2, 0, 1)[None]
-            heat, _ = model(x)
-            dec = ld.decode(heat[0].numpy(), args.threshold)
+            outs = model(x)
+            dec = ld.decode(outs[0][0].numpy(), args.threshold)
+            if with_offsets and dec[0][2] > 0:
+                def in_frame(u_in, v_in):
+                    u, v = ld.from_input(u_in, s), ld.from_input(v_in, s)
+                    return -0.5 <= u <= img.shape[1] - 0.5 and -0.5 <= v <= img.shape[0] - 0.5
+                heat_pts = [(d[0], d[1]) if d[2] > 0 and in_frame(d[0], d[1]) else None for d in dec[1:]]
+                placed = ld.decode_offsets(outs[2][0].numpy(), dec[0][:2], heat_pts)
+                # A point absent from its heatmap, or beyond the frame there, stays absent (as in C++).
+                dec = [dec[0]] + [(placed[k - 1][0], placed[k - 1][1], dec[k][2]) if heat_pts[k - 1] else (0.0, 0.0, 0.0)
+                                  for k in range(1, 5)]
             for k in range(5):
                 u_in, v_in, conf = dec[k]
                 py_present = conf > 0

@@ -2,7 +2,8 @@
 # CI smoke run of the detector tool chain (not of the shipped model's
 # quality): a tiny generated dataset, a few training steps, ONNX export,
 # C++ inference through OpenCV DNN, and PyTorch-vs-C++ parity (< 0.1 px);
-# the same for the point-1 refiner (train_refiner.py) on top of the detector,
+# the same for the offset head (train_offsets.py) and the point-1 refiner
+# (train_refiner.py) on top of the detector,
 # and the edge refiner (train_edge_refiner.py: its own PyTorch-vs-OpenCV-DNN
 # parity, then through lapose eval).
 # Usage: train/smoke_test.sh PATH/TO/lapose
@@ -30,6 +31,20 @@ grep -q "fine-tuning from .* (its step 8)" "$work/ft.log" && test -s "$work/ft/m
   --confidence-threshold 0.01 --max-frames 12 --max-instruments 1 --quiet
 /usr/bin/python3 "$here/parity.py" --checkpoint "$work/run/checkpoint.pt" --input "$work/data" \
   --cpp "$work/cpp.csv" --threshold 0.01 --tolerance-px 0.1
+# The offset head (points 2-5 from point 1) on top of that detector: trains,
+# resumes, exports one ONNX with three outputs, and lapose detect places points
+# 2-5 as PyTorch does (parity.py reads the head's checkpoint).
+/usr/bin/python3 "$here/train_offsets.py" --detector "$work/run/model.onnx" --data "$work/data" --out "$work/offsets" \
+  --cache "$work/run/cache" --steps 3 --batch 2 --eval-every 3 --checkpoint-every 2 --log-every 1 --val-every-seq 2 \
+  --val-frames 8 --seed 1
+/usr/bin/python3 "$here/train_offsets.py" --detector "$work/run/model.onnx" --data "$work/data" --out "$work/offsets" \
+  --cache "$work/run/cache" --steps 4 --batch 2 --eval-every 100 --log-every 1 --val-every-seq 2 --val-frames 8 \
+  --seed 1 | tee "$work/offsets.log"
+grep -q "resumed from .* at step 3" "$work/offsets.log" && test -s "$work/offsets/model.onnx" && test -s "$work/offsets/curves.png"
+"$lapose" detect --input "$work/data" --detector "$work/offsets/model.onnx" --refiner none --orient-min-contrast 0 \
+  --out "$work/cpp_offsets.csv" --confidence-threshold 0.01 --max-frames 12 --max-instruments 1 --quiet
+/usr/bin/python3 "$here/parity.py" --checkpoint "$work/offsets/checkpoint.pt" --input "$work/data" \
+  --cpp "$work/cpp_offsets.csv" --threshold 0.01 --tolerance-px 0.1
 /usr/bin/python3 "$here/train_refiner.py" --data "$work/data" --out "$work/refiner" --steps 4 --batch 4 \
   --eval-every 2 --checkpoint-every 2 --log-every 1 --val-every-seq 2 --val-frames 8 --seed 1
 test -s "$work/refiner/model.onnx" && test -s "$work/refiner/curves.png"

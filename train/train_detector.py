@@ -43,6 +43,23 @@ def split_frames(cache, val_every):
     return np.where(~val)[0], np.where(val)[0], np.where(~val & free)[0]
 
 
+def frame_pickers(train_sets, free_sets, rng):
+    """(pick, pick_free) for make_sample: a training frame of any set (sets
+    weighted by their size), and a tool-free one (None when a set has none)."""
+    weights = np.array([len(t) for t in train_sets], np.float64)
+    weights /= weights.sum()
+
+    def pick():
+        ci = int(rng.choice(len(train_sets), p=weights))
+        return ci, int(rng.choice(train_sets[ci]))
+
+    def pick_free():
+        ci = int(rng.integers(0, len(free_sets)))
+        return ci, int(rng.choice(free_sets[ci]))
+
+    return pick, (pick_free if all(len(f) for f in free_sets) else None)
+
+
 def batch_tensors(samples):
     imgs = np.stack([s[0] for s in samples]).astype(np.float32) / 255.0
     x = torch.from_numpy(imgs).permute(0, 3, 1, 2).contiguous()
@@ -329,18 +346,7 @@ def main():
 
     stop = stop_on_signal()
 
-    weights = np.array([len(t) for t in train_sets], np.float64)
-    weights /= weights.sum()
-    has_free = all(len(f) for f in free_sets)
-
-    def pick():
-        ci = int(rng.choice(len(caches), p=weights))
-        return ci, int(rng.choice(train_sets[ci]))
-
-    def pick_free():
-        ci = int(rng.integers(0, len(caches)))
-        return ci, int(rng.choice(free_sets[ci]))
-
+    pick, pick_free = frame_pickers(train_sets, free_sets, rng)
     aug = ld.Augmenter(rng, strong=True)
     model.train()
     t_start = time.time()
@@ -348,7 +354,7 @@ def main():
     while step < args.steps and not stop["flag"]:
         for g in opt.param_groups:
             g["lr"] = lr_at(step)
-        samples = [ld.make_sample(caches, pick, pick_free if has_free else None, aug, rng) for _ in range(args.batch)]
+        samples = [ld.make_sample(caches, pick, pick_free, aug, rng) for _ in range(args.batch)]
         x, labels, pts, pres, heat_t = batch_tensors(samples)
         x = x.to(memory_format=torch.channels_last)
         heat, mask = model(x)

@@ -122,6 +122,13 @@ inline void AddOrientFlag(CLI::App& app, DetectorOptions* d) {
       ->capture_default_str();
 }
 
+inline void AddOffsetsFlag(CLI::App& app, DetectorOptions* d) {
+  app.add_option("--detector-offsets", d->use_offsets,
+                 "points 2-5 from the model's offset output, read at point 1, where it has one (false: each at its "
+                 "own heatmap's peak)")
+      ->capture_default_str();
+}
+
 inline std::atomic<bool>& CancelFlag() {
   static std::atomic<bool> flag{false};
   return flag;

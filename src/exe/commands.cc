@@ -178,6 +178,7 @@ int RunEval(int argc, char** argv) {
   AddRefinerFlags(app, &e.detector_options);
   AddDetectorInputFlag(app, &e.detector_options);
   AddOrientFlag(app, &e.detector_options);
+  AddOffsetsFlag(app, &e.detector_options);
   app.add_option("--confidence-threshold", e.detector_options.confidence_threshold,
                  "minimum point confidence (0: the model's own default)")
       ->capture_default_str();
@@ -345,6 +346,7 @@ int RunDetect(int argc, char** argv) {
   AddRefinerFlags(app, &d);
   AddDetectorInputFlag(app, &d);
   AddOrientFlag(app, &d);
+  AddOffsetsFlag(app, &d);
   app.add_option("--confidence-threshold", d.confidence_threshold, "minimum point confidence (0: the model's default)")
       ->capture_default_str();
   app.add_option("--detector-threads", d.threads, "OpenCV threads (0: OpenCV's default)")->capture_default_str();

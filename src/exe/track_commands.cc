@@ -143,6 +143,7 @@ void AddModuleFlags(CLI::App& app, TrackerOptions* o, std::string* contour) {
   AddTipFlags(app, &o->geometry.tip);
   AddDetectorInputFlag(app, &o->detector);
   AddOrientFlag(app, &o->detector);
+  AddOffsetsFlag(app, &o->detector);
   app.add_option("--confidence-threshold", o->detector.confidence_threshold,
                  "minimum point confidence (0: the model's default)")
       ->capture_default_str();

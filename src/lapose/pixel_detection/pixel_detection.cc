@@ -184,6 +184,11 @@ class HeatmapDetector final : public PixelDetector {
     cv::dnn::blobFromImage(canvas_, blob_, 1.0 / 255.0, cv::Size(), cv::Scalar(), false, false);
     const std::vector<cv::Mat> outs = WarmUpOnnxNet(net_, blob_);
     has_mask_ = std::any_of(outs.begin(), outs.end(), [](const cv::Mat& m) { return m.dims == 4 && m.size[1] == 2; });
+    has_offsets_ = std::any_of(outs.begin(), outs.end(), [](const cv::Mat& m) { return m.dims == 4 && m.size[1] == 8; });
+    if (has_offsets_) {
+      offset_unit_px_ = std::stod(Need(meta, "offset_unit_px", path));
+      offset_stride_ = std::stoi(Need(meta, "offset_stride", path));
+    }
   }
   bool has_shaft_mask() const override { return has_mask_; }
 
@@ -217,10 +222,12 @@ class HeatmapDetector final : public PixelDetector {
     net_.forward(outs, net_.getUnconnectedOutLayersNames());
     const cv::Mat* heat = nullptr;
     const cv::Mat* mask = nullptr;
+    const cv::Mat* offsets = nullptr;
     for (const auto& m : outs) {
       if (m.dims != 4) continue;
       if (m.size[1] == 5) heat = &m;
       if (m.size[1] == 2) mask = &m;
+      if (m.size[1] == 8) offsets = &m;
     }
     if (!heat) throw std::runtime_error("model '" + path_ + "' gave no [1,5,H,W] heatmap output");
     const int oh = heat->size[2], ow = heat->size[3];
@@ -296,6 +303,30 @@ class HeatmapDetector final : public PixelDetector {
       }
       if (chosen) det.points[k] = *chosen;
     }
+    if (offsets && o_.use_offsets && det.points[0].present) {
+      // Point 1 (frame px) → input px, where the offset map is read.
+      const cv::Point2d p1_in((det.points[0].px.x + 0.5) * s - 0.5, (det.points[0].px.y + 0.5) * s - 0.5);
+      const std::array<cv::Point2d, 4> rel = ReadOffsets(*offsets, p1_in, offset_stride_, offset_unit_px_);
+      // Only the distance along the shaft is taken from the offsets; the
+      // direction stays the heatmaps' (from point 1 along the sum of its
+      // points' displacements). The heatmaps' points lie on the midline
+      // across the shaft, to about a pixel, where the offsets are several
+      // px off, and the edge search takes its direction from the points:
+      // with the offsets' own directions the pose was 10x worse
+      // (models/README.md, "Points 2-5 from offsets").
+      cv::Point2d dir(0, 0);
+      for (int k = 1; k < 5; ++k)
+        if (det.points[k].present) dir += det.points[k].px - det.points[0].px;
+      const double dir_len = cv::norm(dir);
+      for (int k = 1; k < 5; ++k) {
+        if (!det.points[k].present || dir_len < 1e-6) continue;  // presence stays the heatmap's
+        const cv::Point2d unit_in = dir * (1.0 / dir_len);  // frame and input px share directions
+        const cv::Point2d q_in = p1_in + unit_in * rel[k - 1].dot(unit_in);
+        det.points[k].px = {(q_in.x + 0.5) / s - 0.5, (q_in.y + 0.5) / s - 0.5};
+        det.points[k].present = det.points[k].px.x >= -0.5 && det.points[k].px.y >= -0.5 &&
+                                det.points[k].px.x <= bgr.cols - 0.5 && det.points[k].px.y <= bgr.rows - 0.5;
+      }
+    }
     // Further instruments: another tip peak counts only where the network's
     // mask says shaft or head, and away from the tracked shaft's line (on the
     // unseen-scope test set, single-instrument frames have secondary tip
@@ -358,6 +389,9 @@ class HeatmapDetector final : public PixelDetector {
   int in_w_ = 0, in_h_ = 0, stride_ = 2, radius_ = 2;
   double spacing_mm_ = 10.0, threshold_ = 0.3;
   bool has_mask_ = false;
+  bool has_offsets_ = false;
+  double offset_unit_px_ = 64.0;
+  int offset_stride_ = 16;
   cv::dnn::Net net_;
   cv::Mat canvas_, half_, blob_;
 };
@@ -693,6 +727,26 @@ ShaftPoint DecodeAt(const cv::Mat& heat, int r, double threshold, double max_v, 
   return p;
 }
 }  // namespace
+
+std::array<cv::Point2d, 4> ReadOffsets(const cv::Mat& offsets, const cv::Point2d& p1_in, int stride, double unit_px) {
+  CV_Assert(offsets.dims == 4 && offsets.size[1] == 8 && offsets.type() == CV_32F);
+  const int h = offsets.size[2], w = offsets.size[3];
+  // Cell (i, j) is centred on input pixel ((j + 0.5)·stride − 0.5, ...);
+  // beyond the first or last centre the edge cell's value holds (as
+  // lapose_detector.sample_offsets reads it in training).
+  const double gx = std::clamp((p1_in.x + 0.5) / stride - 0.5, 0.0, w - 1.0);
+  const double gy = std::clamp((p1_in.y + 0.5) / stride - 0.5, 0.0, h - 1.0);
+  const int x0 = std::min(static_cast<int>(gx), std::max(w - 2, 0)), y0 = std::min(static_cast<int>(gy), std::max(h - 2, 0));
+  const int x1 = std::min(x0 + 1, w - 1), y1 = std::min(y0 + 1, h - 1);
+  const double fx = gx - x0, fy = gy - y0;
+  auto at = [&](int c) {
+    const float* m = offsets.ptr<float>(0, c);
+    return (1 - fy) * ((1 - fx) * m[y0 * w + x0] + fx * m[y0 * w + x1]) + fy * ((1 - fx) * m[y1 * w + x0] + fx * m[y1 * w + x1]);
+  };
+  std::array<cv::Point2d, 4> rel;
+  for (int k = 0; k < 4; ++k) rel[k] = cv::Point2d(at(2 * k), at(2 * k + 1)) * unit_px;
+  return rel;
+}
 
 ShaftPoint DecodeHeatmap(const cv::Mat& heat, int r, double threshold) {
   CV_Assert(heat.type() == CV_32F && !heat.empty());

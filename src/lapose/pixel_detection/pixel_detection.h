@@ -150,6 +150,12 @@ struct DetectorOptions {
   // long real jaws (measured on real in-vivo frames: docs/detector.md).
   // 0: off (parity checks compare the networks alone).
   double orient_min_contrast = 25.0;
+  // Heatmap models with an offset output (train/train_offsets.py): points
+  // 2-5 placed at point 1 plus the offsets the network reads there, instead
+  // of at their own heatmaps' peaks (which have nothing local to peak on
+  // along a uniform shaft and land tens of px short). Whether a point is
+  // present still comes from its heatmap. false: the heatmaps' peaks.
+  bool use_offsets = true;
   // YOLO models carry no metadata: their input size and point spacing.
   int yolo_input_width = 640;
   int yolo_input_height = 640;
@@ -202,6 +208,11 @@ std::vector<cv::Mat> WarmUpOnnxNet(cv::dnn::Net& net, const cv::Mat& blob);
 // within `margin_logit` of the best lies on the shaft between them.
 size_t TipPeakOnTheShaft(const std::vector<ShaftPoint>& tip_peaks, const cv::Point2d& far_px, double margin_logit);
 
+// The offset output [1, 8, h, w] (train/train_offsets.py) read bilinearly
+// at point 1's network-input position p1_in: points 2-5 relative to point
+// 1, in network-input px. `stride`, `unit_px`: the model's offset_stride
+// and offset_unit_px metadata.
+std::array<cv::Point2d, 4> ReadOffsets(const cv::Mat& offsets, const cv::Point2d& p1_in, int stride, double unit_px);
 // Heatmap decoding, exposed for tests: `heat` is one CV_32F logit map; the
 // result is in map cells (sub-cell), confidence = sigmoid(peak logit).
 ShaftPoint DecodeHeatmap(const cv::Mat& heat, int softargmax_radius, double threshold);

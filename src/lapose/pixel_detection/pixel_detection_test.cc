@@ -5,6 +5,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <opencv2/imgproc.hpp>
 
 #include "lapose/util/error.h"
@@ -61,6 +62,38 @@ TEST(SoftArgmax, IsTheExpectedCellUnderTheSoftmaxOfTheWholeMap) {
   const cv::Point2d flat = SoftArgmax(cv::Mat(64, 48, CV_32F, cv::Scalar(3.0f)));
   EXPECT_NEAR(flat.x, 23.5, 1e-9);
   EXPECT_NEAR(flat.y, 31.5, 1e-9);
+}
+
+// An offset output [1, 8, h, w] whose channel c holds value(c, x, y) at cell (x, y).
+cv::Mat OffsetMap(int h, int w, const std::function<float(int, int, int)>& value) {
+  const int size[] = {1, 8, h, w};
+  cv::Mat m(4, size, CV_32F);
+  for (int c = 0; c < 8; ++c)
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) m.ptr<float>(0, c)[y * w + x] = value(c, x, y);
+  return m;
+}
+
+TEST(ReadOffsets, IsBilinearBetweenCellCentresAndHoldsTheEdgeCellBeyond) {
+  // Values linear in the cell position: a bilinear read reproduces them
+  // exactly between centres. Cell (x, y) is centred on input pixel
+  // ((x + 0.5)·16 − 0.5, (y + 0.5)·16 − 0.5).
+  const cv::Mat m = OffsetMap(12, 20, [](int c, int x, int y) { return 0.1f * c + 0.05f * x - 0.02f * y; });
+  auto expect = [](int c, double gx, double gy) { return 64.0 * (0.1 * c + 0.05 * gx - 0.02 * gy); };
+  const cv::Point2d p1_in(100.3, 57.9);
+  const double gx = (p1_in.x + 0.5) / 16 - 0.5, gy = (p1_in.y + 0.5) / 16 - 0.5;
+  const std::array<cv::Point2d, 4> rel = ReadOffsets(m, p1_in, 16, 64.0);
+  for (int k = 0; k < 4; ++k) {
+    EXPECT_NEAR(rel[k].x, expect(2 * k, gx, gy), 1e-4) << k;
+    EXPECT_NEAR(rel[k].y, expect(2 * k + 1, gx, gy), 1e-4) << k;
+  }
+  // Left of the first centre and below the last: the edge cells' values.
+  const std::array<cv::Point2d, 4> edge = ReadOffsets(m, {-3.0, 400.0}, 16, 64.0);
+  EXPECT_NEAR(edge[1].x, expect(2, 0, 11), 1e-4);
+  EXPECT_NEAR(edge[1].y, expect(3, 0, 11), 1e-4);
+  // On the last centre exactly (no cell beyond it to blend with).
+  const std::array<cv::Point2d, 4> last = ReadOffsets(m, {19.5 * 16 - 0.5, 11.5 * 16 - 0.5}, 16, 64.0);
+  EXPECT_NEAR(last[3].y, expect(7, 19, 11), 1e-4);
 }
 
 // ONNX files are protobuf; write a minimal ModelProto by hand: ir_version

@@ -121,6 +121,7 @@ Json TrackerOptions::ToJson() const {
                         {"min_instrument_separation_px", detector.min_instrument_separation_px},
                         {"min_instrument_offset_px", detector.min_instrument_offset_px},
                         {"orient_min_contrast", detector.orient_min_contrast},
+                        {"use_offsets", detector.use_offsets},
                         {"yolo_input_width", detector.yolo_input_width},
                         {"yolo_input_height", detector.yolo_input_height},
                         {"yolo_point_spacing_mm", detector.yolo_point_spacing_mm}}},
@@ -197,6 +198,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
     g.Get("min_instrument_separation_px", &detector.min_instrument_separation_px);
     g.Get("min_instrument_offset_px", &detector.min_instrument_offset_px);
     g.Get("orient_min_contrast", &detector.orient_min_contrast);
+    g.Get("use_offsets", &detector.use_offsets);
     g.Get("yolo_input_width", &detector.yolo_input_width);
     g.Get("yolo_input_height", &detector.yolo_input_height);
     g.Get("yolo_point_spacing_mm", &detector.yolo_point_spacing_mm);

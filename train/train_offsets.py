@@ -1,0 +1,273 @@
+#!/usr/bin/python3
+"""Trains the detector's offset head (points 2-5 from point 1) on top of an
+exported detector, and exports the detector with it as one ONNX file.
+
+  /usr/bin/python3 train/train_offsets.py --detector models/lapose-detector.onnx \
+      --data data/train-a --data data/train-b --cache runs/cache --out runs/offsets --steps 6000 --seed 17
+  (resumes from runs/offsets/checkpoint.pt when it exists)
+
+The detector's own weights stay as they are (read back from its ONNX file,
+BatchNorm folded; lapose_detector.load_exported_backbone): its heatmaps,
+mask and everything measured with them are unchanged, and only the head
+(lapose_detector.OffsetHead) learns. Why a head on a frozen backbone and not
+a retrained detector: the detector took 36-78 minutes to train on this
+machine and its point 1 and mask are tuned and measured through the whole
+pipeline; the head trains in a fraction of that without moving either.
+
+Writes into --out: checkpoint.pt, train_log.csv, curves.png, model.onnx
+(outputs heatmaps, mask, offsets; the detector's metadata plus
+offset_unit_px and offset_stride), validation.json.
+"""
+import argparse
+import json
+import math
+import os
+import sys
+import time
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import lapose_detector as ld  # noqa: E402
+import train_detector as td  # noqa: E402
+
+log = td.log
+
+
+def raw_points(cache, data_dir):
+    """All five points of every frame in network-cache pixels, present or not
+    (the cache zeroes absent ones; an offset is geometry and holds for a
+    point beyond the frame's edge too), and whether the row had coordinates."""
+    _, rows = ld.read_rows(data_dir)
+    s = cache["meta"]["scale"]
+    pts = ld.to_input(np.stack([r["pts"] for r in rows]).astype(np.float64), s)
+    finite = np.isfinite(pts).all(-1)
+    return np.nan_to_num(pts).astype(np.float32), finite
+
+
+def offset_sample(caches, raws, pick, pick_free, aug, rng):
+    """make_sample plus the tool frame's raw points under the same maps:
+    image, points (input px, all five), point 1 in view, offsets known."""
+    picked = []
+
+    def raw_of(ci, fi):
+        picked.append((ci, fi))
+        return raws[ci][0][fi]
+
+    img, _, _, pres, pts = ld.make_sample(caches, pick, pick_free, aug, rng, raw_of=raw_of)
+    ci, fi = picked[0]
+    known = raws[ci][1][fi] & (caches[ci]["present"][fi] > 0)
+    return img, pts, bool(pres[0]), known
+
+
+def batch(samples, jitter_px, rng):
+    imgs = np.stack([s[0] for s in samples]).astype(np.float32) / 255.0
+    x = torch.from_numpy(imgs).permute(0, 3, 1, 2).contiguous()
+    pts = torch.from_numpy(np.stack([s[1] for s in samples]))
+    use = torch.tensor([s[2] for s in samples], dtype=torch.bool)
+    known = torch.from_numpy(np.stack([s[3] for s in samples]).astype(np.float32))
+    at = pts[:, 0] + torch.from_numpy(rng.normal(0, jitter_px, (len(samples), 2)).astype(np.float32))
+    return x, pts, use, known, at
+
+
+def offset_loss(off_map, pts, use, known, at):
+    """Smooth L1 (in OFFSET_UNIT_PX units) of the offsets read at point 1's
+    (jittered) position against the true p_k - p_1, over known points of
+    frames whose point 1 is in view."""
+    if not bool(use.any()):
+        return off_map.sum() * 0.0, 0.0
+    pred = ld.sample_offsets(off_map[use], at[use])  # [n, 4, 2] input px
+    true = pts[use][:, 1:] - pts[use][:, :1]
+    w = known[use][:, 1:].unsqueeze(-1)
+    err = F.smooth_l1_loss(pred / ld.OFFSET_UNIT_PX, true / ld.OFFSET_UNIT_PX, reduction="none", beta=0.05)
+    px = ((pred - true).norm(dim=-1) * w[..., 0]).sum() / w.sum().clamp(min=1)
+    return (err * w).sum() / w.sum().clamp(min=1), float(px)
+
+
+def evaluate(model, caches, raws, val_sets, max_frames, threshold):
+    """Points 2-5 on un-augmented validation frames, in 1920-wide px: from
+    the offsets at the decoded point 1, and the heatmaps' own for comparison."""
+    model.eval()
+    aug = ld.Augmenter(np.random.default_rng(0), strong=False)
+    errs_off = [[] for _ in range(ld.NUM_POINTS - 1)]
+    errs_heat = [[] for _ in range(ld.NUM_POINTS - 1)]
+    with torch.no_grad():
+        for ci, idx in enumerate(val_sets):
+            cache = caches[ci]
+            raw, finite = raws[ci]
+            step = max(1, len(idx) // max(1, max_frames // len(val_sets)))
+            for i in idx[::step]:
+                img, _, pts, pres = ld.render_sample(cache, i, aug)
+                if not pres[0]:
+                    continue
+                x = torch.from_numpy(img.astype(np.float32) / 255.0).permute(2, 0, 1)[None]
+                heat, _, off = model(x)
+                dec = ld.decode(heat[0].numpy(), threshold)
+                if dec[0][2] <= 0:
+                    continue
+                ch, cw = cache["images"].shape[1:3]
+                to_1080 = 1920.0 / (cw * min(ld.INPUT_W / cw, ld.INPUT_H / ch))
+                pk = ld.decode_offsets(off[0].numpy(), dec[0][:2],
+                                       [(d[0], d[1]) if d[2] > 0 else None for d in dec[1:]])
+                for k in range(1, ld.NUM_POINTS):
+                    if not pres[k] or pk[k - 1] is None:
+                        continue
+                    errs_off[k - 1].append(math.hypot(pk[k - 1][0] - pts[k, 0], pk[k - 1][1] - pts[k, 1]) * to_1080)
+                    if dec[k][2] > 0:
+                        errs_heat[k - 1].append(math.hypot(dec[k][0] - pts[k, 0], dec[k][1] - pts[k, 1]) * to_1080)
+    model.train()
+    model.net.eval()
+
+    def stats(errs):
+        return dict(mean_px=[float(np.mean(e)) if e else float("nan") for e in errs],
+                    median_px=[float(np.median(e)) if e else float("nan") for e in errs],
+                    n=[len(e) for e in errs])
+    return dict(offsets=stats(errs_off), heatmaps=stats(errs_heat),
+                mean_px_all=float(np.mean(np.concatenate(errs_off))) if any(errs_off) else float("nan"))
+
+
+def export(model, path, detector_path, step, args):
+    import onnx
+    model.eval()
+    in_w, in_h = args.export_input
+    torch.onnx.export(model, torch.zeros(1, 3, in_h, in_w), path, input_names=["image"],
+                      output_names=["heatmaps", "mask", "offsets"], opset_version=11, do_constant_folding=True)
+    src = onnx.load(detector_path)
+    meta = {p.key: p.value for p in src.metadata_props}
+    meta.update(input_width=str(in_w), input_height=str(in_h), offset_unit_px=str(ld.OFFSET_UNIT_PX),
+                offset_stride=str(ld.OFFSET_STRIDE), offset_points="p2,p3,p4,p5")
+    m = onnx.load(path)
+    td.write_metadata(m, path, meta, dict(offset_training_steps=step, offset_training_seed=args.seed,
+                                          offset_training_data=";".join(args.data),
+                                          offset_backbone=os.path.basename(detector_path)))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--detector", required=True, help="exported detector (ONNX) whose weights stay fixed")
+    ap.add_argument("--data", action="append", required=True)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--cache", default="")
+    ap.add_argument("--steps", type=int, default=6000)
+    ap.add_argument("--batch", type=int, default=16)
+    ap.add_argument("--lr", type=float, default=2e-3)
+    ap.add_argument("--head-width", type=int, default=96)
+    ap.add_argument("--jitter-px", type=float, default=1.0,
+                    help="sigma of point 1's displacement where the offsets are read (input px)")
+    ap.add_argument("--seed", type=int, default=17)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--val-every-seq", type=int, default=10)
+    ap.add_argument("--val-frames", type=int, default=300)
+    ap.add_argument("--eval-every", type=int, default=1000)
+    ap.add_argument("--checkpoint-every", type=int, default=250)
+    ap.add_argument("--log-every", type=int, default=50)
+    ap.add_argument("--export-only", action="store_true")
+    ap.add_argument("--export-input", type=int, nargs=2, metavar=("W", "H"), default=None,
+                    help="input size written into the export (default: the detector's)")
+    args = ap.parse_args()
+
+    import onnx
+    if not os.path.exists(args.detector):
+        raise SystemExit(f"--detector {args.detector}: no such file")
+    dmeta = {p.key: p.value for p in onnx.load(args.detector).metadata_props}
+    if dmeta.get("lapose_format") != "lapose-heatmap-v1":
+        raise SystemExit(f"--detector {args.detector}: not a lapose heatmap detector")
+    if args.export_input is None:
+        args.export_input = (int(dmeta["input_width"]), int(dmeta["input_height"]))
+    threshold = float(dmeta.get("confidence_threshold", 0.3))
+
+    ld.keep_freed_memory()
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+    os.makedirs(args.out, exist_ok=True)
+    cache_root = args.cache or os.path.join(args.out, "cache")
+    caches, raws = [], []
+    for d in args.data:
+        if not os.path.isdir(d):
+            raise SystemExit(f"--data {d}: no such folder (generate it with lapose generate)")
+        c = ld.build_cache(d, os.path.join(cache_root, os.path.basename(os.path.normpath(d))), log)
+        caches.append(c)
+        raws.append(raw_points(c, d))
+    splits = [td.split_frames(c, args.val_every_seq) for c in caches]
+    train_sets, val_sets, free_sets = [s[0] for s in splits], [s[1] for s in splits], [s[2] for s in splits]
+
+    net = ld.load_exported_backbone(args.detector, float(dmeta.get("width_multiplier", 1.0)))
+    for p in net.parameters():
+        p.requires_grad_(False)
+    model = ld.ShaftNetWithOffsets(net, ld.OffsetHead(net.channels, args.head_width))
+    model = model.to(memory_format=torch.channels_last)
+    opt = torch.optim.AdamW(model.offsets.parameters(), lr=args.lr, weight_decay=1e-4)
+    warmup = min(200, args.steps // 10)
+    ckpt_path = os.path.join(args.out, "checkpoint.pt")
+    step, log_rows, rng = td.resume(ckpt_path, model, opt, args.seed)
+    if args.export_only:
+        if not os.path.exists(ckpt_path):
+            raise SystemExit(f"--export-only: no checkpoint at {ckpt_path}")
+        export(model, os.path.join(args.out, "model.onnx"), args.detector, step, args)
+        log(f"exported {os.path.join(args.out, 'model.onnx')} from step {step}")
+        return
+
+    def checkpoint():
+        td.save_checkpoint(ckpt_path, model=model.state_dict(), optimizer=opt.state_dict(), step=step,
+                           log=log_rows, args=vars(args))
+
+    stop = td.stop_on_signal()
+    pick, pick_free = td.frame_pickers(train_sets, free_sets, rng)
+    aug = ld.Augmenter(rng, strong=True)
+    model.train()
+    model.net.eval()  # frozen: no dropout/BN anyway, but keep it explicit
+    t_start = time.time()
+    acc = dict(loss=0.0, px=0.0, n=0)
+    while step < args.steps and not stop["flag"]:
+        for g in opt.param_groups:
+            g["lr"] = td.cosine_lr(step, args.steps, args.lr, warmup)
+        samples = [offset_sample(caches, raws, pick, pick_free, aug, rng)
+                   for _ in range(args.batch)]
+        x, pts, use, known, at = batch(samples, args.jitter_px, rng)
+        x = x.to(memory_format=torch.channels_last)
+        with torch.no_grad():
+            heat, mask, feats = model.net.forward_features(x)
+        off = model.offsets(heat, mask, feats)
+        loss, px = offset_loss(off, pts, use, known, at)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        step += 1
+        acc["loss"] += float(loss)
+        acc["px"] += px
+        acc["n"] += 1
+        if step % args.log_every == 0:
+            row = dict(kind="train", step=step, time_s=time.time() - t_start, lr=opt.param_groups[0]["lr"],
+                       loss=acc["loss"] / acc["n"], px=acc["px"] / acc["n"])
+            log_rows.append(row)
+            acc = dict(loss=0.0, px=0.0, n=0)
+            log(f"step {step}/{args.steps} loss {row['loss']:.4f} (mean {row['px']:.2f} input px) "
+                f"lr {row['lr']:.2e}  {time.time() - t_start:.0f} s")
+        if step % args.eval_every == 0 or step == args.steps:
+            v = evaluate(model, caches, raws, val_sets, args.val_frames, threshold)
+            log_rows.append(dict(kind="val", step=step, val_px=v["mean_px_all"]))
+            log(f"validation @ {step}: points 2-5 from offsets "
+                + " / ".join(f"{e:.1f}" for e in v["offsets"]["mean_px"]) + " px mean (1920 wide), heatmaps "
+                + " / ".join(f"{e:.1f}" for e in v["heatmaps"]["mean_px"]))
+            td.plot_curves(log_rows, os.path.join(args.out, "curves.png"), (("loss", "loss"), ("input px", "px")))
+        if step % args.checkpoint_every == 0:
+            checkpoint()
+    checkpoint()
+    td.write_train_log(os.path.join(args.out, "train_log.csv"), log_rows,
+                       ["kind", "step", "time_s", "lr", "loss", "px", "val_px"])
+    td.plot_curves(log_rows, os.path.join(args.out, "curves.png"), (("loss", "loss"), ("input px", "px")))
+    if stop["flag"]:
+        log(f"stopped at step {step}; run the same command again to resume")
+        sys.exit(130)
+    v = evaluate(model, caches, raws, val_sets, 10 ** 9, threshold)
+    with open(os.path.join(args.out, "validation.json"), "w") as f:
+        json.dump(v, f, indent=2)
+    export(model, os.path.join(args.out, "model.onnx"), args.detector, step, args)
+    log(f"exported {os.path.join(args.out, 'model.onnx')}; points 2-5 from offsets "
+        + " / ".join(f"{e:.1f}" for e in v["offsets"]["mean_px"]) + " px mean")
+
+
+if __name__ == "__main__":
+    main()
