@@ -313,7 +313,7 @@ class HeatmapDetector final : public PixelDetector {
       // across the shaft, to about a pixel, where the offsets are several
       // px off, and the edge search takes its direction from the points:
       // with the offsets' own directions the pose was 10x worse
-      // (models/README.md, "Points 2-5 from offsets").
+      // (docs/detector.md, "Offset head"; figures in models/README.md).
       cv::Point2d dir(0, 0);
       for (int k = 1; k < 5; ++k)
         if (det.points[k].present) dir += det.points[k].px - det.points[0].px;
