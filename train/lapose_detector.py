@@ -234,18 +234,15 @@ def sample_offsets(off_map, at_px):
     return v.view(b, NUM_POINTS - 1, 2) * OFFSET_UNIT_PX
 
 
-def decode_offsets(off_map, p1_in, heat_pts=None):
-    """numpy: off_map [8, h, w], p1_in (u, v) in input px -> [(u, v)] of
-    points 2-5. With heat_pts (the heatmaps' points 2-5, (u, v) or None where
-    absent, input px) only the offsets' distance along the heatmaps' line is
-    kept (from point 1 along the sum of the heatmap points' displacements),
-    as the C++ decoding places them (pixel_detection.cc); None where the
-    heatmap point is absent."""
+def decode_offsets(off_map, p1_in, heat_pts):
+    """numpy: off_map [8, h, w], p1_in (u, v) and heat_pts (the heatmaps'
+    points 2-5, (u, v) or None where absent) in input px -> [(u, v) or None]
+    of points 2-5: the offsets' distance along the heatmaps' line only (from
+    point 1 along the sum of the heatmap points' displacements), as the C++
+    decoding places them (pixel_detection.cc); None where the heatmap point
+    is absent."""
     t = torch.from_numpy(np.ascontiguousarray(off_map, np.float32))[None]
-    o = sample_offsets(t, torch.tensor([[p1_in[0], p1_in[1]]], dtype=torch.float64).float())[0].numpy()
-    o = o.astype(np.float64)
-    if heat_pts is None:
-        return [(p1_in[0] + o[k, 0], p1_in[1] + o[k, 1]) for k in range(NUM_POINTS - 1)]
+    o = sample_offsets(t, torch.tensor([[p1_in[0], p1_in[1]]], dtype=torch.float32))[0].numpy().astype(np.float64)
     d = np.zeros(2)
     for q in heat_pts:
         if q is not None:
@@ -448,10 +445,10 @@ class Augmenter:
         return img
 
 
-def render_sample(cache, i, aug, out_w=INPUT_W, out_h=INPUT_H, raw_pts=None):
+def render_sample(cache, i, aug, out_w=INPUT_W, out_h=INPUT_H):
     """One cached frame warped into an out_w x out_h canvas. Returns image,
-    labels (at output resolution / STRIDE), points (input px), present; with
-    raw_pts (cache px, [5, 2]) also those points under the same map."""
+    labels (at output resolution / STRIDE), points (input px; all five under
+    the map, also those `present` drops for leaving the canvas), present."""
     img_c = cache["images"][i]
     lab_c = cache["labels"][i]
     ch, cw = img_c.shape[:2]
@@ -471,9 +468,6 @@ def render_sample(cache, i, aug, out_w=INPUT_W, out_h=INPUT_H, raw_pts=None):
     p = pts @ m[:, :2].T + m[:, 2]
     inside = (p[:, 0] >= 0) & (p[:, 0] <= out_w - 1) & (p[:, 1] >= 0) & (p[:, 1] <= out_h - 1)
     pres = pres & inside.astype(np.uint8)
-    if raw_pts is not None:
-        raw = raw_pts.astype(np.float64) @ m[:, :2].T + m[:, 2]
-        return img, lab, p.astype(np.float32), pres, raw.astype(np.float32)
     return img, lab, p.astype(np.float32), pres
 
 
@@ -491,12 +485,9 @@ def circular_field(img, lab, pts, pres, rng):
     pres &= (d2 <= r * r).astype(np.uint8)
 
 
-def make_sample(caches, pick, pick_free, aug, rng, mosaic_p=0.25, circle_p=0.25, raw_of=None):
+def make_sample(caches, pick, pick_free, aug, rng, mosaic_p=0.25, circle_p=0.25):
     """pick(): (cache, frame) of any frame; pick_free(): of a tool-free frame
-    (or None when there is none). Returns image, labels, points, presence;
-    with raw_of ((cache, frame) -> [5, 2] cache px) also the tool frame's
-    raw_of points under the same maps (absent points included)."""
-    raw = None
+    (or None when there is none). Returns image, labels, points, presence."""
     if aug.strong and pick_free is not None and rng.random() < mosaic_p:
         # Mosaic of four half-size tiles: one frame with its instrument and
         # three tool-free ones (the labels can describe one instrument only).
@@ -508,28 +499,20 @@ def make_sample(caches, pick, pick_free, aug, rng, mosaic_p=0.25, circle_p=0.25,
         pres = np.zeros(NUM_POINTS, np.uint8)
         for t in range(4):
             ci, fi = pick() if t == tool_tile else pick_free()
-            extra = raw_of(ci, fi) if (raw_of is not None and t == tool_tile) else None
-            r = render_sample(caches[ci], fi, aug, tw, th, extra)
-            ti, tl, tp, tpr = r[:4]
+            ti, tl, tp, tpr = render_sample(caches[ci], fi, aug, tw, th)
             ox, oy = (t % 2) * tw, (t // 2) * th
             img[oy:oy + th, ox:ox + tw] = ti
             lab[oy // STRIDE:(oy + th) // STRIDE, ox // STRIDE:(ox + tw) // STRIDE] = tl
             if t == tool_tile:
                 pts = tp + np.array([ox, oy], np.float32)
                 pres = tpr
-                if extra is not None:
-                    raw = r[4] + np.array([ox, oy], np.float32)
     else:
         ci, fi = pick()
-        r = render_sample(caches[ci], fi, aug, raw_pts=raw_of(ci, fi) if raw_of is not None else None)
-        img, lab, pts, pres = r[:4]
-        raw = r[4] if raw_of is not None else None
+        img, lab, pts, pres = render_sample(caches[ci], fi, aug)
     if aug.strong:
         img = aug.photometric(img)
         if rng.random() < circle_p:
             circular_field(img, lab, pts, pres, rng)
-    if raw_of is not None:
-        return img, lab, pts, pres, raw
     return img, lab, pts, pres
 
 

@@ -36,30 +36,20 @@ import train_detector as td  # noqa: E402
 log = td.log
 
 
-def raw_points(cache, data_dir):
-    """All five points of every frame in network-cache pixels, present or not
-    (the cache zeroes absent ones; an offset is geometry and holds for a
-    point beyond the frame's edge too), and whether the row had coordinates."""
-    _, rows = ld.read_rows(data_dir)
-    s = cache["meta"]["scale"]
-    pts = ld.to_input(np.stack([r["pts"] for r in rows]).astype(np.float64), s)
-    finite = np.isfinite(pts).all(-1)
-    return np.nan_to_num(pts).astype(np.float32), finite
-
-
-def offset_sample(caches, raws, pick, pick_free, aug, rng):
-    """make_sample plus the tool frame's raw points under the same maps:
-    image, points (input px, all five), point 1 in view, offsets known."""
+def offset_sample(caches, pick, pick_free, aug, rng):
+    """make_sample, and which offsets are known: image, points (input px, all
+    five under the augmentation's maps, also those it pushed out of view:
+    an offset is geometry and holds beyond the frame's edge), point 1 in
+    view, and the points present in the frame before augmentation."""
     picked = []
 
-    def raw_of(ci, fi):
-        picked.append((ci, fi))
-        return raws[ci][0][fi]
+    def pick_recorded():
+        picked.append(pick())
+        return picked[-1]
 
-    img, _, _, pres, pts = ld.make_sample(caches, pick, pick_free, aug, rng, raw_of=raw_of)
-    ci, fi = picked[0]
-    known = raws[ci][1][fi] & (caches[ci]["present"][fi] > 0)
-    return img, pts, bool(pres[0]), known
+    img, _, pts, pres = ld.make_sample(caches, pick_recorded, pick_free, aug, rng)
+    ci, fi = picked[0]  # the one frame with its instrument (mosaics draw the others with pick_free)
+    return img, pts, bool(pres[0]), caches[ci]["present"][fi] > 0
 
 
 def batch(samples, jitter_px, rng):
@@ -86,7 +76,7 @@ def offset_loss(off_map, pts, use, known, at):
     return (err * w).sum() / w.sum().clamp(min=1), float(px)
 
 
-def evaluate(model, caches, raws, val_sets, max_frames, threshold):
+def evaluate(model, caches, val_sets, max_frames, threshold):
     """Points 2-5 on un-augmented validation frames, in 1920-wide px: from
     the offsets at the decoded point 1, and the heatmaps' own for comparison."""
     model.eval()
@@ -96,7 +86,6 @@ def evaluate(model, caches, raws, val_sets, max_frames, threshold):
     with torch.no_grad():
         for ci, idx in enumerate(val_sets):
             cache = caches[ci]
-            raw, finite = raws[ci]
             step = max(1, len(idx) // max(1, max_frames // len(val_sets)))
             for i in idx[::step]:
                 img, _, pts, pres = ld.render_sample(cache, i, aug)
@@ -183,13 +172,11 @@ def main():
     torch.manual_seed(args.seed)
     os.makedirs(args.out, exist_ok=True)
     cache_root = args.cache or os.path.join(args.out, "cache")
-    caches, raws = [], []
+    caches = []
     for d in args.data:
         if not os.path.isdir(d):
             raise SystemExit(f"--data {d}: no such folder (generate it with lapose generate)")
-        c = ld.build_cache(d, os.path.join(cache_root, os.path.basename(os.path.normpath(d))), log)
-        caches.append(c)
-        raws.append(raw_points(c, d))
+        caches.append(ld.build_cache(d, os.path.join(cache_root, os.path.basename(os.path.normpath(d))), log))
     splits = [td.split_frames(c, args.val_every_seq) for c in caches]
     train_sets, val_sets, free_sets = [s[0] for s in splits], [s[1] for s in splits], [s[2] for s in splits]
 
@@ -223,8 +210,7 @@ def main():
     while step < args.steps and not stop["flag"]:
         for g in opt.param_groups:
             g["lr"] = td.cosine_lr(step, args.steps, args.lr, warmup)
-        samples = [offset_sample(caches, raws, pick, pick_free, aug, rng)
-                   for _ in range(args.batch)]
+        samples = [offset_sample(caches, pick, pick_free, aug, rng) for _ in range(args.batch)]
         x, pts, use, known, at = batch(samples, args.jitter_px, rng)
         x = x.to(memory_format=torch.channels_last)
         with torch.no_grad():
@@ -246,7 +232,7 @@ def main():
             log(f"step {step}/{args.steps} loss {row['loss']:.4f} (mean {row['px']:.2f} input px) "
                 f"lr {row['lr']:.2e}  {time.time() - t_start:.0f} s")
         if step % args.eval_every == 0 or step == args.steps:
-            v = evaluate(model, caches, raws, val_sets, args.val_frames, threshold)
+            v = evaluate(model, caches, val_sets, args.val_frames, threshold)
             log_rows.append(dict(kind="val", step=step, val_px=v["mean_px_all"]))
             log(f"validation @ {step}: points 2-5 from offsets "
                 + " / ".join(f"{e:.1f}" for e in v["offsets"]["mean_px"]) + " px mean (1920 wide), heatmaps "
@@ -261,7 +247,7 @@ def main():
     if stop["flag"]:
         log(f"stopped at step {step}; run the same command again to resume")
         sys.exit(130)
-    v = evaluate(model, caches, raws, val_sets, 10 ** 9, threshold)
+    v = evaluate(model, caches, val_sets, 10 ** 9, threshold)
     with open(os.path.join(args.out, "validation.json"), "w") as f:
         json.dump(v, f, indent=2)
     export(model, os.path.join(args.out, "model.onnx"), args.detector, step, args)
