@@ -107,6 +107,13 @@ inline void AddEdgeRefinerFlags(CLI::App& app, EdgeRefinerOptions* o) {
       ->capture_default_str();
 }
 
+inline void AddReflectRetryFlag(CLI::App& app, bool* reflect_retry) {
+  app.add_option("--reflect-retry", *reflect_retry,
+                 "when the tip stage finds no shaft/head junction, run the geometry again with points 2-5 folded "
+                 "through point 1 onto its other side (the detector's direction taken as wrong)")
+      ->capture_default_str();
+}
+
 inline void AddTipFlags(CLI::App& app, TipDetectionOptions* o) {
   app.add_option("--tip-rim-fit", o->rim_fit,
                  "place the junction by fitting the rim's arc across the shaft in linear light (false: the median "

@@ -204,6 +204,7 @@ int RunEval(int argc, char** argv) {
   AddDepthSmoothingFlags(app, &e.depth_smoothing);
   AddEdgeRefinerFlags(app, &p.edge_refiner);
   AddTipFlags(app, &p.tip);
+  AddReflectRetryFlag(app, &p.reflect_retry);
   app.add_option("--contour", contour,
                  "canny_paper, canny_fast, canny_chroma, segmentation (the learned detector's shaft mask) or mask "
                  "(the dataset's shaft masks: a perfect segmentation)")

@@ -141,6 +141,7 @@ void AddModuleFlags(CLI::App& app, TrackerOptions* o, std::string* contour) {
   AddRefinerFlags(app, &o->detector);
   AddEdgeRefinerFlags(app, &o->geometry.edge_refiner);
   AddTipFlags(app, &o->geometry.tip);
+  AddReflectRetryFlag(app, &o->geometry.reflect_retry);
   AddDetectorInputFlag(app, &o->detector);
   AddOrientFlag(app, &o->detector);
   AddOffsetsFlag(app, &o->detector);

@@ -567,9 +567,62 @@ void RunGeometryInto(const cv::Mat& bgr, const std::vector<cv::Point2d>& points,
   w->camera = &camera;
   w->point_index = point_index;
   w->spacing_mm = spacing_mm;
-  if (GeometryContourStage(bgr, shaft_mask, o, w) && GeometryEdgeStage(o, w)) GeometryTipPoseStage(camera, o, w);
+  if (GeometryContourStage(bgr, shaft_mask, o, w) && GeometryEdgeStage(o, w) && GeometryTipPoseStage(camera, o, w))
+    return;
+  GeometryReflectRetry(bgr, shaft_mask, camera, o, edge_refiner, w);
 }
 }  // namespace
+
+bool GeometryReflectRetry(const cv::Mat& bgr, const ShaftMaskView& shaft_mask, const CameraModel& camera,
+                          const GeometryPipelineOptions& o, EdgeRefiner* edge_refiner, GeometryWork* w) {
+  const GeometryResult& failed = w->result;
+  // Only a tip stage that found no junction: a pair that ends at none ran
+  // off the shaft's end (in vivo, of the frames whose edge stage failed
+  // instead, the retry gave one good pose in three).
+  if (!o.reflect_retry || failed.failed_stage != "tip" || w->points.size() < 2 ||
+      !(w->point_index.empty() || w->point_index[0] == 0))
+    return false;
+  // Folded onto the side of point 1 that holds the fewer points: the
+  // detector may put point 2 on the shaft and points 3-5 on a long head
+  // (in vivo), and the search then follows the majority off the shaft.
+  // Points on one side are all reflected. A reflected point outside the
+  // frame ends the list (the points must stay ordered from the tip).
+  const std::vector<cv::Point2d>& pts = w->points;
+  cv::Point2d majority(0, 0);
+  for (size_t i = 1; i < pts.size(); ++i) majority += pts[i] - pts[0];
+  GeometryWork g;
+  g.points = {pts[0]};
+  g.point_index = {0};
+  for (size_t i = 1; i < pts.size(); ++i) {
+    const cv::Point2d d = pts[i] - pts[0];
+    const cv::Point2d q = d.dot(majority) > 0 ? pts[0] - d : pts[i];
+    if (q.x < 0 || q.y < 0 || q.x > bgr.cols - 1 || q.y > bgr.rows - 1) break;
+    g.points.push_back(q);
+    g.point_index.push_back(w->point_index.empty() ? static_cast<int>(i) : w->point_index[i]);
+  }
+  if (g.points.size() < 2) return false;
+  g.spacing_mm = w->spacing_mm;
+  g.incision = w->incision;
+  g.edge_refiner = edge_refiner;
+  g.camera = &camera;
+  const bool ok = GeometryContourStage(bgr, shaft_mask, o, &g) && GeometryEdgeStage(o, &g) &&
+                  GeometryTipPoseStage(camera, o, &g);
+  if (!ok) {
+    // The frame's own failure stands; the retry's time counts to it.
+    w->result.contour_ms += g.result.contour_ms;
+    w->result.edges_ms += g.result.edges_ms;
+    w->result.tip_ms += g.result.tip_ms;
+    w->result.pose_ms += g.result.pose_ms;
+    return false;
+  }
+  g.result.contour_ms += failed.contour_ms;
+  g.result.edges_ms += failed.edges_ms;
+  g.result.tip_ms += failed.tip_ms;
+  g.result.pose_ms += failed.pose_ms;
+  g.result.points_reflected = true;
+  *w = std::move(g);
+  return true;
+}
 
 GeometryResult RunGeometry(const cv::Mat& bgr, const std::vector<cv::Point2d>& points, const CameraModel& camera,
                            const GeometryPipelineOptions& o, const std::vector<int>& point_index, double spacing_mm,
@@ -660,6 +713,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   int sides_searched = 0, sides_refined = 0;  // edge pairs found ×2, and the sides the learned edge refiner moved
   int refinements_refused = 0;                // pairs the refiner left implausible (frames without a pair)
   int junctions = 0, junctions_rim_fitted = 0;  // the tip module's junctions, and those its rim fit placed
+  int poses_reflected = 0;  // poses from the points folded through point 1 (GeometryReflectRetry)
   // One frame's points: the learned detector's, or the ground truth's with
   // noise (seeded per frame, so a second pass over a frame sees the same).
   auto detect = [&](const GroundTruthRow& gt, const cv::Mat& bgr_in, PixelDetection* det_out, std::vector<cv::Point2d>* pts_out,
@@ -822,6 +876,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
       sides_refined += r.edge_refinement.moved[0] + r.edge_refinement.moved[1];
       refinements_refused += r.edge_refinement.implausible;
     }
+    poses_reflected += r.ok && r.points_reflected;
     if (r.tip.ok) {
       ++junctions;
       junctions_rim_fitted += r.tip.rim_fitted;
@@ -951,6 +1006,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   else
     s["edge_refiner"] = "none";
   s["tip"] = {{"rim_fit", pipe.tip.rim_fit}, {"junctions", junctions}, {"rim_fitted", junctions_rim_fitted}};
+  s["reflect_retry"] = {{"enabled", pipe.reflect_retry}, {"poses", poses_reflected}};
   s["oracle_noise_px"] = eval.oracle_noise_px;
   {
     Json wr = Json::array();
@@ -1066,6 +1122,11 @@ std::string FormatSummary(const Json& s) {
     std::snprintf(buf, sizeof(buf), "edge refiner: %s, moved %d of %d sides (%d pairs refused: left implausible)\n",
                   er["model"].get<std::string>().c_str(), er["sides_moved"].get<int>(), er["sides_of_pairs"].get<int>(),
                   er.value("pairs_refused_implausible", 0));
+    os << buf;
+  }
+  if (s.contains("reflect_retry") && s["reflect_retry"]["poses"].get<int>() > 0) {
+    std::snprintf(buf, sizeof(buf), "reflect retry: %d poses from points 2-5 folded through point 1\n",
+                  s["reflect_retry"]["poses"].get<int>());
     os << buf;
   }
   if (s.contains("tip") && s["tip"]["rim_fit"].get<bool>()) {

@@ -102,6 +102,12 @@ struct GeometryPipelineOptions {
   // tracker) owns the network and passes it in GeometryWork.
   EdgeRefinerOptions edge_refiner;
   TipDetectionOptions tip;
+  // A frame whose tip stage finds no shaft/head junction gets a second run
+  // with points 2-5 folded through point 1 onto its other side
+  // (GeometryReflectRetry): the detector's direction taken as wrong. In
+  // vivo, on long metal heads, it put points 3-5 on the head, and the pair
+  // followed them off the shaft's end, where no junction lies.
+  bool reflect_retry = true;
   PoseEstimationOptions pose;
   void Check() const;
   // Pairing, the mirror rule and retry and the refinement are remedies for
@@ -121,6 +127,9 @@ struct GeometryResult {
   double contour_ms = 0, edges_ms = 0, tip_ms = 0, pose_ms = 0;
   double point_residual_px = -1;  // RMS reprojection error of the points (-1: not computed)
   bool mirrored_pair = false;     // the pose came from a side and its mirror image (mirror_retry_residual_px)
+  // The pose came from the points folded through point 1 (reflect_retry);
+  // GeometryWork::points holds them as folded.
+  bool points_reflected = false;
   EdgeRefinement edge_refinement;  // what the learned edge refiner moved (nothing when it is off)
   // The pose before the incision prior was fused (what the incision
   // estimator learns from), and whether the prior shaped `pose`.
@@ -176,6 +185,15 @@ bool GeometryContourStage(const cv::Mat& bgr, const ShaftMaskView& shaft_mask, c
                           GeometryWork* work);
 bool GeometryEdgeStage(const GeometryPipelineOptions& options, GeometryWork* work);
 bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptions& options, GeometryWork* work);
+// After a tip stage that found no junction (options.reflect_retry): the three stages
+// again with points 2-5 folded through point 1 onto the side that holds the
+// fewer of them (all reflected when they lie on one side). On success
+// replaces *work with the retry's (result.points_reflected; the stage times
+// include the failed run's) and returns true; otherwise adds the retry's
+// time to *work's and leaves its result. RunGeometry calls it; the tracker
+// calls it on its pose thread with an edge refiner of that thread's own.
+bool GeometryReflectRetry(const cv::Mat& bgr, const ShaftMaskView& shaft_mask, const CameraModel& camera,
+                          const GeometryPipelineOptions& options, EdgeRefiner* edge_refiner, GeometryWork* work);
 
 struct EvalOptions {
   // "oracle" (ground truth + noise), or a learned detector: "model" (the

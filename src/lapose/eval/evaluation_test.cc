@@ -37,6 +37,60 @@ TEST(Geometry, CleanFramesGiveAccurateTipAndAxis) {
   EXPECT_LT(max_deg, 1.5);
 }
 
+// The detector's direction wrong: points 2-5 beyond point 1 on the head's
+// side, all of them (reversed) or all but point 2 (straddling, as on the
+// long heads of the in-vivo frames), after a tip stage that found no
+// junction (in vivo the pair then ran along the head). The retry folds the
+// points back and finds the pose; after a failed edge stage it does not run.
+TEST(Geometry, ReflectRetryFoldsPointsFromTheHeadsSideBack) {
+  CameraModel cam;
+  const auto frames = CleanTestFrames(6, 4, &cam);
+  ASSERT_GE(frames.size(), 4u);
+  int tried = 0;
+  for (const TestFrame& f : frames) {
+    for (const int first_reflected : {1, 2}) {
+      std::vector<cv::Point2d> truth, pts;
+      for (const auto& p : f.gt.points) truth.emplace_back(p.u_px, p.v_px);
+      pts = truth;
+      bool inside = pts.size() == 5;
+      for (size_t k = first_reflected; k < pts.size(); ++k) {
+        pts[k] = 2.0 * pts[0] - pts[k];
+        inside = inside && pts[k].x >= 0 && pts[k].y >= 0 && pts[k].x < cam.width() && pts[k].y < cam.height();
+      }
+      if (!inside) continue;
+      ++tried;
+      GeometryPipelineOptions o;
+      auto failed_at = [&](const char* stage) {
+        GeometryWork w;
+        w.points = pts;
+        w.result.failed_stage = stage;
+        w.result.reason = "as the stage said";
+        w.result.tip_ms = 1.0;
+        return w;
+      };
+      GeometryWork edges_failed = failed_at("edges");
+      EXPECT_FALSE(GeometryReflectRetry(f.bgr, ShaftMaskView(), cam, o, nullptr, &edges_failed));
+      EXPECT_EQ(edges_failed.points, pts);
+      GeometryWork tip_failed = failed_at("tip");
+      o.reflect_retry = false;
+      EXPECT_FALSE(GeometryReflectRetry(f.bgr, ShaftMaskView(), cam, o, nullptr, &tip_failed));
+      o.reflect_retry = true;
+      ASSERT_TRUE(GeometryReflectRetry(f.bgr, ShaftMaskView(), cam, o, nullptr, &tip_failed))
+          << "reflected from point " << first_reflected + 1 << ": " << tip_failed.result.failed_stage << ": "
+          << tip_failed.result.reason;
+      const GeometryResult& r = tip_failed.result;
+      ASSERT_TRUE(r.ok);
+      EXPECT_TRUE(r.points_reflected);
+      EXPECT_GE(r.tip_ms, 1.0);  // the failed run's time is kept
+      ASSERT_EQ(tip_failed.points.size(), truth.size());
+      for (size_t k = 0; k < truth.size(); ++k) EXPECT_LT(cv::norm(tip_failed.points[k] - truth[k]), 1e-9) << k;
+      EXPECT_LT((r.pose.tip_in_cam_mm - f.gt.tip_in_cam_mm).norm(), 3.0);
+      EXPECT_LT(std::acos(std::clamp(r.pose.axis_in_cam.dot(f.gt.axis_in_cam), -1.0, 1.0)) * 180 / M_PI, 1.5);
+    }
+  }
+  EXPECT_GE(tried, 4);
+}
+
 TEST(Geometry, PointReprojectionResidualFlagsInconsistentPoses) {
   CameraModel cam;
   const auto frames = CleanTestFrames(4, 4, &cam);

@@ -55,6 +55,7 @@ std::string TrackJsonLine(const TrackRecord& r) {
             {"status", r.status},
             {"instruments", r.instruments},
             {"incision_prior", r.incision_prior},
+            {"points_reflected", r.points_reflected},
             {"confidence", r.confidence},
             {"latency_ms", r.latency_ms},
             {"stage_ms", {{"detect", r.detect_ms}, {"contour", r.contour_ms}, {"edges", r.edges_ms},

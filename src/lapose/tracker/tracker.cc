@@ -159,6 +159,7 @@ Json TrackerOptions::ToJson() const {
                         {"plane_weight", geometry.incision.plane_weight},
                         {"tilt_distance_exponent", geometry.incision.tilt_distance_exponent}}},
           {"mirror_asymmetry_px", geometry.mirror_asymmetry_px},
+          {"reflect_retry", geometry.reflect_retry},
           {"mirror_prior_margin_deg", geometry.mirror_prior_margin_deg},
           {"second_chance_asymmetry_px", geometry.second_chance_asymmetry_px},
           {"use_point_spacing", geometry.use_point_spacing},
@@ -257,6 +258,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
     g.Finish();
   });
   f.Get("mirror_asymmetry_px", &geometry.mirror_asymmetry_px);
+  f.Get("reflect_retry", &geometry.reflect_retry);
   f.Get("mirror_prior_margin_deg", &geometry.mirror_prior_margin_deg);
   f.Get("second_chance_asymmetry_px", &geometry.second_chance_asymmetry_px);
   f.Get("use_point_spacing", &geometry.use_point_spacing);
@@ -279,6 +281,7 @@ Json TrackSummary::ToJson() const {
           {"frames_with_pose", frames_with_pose},
           {"frames_held", frames_held},
           {"frames_tracked", frames_tracked},
+          {"frames_points_reflected", frames_points_reflected},
           {"frames_with_several_instruments", frames_with_several_instruments},
           {"unreadable_frames", unreadable_frames},
           {"elapsed_s", elapsed_s},
@@ -489,6 +492,22 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
       w.failed_stage = w.geo.result.failed_stage;
       w.reason = w.geo.result.reason;
     }
+    // Here rather than on the edge thread: only failed frames pay, and
+    // this thread has an edge refiner of its own.
+    if (w.failed && w.failed_stage == "tip" &&
+        GeometryReflectRetry(w.bgr, ShaftMaskView(w.detection.shaft_mask, w.detection.mask_logits), impl_->camera,
+                             o.geometry, impl_->predicted_edge_refiner.get(), &w.geo)) {
+      w.failed = false;
+      w.failed_stage.clear();
+      w.reason.clear();
+      // The outputs show the points the pose came from.
+      std::array<ShaftPoint, 5> folded;
+      for (size_t i = 0; i < w.geo.points.size(); ++i) {
+        folded[w.geo.point_index[i]] = w.detection.points[w.geo.point_index[i]];
+        folded[w.geo.point_index[i]].px = w.geo.points[i];
+      }
+      for (int k = 1; k < 5; ++k) w.detection.points[k] = folded[k];
+    }
     bool tracked = false;
     if (w.failed && w.failed_stage == "detect" && w.detection.NumPresent() == 0 && w.bgr.size() == working_size &&
         have_measured && w.frame_id - measured_frame <= o.predict_from_last_pose_frames) {
@@ -552,6 +571,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
       }
       r.has_pose = true;
       r.incision_prior = g.incision_prior_used;
+      r.points_reflected = g.points_reflected;
       r.tip_in_cam_mm = g.pose.tip_in_cam_mm;
       r.axis_in_cam = g.pose.axis_in_cam;
       r.junction_px = g.tip.junction_px;
@@ -612,6 +632,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
     summary.frames_with_pose += r.status == "ok" || r.status == "tracked";
     summary.frames_tracked += r.status == "tracked";
     summary.frames_with_incision_prior += r.incision_prior;
+    summary.frames_points_reflected += r.status == "ok" && r.points_reflected;
     summary.frames_held += r.status == "held";
     latency.push_back(r.latency_ms);
     t_det.push_back(r.detect_ms);

@@ -92,6 +92,9 @@ struct TrackRecord {
   // The incision prior shaped this pose (the incision was placed from
   // earlier frames of this run).
   bool incision_prior = false;
+  // The pose came from points 2-5 folded through point 1 after the
+  // detector's own failed (GeometryReflectRetry); `points` are the folded.
+  bool points_reflected = false;
   double point_residual_px = -1;
   std::array<ShaftPoint, 5> points;
   bool has_edges = false;
@@ -124,6 +127,7 @@ struct TrackSummary {
   int64_t frames_tracked = 0;  // pose from points predicted by the previous pose (status "tracked")
   // Poses shaped by the incision prior, and the incision learned (camera frame).
   int64_t frames_with_incision_prior = 0;
+  int64_t frames_points_reflected = 0;  // ok poses from the folded points (GeometryReflectRetry)
   // The priors came from an earlier pass (Tracker::UseIncision) made of
   // this many stretches (the scope or trocar moved between two).
   bool incision_from_earlier_pass = false;

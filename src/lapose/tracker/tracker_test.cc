@@ -371,6 +371,7 @@ TEST(TrackerOptions, PrintedConfigReadsBackToTheSameOptions) {
   o.geometry.mirror_asymmetry_px = 5;
   o.geometry.second_chance_asymmetry_px = 7;
   o.geometry.tip.rim_fit = false;
+  o.geometry.reflect_retry = false;
   o.geometry.tip.rim_gamma = 2.4;
   o.output_queue_capacity = 5;
   o.detector.yolo_input_width = 512;
@@ -384,6 +385,7 @@ TEST(TrackerOptions, PrintedConfigReadsBackToTheSameOptions) {
   EXPECT_EQ(back.detector.refiner_views, 4);
   EXPECT_EQ(back.detector.input_width, 384);
   EXPECT_EQ(back.detector.input_height, 224);
+  EXPECT_FALSE(back.geometry.reflect_retry);
   EXPECT_DOUBLE_EQ(back.geometry.mask_width_floor, 0.5);
   EXPECT_DOUBLE_EQ(back.geometry.mirror_retry_residual_px, 7);
   EXPECT_DOUBLE_EQ(back.geometry.edges.refine_gamma, 1.8);
