@@ -126,9 +126,8 @@ class ShaftNet(nn.Module):
         heat, mask, _ = self.forward_features(x)
         return heat, mask
 
-    def forward_features(self, x):
-        """(heatmaps, mask, features): the two heads and the encoder's and
-        decoder's features (s8, s16, d8, d4) that OffsetHead reads."""
+    def forward_to_d4(self, x):
+        """The encoder and the decoder up to /4: (s2, s8, s16, d8, d4)."""
         # x: BGR in [0, 1]. Centre it here so the exported model takes plain
         # scaled pixels.
         x = (x - 0.45) * 4.0
@@ -138,9 +137,54 @@ class ShaftNet(nn.Module):
         s16 = self.enc3(s8)
         d8 = self.dec2(torch.cat([self.up(s16), s8], 1))
         d4 = self.dec1(torch.cat([self.up(d8), s4], 1))
+        return s2, s8, s16, d8, d4
+
+    def forward_features(self, x):
+        """(heatmaps, mask, features): the two heads and the encoder's and
+        decoder's features (s8, s16, d8, d4) that OffsetHead reads."""
+        s2, s8, s16, d8, d4 = self.forward_to_d4(x)
         d2 = self.dec0(torch.cat([self.up(d4), s2], 1))
         out = self.head(d2)
         return out[:, :NUM_POINTS].contiguous(), out[:, NUM_POINTS:].contiguous(), dict(s8=s8, s16=s16, d8=d8, d4=d4)
+
+
+class QuarterHead(nn.Module):
+    """Heatmaps and mask at /4 of the input from the backbone's /4 decoder
+    features, in place of ShaftNet's /2 stage (dec0 and head, on the largest
+    feature maps; without it the network takes 0.72-0.79x the time in
+    OpenCV DNN at 320x192, models/README.md): the
+    refiner places point 1 to sub-pixel precision from a crop of the frame,
+    so the heatmaps only need to find it."""
+
+    def __init__(self, backbone_channels, width=32):
+        super().__init__()
+        c = backbone_channels
+        # The stem's /2 features, pooled, beside d4: the detail of the
+        # shaft/head junction that ShaftNet's /2 stage reads from them (a
+        # head on d4 alone took a wrong peak for the tip on 1-7 frames in
+        # 360, models/README.md).
+        self.body = nn.Sequential(SepConv(c[1] + c[0], width, norm=False), SepConv(width, width, norm=False),
+                                  SepConv(width, width, norm=False))
+        self.out = nn.Conv2d(width, NUM_POINTS + 2, 1)
+        nn.init.constant_(self.out.bias[:NUM_POINTS], -4.0)
+
+    def forward(self, d4, s2):
+        o = self.out(self.body(torch.cat([d4, F.avg_pool2d(s2, 2)], 1)))
+        return o[:, :NUM_POINTS].contiguous(), o[:, NUM_POINTS:].contiguous()
+
+
+class ShaftNetQuarter(nn.Module):
+    """The detector's backbone up to /4 plus QuarterHead; outputs heatmaps
+    and mask at /4 (export metadata stride 4)."""
+
+    def __init__(self, net, head):
+        super().__init__()
+        self.net = net
+        self.head = head
+
+    def forward(self, x):
+        f = self.net.forward_to_d4(x)
+        return self.head(f[-1], f[0])
 
 
 # Offsets of points 2-5 from point 1, in network-input pixels divided by

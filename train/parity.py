@@ -10,7 +10,8 @@ With the point-1 refiner (lapose detect --refiner runs/refiner/model.onnx),
 give its checkpoint too: --refiner-checkpoint runs/refiner/checkpoint.pt.
 A detector with the offset head (train/train_offsets.py): --checkpoint is
 that trainer's checkpoint (backbone and head); points 2-5 are then point 1
-plus the offsets, as lapose detect places them by default.
+plus the offsets, as lapose detect places them by default. A detector with
+the /4 head (train/train_quarter_head.py): that trainer's checkpoint.
 
 The paper lost 1.5-2 px between PyTorch and ONNX (its Table 2); we require
 < 0.1 px. Exit status 1 when any point differs by more, or when the two
@@ -51,9 +52,15 @@ def main():
         ld.INPUT_W, ld.INPUT_H = args.input_size  # ld.letterbox reads these
     ck = torch.load(args.checkpoint)
     with_offsets = any(k.startswith("offsets.") for k in ck["model"])
+    quarter = any(k.startswith("head.out.") for k in ck["model"])
     if with_offsets:  # train_offsets.py: a BatchNorm-folded backbone plus the head
         net = ld.ShaftNet(1.0, norm=False)
         model = ld.ShaftNetWithOffsets(net, ld.OffsetHead(net.channels, ck["args"].get("head_width", 96)))
+    elif quarter:  # train_quarter_head.py: a BatchNorm-folded backbone plus the /4 head
+        import train_quarter_head
+        train_quarter_head.use_quarter_stride()
+        net = ld.ShaftNet(1.0, norm=False)
+        model = ld.ShaftNetQuarter(net, ld.QuarterHead(net.channels, ck["args"].get("head_width", 32)))
     else:
         model = ld.ShaftNet(ck["args"].get("width", 1.0))
     model.load_state_dict(ck["model"])

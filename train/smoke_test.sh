@@ -2,8 +2,9 @@
 # CI smoke run of the detector tool chain (not of the shipped model's
 # quality): a tiny generated dataset, a few training steps, ONNX export,
 # C++ inference through OpenCV DNN, and PyTorch-vs-C++ parity (< 0.1 px);
-# the same for the offset head (train_offsets.py) and the point-1 refiner
-# (train_refiner.py) on top of the detector,
+# the same for the offset head (train_offsets.py), the /4 head
+# (train_quarter_head.py) and the point-1 refiner (train_refiner.py) on top
+# of the detector,
 # and the edge refiner (train_edge_refiner.py: its own PyTorch-vs-OpenCV-DNN
 # parity, then through lapose eval).
 # Usage: train/smoke_test.sh PATH/TO/lapose
@@ -45,6 +46,22 @@ grep -q "resumed from .* at step 3" "$work/offsets.log" && test -s "$work/offset
   --out "$work/cpp_offsets.csv" --confidence-threshold 0.01 --max-frames 12 --max-instruments 1 --quiet
 /usr/bin/python3 "$here/parity.py" --checkpoint "$work/offsets/checkpoint.pt" --input "$work/data" \
   --cpp "$work/cpp_offsets.csv" --threshold 0.01 --tolerance-px 0.1
+# The /4 head (train_quarter_head.py) on that detector's frozen backbone:
+# trains, resumes, exports (stride 4 in its metadata), and lapose detect
+# decodes it as PyTorch does.
+/usr/bin/python3 "$here/train_quarter_head.py" --detector "$work/run/model.onnx" --data "$work/data" --out "$work/quarter" \
+  --cache "$work/run/cache" --steps 3 --batch 2 --eval-every 3 --checkpoint-every 2 --log-every 1 --val-every-seq 2 \
+  --val-frames 8 --seed 1
+/usr/bin/python3 "$here/train_quarter_head.py" --detector "$work/run/model.onnx" --data "$work/data" --out "$work/quarter" \
+  --cache "$work/run/cache" --steps 4 --batch 2 --eval-every 100 --log-every 1 --val-every-seq 2 --val-frames 8 \
+  --seed 1 | tee "$work/quarter.log"
+grep -q "resumed from .* at step 3" "$work/quarter.log" && test -s "$work/quarter/model.onnx" && test -s "$work/quarter/curves.png"
+/usr/bin/python3 -c "import onnx, sys; m = {p.key: p.value for p in onnx.load(sys.argv[1]).metadata_props}; assert m['stride'] == '4', m" \
+  "$work/quarter/model.onnx"
+"$lapose" detect --input "$work/data" --detector "$work/quarter/model.onnx" --refiner none --orient-min-contrast 0 \
+  --out "$work/cpp_quarter.csv" --confidence-threshold 0.01 --max-frames 12 --max-instruments 1 --quiet
+/usr/bin/python3 "$here/parity.py" --checkpoint "$work/quarter/checkpoint.pt" --input "$work/data" \
+  --cpp "$work/cpp_quarter.csv" --threshold 0.01 --tolerance-px 0.1
 /usr/bin/python3 "$here/train_refiner.py" --data "$work/data" --out "$work/refiner" --steps 4 --batch 4 \
   --eval-every 2 --checkpoint-every 2 --log-every 1 --val-every-seq 2 --val-frames 8 --seed 1
 test -s "$work/refiner/model.onnx" && test -s "$work/refiner/curves.png"

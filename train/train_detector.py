@@ -19,6 +19,7 @@ import os
 import signal
 import sys
 import time
+import types
 
 import cv2
 import numpy as np
@@ -272,6 +273,75 @@ def write_metadata(m, path, meta, extra):
     onnx.save(m, path)
 
 
+def prepare_run(args):
+    """The set-up the detector and its head trainers share: threads, seed,
+    the output folder, each --data set's cache, and its split into
+    (caches, training, validation, tool-free training frames)."""
+    ld.keep_freed_memory()
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+    os.makedirs(args.out, exist_ok=True)
+    cache_root = args.cache or os.path.join(args.out, "cache")
+    caches = []
+    for d in args.data:
+        if not os.path.isdir(d):
+            raise SystemExit(f"--data {d}: no such folder (generate it with lapose generate)")
+        caches.append(ld.build_cache(d, os.path.join(cache_root, os.path.basename(os.path.normpath(d))), log))
+    splits = [split_frames(c, args.val_every_seq) for c in caches]
+    return caches, [s[0] for s in splits], [s[1] for s in splits], [s[2] for s in splits]
+
+
+def frozen_backbone(detector_path, meta):
+    """An exported detector read back (BatchNorm folded) with its weights
+    fixed, for the heads trained on top of it."""
+    net = ld.load_exported_backbone(detector_path, float(meta.get("width_multiplier", 1.0)))
+    for p in net.parameters():
+        p.requires_grad_(False)
+    return net
+
+
+def start_head(args, dmeta, build, trainable, export):
+    """Sets up a trainer of a head on an exported detector's frozen backbone
+    (--detector, its metadata dmeta): the data (prepare_run), the model
+    build(backbone), an optimiser over trainable(model), the frame sampler,
+    all resumed from OUT/checkpoint.pt. With --export-only it exports that
+    checkpoint instead and returns None; otherwise a namespace of caches,
+    val_sets, model, opt, warmup, ckpt_path, step, log_rows, rng, pick,
+    pick_free, aug, stop (the signal flag)."""
+    caches, train_sets, val_sets, free_sets = prepare_run(args)
+    model = build(frozen_backbone(args.detector, dmeta)).to(memory_format=torch.channels_last)
+    opt = torch.optim.AdamW(trainable(model), lr=args.lr, weight_decay=1e-4)
+    ckpt_path = os.path.join(args.out, "checkpoint.pt")
+    step, log_rows, rng = resume(ckpt_path, model, opt, args.seed)
+    if args.export_only:
+        if not os.path.exists(ckpt_path):
+            raise SystemExit(f"--export-only: no checkpoint at {ckpt_path}")
+        export(model, os.path.join(args.out, "model.onnx"), args.detector, step, args)
+        log(f"exported {os.path.join(args.out, 'model.onnx')} from step {step}")
+        return None
+    pick, pick_free, aug = sampler(train_sets, free_sets, rng)
+    model.train()
+    model.net.eval()  # the backbone is frozen: no dropout or BatchNorm, but keep it explicit
+    return types.SimpleNamespace(caches=caches, val_sets=val_sets, model=model, opt=opt,
+                                 warmup=min(200, args.steps // 10), ckpt_path=ckpt_path, step=step,
+                                 log_rows=log_rows, rng=rng, pick=pick, pick_free=pick_free, aug=aug,
+                                 stop=stop_on_signal())
+
+
+def sampler(train_sets, free_sets, rng):
+    """(pick, pick_free, augmenter): what make_sample draws training frames with."""
+    pick, pick_free = frame_pickers(train_sets, free_sets, rng)
+    return pick, pick_free, ld.Augmenter(rng, strong=True)
+
+
+def detector_losses(heat, mask, labels, pts, pres, heat_t):
+    """(total, heatmap focal, sub-cell soft-argmax, mask) losses."""
+    l_heat = ld.focal_heatmap_loss(heat, heat_t)
+    l_soft = ld.softargmax_loss(heat, pts, pres)
+    l_mask = ld.mask_loss(mask, labels)
+    return l_heat + l_soft + l_mask, l_heat, l_soft, l_mask
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", action="append", required=True, help="lapose dataset folder (repeatable)")
@@ -297,24 +367,11 @@ def main():
                     help="input size written into the exported model (multiples of 16; default: the training size)")
     args = ap.parse_args()
 
-    ld.keep_freed_memory()
-    torch.set_num_threads(args.threads)
-    torch.manual_seed(args.seed)
-    os.makedirs(args.out, exist_ok=True)
-    cache_root = args.cache or os.path.join(args.out, "cache")
-    caches = []
-    for d in args.data:
-        if not os.path.isdir(d):
-            raise SystemExit(f"--data {d}: no such folder (generate it with lapose generate)")
-        caches.append(ld.build_cache(d, os.path.join(cache_root, os.path.basename(os.path.normpath(d))), log))
+    caches, train_sets, val_sets, free_sets = prepare_run(args)
     spacing = caches[0]["meta"]["point_spacing_mm"]
     for c, d in zip(caches, args.data):
         if abs(c["meta"]["point_spacing_mm"] - spacing) > 1e-9:
             raise SystemExit(f"{d}: point spacing {c['meta']['point_spacing_mm']} mm differs from {spacing} mm")
-    splits = [split_frames(c, args.val_every_seq) for c in caches]
-    train_sets = [s[0] for s in splits]
-    val_sets = [s[1] for s in splits]
-    free_sets = [s[2] for s in splits]
     n_train = sum(len(t) for t in train_sets)
     log(f"{n_train} training frames, {sum(len(v) for v in val_sets)} validation frames, "
         f"{sum(len(f) for f in free_sets)} tool-free training frames")
@@ -346,8 +403,7 @@ def main():
 
     stop = stop_on_signal()
 
-    pick, pick_free = frame_pickers(train_sets, free_sets, rng)
-    aug = ld.Augmenter(rng, strong=True)
+    pick, pick_free, aug = sampler(train_sets, free_sets, rng)
     model.train()
     t_start = time.time()
     acc = dict(loss=0.0, heat=0.0, soft=0.0, mask=0.0, n=0)
@@ -358,10 +414,7 @@ def main():
         x, labels, pts, pres, heat_t = batch_tensors(samples)
         x = x.to(memory_format=torch.channels_last)
         heat, mask = model(x)
-        l_heat = ld.focal_heatmap_loss(heat, heat_t)
-        l_soft = ld.softargmax_loss(heat, pts, pres)
-        l_mask = ld.mask_loss(mask, labels)
-        loss = l_heat + l_soft + l_mask
+        loss, l_heat, l_soft, l_mask = detector_losses(heat, mask, labels, pts, pres, heat_t)
         opt.zero_grad()
         loss.backward()
         opt.step()

@@ -167,44 +167,18 @@ def main():
         args.export_input = (int(dmeta["input_width"]), int(dmeta["input_height"]))
     threshold = float(dmeta.get("confidence_threshold", 0.3))
 
-    ld.keep_freed_memory()
-    torch.set_num_threads(args.threads)
-    torch.manual_seed(args.seed)
-    os.makedirs(args.out, exist_ok=True)
-    cache_root = args.cache or os.path.join(args.out, "cache")
-    caches = []
-    for d in args.data:
-        if not os.path.isdir(d):
-            raise SystemExit(f"--data {d}: no such folder (generate it with lapose generate)")
-        caches.append(ld.build_cache(d, os.path.join(cache_root, os.path.basename(os.path.normpath(d))), log))
-    splits = [td.split_frames(c, args.val_every_seq) for c in caches]
-    train_sets, val_sets, free_sets = [s[0] for s in splits], [s[1] for s in splits], [s[2] for s in splits]
-
-    net = ld.load_exported_backbone(args.detector, float(dmeta.get("width_multiplier", 1.0)))
-    for p in net.parameters():
-        p.requires_grad_(False)
-    model = ld.ShaftNetWithOffsets(net, ld.OffsetHead(net.channels, args.head_width))
-    model = model.to(memory_format=torch.channels_last)
-    opt = torch.optim.AdamW(model.offsets.parameters(), lr=args.lr, weight_decay=1e-4)
-    warmup = min(200, args.steps // 10)
-    ckpt_path = os.path.join(args.out, "checkpoint.pt")
-    step, log_rows, rng = td.resume(ckpt_path, model, opt, args.seed)
-    if args.export_only:
-        if not os.path.exists(ckpt_path):
-            raise SystemExit(f"--export-only: no checkpoint at {ckpt_path}")
-        export(model, os.path.join(args.out, "model.onnx"), args.detector, step, args)
-        log(f"exported {os.path.join(args.out, 'model.onnx')} from step {step}")
+    run = td.start_head(args, dmeta, lambda net: ld.ShaftNetWithOffsets(net, ld.OffsetHead(net.channels, args.head_width)),
+                        lambda m: m.offsets.parameters(), export)
+    if run is None:  # --export-only
         return
+    caches, val_sets, model, opt, warmup = run.caches, run.val_sets, run.model, run.opt, run.warmup
+    ckpt_path, step, log_rows, rng, stop = run.ckpt_path, run.step, run.log_rows, run.rng, run.stop
+    pick, pick_free, aug = run.pick, run.pick_free, run.aug
 
     def checkpoint():
         td.save_checkpoint(ckpt_path, model=model.state_dict(), optimizer=opt.state_dict(), step=step,
                            log=log_rows, args=vars(args))
 
-    stop = td.stop_on_signal()
-    pick, pick_free = td.frame_pickers(train_sets, free_sets, rng)
-    aug = ld.Augmenter(rng, strong=True)
-    model.train()
-    model.net.eval()  # frozen: no dropout/BN anyway, but keep it explicit
     t_start = time.time()
     acc = dict(loss=0.0, px=0.0, n=0)
     while step < args.steps and not stop["flag"]:
