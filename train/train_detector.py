@@ -303,8 +303,9 @@ def frozen_backbone(detector_path, meta):
 def start_head(args, dmeta, build, trainable, export):
     """Sets up a trainer of a head on an exported detector's frozen backbone
     (--detector, its metadata dmeta): the data (prepare_run), the model
-    build(backbone), an optimiser over trainable(model), the frame sampler,
-    all resumed from OUT/checkpoint.pt. With --export-only it exports that
+    build(backbone), an optimiser over trainable(model) (parameters or
+    parameter groups; a group's "lr_scale" scales the schedule), the frame
+    sampler, all resumed from OUT/checkpoint.pt (or started from --init). With --export-only it exports that
     checkpoint instead and returns None; otherwise a namespace of caches,
     val_sets, model, opt, warmup, ckpt_path, step, log_rows, rng, pick,
     pick_free, aug, stop (the signal flag)."""
@@ -312,7 +313,7 @@ def start_head(args, dmeta, build, trainable, export):
     model = build(frozen_backbone(args.detector, dmeta)).to(memory_format=torch.channels_last)
     opt = torch.optim.AdamW(trainable(model), lr=args.lr, weight_decay=1e-4)
     ckpt_path = os.path.join(args.out, "checkpoint.pt")
-    step, log_rows, rng = resume(ckpt_path, model, opt, args.seed)
+    step, log_rows, rng = resume(ckpt_path, model, opt, args.seed, getattr(args, "init", ""))
     if args.export_only:
         if not os.path.exists(ckpt_path):
             raise SystemExit(f"--export-only: no checkpoint at {ckpt_path}")

@@ -54,7 +54,8 @@ def export(model, path, detector_path, step, args):
                 confidence_threshold=str(args.confidence_threshold or meta.get("confidence_threshold", "0.3")))
     td.write_metadata(onnx.load(path), path, meta,
                       dict(head_training_steps=step, head_training_seed=args.seed, head_training_data=";".join(args.data),
-                           head_backbone=os.path.basename(detector_path), head="quarter (/4)"))
+                           head_backbone=os.path.basename(detector_path), head="quarter (/4)",
+                           backbone_lr_scale=args.backbone_lr_scale, fine_tuned_from=args.init or "none"))
 
 
 def main():
@@ -76,6 +77,9 @@ def main():
     ap.add_argument("--log-every", type=int, default=50)
     ap.add_argument("--confidence-threshold", type=float, default=0.0,
                     help="written into the export (0: the detector's)")
+    ap.add_argument("--backbone-lr-scale", type=float, default=0.0,
+                    help="train the backbone too, at this fraction of --lr (0: frozen, the default)")
+    td.add_init_argument(ap)
     ap.add_argument("--export-only", action="store_true")
     ap.add_argument("--export-input", type=int, nargs=2, metavar=("W", "H"), default=None,
                     help="input size written into the export (default: the detector's)")
@@ -92,8 +96,16 @@ def main():
     threshold = args.confidence_threshold or float(dmeta.get("confidence_threshold", 0.3))
     use_quarter_stride()
 
+    def trainable(m):
+        if args.backbone_lr_scale <= 0:
+            return m.head.parameters()
+        for p in m.net.parameters():
+            p.requires_grad_(True)
+        return [dict(params=m.head.parameters()),
+                dict(params=m.net.parameters(), lr_scale=args.backbone_lr_scale)]
+
     run = td.start_head(args, dmeta, lambda net: ld.ShaftNetQuarter(net, ld.QuarterHead(net.channels, args.head_width)),
-                        lambda m: m.head.parameters(), export)
+                        trainable, export)
     if run is None:  # --export-only
         return
     caches, val_sets, model, opt, warmup = run.caches, run.val_sets, run.model, run.opt, run.warmup
@@ -110,11 +122,11 @@ def main():
     acc["n"] = 0
     while step < args.steps and not stop["flag"]:
         for g in opt.param_groups:
-            g["lr"] = td.cosine_lr(step, args.steps, args.lr, warmup)
+            g["lr"] = td.cosine_lr(step, args.steps, args.lr, warmup) * g.get("lr_scale", 1.0)
         samples = [ld.make_sample(caches, pick, pick_free, aug, rng) for _ in range(args.batch)]
         x, labels, pts, pres, heat_t = td.batch_tensors(samples)
         x = x.to(memory_format=torch.channels_last)
-        with torch.no_grad():
+        with torch.set_grad_enabled(args.backbone_lr_scale > 0):
             f = model.net.forward_to_d4(x)
         heat, mask = model.head(f[-1], f[0])
         loss, l_heat, l_soft, l_mask = td.detector_losses(heat, mask, labels, pts, pres, heat_t)
