@@ -334,9 +334,11 @@ def letterbox(img):
 # --------------------------------------------------------------------------
 # Decoding (mirrored in src/lapose/pixel_detection/pixel_detection.cc)
 # --------------------------------------------------------------------------
-def decode(heat_logits, threshold=0.3):
-    """heat_logits: [5, OUT_H, OUT_W] numpy. Returns [(u_in, v_in, conf)] in
-    network-input pixels, conf 0 when absent."""
+def decode(heat_logits, threshold=0.3, stride=0):
+    """heat_logits: [5, OUT_H, OUT_W] numpy (cells of `stride` input px; 0:
+    STRIDE). Returns [(u_in, v_in, conf)] in network-input pixels, conf 0
+    when absent."""
+    stride = stride or STRIDE
     out = []
     r = SOFTARGMAX_RADIUS
     for k in range(heat_logits.shape[0]):
@@ -355,7 +357,7 @@ def decode(heat_logits, threshold=0.3):
         ys, xs = np.mgrid[y0:y1 + 1, x0:x1 + 1]
         gx, gy = float((e * xs).sum()), float((e * ys).sum())
         # Output cell centre -> input pixel.
-        out.append(((gx + 0.5) * STRIDE - 0.5, (gy + 0.5) * STRIDE - 0.5, conf))
+        out.append(((gx + 0.5) * stride - 0.5, (gy + 0.5) * stride - 0.5, conf))
     return out
 
 

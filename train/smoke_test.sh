@@ -62,10 +62,10 @@ grep -q "resumed from .* at step 3" "$work/quarter.log" && test -s "$work/quarte
   --out "$work/cpp_quarter.csv" --confidence-threshold 0.01 --max-frames 12 --max-instruments 1 --quiet
 /usr/bin/python3 "$here/parity.py" --checkpoint "$work/quarter/checkpoint.pt" --input "$work/data" \
   --cpp "$work/cpp_quarter.csv" --threshold 0.01 --tolerance-px 0.1
-# The backbone fine-tuned with it, from that checkpoint: the backbone's
-# weights must move.
+# The backbone fine-tuned with it, from that checkpoint, points 2-5 learnt
+# from the detector's own heatmaps: the backbone's weights must move.
 /usr/bin/python3 "$here/train_quarter_head.py" --detector "$work/run/model.onnx" --data "$work/data" --out "$work/quarter-ft" \
-  --cache "$work/run/cache" --init "$work/quarter/checkpoint.pt" --backbone-lr-scale 0.5 --steps 2 --batch 2 \
+  --cache "$work/run/cache" --init "$work/quarter/checkpoint.pt" --backbone-lr-scale 0.5 --distill-points --steps 2 --batch 2 \
   --eval-every 100 --log-every 1 --val-every-seq 2 --val-frames 8 --seed 1 | tee "$work/quarter-ft.log"
 grep -q "fine-tuning from .*quarter/checkpoint.pt" "$work/quarter-ft.log" && test -s "$work/quarter-ft/model.onnx"
 /usr/bin/python3 -c "import sys, torch; a, b = (torch.load(p)['model']['net.stem.0.weight'] for p in sys.argv[1:]); assert not torch.equal(a, b)" \
