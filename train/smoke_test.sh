@@ -65,7 +65,7 @@ grep -q "resumed from .* at step 3" "$work/quarter.log" && test -s "$work/quarte
 # The backbone fine-tuned with it, from that checkpoint, points 2-5 learnt
 # from the detector's own heatmaps: the backbone's weights must move.
 /usr/bin/python3 "$here/train_quarter_head.py" --detector "$work/run/model.onnx" --data "$work/data" --out "$work/quarter-ft" \
-  --cache "$work/run/cache" --init "$work/quarter/checkpoint.pt" --backbone-lr-scale 0.5 --distill-points --steps 2 --batch 2 \
+  --cache "$work/run/cache" --init "$work/quarter/checkpoint.pt" --backbone-lr-scale 0.5 --distill 2-5 --steps 2 --batch 2 \
   --eval-every 100 --log-every 1 --val-every-seq 2 --val-frames 8 --seed 1 | tee "$work/quarter-ft.log"
 grep -q "fine-tuning from .*quarter/checkpoint.pt" "$work/quarter-ft.log" && test -s "$work/quarter-ft/model.onnx"
 /usr/bin/python3 -c "import sys, torch; a, b = (torch.load(p)['model']['net.stem.0.weight'] for p in sys.argv[1:]); assert not torch.equal(a, b)" \

@@ -44,17 +44,19 @@ def use_quarter_stride():
     ld.OUT_W, ld.OUT_H = ld.INPUT_W // ld.STRIDE, ld.INPUT_H // ld.STRIDE
 
 
-def teacher_points(teacher, x, pts, pres, threshold):
-    """Points 2-5 and their presence as the stride-2 detector decodes them
-    (where the frame shows the tool), with the /4 heatmap targets for them;
-    point 1 stays the truth (the refiner places it from the frame anyway)."""
+def teacher_points(teacher, x, pts, pres, threshold, with_tip):
+    """Points 2-5 (with_tip: all five) and their presence as the stride-2
+    detector decodes them, where the frame shows the tool, with the /4
+    heatmap targets for them; otherwise point 1 stays the truth."""
     with torch.no_grad():
         heat, _ = teacher(x)
     pts, pres = pts.clone(), pres.clone()
     for b in range(x.shape[0]):
         if not pres[b].any():
             continue
-        for k, (u, v, conf) in enumerate(ld.decode(heat[b].numpy(), threshold, stride=2)[1:], start=1):
+        for k, (u, v, conf) in enumerate(ld.decode(heat[b].numpy(), threshold, stride=2)):
+            if k == 0 and not with_tip:
+                continue
             pres[b, k] = conf > 0
             pts[b, k, 0], pts[b, k, 1] = u, v
     heat_t = torch.from_numpy(np.stack([ld.heatmap_targets(p.numpy(), q.numpy()) for p, q in zip(pts, pres)]))
@@ -74,7 +76,7 @@ def export(model, path, detector_path, step, args):
                       dict(head_training_steps=step, head_training_seed=args.seed, head_training_data=";".join(args.data),
                            head_backbone=os.path.basename(detector_path), head="quarter (/4)",
                            backbone_lr_scale=args.backbone_lr_scale, fine_tuned_from=args.init or "none",
-                           points_2_5_from="the detector" if args.distill_points else "the truth"))
+                           points_from_the_detector=args.distill))
 
 
 def main():
@@ -98,9 +100,9 @@ def main():
                     help="written into the export (0: the detector's)")
     ap.add_argument("--backbone-lr-scale", type=float, default=0.0,
                     help="train the backbone too, at this fraction of --lr (0: frozen, the default)")
-    ap.add_argument("--distill-points", action="store_true",
-                    help="points 2-5 learnt from the --detector's own heatmaps instead of the truth, so that the "
-                         "geometry, tuned on that detector's spacing, sees the same points")
+    ap.add_argument("--distill", choices=("none", "2-5", "all"), default="none",
+                    help="points learnt from the --detector's own heatmaps instead of the truth: points 2-5 (the "
+                         "geometry was tuned on that detector's spacing) or all five")
     td.add_init_argument(ap)
     ap.add_argument("--export-only", action="store_true")
     ap.add_argument("--export-input", type=int, nargs=2, metavar=("W", "H"), default=None,
@@ -135,7 +137,7 @@ def main():
     pick, pick_free, aug = run.pick, run.pick_free, run.aug
 
     teacher = None
-    if args.distill_points:
+    if args.distill != "none":
         teacher = ld.load_exported_backbone(args.detector, float(dmeta.get("width_multiplier", 1.0)))
         teacher = teacher.eval().to(memory_format=torch.channels_last)
         for p in teacher.parameters():
@@ -156,7 +158,7 @@ def main():
         x, labels, pts, pres, heat_t = td.batch_tensors(samples)
         x = x.to(memory_format=torch.channels_last)
         if teacher is not None:
-            pts, pres, heat_t = teacher_points(teacher, x, pts, pres, threshold)
+            pts, pres, heat_t = teacher_points(teacher, x, pts, pres, threshold, args.distill == "all")
         with torch.set_grad_enabled(args.backbone_lr_scale > 0):
             f = model.net.forward_to_d4(x)
         heat, mask = model.head(f[-1], f[0])
