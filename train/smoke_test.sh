@@ -32,36 +32,27 @@ grep -q "fine-tuning from .* (its step 8)" "$work/ft.log" && test -s "$work/ft/m
   --confidence-threshold 0.01 --max-frames 12 --max-instruments 1 --quiet
 /usr/bin/python3 "$here/parity.py" --checkpoint "$work/run/checkpoint.pt" --input "$work/data" \
   --cpp "$work/cpp.csv" --threshold 0.01 --tolerance-px 0.1
-# The offset head (points 2-5 from point 1) on top of that detector: trains,
-# resumes, exports one ONNX with three outputs, and lapose detect places points
-# 2-5 as PyTorch does (parity.py reads the head's checkpoint).
-/usr/bin/python3 "$here/train_offsets.py" --detector "$work/run/model.onnx" --data "$work/data" --out "$work/offsets" \
-  --cache "$work/run/cache" --steps 3 --batch 2 --eval-every 3 --checkpoint-every 2 --log-every 1 --val-every-seq 2 \
-  --val-frames 8 --seed 1
-/usr/bin/python3 "$here/train_offsets.py" --detector "$work/run/model.onnx" --data "$work/data" --out "$work/offsets" \
-  --cache "$work/run/cache" --steps 4 --batch 2 --eval-every 100 --log-every 1 --val-every-seq 2 --val-frames 8 \
-  --seed 1 | tee "$work/offsets.log"
-grep -q "resumed from .* at step 3" "$work/offsets.log" && test -s "$work/offsets/model.onnx" && test -s "$work/offsets/curves.png"
-"$lapose" detect --input "$work/data" --detector "$work/offsets/model.onnx" --refiner none --orient-min-contrast 0 \
-  --out "$work/cpp_offsets.csv" --confidence-threshold 0.01 --max-frames 12 --max-instruments 1 --quiet
-/usr/bin/python3 "$here/parity.py" --checkpoint "$work/offsets/checkpoint.pt" --input "$work/data" \
-  --cpp "$work/cpp_offsets.csv" --threshold 0.01 --tolerance-px 0.1
-# The /4 head (train_quarter_head.py) on that detector's frozen backbone:
-# trains, resumes, exports (stride 4 in its metadata), and lapose detect
-# decodes it as PyTorch does.
-/usr/bin/python3 "$here/train_quarter_head.py" --detector "$work/run/model.onnx" --data "$work/data" --out "$work/quarter" \
-  --cache "$work/run/cache" --steps 3 --batch 2 --eval-every 3 --checkpoint-every 2 --log-every 1 --val-every-seq 2 \
-  --val-frames 8 --seed 1
-/usr/bin/python3 "$here/train_quarter_head.py" --detector "$work/run/model.onnx" --data "$work/data" --out "$work/quarter" \
-  --cache "$work/run/cache" --steps 4 --batch 2 --eval-every 100 --log-every 1 --val-every-seq 2 --val-frames 8 \
-  --seed 1 | tee "$work/quarter.log"
-grep -q "resumed from .* at step 3" "$work/quarter.log" && test -s "$work/quarter/model.onnx" && test -s "$work/quarter/curves.png"
+# A head trainer on that detector (train_offsets.py: points 2-5 from point 1,
+# one ONNX with three outputs; train_quarter_head.py: heatmaps and mask at
+# /4, on the frozen backbone): trains, resumes, exports, and lapose detect
+# places the points as PyTorch does (parity.py reads the head's checkpoint).
+head_round_trip() {  # TRAINER OUT_NAME
+  /usr/bin/python3 "$here/$1" --detector "$work/run/model.onnx" --data "$work/data" --out "$work/$2" \
+    --cache "$work/run/cache" --steps 3 --batch 2 --eval-every 3 --checkpoint-every 2 --log-every 1 --val-every-seq 2 \
+    --val-frames 8 --seed 1
+  /usr/bin/python3 "$here/$1" --detector "$work/run/model.onnx" --data "$work/data" --out "$work/$2" \
+    --cache "$work/run/cache" --steps 4 --batch 2 --eval-every 100 --log-every 1 --val-every-seq 2 --val-frames 8 \
+    --seed 1 | tee "$work/$2.log"
+  grep -q "resumed from .* at step 3" "$work/$2.log" && test -s "$work/$2/model.onnx" && test -s "$work/$2/curves.png"
+  "$lapose" detect --input "$work/data" --detector "$work/$2/model.onnx" --refiner none --orient-min-contrast 0 \
+    --out "$work/cpp_$2.csv" --confidence-threshold 0.01 --max-frames 12 --max-instruments 1 --quiet
+  /usr/bin/python3 "$here/parity.py" --checkpoint "$work/$2/checkpoint.pt" --input "$work/data" \
+    --cpp "$work/cpp_$2.csv" --threshold 0.01 --tolerance-px 0.1
+}
+head_round_trip train_offsets.py offsets
+head_round_trip train_quarter_head.py quarter
 /usr/bin/python3 -c "import onnx, sys; m = {p.key: p.value for p in onnx.load(sys.argv[1]).metadata_props}; assert m['stride'] == '4', m" \
   "$work/quarter/model.onnx"
-"$lapose" detect --input "$work/data" --detector "$work/quarter/model.onnx" --refiner none --orient-min-contrast 0 \
-  --out "$work/cpp_quarter.csv" --confidence-threshold 0.01 --max-frames 12 --max-instruments 1 --quiet
-/usr/bin/python3 "$here/parity.py" --checkpoint "$work/quarter/checkpoint.pt" --input "$work/data" \
-  --cpp "$work/cpp_quarter.csv" --threshold 0.01 --tolerance-px 0.1
 # The backbone fine-tuned with it, from that checkpoint, points 2-5 learnt
 # from the detector's own heatmaps: the backbone's weights must move.
 /usr/bin/python3 "$here/train_quarter_head.py" --detector "$work/run/model.onnx" --data "$work/data" --out "$work/quarter-ft" \

@@ -71,35 +71,41 @@ def batch_tensors(samples):
     return x, labels, pts, pres, heat
 
 
+def validation_frames(caches, val_sets, max_frames):
+    """Up to max_frames un-augmented validation frames, spread evenly over
+    each set: (x [1, 3, H, W], points in input px, present, to_1080: input
+    px -> px of a 1920-wide frame, the paper's Table 2 unit)."""
+    aug = ld.Augmenter(np.random.default_rng(0), strong=False)
+    for ci, idx in enumerate(val_sets):
+        cache = caches[ci]
+        ch, cw = cache["images"].shape[1:3]
+        to_1080 = 1920.0 / (cw * min(ld.INPUT_W / cw, ld.INPUT_H / ch))
+        step = max(1, len(idx) // max(1, max_frames // len(val_sets)))
+        for i in idx[::step]:
+            img, _, pts, pres = ld.render_sample(cache, i, aug)
+            yield torch.from_numpy(img.astype(np.float32) / 255.0).permute(2, 0, 1)[None], pts, pres, to_1080
+
+
 def evaluate(model, caches, val_sets, max_frames, threshold=0.3):
     """Pixel error of the decoded points on un-augmented validation frames, in
     1920-wide pixels (the paper's Table 2 unit), and detection rates."""
     model.eval()
     errs = [[] for _ in range(ld.NUM_POINTS)]
     detected = frames_with_tool = false_pos = frames_free = 0
-    aug = ld.Augmenter(np.random.default_rng(0), strong=False)
     with torch.no_grad():
-        for ci, idx in enumerate(val_sets):
-            cache = caches[ci]
-            step = max(1, len(idx) // max(1, max_frames // len(val_sets)))
-            for i in idx[::step]:
-                img, _, pts, pres = ld.render_sample(cache, i, aug)
-                x = torch.from_numpy(img.astype(np.float32) / 255.0).permute(2, 0, 1)[None]
-                heat, _ = model(x)
-                dec = ld.decode(heat[0].numpy(), threshold)
-                ch, cw = cache["images"].shape[1:3]
-                base = min(ld.INPUT_W / cw, ld.INPUT_H / ch)
-                to_1080 = 1920.0 / (cw * base)  # input px -> px of a 1920-wide frame
-                found = sum(1 for d in dec if d[2] > 0)
-                if pres.sum() >= 2:
-                    frames_with_tool += 1
-                    detected += found >= 2
-                elif pres.sum() == 0:
-                    frames_free += 1
-                    false_pos += found > 0
-                for k in range(ld.NUM_POINTS):
-                    if pres[k] and dec[k][2] > 0:
-                        errs[k].append(math.hypot(dec[k][0] - pts[k, 0], dec[k][1] - pts[k, 1]) * to_1080)
+        for x, pts, pres, to_1080 in validation_frames(caches, val_sets, max_frames):
+            heat, _ = model(x)
+            dec = ld.decode(heat[0].numpy(), threshold)
+            found = sum(1 for d in dec if d[2] > 0)
+            if pres.sum() >= 2:
+                frames_with_tool += 1
+                detected += found >= 2
+            elif pres.sum() == 0:
+                frames_free += 1
+                false_pos += found > 0
+            for k in range(ld.NUM_POINTS):
+                if pres[k] and dec[k][2] > 0:
+                    errs[k].append(math.hypot(dec[k][0] - pts[k, 0], dec[k][1] - pts[k, 1]) * to_1080)
     model.train()
     mean = [float(np.mean(e)) if e else float("nan") for e in errs]
     med = [float(np.median(e)) if e else float("nan") for e in errs]
@@ -300,15 +306,55 @@ def frozen_backbone(detector_path, meta):
     return net
 
 
+def add_head_arguments(ap, steps, head_width, seed):
+    """The arguments the head trainers (train_offsets.py,
+    train_quarter_head.py) share; each adds its own."""
+    ap.add_argument("--detector", required=True, help="exported detector (ONNX) whose backbone the head reads")
+    ap.add_argument("--data", action="append", required=True)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--cache", default="")
+    ap.add_argument("--steps", type=int, default=steps)
+    ap.add_argument("--batch", type=int, default=16)
+    ap.add_argument("--lr", type=float, default=2e-3)
+    ap.add_argument("--head-width", type=int, default=head_width)
+    ap.add_argument("--seed", type=int, default=seed)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--val-every-seq", type=int, default=10)
+    ap.add_argument("--val-frames", type=int, default=300)
+    ap.add_argument("--eval-every", type=int, default=1000)
+    ap.add_argument("--checkpoint-every", type=int, default=250)
+    ap.add_argument("--log-every", type=int, default=50)
+    ap.add_argument("--export-only", action="store_true")
+    ap.add_argument("--export-input", type=int, nargs=2, metavar=("W", "H"), default=None,
+                    help="input size written into the export (default: the detector's)")
+
+
+def read_detector(args, stride=None):
+    """The --detector's metadata, refused unless it is a lapose heatmap
+    detector (of `stride`, when given); --export-input defaults to its input."""
+    import onnx
+    if not os.path.exists(args.detector):
+        raise SystemExit(f"--detector {args.detector}: no such file")
+    meta = {p.key: p.value for p in onnx.load(args.detector).metadata_props}
+    if meta.get("lapose_format") != "lapose-heatmap-v1" or (stride and meta.get("stride") != str(stride)):
+        raise SystemExit(f"--detector {args.detector}: not a lapose heatmap detector"
+                         + (f" with stride {stride}" if stride else ""))
+    if args.export_input is None:
+        args.export_input = (int(meta["input_width"]), int(meta["input_height"]))
+    return meta
+
+
 def start_head(args, dmeta, build, trainable, export):
-    """Sets up a trainer of a head on an exported detector's frozen backbone
-    (--detector, its metadata dmeta): the data (prepare_run), the model
+    """Sets up a trainer of a head on an exported detector's backbone
+    (--detector, its metadata dmeta; frozen unless trainable hands its
+    parameters to the optimiser too): the data (prepare_run), the model
     build(backbone), an optimiser over trainable(model) (parameters or
     parameter groups; a group's "lr_scale" scales the schedule), the frame
-    sampler, all resumed from OUT/checkpoint.pt (or started from --init). With --export-only it exports that
-    checkpoint instead and returns None; otherwise a namespace of caches,
-    val_sets, model, opt, warmup, ckpt_path, step, log_rows, rng, pick,
-    pick_free, aug, stop (the signal flag)."""
+    sampler, all resumed from OUT/checkpoint.pt (or started from --init).
+    With --export-only it exports that checkpoint instead and returns None;
+    otherwise a namespace of caches, val_sets, model, opt, warmup,
+    ckpt_path, step, log_rows, rng, pick, pick_free, aug, stop (the signal
+    flag)."""
     caches, train_sets, val_sets, free_sets = prepare_run(args)
     model = build(frozen_backbone(args.detector, dmeta)).to(memory_format=torch.channels_last)
     opt = torch.optim.AdamW(trainable(model), lr=args.lr, weight_decay=1e-4)
@@ -322,7 +368,7 @@ def start_head(args, dmeta, build, trainable, export):
         return None
     pick, pick_free, aug = sampler(train_sets, free_sets, rng)
     model.train()
-    model.net.eval()  # the backbone is frozen: no dropout or BatchNorm, but keep it explicit
+    model.net.eval()  # the backbone has no dropout or BatchNorm (folded), but keep it explicit
     return types.SimpleNamespace(caches=caches, val_sets=val_sets, model=model, opt=opt,
                                  warmup=min(200, args.steps // 10), ckpt_path=ckpt_path, step=step,
                                  log_rows=log_rows, rng=rng, pick=pick, pick_free=pick_free, aug=aug,

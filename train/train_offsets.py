@@ -80,32 +80,23 @@ def evaluate(model, caches, val_sets, max_frames, threshold):
     """Points 2-5 on un-augmented validation frames, in 1920-wide px: from
     the offsets at the decoded point 1, and the heatmaps' own for comparison."""
     model.eval()
-    aug = ld.Augmenter(np.random.default_rng(0), strong=False)
     errs_off = [[] for _ in range(ld.NUM_POINTS - 1)]
     errs_heat = [[] for _ in range(ld.NUM_POINTS - 1)]
     with torch.no_grad():
-        for ci, idx in enumerate(val_sets):
-            cache = caches[ci]
-            step = max(1, len(idx) // max(1, max_frames // len(val_sets)))
-            for i in idx[::step]:
-                img, _, pts, pres = ld.render_sample(cache, i, aug)
-                if not pres[0]:
+        for x, pts, pres, to_1080 in td.validation_frames(caches, val_sets, max_frames):
+            if not pres[0]:
+                continue
+            heat, _, off = model(x)
+            dec = ld.decode(heat[0].numpy(), threshold)
+            if dec[0][2] <= 0:
+                continue
+            pk = ld.decode_offsets(off[0].numpy(), dec[0][:2], [(d[0], d[1]) if d[2] > 0 else None for d in dec[1:]])
+            for k in range(1, ld.NUM_POINTS):
+                if not pres[k] or pk[k - 1] is None:
                     continue
-                x = torch.from_numpy(img.astype(np.float32) / 255.0).permute(2, 0, 1)[None]
-                heat, _, off = model(x)
-                dec = ld.decode(heat[0].numpy(), threshold)
-                if dec[0][2] <= 0:
-                    continue
-                ch, cw = cache["images"].shape[1:3]
-                to_1080 = 1920.0 / (cw * min(ld.INPUT_W / cw, ld.INPUT_H / ch))
-                pk = ld.decode_offsets(off[0].numpy(), dec[0][:2],
-                                       [(d[0], d[1]) if d[2] > 0 else None for d in dec[1:]])
-                for k in range(1, ld.NUM_POINTS):
-                    if not pres[k] or pk[k - 1] is None:
-                        continue
-                    errs_off[k - 1].append(math.hypot(pk[k - 1][0] - pts[k, 0], pk[k - 1][1] - pts[k, 1]) * to_1080)
-                    if dec[k][2] > 0:
-                        errs_heat[k - 1].append(math.hypot(dec[k][0] - pts[k, 0], dec[k][1] - pts[k, 1]) * to_1080)
+                errs_off[k - 1].append(math.hypot(pk[k - 1][0] - pts[k, 0], pk[k - 1][1] - pts[k, 1]) * to_1080)
+                if dec[k][2] > 0:
+                    errs_heat[k - 1].append(math.hypot(dec[k][0] - pts[k, 0], dec[k][1] - pts[k, 1]) * to_1080)
     model.train()
     model.net.eval()
 
@@ -135,36 +126,12 @@ def export(model, path, detector_path, step, args):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--detector", required=True, help="exported detector (ONNX) whose weights stay fixed")
-    ap.add_argument("--data", action="append", required=True)
-    ap.add_argument("--out", required=True)
-    ap.add_argument("--cache", default="")
-    ap.add_argument("--steps", type=int, default=6000)
-    ap.add_argument("--batch", type=int, default=16)
-    ap.add_argument("--lr", type=float, default=2e-3)
-    ap.add_argument("--head-width", type=int, default=96)
+    td.add_head_arguments(ap, steps=6000, head_width=96, seed=17)
     ap.add_argument("--jitter-px", type=float, default=1.0,
                     help="sigma of point 1's displacement where the offsets are read (input px)")
-    ap.add_argument("--seed", type=int, default=17)
-    ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--val-every-seq", type=int, default=10)
-    ap.add_argument("--val-frames", type=int, default=300)
-    ap.add_argument("--eval-every", type=int, default=1000)
-    ap.add_argument("--checkpoint-every", type=int, default=250)
-    ap.add_argument("--log-every", type=int, default=50)
-    ap.add_argument("--export-only", action="store_true")
-    ap.add_argument("--export-input", type=int, nargs=2, metavar=("W", "H"), default=None,
-                    help="input size written into the export (default: the detector's)")
     args = ap.parse_args()
 
-    import onnx
-    if not os.path.exists(args.detector):
-        raise SystemExit(f"--detector {args.detector}: no such file")
-    dmeta = {p.key: p.value for p in onnx.load(args.detector).metadata_props}
-    if dmeta.get("lapose_format") != "lapose-heatmap-v1":
-        raise SystemExit(f"--detector {args.detector}: not a lapose heatmap detector")
-    if args.export_input is None:
-        args.export_input = (int(dmeta["input_width"]), int(dmeta["input_height"]))
+    dmeta = td.read_detector(args)
     threshold = float(dmeta.get("confidence_threshold", 0.3))
 
     run = td.start_head(args, dmeta, lambda net: ld.ShaftNetWithOffsets(net, ld.OffsetHead(net.channels, args.head_width)),

@@ -81,21 +81,7 @@ def export(model, path, detector_path, step, args):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--detector", required=True, help="exported detector (ONNX) whose backbone stays fixed")
-    ap.add_argument("--data", action="append", required=True)
-    ap.add_argument("--out", required=True)
-    ap.add_argument("--cache", default="")
-    ap.add_argument("--steps", type=int, default=4000)
-    ap.add_argument("--batch", type=int, default=16)
-    ap.add_argument("--lr", type=float, default=2e-3)
-    ap.add_argument("--head-width", type=int, default=32)
-    ap.add_argument("--seed", type=int, default=23)
-    ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--val-every-seq", type=int, default=10)
-    ap.add_argument("--val-frames", type=int, default=300)
-    ap.add_argument("--eval-every", type=int, default=1000)
-    ap.add_argument("--checkpoint-every", type=int, default=250)
-    ap.add_argument("--log-every", type=int, default=50)
+    td.add_head_arguments(ap, steps=4000, head_width=32, seed=23)
     ap.add_argument("--confidence-threshold", type=float, default=0.0,
                     help="written into the export (0: the detector's)")
     ap.add_argument("--backbone-lr-scale", type=float, default=0.0,
@@ -104,19 +90,9 @@ def main():
                     help="points learnt from the --detector's own heatmaps instead of the truth: points 2-5 (the "
                          "geometry was tuned on that detector's spacing) or all five")
     td.add_init_argument(ap)
-    ap.add_argument("--export-only", action="store_true")
-    ap.add_argument("--export-input", type=int, nargs=2, metavar=("W", "H"), default=None,
-                    help="input size written into the export (default: the detector's)")
     args = ap.parse_args()
 
-    import onnx
-    if not os.path.exists(args.detector):
-        raise SystemExit(f"--detector {args.detector}: no such file")
-    dmeta = {p.key: p.value for p in onnx.load(args.detector).metadata_props}
-    if dmeta.get("lapose_format") != "lapose-heatmap-v1" or dmeta.get("stride") != "2":
-        raise SystemExit(f"--detector {args.detector}: not a lapose heatmap detector with stride 2")
-    if args.export_input is None:
-        args.export_input = (int(dmeta["input_width"]), int(dmeta["input_height"]))
+    dmeta = td.read_detector(args, stride=2)
     threshold = args.confidence_threshold or float(dmeta.get("confidence_threshold", 0.3))
     use_quarter_stride()
 
@@ -136,12 +112,10 @@ def main():
     ckpt_path, step, log_rows, rng, stop = run.ckpt_path, run.step, run.log_rows, run.rng, run.stop
     pick, pick_free, aug = run.pick, run.pick_free, run.aug
 
+    # The detector as exported, apart from the backbone being trained.
     teacher = None
     if args.distill != "none":
-        teacher = ld.load_exported_backbone(args.detector, float(dmeta.get("width_multiplier", 1.0)))
-        teacher = teacher.eval().to(memory_format=torch.channels_last)
-        for p in teacher.parameters():
-            p.requires_grad_(False)
+        teacher = td.frozen_backbone(args.detector, dmeta).eval().to(memory_format=torch.channels_last)
 
     def checkpoint():
         td.save_checkpoint(ckpt_path, model=model.state_dict(), optimizer=opt.state_dict(), step=step,

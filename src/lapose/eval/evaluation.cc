@@ -575,11 +575,10 @@ void RunGeometryInto(const cv::Mat& bgr, const std::vector<cv::Point2d>& points,
 
 bool GeometryReflectRetry(const cv::Mat& bgr, const ShaftMaskView& shaft_mask, const CameraModel& camera,
                           const GeometryPipelineOptions& o, EdgeRefiner* edge_refiner, GeometryWork* w) {
-  const GeometryResult& failed = w->result;
   // Only a tip stage that found no junction: a pair that ends at none ran
   // off the shaft's end (in vivo, of the frames whose edge stage failed
   // instead, the retry gave one good pose in three).
-  if (!o.reflect_retry || failed.failed_stage != "tip" || w->points.size() < 2 ||
+  if (!o.reflect_retry || w->result.failed_stage != "tip" || w->points.size() < 2 ||
       !(w->point_index.empty() || w->point_index[0] == 0))
     return false;
   // Folded onto the side of point 1 that holds the fewer points: the
@@ -607,18 +606,15 @@ bool GeometryReflectRetry(const cv::Mat& bgr, const ShaftMaskView& shaft_mask, c
   g.camera = &camera;
   const bool ok = GeometryContourStage(bgr, shaft_mask, o, &g) && GeometryEdgeStage(o, &g) &&
                   GeometryTipPoseStage(camera, o, &g);
-  if (!ok) {
-    // The frame's own failure stands; the retry's time counts to it.
-    w->result.contour_ms += g.result.contour_ms;
-    w->result.edges_ms += g.result.edges_ms;
-    w->result.tip_ms += g.result.tip_ms;
-    w->result.pose_ms += g.result.pose_ms;
-    return false;
-  }
-  g.result.contour_ms += failed.contour_ms;
-  g.result.edges_ms += failed.edges_ms;
-  g.result.tip_ms += failed.tip_ms;
-  g.result.pose_ms += failed.pose_ms;
+  // The result that stands (the retry's pose, or else the frame's own
+  // failure) carries both runs' stage times.
+  GeometryResult& kept = ok ? g.result : w->result;
+  const GeometryResult& other = ok ? w->result : g.result;
+  kept.contour_ms += other.contour_ms;
+  kept.edges_ms += other.edges_ms;
+  kept.tip_ms += other.tip_ms;
+  kept.pose_ms += other.pose_ms;
+  if (!ok) return false;
   g.result.points_reflected = true;
   *w = std::move(g);
   return true;

@@ -318,9 +318,9 @@ class HeatmapDetector final : public PixelDetector {
       for (int k = 1; k < 5; ++k)
         if (det.points[k].present) dir += det.points[k].px - det.points[0].px;
       const double dir_len = cv::norm(dir);
-      const cv::Point2d unit_in = dir_len < 1e-6 ? cv::Point2d() : dir * (1.0 / dir_len);  // frame and input px share directions
-      for (int k = 1; k < 5; ++k) {
-        if (!det.points[k].present || dir_len < 1e-6) continue;  // presence stays the heatmap's
+      const cv::Point2d unit_in = dir * (1.0 / std::max(dir_len, 1e-6));  // frame and input px share directions
+      for (int k = 1; k < 5 && dir_len >= 1e-6; ++k) {
+        if (!det.points[k].present) continue;  // presence stays the heatmap's
         const cv::Point2d q_in = p1_in + unit_in * rel[k - 1].dot(unit_in);
         det.points[k].px = {(q_in.x + 0.5) / s - 0.5, (q_in.y + 0.5) / s - 0.5};
         det.points[k].present = det.points[k].px.x >= -0.5 && det.points[k].px.y >= -0.5 &&
