@@ -67,12 +67,16 @@ inline void AddDetectorFormatFlags(CLI::App& app, DetectorOptions* d) {
       ->capture_default_str();
 }
 
-// --refiner and --refiner-views (DetectorOptions).
+// --refiner, --refiner-views and --detector-views (DetectorOptions).
 inline void AddRefinerFlags(CLI::App& app, DetectorOptions* d) {
   app.add_option("--refiner", d->refiner, "point-1 refiner: model (the shipped models/lapose-refiner.onnx), none, or PATH.onnx")
       ->capture_default_str();
   app.add_option("--refiner-views", d->refiner_views,
                  "views of the refiner's crop averaged: 1, 2, 4 or 8 (flips, then transposes; each costs one refiner run)")
+      ->capture_default_str();
+  app.add_option("--detector-views", d->detector_views,
+                 "views of the frame the heatmap detector averages: 1, 2 or 4 (as is, flipped left-right, up-down, "
+                 "both; each costs one network run, about 5 ms: for recordings)")
       ->capture_default_str();
 }
 

@@ -75,6 +75,8 @@ void DetectorOptions::Check() const {
   if (refiner.empty()) throw InputError("--refiner: empty (give model, none or PATH.onnx)");
   if (refiner_views != 1 && refiner_views != 2 && refiner_views != 4 && refiner_views != 8)
     throw InputError("--refiner-views " + std::to_string(refiner_views) + ": use 1, 2, 4 or 8");
+  if (detector_views != 1 && detector_views != 2 && detector_views != 4)
+    throw InputError("--detector-views " + std::to_string(detector_views) + ": use 1, 2 or 4");
   if (format != "auto" && format != "heatmap" && format != "yolo")
     throw InputError("--detector-format '" + format + "': use auto, heatmap or yolo");
   if (!(confidence_threshold < 1.0)) throw InputError("--confidence-threshold must be < 1");
@@ -181,7 +183,11 @@ class HeatmapDetector final : public PixelDetector {
                                                       : 0.3;
     net_ = LoadNet(path);
     canvas_ = cv::Mat::zeros(in_h_, in_w_, CV_8UC3);
-    cv::dnn::blobFromImage(canvas_, blob_, 1.0 / 255.0, cv::Size(), cv::Scalar(), false, false);
+    // Views 2.. get buffers of their own: a flip into a header that shares
+    // the canvas's pixels would flip the canvas in place.
+    views_.assign(1, canvas_);
+    for (int i = 1; i < o.detector_views; ++i) views_.push_back(canvas_.clone());
+    cv::dnn::blobFromImages(views_, blob_, 1.0 / 255.0, cv::Size(), cv::Scalar(), false, false);
     const std::vector<cv::Mat> outs = WarmUpOnnxNet(net_, blob_);
     has_mask_ = std::any_of(outs.begin(), outs.end(), [](const cv::Mat& m) { return m.dims == 4 && m.size[1] == 2; });
     has_offsets_ = std::any_of(outs.begin(), outs.end(), [](const cv::Mat& m) { return m.dims == 4 && m.size[1] == 8; });
@@ -196,7 +202,9 @@ class HeatmapDetector final : public PixelDetector {
   std::string Describe() const override {
     std::ostringstream s;
     s << "lapose heatmap model " << path_ << " (" << in_w_ << "x" << in_h_ << ", stride " << stride_ << ", threshold "
-      << threshold_ << ")";
+      << threshold_;
+    if (o_.detector_views > 1) s << ", " << o_.detector_views << " views";
+    s << ")";
     return s.str();
   }
 
@@ -216,10 +224,20 @@ class HeatmapDetector final : public PixelDetector {
       src = &half_;
     }
     cv::resize(*src, canvas_(cv::Rect(0, 0, nw, nh)), cv::Size(nw, nh), 0, 0, cv::INTER_AREA);
-    cv::dnn::blobFromImage(canvas_, blob_, 1.0 / 255.0, cv::Size(), cv::Scalar(), /*swapRB=*/false, /*crop=*/false);
+    const int n_views = o_.detector_views;
+    views_[0] = canvas_;
+    for (int i = 1; i < n_views; ++i) cv::flip(canvas_, views_[i], FlipCode(i));
+    cv::dnn::blobFromImages(views_, blob_, 1.0 / 255.0, cv::Size(), cv::Scalar(), /*swapRB=*/false, /*crop=*/false);
     net_.setInput(blob_);
     std::vector<cv::Mat> outs;
     net_.forward(outs, net_.getUnconnectedOutLayersNames());
+    // Views (DetectorOptions::detector_views): the tip heatmap and the mask
+    // averaged over them; points 2-5 and any offsets from the frame as is.
+    for (cv::Mat& m : outs) {
+      if (n_views == 1 || m.dims != 4) continue;
+      const int channels = m.size[1];
+      m = AverageViews(m, n_views, channels == 5 ? 1 : channels == 2 ? 2 : 0);
+    }
     const cv::Mat* heat = nullptr;
     const cv::Mat* mask = nullptr;
     const cv::Mat* offsets = nullptr;
@@ -384,6 +402,40 @@ class HeatmapDetector final : public PixelDetector {
     return content.FrameMask(frame, roi);
   }
 
+  // cv::flip's code for detector view i (DetectorOptions::detector_views):
+  // 1 left-right, 2 up-down, 3 both.
+  static int FlipCode(int view) { return view == 1 ? 1 : view == 2 ? 0 : -1; }
+  // A [views, C, H, W] output as one view's [1, C, H, W]: its first
+  // `averaged` channels the mean over the views, each view's map flipped
+  // back first; the other channels view 0's (the frame as is). A flip of
+  // the input is a flip of the output cells exactly (cell i covers input
+  // px stride·i .. stride·i + stride − 1, and the input's sides are
+  // multiples of the stride), so the maps line up cell for cell.
+  // Why only the tip heatmap and the mask: points 2-5 have nothing local to
+  // peak on along a uniform shaft, the views disagree on where along it, and
+  // their averaged maps peak elsewhere again, which moves the span the edge
+  // search reads (all five averaged: held-out instruments' orientation
+  // 0.25 → 0.45°; models/README.md, "Detector views"). Offsets are vectors,
+  // which a flip would turn as well: view 0's.
+  static cv::Mat AverageViews(const cv::Mat& out, int n_views, int averaged) {
+    if (out.dims != 4 || out.size[0] != n_views) return out;
+    const int c = out.size[1], h = out.size[2], w = out.size[3];
+    const int one[] = {1, c, h, w};
+    cv::Mat mean(4, one, CV_32F);
+    cv::Mat flipped;
+    for (int k = 0; k < c; ++k) {
+      cv::Mat acc(h, w, CV_32F, mean.ptr<float>(0, k));
+      cv::Mat(h, w, CV_32F, const_cast<float*>(out.ptr<float>(0, k))).copyTo(acc);
+      if (k >= averaged) continue;
+      for (int v = 1; v < n_views; ++v) {
+        cv::flip(cv::Mat(h, w, CV_32F, const_cast<float*>(out.ptr<float>(v, k))), flipped, FlipCode(v));
+        acc += flipped;
+      }
+      acc *= 1.0 / n_views;
+    }
+    return mean;
+  }
+
   DetectorOptions o_;
   std::string path_;
   int in_w_ = 0, in_h_ = 0, stride_ = 2, radius_ = 2;
@@ -394,6 +446,7 @@ class HeatmapDetector final : public PixelDetector {
   int offset_stride_ = 16;
   cv::dnn::Net net_;
   cv::Mat canvas_, half_, blob_;
+  std::vector<cv::Mat> views_;
 };
 
 // YOLO contract (docs/detector.md): input NCHW RGB/255, letterboxed at the

@@ -108,6 +108,14 @@ struct DetectorOptions {
   // one batch and averages the points found. Each view costs one more run of
   // the refiner (1.3-1.6 ms here); measurements in models/README.md.
   int refiner_views = 1;
+  // Heatmap models: the network looks at this many views of the letterboxed
+  // frame (1, 2 or 4: as is, flipped left-right, flipped up-down, both) in
+  // one batch, and its heatmap and mask logits, flipped back, are averaged
+  // before decoding. The network was trained with both flips, so each view
+  // is a frame of its training distribution; its errors in the views partly
+  // cancel. Each view costs one more network run (about 5 ms here), so it is
+  // meant for recorded video; measurements in models/README.md.
+  int detector_views = 1;
   // "auto" (lapose metadata present → heatmap, else yolo), "heatmap", "yolo".
   std::string format = "auto";
   // Minimum confidence of a point (heatmap peak probability / YOLO score);

@@ -280,6 +280,16 @@ TEST(DetectorOptions, RefusesBadValues) {
     o.refiner_views = views;
     EXPECT_THROW(o.Check(), InputError) << views;
   }
+  for (int views : {0, 3, 8}) {
+    o = DetectorOptions();
+    o.detector_views = views;
+    EXPECT_THROW(o.Check(), InputError) << views;
+  }
+  for (int views : {1, 2, 4}) {
+    o = DetectorOptions();
+    o.detector_views = views;
+    EXPECT_NO_THROW(o.Check()) << views;
+  }
 }
 
 // Each of the eight views is a different image of the crop, and a point

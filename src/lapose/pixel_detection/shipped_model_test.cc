@@ -274,6 +274,74 @@ TEST(ShippedModel, KeepsTheTipEndOnOtherInstruments) {
   fs::remove_all(dir);
 }
 
+// The detector's views (DetectorOptions::detector_views) on fresh frames of
+// other instruments (where they matter most: held-out instruments' point 1
+// 8.9 -> 2.9 px mean, models/README.md): the tip heatmap averaged over the
+// frame and its flips, each flipped back, is the same map whichever way the
+// frame comes, so a frame flipped left-right gives point 1 mirrored, to
+// float rounding — which one view does not (the network is not
+// equivariant; that it differs there shows this test can fail). And with
+// the refiner the views' point 1 is no worse on average than one view's.
+TEST(ShippedModel, TheDetectorsViewsFlipBackOntoTheFrame) {
+  GeneratorOptions g = FreshFrames();
+  g.seed = 616161;
+  g.frames = 12;
+  g.sequence_frames = 4;
+  g.appearance.instrument_variety = 1.0;
+  const fs::path dir = fs::temp_directory_path() / "lapose_shipped_model_views_test";
+  fs::remove_all(dir);
+  ASSERT_TRUE(GenerateDataset(g, dir.string(), true, false).complete);
+  const Dataset ds = Dataset::Open(dir.string());
+  DetectorOptions plain;  // the network alone: the refiner and the shading rule look at the frame, not the views
+  plain.refiner = "none";
+  plain.orient_min_contrast = 0;
+  DetectorOptions four = plain;
+  four.detector_views = 4;
+  auto one_view = MakePixelDetector(plain), four_views = MakePixelDetector(four);
+  DetectorOptions refined;
+  refined.detector_views = 4;
+  auto with_refiner = MakePixelDetector(refined), refined_one_view = MakePixelDetector(DetectorOptions());
+  double worst_four = 0, worst_one = 0;
+  std::vector<double> tip_err;
+  double sum_four = 0, sum_one = 0;
+  int compared = 0;
+  for (const auto& row : ds.rows()) {
+    const cv::Mat bgr = cv::imread((dir / row.image).string());
+    cv::Mat mirrored;
+    cv::flip(bgr, mirrored, 1);
+    auto mirror_gap = [&](PixelDetector& d) {
+      const ShaftPoint a = d.Detect(bgr).points[0], b = d.Detect(mirrored).points[0];
+      if (!a.present || !b.present) return -1.0;
+      return cv::norm(cv::Point2d(bgr.cols - 1 - b.px.x, b.px.y) - a.px);
+    };
+    const double gap_four = mirror_gap(*four_views), gap_one = mirror_gap(*one_view);
+    if (gap_four >= 0 && gap_one >= 0) {
+      ++compared;
+      worst_four = std::max(worst_four, gap_four);
+      worst_one = std::max(worst_one, gap_one);
+    }
+    const PixelDetection d = with_refiner->Detect(bgr), d1 = refined_one_view->Detect(bgr);
+    if (d.points[0].present && d1.points[0].present && row.points[0].present) {
+      tip_err.push_back(std::hypot(d.points[0].px.x - row.points[0].u_px, d.points[0].px.y - row.points[0].v_px));
+      sum_four += tip_err.back();
+      sum_one += std::hypot(d1.points[0].px.x - row.points[0].u_px, d1.points[0].px.y - row.points[0].v_px);
+    }
+  }
+  RecordProperty("tip_mean_px_four_views", std::to_string(sum_four / std::max<size_t>(1, tip_err.size())));
+  RecordProperty("tip_mean_px_one_view", std::to_string(sum_one / std::max<size_t>(1, tip_err.size())));
+  RecordProperty("mirror_gap_four_views_px", std::to_string(worst_four));
+  RecordProperty("mirror_gap_one_view_px", std::to_string(worst_one));
+  ASSERT_GE(compared, 8);
+  EXPECT_LT(worst_four, 1e-3);
+  EXPECT_GT(worst_one, 1e-2);
+  ASSERT_GE(tip_err.size(), 10u);
+  std::nth_element(tip_err.begin(), tip_err.begin() + tip_err.size() / 2, tip_err.end());
+  RecordProperty("tip_median_px", std::to_string(tip_err[tip_err.size() / 2]));
+  EXPECT_LE(tip_err[tip_err.size() / 2], 4.0);  // other instruments: 3.4 here (one view 3.4 too)
+  EXPECT_LE(sum_four, sum_one);                  // mean 2.9 against 3.4 px
+  fs::remove_all(dir);
+}
+
 ImageSegment Segment(const EdgeLine2d& e) { return {{e.u0_px, e.v0_px}, {e.u1_px, e.v1_px}}; }
 
 // The shipped edge refiner (models/lapose-edge-refiner.onnx) on frames it

@@ -113,7 +113,8 @@ Json TrackerOptions::ToJson() const {
           {"filter", {{"enabled", filter}, {"min_cutoff_hz", filter_min_cutoff_hz}, {"beta", filter_beta},
                       {"d_cutoff_hz", filter_d_cutoff_hz}}},
           {"detector", {{"model", detector.model}, {"refiner", detector.refiner},
-                        {"refiner_views", detector.refiner_views}, {"format", detector.format},
+                        {"refiner_views", detector.refiner_views}, {"detector_views", detector.detector_views},
+                        {"format", detector.format},
                         {"input_width", detector.input_width}, {"input_height", detector.input_height},
                         {"confidence_threshold", detector.confidence_threshold}, {"threads", detector.threads},
                         {"max_instruments", detector.max_instruments},
@@ -189,6 +190,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
     g.Get("model", &detector.model);
     g.Get("refiner", &detector.refiner);
     g.Get("refiner_views", &detector.refiner_views);
+    g.Get("detector_views", &detector.detector_views);
     g.Get("input_width", &detector.input_width);
     g.Get("input_height", &detector.input_height);
     g.Get("format", &detector.format);

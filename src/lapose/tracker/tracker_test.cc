@@ -361,6 +361,7 @@ TEST(TrackerOptions, PrintedConfigReadsBackToTheSameOptions) {
   o.detector.min_instrument_offset_px = 44;
   o.detector.refiner = "none";
   o.detector.refiner_views = 4;
+  o.detector.detector_views = 2;
   o.detector.input_width = 384;
   o.detector.input_height = 224;
   o.geometry.mask_width_floor = 0.5;
@@ -383,6 +384,7 @@ TEST(TrackerOptions, PrintedConfigReadsBackToTheSameOptions) {
   EXPECT_EQ(back.detector.max_instruments, 1);
   EXPECT_EQ(back.detector.refiner, "none");
   EXPECT_EQ(back.detector.refiner_views, 4);
+  EXPECT_EQ(back.detector.detector_views, 2);
   EXPECT_EQ(back.detector.input_width, 384);
   EXPECT_EQ(back.detector.input_height, 224);
   EXPECT_FALSE(back.geometry.reflect_retry);
