@@ -238,15 +238,16 @@ BENCHMARK(BM_Tip1080p)->DenseRange(0, 1)->Unit(benchmark::kMillisecond)->UseReal
 // arg: 0 as the tracker runs it by default (refiner; no frame-size mask:
 // the width bound reads the mask logits); 1 without the refiner; 2 with the
 // frame-size mask too (what --contour segmentation needs); 3 as 0 with the
-// network at its training size 384x224 instead of the shipped 320x192; 4 as 0
-// with four views of the frame (--detector-views 4, for recordings).
+// network at its training size 384x224 instead of the shipped 320x192; 4 and
+// 5 as 0 with two and four views of the frame (--detector-views 2, 4).
 void BM_Detect1080p(benchmark::State& state) {
   const ModuleFrame& f = TheModuleFrame();
   DetectorOptions o;
   o.compute_mask = state.range(0) == 2;
   if (state.range(0) == 1) o.refiner = "none";
   if (state.range(0) == 3) o.input_width = 384, o.input_height = 224;
-  if (state.range(0) == 4) o.detector_views = 4;
+  if (state.range(0) == 4) o.detector_views = 2;
+  if (state.range(0) == 5) o.detector_views = 4;
   auto d = MakePixelDetector(o);
   for (int i = 0; i < 3; ++i) d->Detect(f.bgr);  // OpenCV DNN allocates on the first runs
   int found = 0;
@@ -257,7 +258,7 @@ void BM_Detect1080p(benchmark::State& state) {
   }
   state.counters["points"] = static_cast<double>(found) / std::max<int64_t>(1, state.iterations());
 }
-BENCHMARK(BM_Detect1080p)->DenseRange(0, 4)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Detect1080p)->DenseRange(0, 5)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 // The steps of module 1 timed in turn within every iteration, so that they
 // share the machine's state: this CPU's speed drifts by up to 30 % between

@@ -75,8 +75,9 @@ inline void AddRefinerFlags(CLI::App& app, DetectorOptions* d) {
                  "views of the refiner's crop averaged: 1, 2, 4 or 8 (flips, then transposes; each costs one refiner run)")
       ->capture_default_str();
   app.add_option("--detector-views", d->detector_views,
-                 "views of the frame the heatmap detector averages: 1, 2 or 4 (as is, flipped left-right, up-down, "
-                 "both; each costs one network run, about 5 ms: for recordings)")
+                 "views of the frame the heatmap detector averages its tip and mask over: 1, 2 or 4 (as is, flipped "
+                 "up-down, left-right, both; each costs one network run, about 5 ms; 2 for a real rig's own "
+                 "instruments, still 30 fps live here)")
       ->capture_default_str();
 }
 

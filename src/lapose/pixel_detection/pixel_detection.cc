@@ -403,8 +403,10 @@ class HeatmapDetector final : public PixelDetector {
   }
 
   // cv::flip's code for detector view i (DetectorOptions::detector_views):
-  // 1 left-right, 2 up-down, 3 both.
-  static int FlipCode(int view) { return view == 1 ? 1 : view == 2 ? 0 : -1; }
+  // 1 up-down, 2 left-right, 3 both. Up-down first: as the second view it
+  // fixes the gross tip misses on other instruments that left-right does
+  // not (held-out instruments' point 1 2.8 against 5.7 px mean).
+  static int FlipCode(int view) { return view == 1 ? 0 : view == 2 ? 1 : -1; }
   // A [views, C, H, W] output as one view's [1, C, H, W]: its first
   // `averaged` channels the mean over the views, each view's map flipped
   // back first; the other channels view 0's (the frame as is). A flip of

@@ -109,12 +109,16 @@ struct DetectorOptions {
   // the refiner (1.3-1.6 ms here); measurements in models/README.md.
   int refiner_views = 1;
   // Heatmap models: the network looks at this many views of the letterboxed
-  // frame (1, 2 or 4: as is, flipped left-right, flipped up-down, both) in
-  // one batch, and its heatmap and mask logits, flipped back, are averaged
-  // before decoding. The network was trained with both flips, so each view
-  // is a frame of its training distribution; its errors in the views partly
-  // cancel. Each view costs one more network run (about 5 ms here), so it is
-  // meant for recorded video; measurements in models/README.md.
+  // frame in one batch (1, 2 or 4: as is, then flipped up-down, then
+  // left-right and both), and the tip heatmap and the mask logits, each
+  // view's flipped back, are averaged before decoding (points 2-5 stay the
+  // frame's own). The network was trained with both flips, so each view is
+  // a frame of its training distribution, and a gross miss in one view is
+  // rarely the other's peak. Each view costs one more network run (module 1
+  // 7.6 -> 12.6 ms with two, 22 ms with four, here); two views keep live
+  // tracking at 30 fps on two cores and are what a real rig with its own
+  // instruments should use (docs/detector.md, models/README.md "Detector
+  // views"). 1, the default, keeps the inference within its 8 ms budget.
   int detector_views = 1;
   // "auto" (lapose metadata present → heatmap, else yolo), "heatmap", "yolo".
   std::string format = "auto";

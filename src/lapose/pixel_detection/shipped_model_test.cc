@@ -281,7 +281,8 @@ TEST(ShippedModel, KeepsTheTipEndOnOtherInstruments) {
 // frame comes, so a frame flipped left-right gives point 1 mirrored, to
 // float rounding — which one view does not (the network is not
 // equivariant; that it differs there shows this test can fail). And with
-// the refiner the views' point 1 is no worse on average than one view's.
+// the refiner the point 1 of two views (up-down) and of four is no worse on
+// average than one view's.
 TEST(ShippedModel, TheDetectorsViewsFlipBackOntoTheFrame) {
   GeneratorOptions g = FreshFrames();
   g.seed = 616161;
@@ -301,9 +302,11 @@ TEST(ShippedModel, TheDetectorsViewsFlipBackOntoTheFrame) {
   DetectorOptions refined;
   refined.detector_views = 4;
   auto with_refiner = MakePixelDetector(refined), refined_one_view = MakePixelDetector(DetectorOptions());
+  refined.detector_views = 2;
+  auto refined_two_views = MakePixelDetector(refined);
   double worst_four = 0, worst_one = 0;
   std::vector<double> tip_err;
-  double sum_four = 0, sum_one = 0;
+  double sum_four = 0, sum_two = 0, sum_one = 0;
   int compared = 0;
   for (const auto& row : ds.rows()) {
     const cv::Mat bgr = cv::imread((dir / row.image).string());
@@ -320,13 +323,19 @@ TEST(ShippedModel, TheDetectorsViewsFlipBackOntoTheFrame) {
       worst_four = std::max(worst_four, gap_four);
       worst_one = std::max(worst_one, gap_one);
     }
-    const PixelDetection d = with_refiner->Detect(bgr), d1 = refined_one_view->Detect(bgr);
-    if (d.points[0].present && d1.points[0].present && row.points[0].present) {
-      tip_err.push_back(std::hypot(d.points[0].px.x - row.points[0].u_px, d.points[0].px.y - row.points[0].v_px));
+    const PixelDetection d = with_refiner->Detect(bgr), d1 = refined_one_view->Detect(bgr),
+                         d2 = refined_two_views->Detect(bgr);
+    auto tip_off = [&](const PixelDetection& p) {
+      return std::hypot(p.points[0].px.x - row.points[0].u_px, p.points[0].px.y - row.points[0].v_px);
+    };
+    if (d.points[0].present && d1.points[0].present && d2.points[0].present && row.points[0].present) {
+      tip_err.push_back(tip_off(d));
       sum_four += tip_err.back();
-      sum_one += std::hypot(d1.points[0].px.x - row.points[0].u_px, d1.points[0].px.y - row.points[0].v_px);
+      sum_two += tip_off(d2);
+      sum_one += tip_off(d1);
     }
   }
+  RecordProperty("tip_mean_px_two_views", std::to_string(sum_two / std::max<size_t>(1, tip_err.size())));
   RecordProperty("tip_mean_px_four_views", std::to_string(sum_four / std::max<size_t>(1, tip_err.size())));
   RecordProperty("tip_mean_px_one_view", std::to_string(sum_one / std::max<size_t>(1, tip_err.size())));
   RecordProperty("mirror_gap_four_views_px", std::to_string(worst_four));
@@ -339,6 +348,7 @@ TEST(ShippedModel, TheDetectorsViewsFlipBackOntoTheFrame) {
   RecordProperty("tip_median_px", std::to_string(tip_err[tip_err.size() / 2]));
   EXPECT_LE(tip_err[tip_err.size() / 2], 4.0);  // other instruments: 3.4 here (one view 3.4 too)
   EXPECT_LE(sum_four, sum_one);                  // mean 2.9 against 3.4 px
+  EXPECT_LE(sum_two, sum_one);
   fs::remove_all(dir);
 }
 
