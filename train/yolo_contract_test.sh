@@ -113,6 +113,12 @@ if "$lapose" detect --input "$work/frames" --out "$work/bad.csv" --detector "$wo
   echo "a YOLO model run at the wrong input size was accepted"; exit 1
 fi
 grep -q "give the size it was exported for" "$work/err3.txt" || { cat "$work/err3.txt"; exit 1; }
+# Detector views are a heatmap model's: refused for a YOLO model, not ignored.
+if "$lapose" detect --input "$work/frames" --out "$work/bad.csv" --detector "$work/v5.onnx" --detector-format yolo \
+    --yolo-input 640 384 --detector-views 2 2> "$work/err4.txt"; then
+  echo "--detector-views 2 with a YOLO model was accepted"; exit 1
+fi
+grep -q "views are for lapose heatmap models" "$work/err4.txt" || { cat "$work/err4.txt"; exit 1; }
 # The segmentation contour needs a shaft mask, which a YOLO model has not:
 # refused before any frame, with what to do instead.
 if "$lapose" track --input "$work/frames" --detector "$work/v5.onnx" --detector-format yolo --yolo-input 640 384 \

@@ -897,10 +897,16 @@ std::unique_ptr<PixelDetector> MakePixelDetector(const DetectorOptions& o) {
   std::string format = o.format;
   if (format == "auto") format = meta.count("lapose_format") ? "heatmap" : "yolo";
   std::unique_ptr<PixelDetector> det;
-  if (format == "heatmap")
+  if (format == "heatmap") {
     det = std::make_unique<HeatmapDetector>(o, path, meta);
-  else
+  } else {
+    // A YOLO model's boxes would need their own averaging over views; rather
+    // than ignore the option, say so.
+    if (o.detector_views != 1)
+      throw InputError("--detector-views " + std::to_string(o.detector_views) + ": views are for lapose heatmap models; '" +
+                       path + "' is run as a YOLO-style model (give --detector-views 1)");
     det = std::make_unique<YoloDetector>(o, path);
+  }
   if (o.refiner != "none") {
     const std::string refiner = ResolveModelPath(o.refiner, "lapose-refiner.onnx");
     if (!fs::is_regular_file(refiner))
