@@ -48,7 +48,7 @@ cp runs/edge-refiner/model.onnx models/lapose-edge-refiner.onnx
 "$lapose" eval --data data/detector-test --detector model --out results/detector-test
 "$lapose" eval --data data/detector-negatives --detector model --out results/detector-negatives
 "$lapose" detect --input data/detector-test --detector model --out results/detector-test/points.csv --max-frames 100 --max-instruments 1 \
-  --orient-min-contrast 0  # parity compares the networks alone
+  --orient-min-contrast 0 --detector-recheck-jump 0  # parity compares the networks alone, frame by frame
 /usr/bin/python3 train/parity.py --checkpoint runs/detector/checkpoint.pt --refiner-checkpoint runs/refiner/checkpoint.pt \
   --input-size 320 192 --threshold 0.15 --input data/detector-test --cpp results/detector-test/points.csv \
   --out results/detector-test/parity.json

@@ -3,7 +3,8 @@
 PyTorch model (from its checkpoint) and through `lapose detect` (OpenCV DNN on
 the exported ONNX); every point found by both must agree to --tolerance-px.
 
-  ./build/lapose detect --input DATA --detector runs/detector/model.onnx --refiner none --out cpp.csv --max-frames 50
+  ./build/lapose detect --input DATA --detector runs/detector/model.onnx --refiner none --orient-min-contrast 0 \
+      --detector-recheck-jump 0 --out cpp.csv --max-frames 50
   /usr/bin/python3 train/parity.py --checkpoint runs/detector/checkpoint.pt --input DATA --cpp cpp.csv
 
 With the point-1 refiner (lapose detect --refiner runs/refiner/model.onnx),

@@ -28,7 +28,7 @@ grep -q "fine-tuning from .* (its step 8)" "$work/ft.log" && test -s "$work/ft/m
 # An untrained net has low peaks: a low threshold makes points to compare;
 # no orientation rule, which PyTorch does not reproduce (parity is of the networks).
 # One instrument: the arg-max decoding that parity.py reproduces.
-"$lapose" detect --input "$work/data" --detector "$work/run/model.onnx" --refiner none --orient-min-contrast 0 --out "$work/cpp.csv" \
+"$lapose" detect --input "$work/data" --detector "$work/run/model.onnx" --refiner none --orient-min-contrast 0 --detector-recheck-jump 0 --out "$work/cpp.csv" \
   --confidence-threshold 0.01 --max-frames 12 --max-instruments 1 --quiet
 /usr/bin/python3 "$here/parity.py" --checkpoint "$work/run/checkpoint.pt" --input "$work/data" \
   --cpp "$work/cpp.csv" --threshold 0.01 --tolerance-px 0.1
@@ -44,7 +44,7 @@ head_round_trip() {  # TRAINER OUT_NAME
     --cache "$work/run/cache" --steps 4 --batch 2 --eval-every 100 --log-every 1 --val-every-seq 2 --val-frames 8 \
     --seed 1 | tee "$work/$2.log"
   grep -q "resumed from .* at step 3" "$work/$2.log" && test -s "$work/$2/model.onnx" && test -s "$work/$2/curves.png"
-  "$lapose" detect --input "$work/data" --detector "$work/$2/model.onnx" --refiner none --orient-min-contrast 0 \
+  "$lapose" detect --input "$work/data" --detector "$work/$2/model.onnx" --refiner none --orient-min-contrast 0 --detector-recheck-jump 0 \
     --out "$work/cpp_$2.csv" --confidence-threshold 0.01 --max-frames 12 --max-instruments 1 --quiet
   /usr/bin/python3 "$here/parity.py" --checkpoint "$work/$2/checkpoint.pt" --input "$work/data" \
     --cpp "$work/cpp_$2.csv" --threshold 0.01 --tolerance-px 0.1
@@ -64,7 +64,7 @@ grep -q "fine-tuning from .*quarter/checkpoint.pt" "$work/quarter-ft.log" && tes
 /usr/bin/python3 "$here/train_refiner.py" --data "$work/data" --out "$work/refiner" --steps 4 --batch 4 \
   --eval-every 2 --checkpoint-every 2 --log-every 1 --val-every-seq 2 --val-frames 8 --seed 1
 test -s "$work/refiner/model.onnx" && test -s "$work/refiner/curves.png"
-"$lapose" detect --input "$work/data" --detector "$work/run/model.onnx" --refiner "$work/refiner/model.onnx" --orient-min-contrast 0 \
+"$lapose" detect --input "$work/data" --detector "$work/run/model.onnx" --refiner "$work/refiner/model.onnx" --orient-min-contrast 0 --detector-recheck-jump 0 \
   --out "$work/cpp_refined.csv" --confidence-threshold 0.01 --max-frames 12 --max-instruments 1 --quiet
 /usr/bin/python3 "$here/parity.py" --checkpoint "$work/run/checkpoint.pt" \
   --refiner-checkpoint "$work/refiner/checkpoint.pt" --input "$work/data" --cpp "$work/cpp_refined.csv" \

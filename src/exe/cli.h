@@ -76,8 +76,12 @@ inline void AddRefinerFlags(CLI::App& app, DetectorOptions* d) {
       ->capture_default_str();
   app.add_option("--detector-views", d->detector_views,
                  "views of the frame the heatmap detector averages its tip and mask over: 1, 2 or 4 (as is, flipped "
-                 "up-down, left-right, both; each costs one network run, about 5 ms; 2 for a real rig's own "
-                 "instruments, still 30 fps live here)")
+                 "up-down, left-right, both; each costs one network run, about 5 ms; 2 still tracks live at 30 fps "
+                 "here)")
+      ->capture_default_str();
+  app.add_option("--detector-recheck-jump", d->recheck_jump_fraction,
+                 "with one view: a point 1 farther than this fraction of the frame's width from the last frame's is "
+                 "looked at again with the up-down view too (one network run more on that frame; 0: off)")
       ->capture_default_str();
 }
 

@@ -991,6 +991,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   Json s;
   s["dataset"] = data.dir();
   s["detector"] = detector ? detector->Describe() : std::string("oracle");
+  if (detector) s["detector_rechecked_frames"] = detector->rechecked_frames();
   if (edge_refiner)
     s["edge_refiner"] = {{"model", edge_refiner->path()},
                          {"undistorted_fit", pipe.edge_refiner.undistorted_fit},
@@ -1134,7 +1135,10 @@ std::string FormatSummary(const Json& s) {
     const Json& pe = s["point_error_px"];
     // The detector's description is longer than buf (it was cut off there,
     // and the detection rate with it).
-    os << "detector: " << s["detector"].get<std::string>() << "\n";
+    os << "detector: " << s["detector"].get<std::string>();
+    if (s.value("detector_rechecked_frames", 0) > 0)
+      os << "; " << s["detector_rechecked_frames"].get<int>() << " frames rechecked with the up-down view";
+    os << "\n";
     std::snprintf(buf, sizeof(buf), "points: detection (>= 2 of 5) %.1f %% of %d frames with a tool",
                   100 * s["point_detection_rate"].get<double>(), s["frames_with_tool"].get<int>());
     os << buf;

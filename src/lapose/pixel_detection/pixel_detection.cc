@@ -77,6 +77,8 @@ void DetectorOptions::Check() const {
     throw InputError("--refiner-views " + std::to_string(refiner_views) + ": use 1, 2, 4 or 8");
   if (detector_views != 1 && detector_views != 2 && detector_views != 4)
     throw InputError("--detector-views " + std::to_string(detector_views) + ": use 1, 2 or 4");
+  if (!(recheck_jump_fraction >= 0 && recheck_jump_fraction <= 1))
+    throw InputError("--detector-recheck-jump must be in [0, 1] (a fraction of the frame's width; 0: off)");
   if (format != "auto" && format != "heatmap" && format != "yolo")
     throw InputError("--detector-format '" + format + "': use auto, heatmap or yolo");
   if (!(confidence_threshold < 1.0)) throw InputError("--confidence-threshold must be < 1");
@@ -185,9 +187,11 @@ class HeatmapDetector final : public PixelDetector {
     canvas_ = cv::Mat::zeros(in_h_, in_w_, CV_8UC3);
     // Views 2.. get buffers of their own: a flip into a header that shares
     // the canvas's pixels would flip the canvas in place.
+    // (Two at least: the jump recheck's up-down view.)
     views_.assign(1, canvas_);
-    for (int i = 1; i < o.detector_views; ++i) views_.push_back(canvas_.clone());
-    cv::dnn::blobFromImages(views_, blob_, 1.0 / 255.0, cv::Size(), cv::Scalar(), false, false);
+    for (int i = 1; i < std::max(2, o.detector_views); ++i) views_.push_back(canvas_.clone());
+    cv::dnn::blobFromImages(std::vector<cv::Mat>(views_.begin(), views_.begin() + o.detector_views), blob_, 1.0 / 255.0,
+                            cv::Size(), cv::Scalar(), false, false);
     const std::vector<cv::Mat> outs = WarmUpOnnxNet(net_, blob_);
     has_mask_ = std::any_of(outs.begin(), outs.end(), [](const cv::Mat& m) { return m.dims == 4 && m.size[1] == 2; });
     has_offsets_ = std::any_of(outs.begin(), outs.end(), [](const cv::Mat& m) { return m.dims == 4 && m.size[1] == 8; });
@@ -204,6 +208,8 @@ class HeatmapDetector final : public PixelDetector {
     s << "lapose heatmap model " << path_ << " (" << in_w_ << "x" << in_h_ << ", stride " << stride_ << ", threshold "
       << threshold_;
     if (o_.detector_views > 1) s << ", " << o_.detector_views << " views";
+    if (o_.detector_views == 1 && o_.recheck_jump_fraction > 0)
+      s << ", jumps over " << 100 * o_.recheck_jump_fraction << " % of the width rechecked";
     s << ")";
     return s.str();
   }
@@ -227,17 +233,47 @@ class HeatmapDetector final : public PixelDetector {
     const int n_views = o_.detector_views;
     views_[0] = canvas_;
     for (int i = 1; i < n_views; ++i) cv::flip(canvas_, views_[i], FlipCode(i));
-    cv::dnn::blobFromImages(views_, blob_, 1.0 / 255.0, cv::Size(), cv::Scalar(), /*swapRB=*/false, /*crop=*/false);
+    std::vector<cv::Mat> outs = Forward(std::vector<cv::Mat>(views_.begin(), views_.begin() + n_views));
+    // Views (DetectorOptions::detector_views): the tip heatmap and the mask
+    // averaged over them; points 2-5 and any offsets from the frame as is.
+    if (n_views > 1)
+      for (cv::Mat& m : outs) m = AverageViews(m, n_views);
+    PixelDetection det = Decode(outs, bgr, s, nw, nh);
+    // The jump recheck (DetectorOptions::recheck_jump_fraction): one view's
+    // point 1 far from the last frame's is looked at again with the
+    // up-down view, as two views would have seen it.
+    const bool jumped = n_views == 1 && o_.recheck_jump_fraction > 0 && has_last_tip_ && det.points[0].present &&
+                        cv::norm(det.points[0].px - last_tip_px_) > o_.recheck_jump_fraction * bgr.cols;
+    if (jumped) {
+      // The first pass's outputs live in the network's buffers, which the
+      // second pass reuses: stack them with the second's before it runs.
+      std::vector<cv::Mat> both(outs.size());
+      for (size_t i = 0; i < outs.size(); ++i) both[i] = StackViews(outs[i], cv::Mat());
+      cv::flip(canvas_, views_[1], FlipCode(1));
+      const std::vector<cv::Mat> second = Forward({views_[1]});
+      for (size_t i = 0; i < both.size(); ++i) both[i] = AverageViews(StackViews(both[i], second[i]), 2);
+      det = Decode(both, bgr, s, nw, nh);
+      ++rechecks_;
+    }
+    has_last_tip_ = det.points[0].present;
+    if (has_last_tip_) last_tip_px_ = det.points[0].px;
+    return det;
+  }
+
+  int rechecked_frames() const override { return rechecks_; }
+
+ private:
+  std::vector<cv::Mat> Forward(const std::vector<cv::Mat>& images) {
+    cv::dnn::blobFromImages(images, blob_, 1.0 / 255.0, cv::Size(), cv::Scalar(), /*swapRB=*/false, /*crop=*/false);
     net_.setInput(blob_);
     std::vector<cv::Mat> outs;
     net_.forward(outs, net_.getUnconnectedOutLayersNames());
-    // Views (DetectorOptions::detector_views): the tip heatmap and the mask
-    // averaged over them; points 2-5 and any offsets from the frame as is.
-    for (cv::Mat& m : outs) {
-      if (n_views == 1 || m.dims != 4) continue;
-      const int channels = m.size[1];
-      m = AverageViews(m, n_views, channels == 5 ? 1 : channels == 2 ? 2 : 0);
-    }
+    return outs;
+  }
+
+  // The network's outputs (one view's, or views averaged) decoded for a
+  // frame letterboxed at scale s into nw × nh.
+  PixelDetection Decode(const std::vector<cv::Mat>& outs, const cv::Mat& bgr, double s, int nw, int nh) const {
     const cv::Mat* heat = nullptr;
     const cv::Mat* mask = nullptr;
     const cv::Mat* offsets = nullptr;
@@ -383,7 +419,6 @@ class HeatmapDetector final : public PixelDetector {
     return det;
   }
 
- private:
   // Bilinear upsampling of the shaft logits, thresholded at 0 (p = 0.5),
   // only over the cells that might be shaft (logit > -2) plus a border.
   // `content`: the shaft logits over the frame's content (mask_logits).
@@ -419,9 +454,10 @@ class HeatmapDetector final : public PixelDetector {
   // search reads (all five averaged: held-out instruments' orientation
   // 0.25 → 0.45°; models/README.md, "Detector views"). Offsets are vectors,
   // which a flip would turn as well: view 0's.
-  static cv::Mat AverageViews(const cv::Mat& out, int n_views, int averaged) {
+  static cv::Mat AverageViews(const cv::Mat& out, int n_views) {
     if (out.dims != 4 || out.size[0] != n_views) return out;
     const int c = out.size[1], h = out.size[2], w = out.size[3];
+    const int averaged = c == 5 ? 1 : c == 2 ? 2 : 0;  // heatmaps: the tip's; the mask: both; offsets: none
     const int one[] = {1, c, h, w};
     cv::Mat mean(4, one, CV_32F);
     cv::Mat flipped;
@@ -437,6 +473,18 @@ class HeatmapDetector final : public PixelDetector {
     }
     return mean;
   }
+  // [n, C, H, W] and [m, C, H, W] → a new [n + m, C, H, W] (b may be empty:
+  // a copy of a). Other outputs: a copy of a.
+  static cv::Mat StackViews(const cv::Mat& a, const cv::Mat& b) {
+    if (a.dims != 4 || (!b.empty() && (b.dims != 4 || b.size[1] != a.size[1]))) return a.clone();
+    const int n = a.size[0] + (b.empty() ? 0 : b.size[0]);
+    const int shape[] = {n, a.size[1], a.size[2], a.size[3]};
+    cv::Mat out(4, shape, CV_32F);
+    const size_t per_view = a.total() / a.size[0];
+    std::copy_n(a.ptr<float>(), a.total(), out.ptr<float>());
+    if (!b.empty()) std::copy_n(b.ptr<float>(), b.total(), out.ptr<float>() + a.size[0] * per_view);
+    return out;
+  }
 
   DetectorOptions o_;
   std::string path_;
@@ -449,6 +497,10 @@ class HeatmapDetector final : public PixelDetector {
   cv::dnn::Net net_;
   cv::Mat canvas_, half_, blob_;
   std::vector<cv::Mat> views_;
+  // The jump recheck's memory: point 1 of the last frame (frame px).
+  bool has_last_tip_ = false;
+  cv::Point2d last_tip_px_;
+  int rechecks_ = 0;
 };
 
 // YOLO contract (docs/detector.md): input NCHW RGB/255, letterboxed at the
@@ -547,6 +599,7 @@ class RefinedDetector final : public PixelDetector {
   }
   double point_spacing_mm() const override { return base_->point_spacing_mm(); }
   bool has_shaft_mask() const override { return base_->has_shaft_mask(); }
+  int rechecked_frames() const override { return base_->rechecked_frames(); }
   std::string Describe() const override {
     return base_->Describe() + ", point 1 refined by " + path_ + " (" + std::to_string(crop_) + " px crop, " +
            std::to_string(views_n_) + (views_n_ == 1 ? " view)" : " views)");
@@ -607,6 +660,7 @@ class OrientedDetector final : public PixelDetector {
       : base_(std::move(base)), min_contrast_(min_contrast) {}
   double point_spacing_mm() const override { return base_->point_spacing_mm(); }
   bool has_shaft_mask() const override { return base_->has_shaft_mask(); }
+  int rechecked_frames() const override { return base_->rechecked_frames(); }
   std::string Describe() const override {
     return base_->Describe() + cv::format(", points oriented by the dark shaft (%.0f grey levels)", min_contrast_);
   }

@@ -115,11 +115,22 @@ struct DetectorOptions {
   // frame's own). The network was trained with both flips, so each view is
   // a frame of its training distribution, and a gross miss in one view is
   // rarely the other's peak. Each view costs one more network run (module 1
-  // 7.6 -> 12.6 ms with two, 22 ms with four, here); two views keep live
-  // tracking at 30 fps on two cores and are what a real rig with its own
-  // instruments should use (docs/detector.md, models/README.md "Detector
-  // views"). 1, the default, keeps the inference within its 8 ms budget.
+  // 7.6 -> 12.6 ms with two, 22 ms with four, here; two keep live tracking
+  // at 30 fps on two cores). 1, the default, keeps the inference within its
+  // 8 ms budget, and recheck_jump_fraction below gives most of two views'
+  // gain on the frames that need it (docs/detector.md, models/README.md
+  // "Detector views", "Jump recheck").
   int detector_views = 1;
+  // Heatmap models with one view: when point 1 lands farther than this
+  // fraction of the frame's width from the last frame's point 1, the frame
+  // is looked at again as two views would (the up-down view added; one
+  // network run more, on that frame only). A tip does not move 5 % of the
+  // frame between frames (the test sets' fastest: 93 px of 1920 at 10 fps),
+  // but the network's gross misses on other instruments do (320-375 px, one
+  // or two frames long). 0: off. The detector then depends on the frame
+  // before, so a live run that drops frames can differ from an offline one
+  // on such frames.
+  double recheck_jump_fraction = 0.05;
   // "auto" (lapose metadata present → heatmap, else yolo), "heatmap", "yolo".
   std::string format = "auto";
   // Minimum confidence of a point (heatmap peak probability / YOLO score);
@@ -185,6 +196,9 @@ class PixelDetector {
   // Whether Detect fills mask_logits (the lapose heatmap models' shaft
   // mask), which the segmentation contour needs.
   virtual bool has_shaft_mask() const { return false; }
+  // Frames looked at again by the jump recheck so far
+  // (DetectorOptions::recheck_jump_fraction).
+  virtual int rechecked_frames() const { return 0; }
 };
 
 // Loads a model; throws InputError naming the file and what is wrong.

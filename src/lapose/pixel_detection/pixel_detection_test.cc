@@ -290,6 +290,11 @@ TEST(DetectorOptions, RefusesBadValues) {
     o.detector_views = views;
     EXPECT_NO_THROW(o.Check()) << views;
   }
+  for (double jump : {-0.01, 1.5}) {
+    o = DetectorOptions();
+    o.recheck_jump_fraction = jump;
+    EXPECT_THROW(o.Check(), InputError) << jump;
+  }
 }
 
 // Each of the eight views is a different image of the crop, and a point

@@ -352,6 +352,55 @@ TEST(ShippedModel, TheDetectorsViewsFlipBackOntoTheFrame) {
   fs::remove_all(dir);
 }
 
+// The jump recheck (DetectorOptions::recheck_jump_fraction, on by default):
+// a frame whose point 1 lands near the last frame's is the one view's answer
+// exactly; one whose point 1 jumps (here: the same frame mirrored, the tip
+// on the other side of the frame) is looked at again and comes out as two
+// views see it; and the jump is measured from the last frame's answer.
+TEST(ShippedModel, TheJumpRecheckLooksAgainOnlyWhenPointOneJumps) {
+  GeneratorOptions g = FreshFrames();
+  g.seed = 717171;
+  g.frames = 12;
+  g.sequence_frames = 2;  // six scenes, tips in different places
+  const fs::path dir = fs::temp_directory_path() / "lapose_shipped_model_recheck_test";
+  fs::remove_all(dir);
+  ASSERT_TRUE(GenerateDataset(g, dir.string(), true, false).complete);
+  const Dataset ds = Dataset::Open(dir.string());
+  DetectorOptions plain;  // the network alone: the refiner looks at the frame, not the views
+  plain.refiner = "none";
+  plain.orient_min_contrast = 0;
+  ASSERT_GT(plain.recheck_jump_fraction, 0);  // the default
+  DetectorOptions one = plain, two = plain;
+  one.recheck_jump_fraction = 0;
+  two.detector_views = 2;
+  auto rechecking = MakePixelDetector(plain), one_view = MakePixelDetector(one), two_views = MakePixelDetector(two);
+  int tested = 0;
+  for (const auto& row : ds.rows()) {
+    const cv::Mat bgr = cv::imread((dir / row.image).string());
+    const ShaftPoint a = one_view->Detect(bgr).points[0];
+    // Mirrored, point 1 moves by |2x - (W - 1)|: at least twice the recheck's 5 %.
+    if (!a.present || std::abs(2 * a.px.x - (bgr.cols - 1)) < 0.1 * bgr.cols) continue;
+    cv::Mat mirrored;
+    cv::flip(bgr, mirrored, 1);
+    const int before = rechecking->rechecked_frames();
+    rechecking->Detect(bgr);                                     // sets the last tip (a jump or not, it is this frame's)
+    const int after_first = rechecking->rechecked_frames();
+    const ShaftPoint same = rechecking->Detect(bgr).points[0];  // no jump: one view's answer
+    EXPECT_EQ(rechecking->rechecked_frames(), after_first);
+    EXPECT_EQ(same.px, a.px);
+    const ShaftPoint flipped = rechecking->Detect(mirrored).points[0];  // a jump: looked at again
+    EXPECT_EQ(rechecking->rechecked_frames(), after_first + 1);
+    const ShaftPoint by_two = two_views->Detect(mirrored).points[0];
+    ASSERT_TRUE(flipped.present && by_two.present);
+    EXPECT_LT(cv::norm(flipped.px - by_two.px), 1e-3);  // one batch of two against two runs of one
+    EXPECT_GE(after_first, before);
+    ++tested;
+  }
+  RecordProperty("frames_tested", tested);
+  EXPECT_GE(tested, 3);
+  fs::remove_all(dir);
+}
+
 ImageSegment Segment(const EdgeLine2d& e) { return {{e.u0_px, e.v0_px}, {e.u1_px, e.v1_px}}; }
 
 // The shipped edge refiner (models/lapose-edge-refiner.onnx) on frames it

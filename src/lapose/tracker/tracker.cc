@@ -114,6 +114,7 @@ Json TrackerOptions::ToJson() const {
                       {"d_cutoff_hz", filter_d_cutoff_hz}}},
           {"detector", {{"model", detector.model}, {"refiner", detector.refiner},
                         {"refiner_views", detector.refiner_views}, {"detector_views", detector.detector_views},
+                        {"recheck_jump_fraction", detector.recheck_jump_fraction},
                         {"format", detector.format},
                         {"input_width", detector.input_width}, {"input_height", detector.input_height},
                         {"confidence_threshold", detector.confidence_threshold}, {"threads", detector.threads},
@@ -191,6 +192,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
     g.Get("refiner", &detector.refiner);
     g.Get("refiner_views", &detector.refiner_views);
     g.Get("detector_views", &detector.detector_views);
+    g.Get("recheck_jump_fraction", &detector.recheck_jump_fraction);
     g.Get("input_width", &detector.input_width);
     g.Get("input_height", &detector.input_height);
     g.Get("format", &detector.format);
@@ -284,6 +286,7 @@ Json TrackSummary::ToJson() const {
           {"frames_held", frames_held},
           {"frames_tracked", frames_tracked},
           {"frames_points_reflected", frames_points_reflected},
+          {"frames_detector_rechecked", frames_detector_rechecked},
           {"frames_with_several_instruments", frames_with_several_instruments},
           {"unreadable_frames", unreadable_frames},
           {"elapsed_s", elapsed_s},
@@ -356,6 +359,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
   using Output = std::pair<TrackRecord, cv::Mat>;
   BoundedQueue<Output> q_out(o.output_queue_capacity, BoundedQueue<Output>::Policy::kBlock);
   const Clock::time_point t0 = Clock::now();
+  const int rechecked_before = impl_->detector->rechecked_frames();  // the detector may have run before (two passes)
   auto now_us = [&] { return std::chrono::duration_cast<std::chrono::microseconds>(Clock::now() - t0).count(); };
   std::mutex err_mu;
   std::exception_ptr error;
@@ -665,6 +669,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
   if (error) std::rethrow_exception(error);
   summary.elapsed_s = std::chrono::duration<double>(Clock::now() - t0).count();
   summary.frames_read = frames_read;
+  summary.frames_detector_rechecked = impl_->detector->rechecked_frames() - rechecked_before;
   summary.dropped_per_queue = {q_detect.drops(), q_contour.drops(), q_edges.drops(), q_pose.drops()};
   for (int64_t d : summary.dropped_per_queue) summary.frames_dropped += d;
   summary.unreadable_frames = source.unreadable_frames();

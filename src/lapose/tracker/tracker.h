@@ -128,6 +128,7 @@ struct TrackSummary {
   // Poses shaped by the incision prior, and the incision learned (camera frame).
   int64_t frames_with_incision_prior = 0;
   int64_t frames_points_reflected = 0;  // ok poses from the folded points (GeometryReflectRetry)
+  int64_t frames_detector_rechecked = 0;  // DetectorOptions::recheck_jump_fraction fired
   // The priors came from an earlier pass (Tracker::UseIncision) made of
   // this many stretches (the scope or trocar moved between two).
   bool incision_from_earlier_pass = false;

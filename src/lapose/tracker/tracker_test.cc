@@ -168,7 +168,9 @@ TEST(Tracker, LiveModeGivesTheOfflinePoseForEveryFrameItProcesses) {
     for (const auto& f : sc.frames) frames.push_back(f.bgr);
   TrackSummary off_s, live_s;
   // Without the incision prior: with it, a pose depends on which earlier
-  // frames were measured, and live mode measures fewer.
+  // frames were measured, and live mode measures fewer. (The detector here
+  // looks up the truth: the real one's jump recheck, docs/detector.md, is
+  // the other exception.)
   TrackerOptions offline = TestOptions("offline");
   offline.geometry.incision.prior_sigma_deg = 0;
   const auto off = RunOn(offline, frames, &off_s);
