@@ -389,7 +389,11 @@ int RunDetect(int argc, char** argv) {
   if (source->unreadable_frames() > 0)
     std::cerr << "detect: skipped " << source->unreadable_frames() << " unreadable frames\n";
   WriteFileAtomically(out, csv.str());
-  if (!quiet) std::cerr << "detect: " << ms.size() << " frames, median " << Median(ms) << " ms per frame -> " << out << "\n";
+  if (!quiet) {
+    std::cerr << "detect: " << ms.size() << " frames, median " << Median(ms) << " ms per frame";
+    if (detector->rechecked_frames() > 0) std::cerr << ", " << detector->rechecked_frames() << " rechecked (a jump of point 1)";
+    std::cerr << " -> " << out << "\n";
+  }
   return g_cancel ? 130 : 0;
 }
 
