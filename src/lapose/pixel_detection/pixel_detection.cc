@@ -237,7 +237,7 @@ class HeatmapDetector final : public PixelDetector {
     // Views (DetectorOptions::detector_views): the tip heatmap and the mask
     // averaged over them; points 2-5 and any offsets from the frame as is.
     if (n_views > 1)
-      for (cv::Mat& m : outs) m = AverageViews(m, n_views);
+      for (cv::Mat& m : outs) m = AverageViews(SplitViews(m, n_views));
     PixelDetection det = Decode(outs, bgr, s, nw, nh);
     // The jump recheck (DetectorOptions::recheck_jump_fraction): one view's
     // point 1 far from the last frame's is looked at again with the
@@ -246,13 +246,12 @@ class HeatmapDetector final : public PixelDetector {
                         cv::norm(det.points[0].px - last_tip_px_) > o_.recheck_jump_fraction * bgr.cols;
     if (jumped) {
       // The first pass's outputs live in the network's buffers, which the
-      // second pass reuses: stack them with the second's before it runs.
-      std::vector<cv::Mat> both(outs.size());
-      for (size_t i = 0; i < outs.size(); ++i) both[i] = StackViews(outs[i], cv::Mat());
+      // second pass reuses: copied before it runs.
+      for (cv::Mat& m : outs) m = m.clone();
       cv::flip(canvas_, views_[1], FlipCode(1));
       const std::vector<cv::Mat> second = Forward({views_[1]});
-      for (size_t i = 0; i < both.size(); ++i) both[i] = AverageViews(StackViews(both[i], second[i]), 2);
-      det = Decode(both, bgr, s, nw, nh);
+      for (size_t i = 0; i < outs.size(); ++i) outs[i] = AverageViews({outs[i], second[i]});
+      det = Decode(outs, bgr, s, nw, nh);
       ++rechecks_;
     }
     has_last_tip_ = det.points[0].present;
@@ -442,48 +441,44 @@ class HeatmapDetector final : public PixelDetector {
   // fixes the gross tip misses on other instruments that left-right does
   // not (held-out instruments' point 1 2.8 against 5.7 px mean).
   static int FlipCode(int view) { return view == 1 ? 0 : view == 2 ? 1 : -1; }
-  // A [views, C, H, W] output as one view's [1, C, H, W]: its first
-  // `averaged` channels the mean over the views, each view's map flipped
-  // back first; the other channels view 0's (the frame as is). A flip of
-  // the input is a flip of the output cells exactly (cell i covers input
-  // px stride·i .. stride·i + stride − 1, and the input's sides are
-  // multiples of the stride), so the maps line up cell for cell.
+  // A [views, C, H, W] output as the views' [1, C, H, W] slices (headers).
+  static std::vector<cv::Mat> SplitViews(const cv::Mat& out, int n_views) {
+    if (out.dims != 4 || out.size[0] != n_views) return {out};
+    const int one[] = {1, out.size[1], out.size[2], out.size[3]};
+    std::vector<cv::Mat> views;
+    for (int v = 0; v < n_views; ++v) views.emplace_back(4, one, CV_32F, const_cast<float*>(out.ptr<float>(v)));
+    return views;
+  }
+  // One output of the views (view v's [1, C, H, W], view v as FlipCode(v)
+  // made it) as one view's: its first `averaged` channels the mean over the
+  // views, each view's map flipped back first; the other channels view 0's
+  // (the frame as is). A flip of the input is a flip of the output cells
+  // exactly (cell i covers input px stride·i .. stride·i + stride − 1, and
+  // the input's sides are multiples of the stride), so the maps line up
+  // cell for cell.
   // Why only the tip heatmap and the mask: points 2-5 have nothing local to
   // peak on along a uniform shaft, the views disagree on where along it, and
   // their averaged maps peak elsewhere again, which moves the span the edge
   // search reads (all five averaged: held-out instruments' orientation
   // 0.25 → 0.45°; models/README.md, "Detector views"). Offsets are vectors,
   // which a flip would turn as well: view 0's.
-  static cv::Mat AverageViews(const cv::Mat& out, int n_views) {
-    if (out.dims != 4 || out.size[0] != n_views) return out;
-    const int c = out.size[1], h = out.size[2], w = out.size[3];
+  static cv::Mat AverageViews(const std::vector<cv::Mat>& views) {
+    const cv::Mat& first = views[0];
+    if (views.size() == 1 || first.dims != 4) return first;
+    const int c = first.size[1], h = first.size[2], w = first.size[3];
     const int averaged = c == 5 ? 1 : c == 2 ? 2 : 0;  // heatmaps: the tip's; the mask: both; offsets: none
-    const int one[] = {1, c, h, w};
-    cv::Mat mean(4, one, CV_32F);
+    cv::Mat mean = first.clone();
     cv::Mat flipped;
-    for (int k = 0; k < c; ++k) {
+    for (int k = 0; k < averaged; ++k) {
       cv::Mat acc(h, w, CV_32F, mean.ptr<float>(0, k));
-      cv::Mat(h, w, CV_32F, const_cast<float*>(out.ptr<float>(0, k))).copyTo(acc);
-      if (k >= averaged) continue;
-      for (int v = 1; v < n_views; ++v) {
-        cv::flip(cv::Mat(h, w, CV_32F, const_cast<float*>(out.ptr<float>(v, k))), flipped, FlipCode(v));
+      for (size_t v = 1; v < views.size(); ++v) {
+        cv::flip(cv::Mat(h, w, CV_32F, const_cast<float*>(views[v].ptr<float>(0, k))), flipped,
+                 FlipCode(static_cast<int>(v)));
         acc += flipped;
       }
-      acc *= 1.0 / n_views;
+      acc *= 1.0 / static_cast<double>(views.size());
     }
     return mean;
-  }
-  // [n, C, H, W] and [m, C, H, W] → a new [n + m, C, H, W] (b may be empty:
-  // a copy of a). Other outputs: a copy of a.
-  static cv::Mat StackViews(const cv::Mat& a, const cv::Mat& b) {
-    if (a.dims != 4 || (!b.empty() && (b.dims != 4 || b.size[1] != a.size[1]))) return a.clone();
-    const int n = a.size[0] + (b.empty() ? 0 : b.size[0]);
-    const int shape[] = {n, a.size[1], a.size[2], a.size[3]};
-    cv::Mat out(4, shape, CV_32F);
-    const size_t per_view = a.total() / a.size[0];
-    std::copy_n(a.ptr<float>(), a.total(), out.ptr<float>());
-    if (!b.empty()) std::copy_n(b.ptr<float>(), b.total(), out.ptr<float>() + a.size[0] * per_view);
-    return out;
   }
 
   DetectorOptions o_;

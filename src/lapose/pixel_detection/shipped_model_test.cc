@@ -296,12 +296,14 @@ TEST(ShippedModel, TheDetectorsViewsFlipBackOntoTheFrame) {
   DetectorOptions plain;  // the network alone: the refiner and the shading rule look at the frame, not the views
   plain.refiner = "none";
   plain.orient_min_contrast = 0;
+  plain.recheck_jump_fraction = 0;  // one view is one view (the mirrored frame would be a jump)
   DetectorOptions four = plain;
   four.detector_views = 4;
   auto one_view = MakePixelDetector(plain), four_views = MakePixelDetector(four);
-  DetectorOptions refined;
+  DetectorOptions refined, refined_one;
   refined.detector_views = 4;
-  auto with_refiner = MakePixelDetector(refined), refined_one_view = MakePixelDetector(DetectorOptions());
+  refined_one.recheck_jump_fraction = 0;
+  auto with_refiner = MakePixelDetector(refined), refined_one_view = MakePixelDetector(refined_one);
   refined.detector_views = 2;
   auto refined_two_views = MakePixelDetector(refined);
   double worst_four = 0, worst_one = 0;

@@ -364,6 +364,7 @@ TEST(TrackerOptions, PrintedConfigReadsBackToTheSameOptions) {
   o.detector.refiner = "none";
   o.detector.refiner_views = 4;
   o.detector.detector_views = 2;
+  o.detector.recheck_jump_fraction = 0.1;
   o.detector.input_width = 384;
   o.detector.input_height = 224;
   o.geometry.mask_width_floor = 0.5;
@@ -387,6 +388,7 @@ TEST(TrackerOptions, PrintedConfigReadsBackToTheSameOptions) {
   EXPECT_EQ(back.detector.refiner, "none");
   EXPECT_EQ(back.detector.refiner_views, 4);
   EXPECT_EQ(back.detector.detector_views, 2);
+  EXPECT_EQ(back.detector.recheck_jump_fraction, 0.1);
   EXPECT_EQ(back.detector.input_width, 384);
   EXPECT_EQ(back.detector.input_height, 224);
   EXPECT_FALSE(back.geometry.reflect_retry);
