@@ -156,7 +156,7 @@ def read_track_jsonl(path, camera, frames_dir):
             idx = int(os.path.splitext(names[i])[0])
             pts = [(p[0], p[1]) if p else None for p in (r.get("points_px") or [None] * 5)]
             m1.append((idx, *module1_answer(pts)))
-            if r.get("status") in ("ok", "held") and r.get("tip_px") and r.get("axis_in_cam"):
+            if r.get("status") in ("ok", "tracked", "held") and r.get("tip_px") and r.get("axis_in_cam"):
                 tip = np.array(r["tip_in_cam_mm"], float)
                 ends = np.stack([tip, tip + 10.0 * np.array(r["axis_in_cam"], float)])
                 uv, _ = cv2.projectPoints(ends.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, dist)

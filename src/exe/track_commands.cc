@@ -228,8 +228,8 @@ int RunTrack(int argc, char** argv) {
                  "replay a file at this rate (live mode default: the file's fps; 0 = as fast as read)");
   app.add_option("--queue-capacity", o.queue_capacity, "frames per queue between stages")->capture_default_str();
   app.add_option("--predict-frames", o.predict_from_last_pose_frames,
-                 "where the detector finds no instrument, predict its points from the last pose for up to N frames "
-                 "and measure the pose around them (status 'tracked'; 0: off)")
+                 "where the detector finds no instrument or one point alone, predict the points from the last pose "
+                 "(moved onto that point) for up to N frames and measure the pose around them (status 'tracked'; 0: off)")
       ->capture_default_str();
   app.add_option("--hold-frames", o.hold_last_good_frames, "repeat the last good pose (flagged 'held') for N frames")
       ->capture_default_str();

@@ -87,6 +87,42 @@ class OneEuro {
 
 }  // namespace
 
+PredictedPoints PredictPoints(const CameraModel& camera, const cv::Size& frame, const Eigen::Vector3d& tip_in_cam_mm,
+                              const Eigen::Vector3d& axis_in_cam, double spacing_mm, const PixelDetection& detection) {
+  // A point this frame's detector did find says where the tool is now; the
+  // last pose says which way the shaft runs from it (the direction changes
+  // little from frame to frame, the position more). Moved along the shaft,
+  // the points stay a fair guess; the edge search's shift and rotation cover
+  // the rest. Near the frame's border the model's spacing can put every
+  // point but the first out of view (real frames: a large instrument
+  // entering from the side, models/README.md), hence the halving.
+  const int present = detection.NumPresent();
+  PredictedPoints out;
+  out.spacing_mm = spacing_mm;
+  for (int halvings = 0; halvings <= 2; ++halvings, out.spacing_mm /= 2) {
+    auto predicted = AxisPointsPx(camera, frame, tip_in_cam_mm, axis_in_cam, out.spacing_mm);
+    out.anchor = -1;
+    for (int k = 0; k < 5 && present == 1; ++k) {
+      if (!detection.points[k].present || !predicted[k]) continue;
+      const cv::Point2d shift = detection.points[k].px - *predicted[k];
+      for (auto& q : predicted) {
+        if (!q) continue;
+        *q += shift;
+        if (q->x < 0 || q->y < 0 || q->x > frame.width - 1 || q->y > frame.height - 1) q.reset();
+      }
+      out.anchor = k;
+    }
+    out.px.clear();
+    out.index.clear();
+    for (int k = 0; k < 5 && predicted[k]; ++k) {
+      out.px.push_back(*predicted[k]);
+      out.index.push_back(k);
+    }
+    if (out.px.size() >= 2) break;
+  }
+  return out;
+}
+
 void TrackerOptions::Check() const {
   if (mode != "live" && mode != "offline") throw InputError("--mode '" + mode + "': use live or offline");
   if (queue_capacity < 1 || queue_capacity > 64) throw InputError("--queue-capacity must be in 1..64");
@@ -515,26 +551,36 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
       for (int k = 1; k < 5; ++k) w.detection.points[k] = folded[k];
     }
     bool tracked = false;
-    if (w.failed && w.failed_stage == "detect" && w.detection.NumPresent() == 0 && w.bgr.size() == working_size &&
-        have_measured && w.frame_id - measured_frame <= o.predict_from_last_pose_frames) {
+    // The detector found no instrument, or one point alone (on real frames
+    // mostly a confident point 1 with points 2-5 just under the threshold:
+    // models/README.md): the points come from the last measured pose.
+    const int present = w.detection.NumPresent();
+    int anchor = -1;  // the one detected point the prediction is moved onto
+    if (w.failed && w.failed_stage == "detect" && present < 2 && w.bgr.size() == working_size && have_measured &&
+        w.frame_id - measured_frame <= o.predict_from_last_pose_frames) {
       GeometryWork g;
       g.incision = incision_prior;
-      // From point 1 up to the first one out of view.
-      const auto predicted = AxisPointsPx(impl_->camera, working_size, measured_tip, measured_axis, predict_spacing_mm);
-      for (int k = 0; k < 5 && predicted[k]; ++k) {
-        g.points.push_back(*predicted[k]);
-        g.point_index.push_back(k);
-      }
-      // The predicted points are at the true spacing: the width bound and
-      // the pair choice by reprojection apply.
-      g.spacing_mm = predict_spacing_mm;
+      const PredictedPoints predicted =
+          PredictPoints(impl_->camera, working_size, measured_tip, measured_axis, predict_spacing_mm, w.detection);
+      g.points = predicted.px;
+      g.point_index = predicted.index;
+      anchor = predicted.anchor;
+      // With nothing detected, the points are the last pose's at a true
+      // spacing: the width bound and the pair choice by reprojection apply.
+      // Moved onto a detected point they are at no true spacing any more
+      // (the shaft pivots about the incision as the tip moves: its image
+      // line turns and its spacing changes), so this frame runs as a
+      // detected one does: the learned mask bounds the pair's width.
+      g.spacing_mm = anchor < 0 ? predicted.spacing_mm : 0.0;
+      const ShaftMaskView mask =
+          anchor < 0 ? ShaftMaskView() : ShaftMaskView(w.detection.shaft_mask, w.detection.mask_logits);
       // Predicted points are the last pose's, not a measurement: fusing them
       // would pull this pose toward the last one.
       GeometryPipelineOptions predicted_options = o.geometry;
       predicted_options.fuse_points_sigma_px = 0;
       g.edge_refiner = impl_->predicted_edge_refiner.get();
       g.camera = &impl_->camera;
-      if (g.points.size() >= 2 && GeometryContourStage(w.bgr, cv::Mat(), predicted_options, &g) &&
+      if (g.points.size() >= 2 && GeometryContourStage(w.bgr, mask, predicted_options, &g) &&
           GeometryEdgeStage(predicted_options, &g) && GeometryTipPoseStage(impl_->camera, predicted_options, &g)) {
         w.geo = std::move(g);
         w.failed = false;
@@ -565,8 +611,12 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
     }
     if (!w.failed && g.ok) {
       r.status = tracked ? "tracked" : "ok";
-      if (tracked)
+      if (tracked && anchor < 0)
         r.reason = "no instrument detected: points predicted from the pose of frame " + std::to_string(measured_frame);
+      else if (tracked)
+        r.reason = "only point " + std::to_string(anchor + 1) +
+                   " detected: the others predicted from the pose of frame " + std::to_string(measured_frame) +
+                   ", moved onto it";
       else {
         have_measured = true;
         measured_frame = w.frame_id;

@@ -48,11 +48,12 @@ struct TrackerOptions {
   // frames, flagged status "held" (the paper's Sec. IV-C); 0: never.
   int hold_last_good_frames = 0;
   // Region of interest from the previous pose: when the detector finds no
-  // instrument in a frame, the points are predicted from the last pose
-  // measured from detected points (its axis projected at the point spacing),
-  // up to this many frames after it, and contour, edges, tip and pose run on
-  // this frame around them. A pose found so is measured from this frame's
-  // edges; status "tracked". 0: never (the detector alone decides).
+  // instrument in a frame, or a single point, the points are predicted from
+  // the last pose measured from detected points (its axis projected at the
+  // point spacing; moved onto the single point; PredictPoints), up to this
+  // many frames after it, and contour, edges, tip and pose run on this frame
+  // around them. A pose found so is measured from this frame's edges; status
+  // "tracked". 0: never (the detector alone decides).
   int predict_from_last_pose_frames = 3;
   // Frames narrower than this (px) are upscaled to it, and the camera with
   // them, for the geometry stages, which were tuned on 1080p
@@ -146,6 +147,23 @@ struct TrackSummary {
   cv::Size input_size, working_size;
   Json ToJson() const;
 };
+
+// Where a frame's geometry looks when its detector found fewer than two
+// points: the last measured pose's axis points (`tip_in_cam_mm`,
+// `axis_in_cam`) at `spacing_mm`, projected into `frame`, from point 1 up to
+// the first one out of view. Where the detector found one point, every
+// point is moved by that point's offset from its prediction (`anchor`: its
+// index; -1 when nothing was moved). Where fewer than two points stay in
+// view, the spacing is halved, twice at most (`spacing_mm` says which was
+// used); fewer than two points in `px` means there is nothing to look at.
+struct PredictedPoints {
+  std::vector<cv::Point2d> px;
+  std::vector<int> index;  // 0..4: point k at k x spacing_mm from the tip
+  double spacing_mm = 0;
+  int anchor = -1;
+};
+PredictedPoints PredictPoints(const CameraModel& camera, const cv::Size& frame, const Eigen::Vector3d& tip_in_cam_mm,
+                              const Eigen::Vector3d& axis_in_cam, double spacing_mm, const PixelDetection& detection);
 
 class Tracker {
  public:

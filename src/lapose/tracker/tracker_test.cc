@@ -354,6 +354,87 @@ TEST(Tracker, PredictsThePointsFromThePreviousPoseWhenTheDetectorMissesAFrame) {
   }
 }
 
+// Real frames often give a confident point 1 and nothing else (points 2-5
+// just under the threshold): the points are predicted from the last pose,
+// moved onto this frame's point 1, and the pose is this frame's.
+TEST(Tracker, MeasuresAFrameWithOnlyPointOneAroundThePointsPredictedFromTheLastPose) {
+  const Scene& sc = TestScene();
+  const TestFrame& moved = sc.frames[1];
+  // Far enough apart that the last pose is not an answer for this frame.
+  ASSERT_GT((moved.gt.tip_in_cam_mm - sc.frames[0].gt.tip_in_cam_mm).norm(), 3.0);
+  cv::Mat tip_only = moved.bgr.clone();
+  tip_only.at<cv::Vec3b>(0, 0)[0] ^= 1;
+  for (int predict : {3, 0}) {
+    auto det = std::make_unique<LookupDetector>();
+    det->Add(sc.frames[0].bgr, sc.frames[0].gt);
+    GroundTruthRow only_1 = moved.gt;
+    for (int k = 1; k < 5; ++k) only_1.points[k].present = false;
+    det->Add(tip_only, only_1);
+    TrackerOptions o = TestOptions("offline");
+    o.predict_from_last_pose_frames = predict;
+    Tracker t(o, sc.camera, std::move(det));
+    auto src = MemoryFrameSource({sc.frames[0].bgr, tip_only}, 30.0);
+    std::vector<TrackRecord> recs;
+    const TrackSummary s = t.Run(*src, [&](const TrackRecord& r, const cv::Mat&) { recs.push_back(r); });
+    ASSERT_EQ(recs.size(), 2u);
+    ASSERT_EQ(recs[0].status, "ok");
+    if (predict == 0) {
+      EXPECT_EQ(recs[1].status, "no_pose");  // a point was found: not "no_tool"
+      continue;
+    }
+    ASSERT_EQ(recs[1].status, "tracked") << recs[1].reason;
+    EXPECT_NE(recs[1].reason.find("only point 1 detected"), std::string::npos) << recs[1].reason;
+    EXPECT_NE(recs[1].reason.find("pose of frame 0"), std::string::npos) << recs[1].reason;
+    EXPECT_LT((recs[1].tip_in_cam_mm - moved.gt.tip_in_cam_mm).norm(), 1.0);
+    // The shaft turned 3.1 deg between the frames; measured 0.12 deg off
+    // (judged by the last pose's spacing instead, the pair was 13 deg off).
+    EXPECT_LT(std::acos(std::min(1.0, recs[1].axis_in_cam.dot(moved.gt.axis_in_cam))) * 180 / M_PI, 1.0);
+    EXPECT_EQ(s.frames_tracked, 1);
+  }
+}
+
+TEST(PredictPoints, MovesThePointsOntoTheOneDetectedAndHalvesTheSpacingAtTheBorder) {
+  const CameraModel cam = CameraModel::FromHorizontalFov(1920, 1080, 70.0);
+  const cv::Size frame(1920, 1080);
+  const Eigen::Vector3d tip(0, 0, 100), axis = Eigen::Vector3d(1, 0.2, 0.1).normalized();
+  PixelDetection none;
+  // Nothing detected: the last pose's axis points as they project.
+  const PredictedPoints all = PredictPoints(cam, frame, tip, axis, 10.0, none);
+  ASSERT_EQ(all.px.size(), 5u);
+  EXPECT_EQ(all.anchor, -1);
+  EXPECT_EQ(all.spacing_mm, 10.0);
+  for (int k = 0; k < 5; ++k) {
+    EXPECT_EQ(all.index[k], k);
+    const cv::Point2d q = cam.Project(tip + 10.0 * k * axis);
+    EXPECT_NEAR(all.px[k].x, q.x, 1e-9);
+    EXPECT_NEAR(all.px[k].y, q.y, 1e-9);
+  }
+  // Point 1 found 40 px left and 25 px down of its prediction: all move so.
+  PixelDetection one;
+  one.points[0] = {all.px[0] + cv::Point2d(-40, 25), 0.6, true};
+  const PredictedPoints moved = PredictPoints(cam, frame, tip, axis, 10.0, one);
+  ASSERT_EQ(moved.px.size(), 5u);
+  EXPECT_EQ(moved.anchor, 0);
+  for (int k = 0; k < 5; ++k) {
+    EXPECT_NEAR(moved.px[k].x, all.px[k].x - 40, 1e-9);
+    EXPECT_NEAR(moved.px[k].y, all.px[k].y + 25, 1e-9);
+  }
+  // Point 1 found 0.4 of the points' step from the right border: only a
+  // quarter of the spacing keeps two points in view.
+  const double step_px = all.px[1].x - all.px[0].x;
+  ASSERT_GT(step_px, 60.0);
+  one.points[0].px = {frame.width - 1 - 0.4 * step_px, 540};
+  const PredictedPoints border = PredictPoints(cam, frame, tip, axis, 10.0, one);
+  ASSERT_GE(border.px.size(), 2u);
+  EXPECT_EQ(border.spacing_mm, 2.5);
+  EXPECT_EQ(border.anchor, 0);
+  EXPECT_NEAR(border.px[0].x, frame.width - 1 - 0.4 * step_px, 1e-9);
+  for (const auto& q : border.px) EXPECT_LE(q.x, frame.width - 1.0);
+  // Nowhere to go: point 1 on the border itself, the shaft running out.
+  one.points[0].px = {frame.width - 1.0, 540};
+  EXPECT_LT(PredictPoints(cam, frame, tip, axis, 10.0, one).px.size(), 2u);
+}
+
 TEST(TrackerOptions, PrintedConfigReadsBackToTheSameOptions) {
   TrackerOptions o;
   o.mode = "offline";
