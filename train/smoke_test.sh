@@ -77,6 +77,18 @@ grep -q "PyTorch vs OpenCV DNN: max offset difference" "$work/edge.log"
 "$lapose" eval --data "$work/data" --edge-refiner "$work/edge/model.onnx" --out "$work/eval-edge" --max-frames 6 \
   > "$work/eval-edge.txt"
 test -s "$work/eval-edge/summary.json"
+# The edge refiner's signed error across the true silhouette (its lean), with
+# the smoke model: strips cut, every one scored, the bins add up.
+/usr/bin/python3 "$here/edge_refiner_lean.py" --data "$work/data" --model "$work/edge/model.onnx" --per-side 2 \
+  --out "$work/lean/lean.json" > "$work/lean.txt"
+/usr/bin/python3 - "$work/lean/lean.json" <<'PY'
+import json, math, sys
+r = json.load(open(sys.argv[1]))
+n = r["all"]["n"]
+assert n > 0 and math.isfinite(r["all"]["mean_px"]), r["all"]
+for table in ("by_outside_grey", "by_contrast_in_minus_out"):
+    assert sum(v["n"] for v in r[table].values()) == n, (table, r[table])
+PY
 # train/upscale_dataset.py (the small-frame training sets) against the C++
 # working resolution: the 480x270 set evaluated upscaled by lapose eval
 # itself, and its copy upscaled on disk evaluated as it is, must agree

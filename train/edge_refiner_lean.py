@@ -1,0 +1,92 @@
+#!/usr/bin/python3
+"""The edge refiner's signed error across the true silhouette: does it lean
+into the shaft (a positive error: the pair comes out narrow, the tip too
+far), and where?
+
+  /usr/bin/python3 train/edge_refiner_lean.py --data data/detector-test --out results/lean.json
+  /usr/bin/python3 train/edge_refiner_lean.py --data data/detector-test \
+      --model runs/edge-refiner/model.onnx --out results/lean-new.json
+
+Strips are cut across the true silhouette of each frame's two sides exactly
+as for training (train_edge_refiner.cut_strips; --per-side per side, each
+displaced across the side by up to --max-displacement-px), run through the
+ONNX model with OpenCV DNN (the C++ path's library), and the error
+prediction − truth (px, along the strip's inward normal) is summarised:
+overall, and binned by the grey level just outside the silhouette and by
+the contrast between just inside and just outside. Why these bins: the
+depth's bias on unseen scenes comes from sides where a dark shaft meets a
+dark surround (models/README.md, "Not good enough yet").
+Prints the table and writes it as JSON to --out.
+"""
+import argparse
+import json
+import os
+import sys
+
+import cv2
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import lapose_edge_refiner as le  # noqa: E402
+import train_edge_refiner as te  # noqa: E402
+
+GREY_BINS = [(0, 20), (20, 40), (40, 80), (80, 256)]
+CONTRAST_BINS = [(-255, -20), (-20, -5), (-5, 5), (5, 20), (20, 256)]
+
+
+def summary(err):
+    if len(err) == 0:
+        return dict(n=0)
+    return dict(n=int(len(err)), mean_px=float(err.mean()), median_px=float(np.median(err)),
+                mean_abs_px=float(np.abs(err).mean()))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", required=True, help="a lapose dataset at its scopes' full resolution")
+    ap.add_argument("--model", default="models/lapose-edge-refiner.onnx")
+    ap.add_argument("--out", required=True, help="JSON file to write")
+    ap.add_argument("--per-side", type=int, default=4, help="strips per side of each frame")
+    ap.add_argument("--max-displacement-px", type=float, default=3.0,
+                    help="strips displaced across the side by at most this (px): where the refiner ends up")
+    ap.add_argument("--seed", type=int, default=99)
+    args = ap.parse_args()
+    if not os.path.isfile(args.model):
+        raise SystemExit(f"--model {args.model}: no such file")
+    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+    # The strips are cut once per set and recipe (a few seconds a hundred
+    # frames) and reused beside the output: comparing models reads the same strips.
+    cache = (f"{os.path.splitext(args.out)[0]}.strips-{args.per_side}-{args.max_displacement_px:g}-"
+             f"{args.seed}.npz")
+    strips, offsets, _ = te.cut_strips(args.data, cache, args.per_side, args.seed, args.max_displacement_px)
+    net = cv2.dnn.readNetFromONNX(args.model)
+    pred = []
+    for i in range(0, len(strips), 512):
+        net.setInput(cv2.dnn.blobFromImages(list(strips[i:i + 512]), 1.0 / 255.0))
+        pred.append(net.forward().reshape(-1, 2)[:, 0])
+    err = np.concatenate(pred) - offsets
+    # Grey levels 2-6 px either side of the true silhouette (the shaft is on
+    # the strip's right: column (ACROSS - 1) / 2 + offset).
+    grey = strips.astype(np.float32).mean(axis=3)
+    col = np.clip(np.round((le.STRIP_ACROSS - 1) / 2 + offsets).astype(int), 6, le.STRIP_ACROSS - 7)
+    outside = np.array([grey[i, :, c - 6:c - 2].mean() for i, c in enumerate(col)])
+    inside = np.array([grey[i, :, c + 2:c + 6].mean() for i, c in enumerate(col)])
+    contrast = inside - outside
+    rep = dict(data=args.data, model=args.model, all=summary(err),
+               by_outside_grey={f"{lo}-{hi}": summary(err[(outside >= lo) & (outside < hi)]) for lo, hi in GREY_BINS},
+               by_contrast_in_minus_out={f"{lo}..{hi}": summary(err[(contrast >= lo) & (contrast < hi)])
+                                         for lo, hi in CONTRAST_BINS})
+    print(f"{args.data}: {len(err)} strips; error = prediction - truth (px, + = into the shaft)")
+    print(f"  all                      n={rep['all']['n']:5d} mean {rep['all']['mean_px']:+.3f} "
+          f"median {rep['all']['median_px']:+.3f} |e| {rep['all']['mean_abs_px']:.3f}")
+    for title, table in (("grey outside", rep["by_outside_grey"]), ("contrast in-out", rep["by_contrast_in_minus_out"])):
+        for k, v in table.items():
+            if v["n"]:
+                print(f"  {title:16s} {k:>9s} n={v['n']:5d} mean {v['mean_px']:+.3f} median {v['median_px']:+.3f} "
+                      f"|e| {v['mean_abs_px']:.3f}")
+    with open(args.out, "w") as f:
+        json.dump(rep, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()
