@@ -13,6 +13,12 @@ point on the metallic head near where the jaws meet the shaft, so a few px
 of offset are expected), and the angle between the detected shaft direction
 (point 1 toward the farthest detected point) and the annotated one.
 With two instruments annotated, point 1 is matched to the nearer one.
+Some frames show two instruments but annotate one (frames 1230-1272 of the
+set: the pipeline follows the right-hand instrument, the annotation marks
+the left); an answer whose tip lies more than FAR_HEAD_SIZES head sizes from
+every annotated head point is counted in `answers_far_from_annotated_tools`,
+and `angle_within_15deg_near_annotated_tools` scores the others alone — a
+diagnostic beside the scores, which count every answer.
 Writes OUT/invivo.json and prints a summary.
 
 The whole pipeline (modules 1-5) on the same frames, in 2D:
@@ -58,6 +64,13 @@ def read_annotations(path):
     return frames
 
 
+# An answer's tip farther than this many head sizes (the annotation's scale
+# `c`) from every annotated head point is on something else: the tip lies a
+# median 0.8-0.9 head sizes from the head point (the junction against the
+# jaws), p90 1.15.
+FAR_HEAD_SIZES = 2.0
+
+
 def angle_diff_deg(a, b):
     return math.degrees(abs((a - b + math.pi) % (2 * math.pi) - math.pi))
 
@@ -74,6 +87,7 @@ def score(frames, ann, what):
     `what` names the answer ("detected": >= 2 points; "pose": a pose)."""
     frames_with_tool = found = 0
     dist, dist_rel, angle, lateral, per_frame = [], [], [], [], []
+    angle_near = []  # answers within FAR_HEAD_SIZES of an annotated head point
     for idx, tip, direction in frames:
         tools = ann.get(idx, [])
         if not tools:
@@ -87,9 +101,13 @@ def score(frames, ann, what):
             dist.append(d)
             dist_rel.append(d / t["scale"] if t["scale"] > 0 else float("nan"))
             rec["tip_distance_px"] = d
+            far = t["scale"] > 0 and d > FAR_HEAD_SIZES * t["scale"]
+            rec["far_from_annotated_tools"] = bool(far)
             if direction is not None:
                 rec["angle_error_deg"] = angle_diff_deg(direction, t["angle"])
                 angle.append(rec["angle_error_deg"])
+                if not far:
+                    angle_near.append(rec["angle_error_deg"])
                 # The head point's distance from the answer's shaft line
                 # (px): whether the line runs through the instrument at all;
                 # the head point sits off the junction along the shaft by
@@ -106,7 +124,16 @@ def score(frames, ann, what):
                 # The shaft found but its ends swapped (tip and handle): the
                 # failure a prior on which end is the tip would fix, unlike a
                 # miss.
-                angle_reversed_over_165deg=float(np.mean(np.array(angle) > 165)) if angle else 0.0), per_frame
+                angle_reversed_over_165deg=float(np.mean(np.array(angle) > 165)) if angle else 0.0,
+                # A diagnostic, not a score: answers whose tip lies farther
+                # than FAR_HEAD_SIZES head sizes from every annotated head
+                # point are on something else — often an instrument the
+                # frame's annotation leaves out (checked by drawing them) —
+                # and their angle to the annotated direction means little.
+                answers_far_from_annotated_tools=int(len(angle) - len(angle_near)),
+                angle_within_15deg_near_annotated_tools=float(np.mean(np.array(angle_near) < 15)) if angle_near else 0.0,
+                angle_reversed_near_annotated_tools=float(np.mean(np.array(angle_near) > 165)) if angle_near else 0.0,
+                ), per_frame
 
 
 def module1_answer(pts):
