@@ -667,6 +667,61 @@ TEST(ShippedModel, TheTrackerPlacesAllFivePointsOnFreshFrames) {
   fs::remove_all(dir);
 }
 
+// The jump recheck makes the detector remember the last frame's point 1, so
+// a live run that drops frames may differ from an offline one on rechecked
+// frames (docs/tracker.md). Where nothing drops, a paced live run gives
+// every frame exactly the offline pose: the detector's state is kept in
+// frame order on its one thread in both modes. A frame mirrored left-right
+// between two others makes point 1 jump, so the recheck runs.
+TEST(ShippedModel, ALiveRunThatDropsNothingGivesTheOfflinePosesWithTheJumpRecheck) {
+  GeneratorOptions g = FreshFrames();
+  g.frames = 8;
+  const fs::path dir = fs::temp_directory_path() / "lapose_live_recheck_test";
+  fs::remove_all(dir);
+  ASSERT_TRUE(GenerateDataset(g, dir.string(), true, false).complete);
+  const Dataset ds = Dataset::Open(dir.string());
+  std::vector<cv::Mat> frames;
+  for (const auto& row : ds.rows()) frames.push_back(cv::imread((dir / row.image).string()));
+  ASSERT_EQ(frames.size(), 8u);
+  cv::Mat mirrored;
+  cv::flip(frames[3], mirrored, 1);
+  frames.insert(frames.begin() + 4, mirrored);
+  auto run = [&](const std::string& mode, TrackSummary* summary) {
+    TrackerOptions o = TrackDefaults();
+    o.mode = mode;
+    // Live: one frame every 125 ms, several times what a frame takes here
+    // (about 30 ms), so that no queue needs to drop.
+    if (mode == "live") o.pace_fps = 8;
+    Tracker tracker(o, ds.cameras()[0]);
+    auto source = MemoryFrameSource(frames, 8.0);
+    std::vector<TrackRecord> out;
+    *summary = tracker.Run(*source, [&](const TrackRecord& r, const cv::Mat&) { out.push_back(r); });
+    return out;
+  };
+  TrackSummary off_s, live_s;
+  const auto off = run("offline", &off_s);
+  const auto live = run("live", &live_s);
+  ASSERT_EQ(live_s.frames_dropped, 0) << "the machine was too slow for the paced run";
+  EXPECT_GE(off_s.frames_detector_rechecked, 1);  // the mirrored frame at least
+  EXPECT_EQ(live_s.frames_detector_rechecked, off_s.frames_detector_rechecked);
+  ASSERT_EQ(live.size(), off.size());
+  int with_pose = 0;
+  for (size_t i = 0; i < off.size(); ++i) {
+    EXPECT_EQ(live[i].frame_id, off[i].frame_id);
+    EXPECT_EQ(live[i].status, off[i].status) << i;
+    for (int k = 0; k < 5; ++k) {
+      EXPECT_EQ(live[i].points[k].present, off[i].points[k].present) << i;
+      if (live[i].points[k].present) EXPECT_EQ(live[i].points[k].px, off[i].points[k].px) << i << " point " << k + 1;
+    }
+    if (off[i].has_pose && live[i].has_pose) {
+      ++with_pose;
+      EXPECT_EQ((live[i].tip_in_cam_mm - off[i].tip_in_cam_mm).norm(), 0.0) << i;
+    }
+  }
+  EXPECT_GE(with_pose, 7);
+  fs::remove_all(dir);
+}
+
 // An ordinary 640x360 scope, tracked with the shipped models: upscaled to
 // the working width (TrackerOptions::min_working_width_px, default 1280)
 // the pose holds (measured on the unseen-scope set at 640x360: depth 27 mm
