@@ -22,15 +22,17 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 // The axis points k x spacing_mm from the tip (k = 0..4), projected by
-// `camera`; absent behind the camera or outside `frame` (conventions.md).
+// `camera` and moved by `shift_px`; absent behind the camera or outside
+// `frame` (conventions.md).
 std::array<std::optional<cv::Point2d>, 5> AxisPointsPx(const CameraModel& camera, const cv::Size& frame,
                                                        const Eigen::Vector3d& tip_in_cam_mm,
-                                                       const Eigen::Vector3d& axis_in_cam, double spacing_mm) {
+                                                       const Eigen::Vector3d& axis_in_cam, double spacing_mm,
+                                                       const cv::Point2d& shift_px = {}) {
   std::array<std::optional<cv::Point2d>, 5> out;
   for (int k = 0; k < 5; ++k) {
     const Eigen::Vector3d p = tip_in_cam_mm + (k * spacing_mm) * axis_in_cam;
     if (p.z() <= 1) continue;
-    const cv::Point2d q = camera.Project(p);
+    const cv::Point2d q = camera.Project(p) + shift_px;
     if (q.x < 0 || q.y < 0 || q.x > frame.width - 1 || q.y > frame.height - 1) continue;
     out[k] = q;
   }
@@ -96,22 +98,20 @@ PredictedPoints PredictPoints(const CameraModel& camera, const cv::Size& frame, 
   // the rest. Near the frame's border the model's spacing can put every
   // point but the first out of view (real frames: a large instrument
   // entering from the side, models/README.md), hence the halving.
-  const int present = detection.NumPresent();
+  int found = -1;
+  if (detection.NumPresent() == 1)
+    for (int k = 0; k < 5; ++k)
+      if (detection.points[k].present) found = k;
   PredictedPoints out;
-  out.spacing_mm = spacing_mm;
-  for (int halvings = 0; halvings <= 2; ++halvings, out.spacing_mm /= 2) {
-    auto predicted = AxisPointsPx(camera, frame, tip_in_cam_mm, axis_in_cam, out.spacing_mm);
-    out.anchor = -1;
-    for (int k = 0; k < 5 && present == 1; ++k) {
-      if (!detection.points[k].present || !predicted[k]) continue;
-      const cv::Point2d shift = detection.points[k].px - *predicted[k];
-      for (auto& q : predicted) {
-        if (!q) continue;
-        *q += shift;
-        if (q->x < 0 || q->y < 0 || q->x > frame.width - 1 || q->y > frame.height - 1) q.reset();
-      }
-      out.anchor = k;
-    }
+  for (int halvings = 0; halvings <= 2; ++halvings) {
+    out.spacing_mm = spacing_mm / (1 << halvings);
+    // The shift from the detected point's prediction, wherever that falls
+    // (in view or not: the tool may have moved into view since the last pose).
+    cv::Point2d shift;
+    const Eigen::Vector3d at = tip_in_cam_mm + (found * out.spacing_mm) * axis_in_cam;
+    out.anchor = found >= 0 && at.z() > 1 ? found : -1;
+    if (out.anchor >= 0) shift = detection.points[found].px - camera.Project(at);
+    const auto predicted = AxisPointsPx(camera, frame, tip_in_cam_mm, axis_in_cam, out.spacing_mm, shift);
     out.px.clear();
     out.index.clear();
     for (int k = 0; k < 5 && predicted[k]; ++k) {
