@@ -21,6 +21,26 @@ test -s "$work/run/model.onnx" && test -s "$work/run/curves.png" && test -s "$wo
 /usr/bin/python3 "$here/train_detector.py" --data "$work/data" --out "$work/run" --steps 8 --batch 2 \
   --eval-every 100 --log-every 1 --val-every-seq 2 --val-frames 8 --seed 1 | tee "$work/resume.log"
 grep -q "resumed from .* at step 6" "$work/resume.log"
+# Stopped and resumed, a run gives the uninterrupted run's model bit for bit
+# (the checkpoint holds the augmentation stream's state): each trainer of a
+# shipped model, run straight through and with --stop-after then resumed.
+same_model_when_resumed() {  # TRAINER STOP_STEP ARGS...
+  local trainer=$1 stop=$2 name
+  shift 2
+  name=$(basename "$trainer" .py)
+  /usr/bin/python3 "$here/$trainer" "$@" --out "$work/$name-straight" > /dev/null
+  /usr/bin/python3 "$here/$trainer" "$@" --out "$work/$name-resumed" --stop-after "$stop" | tee "$work/$name-stop.log"
+  grep -q "stopped at step $stop (--stop-after)" "$work/$name-stop.log" && test ! -e "$work/$name-resumed/model.onnx"
+  /usr/bin/python3 "$here/$trainer" "$@" --out "$work/$name-resumed" | tee "$work/$name-resume.log"
+  grep -q "at step $stop, its random state restored" "$work/$name-resume.log"
+  cmp "$work/$name-straight/model.onnx" "$work/$name-resumed/model.onnx"
+}
+same_model_when_resumed train_detector.py 2 --data "$work/data" --steps 6 --batch 2 --eval-every 3 --checkpoint-every 3 \
+  --log-every 1 --val-every-seq 2 --val-frames 8 --seed 1
+same_model_when_resumed train_refiner.py 1 --data "$work/data" --steps 4 --batch 4 --eval-every 2 --checkpoint-every 2 \
+  --log-every 1 --val-every-seq 2 --val-frames 8 --seed 1
+same_model_when_resumed train_edge_refiner.py 3 --data "$work/data" --steps 6 --batch 16 --strips-per-side 4 --eval-every 2 \
+  --checkpoint-every 2 --log-every 1 --val-every-seq 2 --seed 1 --blur-fraction 0.5
 # Fine-tuning: a new run from those weights (step 0, a fresh schedule).
 /usr/bin/python3 "$here/train_detector.py" --data "$work/data" --out "$work/ft" --init "$work/run/checkpoint.pt" \
   --steps 2 --batch 2 --eval-every 100 --log-every 1 --val-every-seq 2 --val-frames 8 --seed 2 | tee "$work/ft.log"

@@ -189,16 +189,24 @@ def stop_on_signal():
     return stop
 
 
-def save_checkpoint(path, **state):
+def save_checkpoint(path, rng=None, **state):
+    """With `rng` (the run's augmentation stream), the checkpoint also holds
+    its state and PyTorch's, so that a resumed run draws exactly what the
+    uninterrupted run would have: stopped and resumed, it gives the same
+    weights bit for bit (train/smoke_test.sh checks it)."""
+    if rng is not None:
+        state.update(numpy_rng=rng.bit_generator.state, torch_rng=torch.get_rng_state())
     tmp = path + ".tmp"
     torch.save(state, tmp)
     os.replace(tmp, path)  # atomic: an interrupt never leaves half a checkpoint
 
 
 def resume(ckpt_path, model, opt, seed, init=""):
-    """(step, log rows, rng): restored from ckpt_path when it exists, with a
-    fresh augmentation stream that is reproducible per resume point; else
-    the start of a run, from the weights of checkpoint `init` when given
+    """(step, log rows, rng): restored from ckpt_path when it exists, the
+    augmentation stream included where the checkpoint holds it (then the run
+    goes on as if never stopped; checkpoints written before that held no
+    random state: a fresh stream, reproducible per resume point); else the
+    start of a run, from the weights of checkpoint `init` when given
     (fine-tuning: fresh optimizer and schedule)."""
     if not os.path.exists(ckpt_path):
         if init:  # add_init_argument has checked that it exists
@@ -213,9 +221,29 @@ def resume(ckpt_path, model, opt, seed, init=""):
     model.load_state_dict(ck["model"])
     opt.load_state_dict(ck["optimizer"])
     step = ck["step"]
+    if "numpy_rng" in ck:
+        rng = np.random.default_rng()
+        rng.bit_generator.state = ck["numpy_rng"]
+        torch.set_rng_state(ck["torch_rng"])
+        log(f"resumed from {ckpt_path} at step {step}, its random state restored")
+        return step, ck.get("log", []), rng
     torch.manual_seed(seed + step)
-    log(f"resumed from {ckpt_path} at step {step}")
+    log(f"resumed from {ckpt_path} at step {step} (an older checkpoint without random state: "
+        "a fresh augmentation stream, so not the uninterrupted run's weights)")
     return step, ck.get("log", []), np.random.default_rng([seed, step])
+
+
+def add_stop_after_argument(ap):
+    """--stop-after STEP for the trainers: checkpoint at that step and exit
+    (0) as an interrupt would, e.g. to split a long run over sessions; the
+    same command without it resumes and gives the uninterrupted run's model."""
+    ap.add_argument("--stop-after", type=int, default=0, metavar="STEP",
+                    help="stop at this step with a checkpoint (0: run to --steps); run again to resume")
+
+
+def stop_requested(stop, step, stop_after):
+    """The loop's exit test besides --steps: an interrupt, or --stop-after."""
+    return stop["flag"] or (stop_after > 0 and step >= stop_after)
 
 
 def add_init_argument(ap):
@@ -408,6 +436,7 @@ def main():
     ap.add_argument("--confidence-threshold", type=float, default=0.3,
                     help="default point threshold written into the model (choose it on tool-free frames)")
     add_init_argument(ap)
+    add_stop_after_argument(ap)
     ap.add_argument("--export-only", action="store_true",
                     help="export OUT/checkpoint.pt to OUT/model.onnx (e.g. mid-training) and stop")
     ap.add_argument("--export-input", type=int, nargs=2, metavar=("W", "H"), default=None,
@@ -445,8 +474,8 @@ def main():
         return
 
     def checkpoint():
-        save_checkpoint(ckpt_path, model=model.state_dict(), optimizer=opt.state_dict(), step=step, log=log_rows,
-                        args=vars(args))
+        save_checkpoint(ckpt_path, rng, model=model.state_dict(), optimizer=opt.state_dict(), step=step,
+                        log=log_rows, args=vars(args))
 
     stop = stop_on_signal()
 
@@ -454,7 +483,7 @@ def main():
     model.train()
     t_start = time.time()
     acc = dict(loss=0.0, heat=0.0, soft=0.0, mask=0.0, n=0)
-    while step < args.steps and not stop["flag"]:
+    while step < args.steps and not stop_requested(stop, step, args.stop_after):
         for g in opt.param_groups:
             g["lr"] = lr_at(step)
         samples = [ld.make_sample(caches, pick, pick_free, aug, rng) for _ in range(args.batch)]
@@ -495,6 +524,9 @@ def main():
     if stop["flag"]:
         log(f"stopped at step {step}; run the same command again to resume")
         sys.exit(130)
+    if step < args.steps:
+        log(f"stopped at step {step} (--stop-after); run the same command without it to resume")
+        return
     v = evaluate(model, caches, val_sets, 10 ** 9)
     with open(os.path.join(args.out, "validation.json"), "w") as f:
         json.dump(v, f, indent=2)

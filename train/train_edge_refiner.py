@@ -36,8 +36,9 @@ import torch
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import lapose_detector as ld  # noqa: E402
 import lapose_edge_refiner as le  # noqa: E402
-from train_detector import (cosine_lr, log, plot_curves, resume, save_checkpoint, stop_on_signal,  # noqa: E402
-                            training_metadata, write_metadata, write_train_log)
+from train_detector import (add_stop_after_argument, cosine_lr, log, plot_curves, resume,  # noqa: E402
+                            save_checkpoint, stop_on_signal, stop_requested, training_metadata, write_metadata,
+                            write_train_log)
 
 MIN_TIP_DISTANCE_MM = 2.5  # strips start behind the head (the C++ side: 0.6 pair widths from the tip end)
 BORDER_PX = 30             # a strip's centre at least this far inside the frame
@@ -180,15 +181,15 @@ def motion_blur(strips, rng, fraction, max_px):
     return out
 
 
-def augment(strips, rng):
+def augment(strips, rng, gain_range=(0.6, 1.4), contrast_range=(0.7, 1.3)):
     """Photometric only (geometry would move the label): gain, colour cast,
     contrast about the strip's mean, sensor noise; and the strip read
     backwards along the side (rows flipped), which keeps the label."""
     x = strips.astype(np.float32)
     n = len(x)
-    gain = rng.uniform(0.6, 1.4, (n, 1, 1, 1)) * rng.uniform(0.9, 1.1, (n, 1, 1, 3))
+    gain = rng.uniform(*gain_range, (n, 1, 1, 1)) * rng.uniform(0.9, 1.1, (n, 1, 1, 3))
     mean = x.mean(axis=(1, 2, 3), keepdims=True)
-    contrast = rng.uniform(0.7, 1.3, (n, 1, 1, 1))
+    contrast = rng.uniform(*contrast_range, (n, 1, 1, 1))
     x = (mean + (x - mean) * contrast) * gain
     x += rng.normal(0, 1, x.shape) * rng.uniform(0, 4, (n, 1, 1, 1))
     flip = rng.random(n) < 0.5
@@ -265,6 +266,10 @@ def main():
                     help="fraction of training strips smeared across the side (motion blur, linear light; the "
                          "label stays); 0: none")
     ap.add_argument("--max-blur-px", type=float, default=16.0, help="the widest smear (px)")
+    ap.add_argument("--gain-range", type=float, nargs=2, default=[0.6, 1.4], metavar=("LO", "HI"),
+                    help="photometric augmentation: a strip's grey levels multiplied by a gain drawn in [LO, HI]")
+    ap.add_argument("--contrast-range", type=float, nargs=2, default=[0.7, 1.3], metavar=("LO", "HI"),
+                    help="photometric augmentation: a strip's contrast about its mean scaled by a factor in [LO, HI]")
     ap.add_argument("--steps", type=int, default=4000)
     ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--lr", type=float, default=2e-3)
@@ -275,8 +280,12 @@ def main():
     ap.add_argument("--checkpoint-every", type=int, default=250)
     ap.add_argument("--log-every", type=int, default=100)
     ap.add_argument("--export-only", action="store_true", help="export OUT/checkpoint.pt to OUT/model.onnx and stop")
+    add_stop_after_argument(ap)
     args = ap.parse_args()
     args.init = ""
+    for name, (lo, hi) in (("--gain-range", args.gain_range), ("--contrast-range", args.contrast_range)):
+        if not 0.0 < lo <= hi:
+            raise SystemExit(f"{name} {lo:g} {hi:g}: must be 0 < LO <= HI")
     if not 0.0 <= args.blur_fraction <= 1.0:
         raise SystemExit(f"--blur-fraction {args.blur_fraction}: must be in [0, 1]")
     if not 2.0 <= args.max_blur_px <= 0.5 * le.STRIP_ACROSS:
@@ -316,18 +325,19 @@ def main():
     log(f"{len(train_idx)} training strips, {len(val_idx)} validation strips")
 
     def checkpoint():
-        save_checkpoint(ckpt_path, model=model.state_dict(), optimizer=opt.state_dict(), step=step, log=log_rows,
-                        args=vars(args))
+        save_checkpoint(ckpt_path, rng, model=model.state_dict(), optimizer=opt.state_dict(), step=step,
+                        log=log_rows, args=vars(args))
 
     stop = stop_on_signal()
     model.train()
     t_start = time.time()
     acc = dict(loss=0.0, l1=0.0, n=0)
-    while step < args.steps and not stop["flag"]:
+    while step < args.steps and not stop_requested(stop, step, args.stop_after):
         for g in opt.param_groups:
             g["lr"] = cosine_lr(step, args.steps, args.lr, warmup)
         pick = rng.choice(train_idx, args.batch)
-        x = le.to_tensor(augment(motion_blur(strips[pick], rng, args.blur_fraction, args.max_blur_px), rng))
+        x = le.to_tensor(augment(motion_blur(strips[pick], rng, args.blur_fraction, args.max_blur_px), rng,
+                                 args.gain_range, args.contrast_range))
         y = torch.from_numpy(offsets[pick])
         out = model(x)
         # Laplace negative log-likelihood: an L1 on the offset that also
@@ -365,6 +375,9 @@ def main():
     if stop["flag"]:
         log(f"stopped at step {step}; run the same command again to resume")
         sys.exit(130)
+    if step < args.steps:
+        log(f"stopped at step {step} (--stop-after); run the same command without it to resume")
+        return
     result = dict(validation=evaluate(model, strips[val_idx], offsets[val_idx], max_offset_px))
     if args.test:
         ts, to, _ = cut_strips(args.test, os.path.join(args.out, "strips-test.npz"), args.strips_per_side,

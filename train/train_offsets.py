@@ -143,7 +143,7 @@ def main():
     pick, pick_free, aug = run.pick, run.pick_free, run.aug
 
     def checkpoint():
-        td.save_checkpoint(ckpt_path, model=model.state_dict(), optimizer=opt.state_dict(), step=step,
+        td.save_checkpoint(ckpt_path, rng, model=model.state_dict(), optimizer=opt.state_dict(), step=step,
                            log=log_rows, args=vars(args))
 
     t_start = time.time()

@@ -118,7 +118,7 @@ def main():
         teacher = td.frozen_backbone(args.detector, dmeta).eval().to(memory_format=torch.channels_last)
 
     def checkpoint():
-        td.save_checkpoint(ckpt_path, model=model.state_dict(), optimizer=opt.state_dict(), step=step,
+        td.save_checkpoint(ckpt_path, rng, model=model.state_dict(), optimizer=opt.state_dict(), step=step,
                            log=log_rows, args=vars(args))
 
     t_start = time.time()

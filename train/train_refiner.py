@@ -30,8 +30,9 @@ import torch
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import lapose_detector as ld  # noqa: E402
 import lapose_refiner as lr  # noqa: E402
-from train_detector import (add_init_argument, cosine_lr, log, plot_curves, resume, save_checkpoint,  # noqa: E402
-                            stop_on_signal, training_metadata, write_metadata, write_train_log)
+from train_detector import (add_init_argument, add_stop_after_argument, cosine_lr, log, plot_curves,  # noqa: E402
+                            resume, save_checkpoint, stop_on_signal, stop_requested, training_metadata,
+                            write_metadata, write_train_log)
 
 PATCH = 160  # room for the displaced, rotated and scaled crop
 
@@ -161,6 +162,7 @@ def main():
     ap.add_argument("--checkpoint-every", type=int, default=250)
     ap.add_argument("--log-every", type=int, default=100)
     add_init_argument(ap)
+    add_stop_after_argument(ap)
     ap.add_argument("--export-only", action="store_true", help="export OUT/checkpoint.pt to OUT/model.onnx and stop")
     args = ap.parse_args()
 
@@ -191,15 +193,15 @@ def main():
         return
 
     def checkpoint():
-        save_checkpoint(ckpt_path, model=model.state_dict(), optimizer=opt.state_dict(), step=step, log=log_rows,
-                        args=vars(args))
+        save_checkpoint(ckpt_path, rng, model=model.state_dict(), optimizer=opt.state_dict(), step=step,
+                        log=log_rows, args=vars(args))
 
     stop = stop_on_signal()
     aug = ld.Augmenter(rng, strong=True)
     model.train()
     t_start = time.time()
     acc = dict(loss=0.0, n=0)
-    while step < args.steps and not stop["flag"]:
+    while step < args.steps and not stop_requested(stop, step, args.stop_after):
         for g in opt.param_groups:
             g["lr"] = cosine_lr(step, args.steps, args.lr, warmup)
         samples = [make_sample(patches[i], points[i], rng, aug, args.reference_width)
@@ -235,6 +237,9 @@ def main():
     if stop["flag"]:
         log(f"stopped at step {step}; run the same command again to resume")
         sys.exit(130)
+    if step < args.steps:
+        log(f"stopped at step {step} (--stop-after); run the same command without it to resume")
+        return
     v = evaluate(model, patches, points, val_idx, args.reference_width)
     with open(os.path.join(args.out, "validation.json"), "w") as f:
         json.dump(v, f, indent=2)
