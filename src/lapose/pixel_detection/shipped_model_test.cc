@@ -711,7 +711,9 @@ TEST(ShippedModel, ALiveRunThatDropsNothingGivesTheOfflinePosesWithTheJumpRechec
     EXPECT_EQ(live[i].status, off[i].status) << i;
     for (int k = 0; k < 5; ++k) {
       EXPECT_EQ(live[i].points[k].present, off[i].points[k].present) << i;
-      if (live[i].points[k].present) EXPECT_EQ(live[i].points[k].px, off[i].points[k].px) << i << " point " << k + 1;
+      if (live[i].points[k].present) {
+        EXPECT_EQ(live[i].points[k].px, off[i].points[k].px) << i << " point " << k + 1;
+      }
     }
     if (off[i].has_pose && live[i].has_pose) {
       ++with_pose;

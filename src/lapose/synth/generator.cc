@@ -131,7 +131,8 @@ Json GeneratorOptions::ToJson() const {
                      {"exposure_jitter", appearance.exposure_jitter},
                      {"exposure_drift", appearance.exposure_drift},
                      {"tool_absent_probability", appearance.tool_absent_probability},
-                     {"instrument_variety", appearance.instrument_variety}};
+                     {"instrument_variety", appearance.instrument_variety},
+                     {"light_offset_jitter_mm", appearance.light_offset_jitter_mm}};
   j["output"] = {{"image_format", output.image_format}, {"jpeg_quality", output.jpeg_quality},
                  {"write_masks", output.write_masks}, {"write_yolo", output.write_yolo},
                  {"write_video", output.write_video}, {"point_spacing_mm", output.point_spacing_mm},
@@ -209,6 +210,7 @@ void GeneratorOptions::UpdateFromJson(const Json& j, const std::string& where) {
     g.Get("exposure_drift", &appearance.exposure_drift);
     g.Get("tool_absent_probability", &appearance.tool_absent_probability);
     g.Get("instrument_variety", &appearance.instrument_variety);
+    g.Get("light_offset_jitter_mm", &appearance.light_offset_jitter_mm);
     g.Finish();
   });
   f.GetObject("output", [&](const Json& o, const std::string& w) {
@@ -262,6 +264,8 @@ void GeneratorOptions::Check() const {
     throw InputError("appearance.tool_absent_probability must be in [0, 1]");
   if (!(appearance.instrument_variety >= 0 && appearance.instrument_variety <= 1))
     throw InputError("appearance.instrument_variety must be in [0, 1] (0: the configured instrument, 1: the widest spread)");
+  if (!(appearance.light_offset_jitter_mm >= 0 && appearance.light_offset_jitter_mm <= 30))
+    throw InputError("appearance.light_offset_jitter_mm must be in [0, 30] mm (0: the configured light on every frame)");
   if (output.image_format != "jpg" && output.image_format != "png")
     throw InputError("output.image_format must be 'jpg' or 'png', not '" + output.image_format + "'");
   if (output.jpeg_quality < 1 || output.jpeg_quality > 100) throw InputError("output.jpeg_quality must be 1..100");
@@ -449,6 +453,7 @@ GenerateReport GenerateDataset(const GeneratorOptions& o, const std::string& out
   bool stopped = false;
   int done = 0;
   Json instruments = Json::array();
+  Json lights = Json::array();
   for (int s = 0; s < n_seq && !stopped; ++s) {
     Rng rng(MixSeed(o.seed, 0x5E9, s));
     const int nb = static_cast<int>(o.appearance.backgrounds.size()), np = static_cast<int>(o.appearance.paths.size());
@@ -464,6 +469,18 @@ GenerateReport GenerateDataset(const GeneratorOptions& o, const std::string& out
       const std::string& file = user_images[rng.Int(static_cast<int>(user_images.size()))];
       user = cv::imread(file, cv::IMREAD_COLOR);
       if (user.empty()) throw InputError("cannot read background image '" + file + "'");
+    }
+    if (o.appearance.light_offset_jitter_mm > 0) {
+      // Its own stream: the poses, backgrounds and looks stay those of the
+      // same seed without the jitter.
+      Rng light_rng(MixSeed(o.seed, 0x11C7, s));
+      const double radius_mm = o.appearance.light_offset_jitter_mm * std::sqrt(light_rng.Uniform(0, 1));
+      const double phi = light_rng.Uniform(0, 2 * M_PI);
+      const std::array<double, 3> light = {o.render.light_offset_mm[0] + radius_mm * std::cos(phi),
+                                           o.render.light_offset_mm[1] + radius_mm * std::sin(phi),
+                                           o.render.light_offset_mm[2]};
+      for (auto& r : renderers) r->SetLightOffset(light);
+      lights.push_back({{"sequence", s}, {"light_offset_mm", light}});
     }
     for (auto& r : renderers) r->SetBackground(tex, user);
     const bool tool_present = !rng.Chance(o.appearance.tool_absent_probability);
@@ -576,6 +593,7 @@ GenerateReport GenerateDataset(const GeneratorOptions& o, const std::string& out
   manifest["mask_labels"] = {{"0", "background"}, {"1", "shaft"}, {"2", "head"}};
   manifest["options"] = o.ToJson();
   if (o.appearance.instrument_variety > 0) manifest["instruments"] = instruments;
+  if (o.appearance.light_offset_jitter_mm > 0) manifest["lights"] = lights;
   manifest["complete"] = true;
   WriteFileAtomically((fs::path(out_dir) / "manifest.json").string(), manifest.dump(2) + "\n");
   report.complete = true;

@@ -83,6 +83,15 @@ struct GeneratorOptions {
     // Drawn from a stream of its own, so the poses and the rest of the
     // dataset are those of the same seed at 0.
     double instrument_variety = 0.0;
+    // Each sequence's scope light moved off render.light_offset_mm by up to
+    // this much (mm), uniformly over the disc across the optical axis (the
+    // offset along it kept). Why: which side of a shaft is lit, and how its
+    // rims shade, follows where the light sits, and real scopes put it in
+    // many places (a ring of fibres about the lens, one or two ports, a
+    // webcam's LEDs); a model trained under one light placement learns that
+    // placement (models/README.md). 0: the configured light on every frame.
+    // Drawn from a stream of its own, as instrument_variety.
+    double light_offset_jitter_mm = 0.0;
   } appearance;
   struct Output {
     // "jpg" (compressed, like scope video) or "png".

@@ -113,6 +113,41 @@ TEST(Generator, InstrumentVarietyChangesTheLookNotThePoses) {
   EXPECT_THROW(varied.Check(), InputError);
 }
 
+TEST(Generator, LightJitterMovesEachSequencesLightNotThePoses) {
+  const std::string a = TempDir("light_0"), b = TempDir("light_1");
+  GeneratorOptions jittered = Small();
+  jittered.appearance.light_offset_jitter_mm = 8.0;
+  ASSERT_TRUE(GenerateDataset(Small(), a, false, false).complete);
+  ASSERT_TRUE(GenerateDataset(jittered, b, false, false).complete);
+  EXPECT_EQ(PoseColumns(ReadAll(fs::path(a) / "ground_truth.csv")),
+            PoseColumns(ReadAll(fs::path(b) / "ground_truth.csv")));
+  // The manifest says where each sequence's light was: within the disc about
+  // the configured offset, its distance along the optical axis kept, a
+  // different place per sequence.
+  const Json m = Json::parse(ReadAll(fs::path(b) / "manifest.json"));
+  ASSERT_EQ(m.at("lights").size(), 2u);
+  const auto& base = jittered.render.light_offset_mm;
+  std::vector<std::array<double, 3>> at;
+  for (const Json& l : m["lights"]) {
+    at.push_back(l.at("light_offset_mm").get<std::array<double, 3>>());
+    EXPECT_LE(std::hypot(at.back()[0] - base[0], at.back()[1] - base[1]), 8.0 + 1e-9);
+    EXPECT_EQ(at.back()[2], base[2]);
+  }
+  EXPECT_GT(std::hypot(at[0][0] - at[1][0], at[0][1] - at[1][1]), 0.1);
+  EXPECT_FALSE(Json::parse(ReadAll(fs::path(a) / "manifest.json")).contains("lights"));
+  // The light moved, so the floor's lighting and the tool's shading did:
+  // the frames differ, by more than the JPEG's noise.
+  for (int f : {0, 3}) {
+    const cv::Mat ia = cv::imread((fs::path(a) / "images/cam0" / cv::format("%06d.jpg", f)).string());
+    const cv::Mat ib = cv::imread((fs::path(b) / "images/cam0" / cv::format("%06d.jpg", f)).string());
+    ASSERT_FALSE(ia.empty());
+    ASSERT_FALSE(ib.empty());
+    EXPECT_GT(cv::norm(ia, ib, cv::NORM_L1) / ia.total(), 1.0) << "frame " << f;
+  }
+  jittered.appearance.light_offset_jitter_mm = -1;
+  EXPECT_THROW(jittered.Check(), InputError);
+}
+
 TEST(Generator, LabelsRoundTripAndAgreeWithTheGroundTruth) {
   const std::string dir = TempDir("labels");
   GenerateDataset(Small(), dir, false, false);

@@ -104,6 +104,13 @@ class SceneRenderer {
   // Replaces the instrument for the following frames (a sequence's own head).
   void SetTool(const ToolGeometry& tool) { tool_ = tool; }
 
+  // Moves the scope's light (camera frame, mm; RenderOptions::light_offset_mm
+  // until then). Call it before SetBackground: the floor's lighting is
+  // computed there.
+  void SetLightOffset(const std::array<double, 3>& light_offset_in_cam_mm) {
+    light_in_cam_ = Eigen::Vector3d(light_offset_in_cam_mm[0], light_offset_in_cam_mm[1], light_offset_in_cam_mm[2]);
+  }
+
   const CameraSetup& camera() const { return cam_; }
   const cv::Mat& rays() const { return rays_; }
 
