@@ -246,6 +246,19 @@ def stop_requested(stop, step, stop_after):
     return stop["flag"] or (stop_after > 0 and step >= stop_after)
 
 
+def stopped_early(stop, step, steps):
+    """After the loop and its last checkpoint: an interrupt exits 130; a
+    --stop-after stop returns True (the caller returns, exit 0); a run that
+    reached --steps returns False (validate and export)."""
+    if stop["flag"]:
+        log(f"stopped at step {step}; run the same command again to resume")
+        sys.exit(130)
+    if step < steps:
+        log(f"stopped at step {step} (--stop-after); run the same command without it to resume")
+        return True
+    return False
+
+
 def add_init_argument(ap):
     """--init CHECKPOINT for both trainers; a missing file is refused while
     the arguments are parsed, before any data are read."""
@@ -521,11 +534,7 @@ def main():
     write_train_log(os.path.join(args.out, "train_log.csv"), log_rows,
                     ["kind", "step", "time_s", "lr", "loss", "heat", "soft", "mask", "val_px", "det", "fp"])
     plot_curves(log_rows, os.path.join(args.out, "curves.png"))
-    if stop["flag"]:
-        log(f"stopped at step {step}; run the same command again to resume")
-        sys.exit(130)
-    if step < args.steps:
-        log(f"stopped at step {step} (--stop-after); run the same command without it to resume")
+    if stopped_early(stop, step, args.steps):
         return
     v = evaluate(model, caches, val_sets, 10 ** 9)
     with open(os.path.join(args.out, "validation.json"), "w") as f:

@@ -37,8 +37,8 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import lapose_detector as ld  # noqa: E402
 import lapose_edge_refiner as le  # noqa: E402
 from train_detector import (add_stop_after_argument, cosine_lr, log, plot_curves, resume,  # noqa: E402
-                            save_checkpoint, stop_on_signal, stop_requested, training_metadata, write_metadata,
-                            write_train_log)
+                            save_checkpoint, stop_on_signal, stop_requested, stopped_early, training_metadata,
+                            write_metadata, write_train_log)
 
 MIN_TIP_DISTANCE_MM = 2.5  # strips start behind the head (the C++ side: 0.6 pair widths from the tip end)
 BORDER_PX = 30             # a strip's centre at least this far inside the frame
@@ -372,11 +372,7 @@ def main():
     checkpoint()
     write_train_log(os.path.join(args.out, "train_log.csv"), log_rows,
                     ["kind", "step", "time_s", "lr", "loss", "l1", "val_px"])
-    if stop["flag"]:
-        log(f"stopped at step {step}; run the same command again to resume")
-        sys.exit(130)
-    if step < args.steps:
-        log(f"stopped at step {step} (--stop-after); run the same command without it to resume")
+    if stopped_early(stop, step, args.steps):
         return
     result = dict(validation=evaluate(model, strips[val_idx], offsets[val_idx], max_offset_px))
     if args.test:

@@ -31,8 +31,8 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import lapose_detector as ld  # noqa: E402
 import lapose_refiner as lr  # noqa: E402
 from train_detector import (add_init_argument, add_stop_after_argument, cosine_lr, log, plot_curves,  # noqa: E402
-                            resume, save_checkpoint, stop_on_signal, stop_requested, training_metadata,
-                            write_metadata, write_train_log)
+                            resume, save_checkpoint, stop_on_signal, stop_requested, stopped_early,
+                            training_metadata, write_metadata, write_train_log)
 
 PATCH = 160  # room for the displaced, rotated and scaled crop
 
@@ -234,11 +234,7 @@ def main():
             checkpoint()
     checkpoint()
     write_train_log(os.path.join(args.out, "train_log.csv"), log_rows, ["kind", "step", "time_s", "lr", "loss", "val_px"])
-    if stop["flag"]:
-        log(f"stopped at step {step}; run the same command again to resume")
-        sys.exit(130)
-    if step < args.steps:
-        log(f"stopped at step {step} (--stop-after); run the same command without it to resume")
+    if stopped_early(stop, step, args.steps):
         return
     v = evaluate(model, patches, points, val_idx, args.reference_width)
     with open(os.path.join(args.out, "validation.json"), "w") as f:

@@ -108,9 +108,14 @@ PredictedPoints PredictPoints(const CameraModel& camera, const cv::Size& frame, 
     // The shift from the detected point's prediction, wherever that falls
     // (in view or not: the tool may have moved into view since the last pose).
     cv::Point2d shift;
-    const Eigen::Vector3d at = tip_in_cam_mm + (found * out.spacing_mm) * axis_in_cam;
-    out.anchor = found >= 0 && at.z() > 1 ? found : -1;
-    if (out.anchor >= 0) shift = detection.points[found].px - camera.Project(at);
+    out.anchor = -1;
+    if (found >= 0) {
+      const Eigen::Vector3d at = tip_in_cam_mm + (found * out.spacing_mm) * axis_in_cam;
+      if (at.z() > 1) {
+        out.anchor = found;
+        shift = detection.points[found].px - camera.Project(at);
+      }
+    }
     const auto predicted = AxisPointsPx(camera, frame, tip_in_cam_mm, axis_in_cam, out.spacing_mm, shift);
     out.px.clear();
     out.index.clear();
