@@ -1073,7 +1073,12 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   s["orientation_error_deg"] = Stats(eo);
   s["tip_reprojection_px"] = Stats(pose_point_px[0]);
   Json pose_points;
-  for (int k = 0; k < 5; ++k) pose_points["p" + std::to_string(k + 1)] = Stats(pose_point_px[k]);
+  std::vector<double> pose_points_all;  // the five pooled, as the detector's "all" (the mean point error)
+  for (int k = 0; k < 5; ++k) {
+    pose_points["p" + std::to_string(k + 1)] = Stats(pose_point_px[k]);
+    pose_points_all.insert(pose_points_all.end(), pose_point_px[k].begin(), pose_point_px[k].end());
+  }
+  pose_points["all"] = Stats(pose_points_all);
   s["pose_point_error_px"] = pose_points;
   s["stage_ms"] = {{"detect", Stats(t_det)}, {"contour", Stats(t_con)}, {"edges", Stats(t_edg)}, {"tip", Stats(t_tip)},
                    {"pose", Stats(t_pose)}};
@@ -1183,7 +1188,9 @@ std::string FormatSummary(const Json& s) {
       std::snprintf(buf, sizeof(buf), " p%d %.2f", k, e.contains("mean") ? num(e["mean"]) : -1.0);
       os << buf;
     }
-    os << "   (mean; the five axis points of the pose, projected)\n";
+    const Json& all = s["pose_point_error_px"]["all"];
+    std::snprintf(buf, sizeof(buf), " all %.2f", all.contains("mean") ? num(all["mean"]) : -1.0);
+    os << buf << "   (mean; the five axis points of the pose, projected)\n";
   }
   if (s.contains("incision")) {
     const Json& in = s["incision"];

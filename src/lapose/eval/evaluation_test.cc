@@ -438,6 +438,17 @@ TEST(Evaluate, WritesPerFrameAndSummaryWithTheDocumentedKeys) {
     EXPECT_NEAR(s["pose_point_error_px"]["p1"]["mean"].get<double>(), s["tip_reprojection_px"]["mean"].get<double>(),
                 1e-9);
     EXPECT_LT(s["pose_point_error_px"]["p2"]["median"].get<double>(), 10.0);
+    // "all" pools the five points: its mean lies within theirs.
+    double lo = 1e9, hi = -1e9;
+    for (int k = 1; k <= 5; ++k) {
+      const Json& e = s["pose_point_error_px"]["p" + std::to_string(k)]["mean"];
+      if (e.is_null()) continue;
+      lo = std::min(lo, e.get<double>());
+      hi = std::max(hi, e.get<double>());
+    }
+    const double all = s["pose_point_error_px"]["all"]["mean"].get<double>();
+    EXPECT_GE(all, lo - 1e-9);
+    EXPECT_LE(all, hi + 1e-9);
   }
   for (const char* k : {"x", "y", "z", "euclid"}) EXPECT_TRUE(s["error_mm"][k].contains("p95"));
   for (const char* k : {"detect", "contour", "edges", "tip", "pose"}) EXPECT_TRUE(s["stage_ms"][k].contains("mean"));
