@@ -720,20 +720,32 @@ bool OrientPointsByShading(const cv::Mat& bgr, double min_contrast, PixelDetecti
   };
   Side points_side, other_side;
   if (!side(1, &points_side) || !side(-1, &other_side)) return false;
-  if (!(points_side.median > other_side.median + min_contrast)) return false;
+  // Points 2-5 on both sides of point 1 (the network unsure which end is the
+  // tip; real frames: 32 of 196 with three or more points, none on the
+  // unseen-scope set): kept, the last of them can send the edge and tip
+  // search toward the jaws, and the pose comes out reversed. So once the
+  // side is settled, no point stays on the other one: left unreflected,
+  // those behind point 1 (away from the farthest) are dropped; reflected,
+  // those already behind it stay where they are (on the dark side).
+  auto behind = [&](int k) { return (pts[k].px - p1).dot(u) <= 0; };
   // The side taken for the shaft must look like one: dark and even (matte
   // insulation). A shiny grey shaft beside a dull head can be the brighter
   // side (held-out-instrument set: 12 of 16 reflections were wrong without
   // this, none with it); a real shaft beside its jaws is ~65 grey with a
   // spread under 40 (in-vivo frames).
-  if (!(other_side.median < kShaftMaxGrey && other_side.spread < kShaftMaxSpread)) return false;
+  if (!(points_side.median > other_side.median + min_contrast) ||
+      !(other_side.median < kShaftMaxGrey && other_side.spread < kShaftMaxSpread)) {
+    for (int k = 1; k < 5; ++k)
+      if (pts[k].present && behind(k)) pts[k] = ShaftPoint{};
+    return false;
+  }
   // The shaft leaves the frame on its side more often than not: the first
   // reflected point past the border is pulled back onto it along the line
   // (it still gives the direction), those after it are dropped.
   const cv::Rect2d frame(0, 0, bgr.cols - 1, bgr.rows - 1);
   bool outside = false;
   for (int k = 1; k < 5; ++k) {
-    if (!pts[k].present) continue;
+    if (!pts[k].present || behind(k)) continue;
     const cv::Point2d q = 2.0 * p1 - pts[k].px;
     if (outside) {
       pts[k] = ShaftPoint{};

@@ -249,7 +249,10 @@ std::vector<ShaftPoint> DecodeHeatmapPeaks(const cv::Mat& heat, int softargmax_r
                                            double min_separation_cells, int max_peaks);
 // The orientation rule of DetectorOptions::orient_min_contrast applied to
 // `det` (points 2-5 reflected through point 1; reflected points that leave
-// the frame become absent). True when it reflected them.
+// the frame become absent). True when it reflected them. Points on both
+// sides of point 1 are made one-sided either way: unreflected, those behind
+// point 1 (away from the farthest point) become absent; reflected, those
+// already behind it stay.
 bool OrientPointsByShading(const cv::Mat& bgr, double min_contrast, PixelDetection* det);
 // Soft-argmax over a whole CV_32F logit map (the refiner's decoding): the
 // expected (x, y) in map cells under softmax(logits).

@@ -213,6 +213,36 @@ TEST(OrientPointsByShading, ReflectsPointsLaidOnTheHeadAndOnlyThose) {
   EXPECT_FALSE(OrientPointsByShading(img, 25, &d));
 }
 
+TEST(OrientPointsByShading, LeavesNoPointOnBothSidesOfPointOne) {
+  cv::Mat img;
+  // On the shaft but point 3 on the head: not reflected, point 3 dropped.
+  PixelDetection d = Instrument(&img, 40, 0, false);
+  d.points[2].px.x = 300 + 30;
+  EXPECT_FALSE(OrientPointsByShading(img, 25, &d));
+  EXPECT_FALSE(d.points[2].present);
+  for (int k : {0, 1, 3, 4}) {
+    ASSERT_TRUE(d.points[k].present) << k;
+    EXPECT_NEAR(d.points[k].px.x, 300 - 40.0 * k, 1e-9);
+  }
+  // On the head but point 4 already on the shaft: the others reflected onto
+  // the shaft, point 4 left where it is.
+  d = Instrument(&img, 40, 0, true);
+  d.points[3].px.x = 300 - 70;
+  ASSERT_TRUE(OrientPointsByShading(img, 25, &d));
+  for (int k : {1, 2, 4}) {
+    ASSERT_TRUE(d.points[k].present) << k;
+    EXPECT_NEAR(d.points[k].px.x, 300 - 40.0 * k, 1e-9);
+  }
+  ASSERT_TRUE(d.points[3].present);
+  EXPECT_NEAR(d.points[3].px.x, 230, 1e-9);
+  // Too little contrast to decide: the side of the farthest point stands.
+  d = Instrument(&img, 40, 0, false);
+  d.points[1].px.x = 300 + 20;
+  EXPECT_FALSE(OrientPointsByShading(img, 170, &d));
+  EXPECT_FALSE(d.points[1].present);
+  EXPECT_TRUE(d.points[4].present);
+}
+
 TEST(OrientPointsByShading, PullsTheFirstReflectedPointPastTheBorderOntoIt) {
   cv::Mat img;
   PixelDetection d = Instrument(&img, 40, 0, true);
