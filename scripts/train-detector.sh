@@ -29,7 +29,7 @@ for c in train-edges-640 train-edges-960; do
 done
 /usr/bin/python3 train/train_detector.py --data data/train-a --data data/train-b --out runs/detector \
   --cache runs/cache --steps "$steps" --batch 8 --lr 1.5e-3 --eval-every 1500 --checkpoint-every 500 \
-  --log-every 100 --val-frames 300 --seed 7
+  --log-every 100 --val-frames 300 --seed 7 --min-val-detection 0.3
 # The shipped export: the threshold chosen on tool-free frames (models/README.md)
 # and the input the C++ path runs at (320x192; trained at 384x224).
 /usr/bin/python3 train/train_detector.py --data data/train-a --data data/train-b --out runs/detector \

@@ -9,6 +9,8 @@
 # parity, then through lapose eval).
 # Usage: train/smoke_test.sh PATH/TO/lapose
 set -euo pipefail
+# (One check a line: under set -e a failing test that is not the last of
+# an && list would not stop the script.)
 lapose=${1:?usage: smoke_test.sh PATH/TO/lapose}
 here=$(cd "$(dirname "$0")" && pwd)
 work=$(mktemp -d /tmp/lapose-train-smoke.XXXXXX)
@@ -16,11 +18,21 @@ trap 'rm -rf "$work"' EXIT
 "$lapose" generate --out "$work/data" --frames 16 --width 480 --height 270 --sequence-frames 4 --seed 5 --quiet
 /usr/bin/python3 "$here/train_detector.py" --data "$work/data" --out "$work/run" --steps 6 --batch 2 \
   --eval-every 3 --checkpoint-every 3 --log-every 1 --val-every-seq 2 --val-frames 8 --seed 1
-test -s "$work/run/model.onnx" && test -s "$work/run/curves.png" && test -s "$work/run/train_log.csv"
+test -s "$work/run/model.onnx"
+test -s "$work/run/curves.png"
+test -s "$work/run/train_log.csv"
 # Resume: a second call continues from the checkpoint instead of starting over.
 /usr/bin/python3 "$here/train_detector.py" --data "$work/data" --out "$work/run" --steps 8 --batch 2 \
   --eval-every 100 --log-every 1 --val-every-seq 2 --val-frames 8 --seed 1 | tee "$work/resume.log"
 grep -q "resumed from .* at step 6" "$work/resume.log"
+# The recipe's guard: a run whose validation finds too few points exits 3
+# after its export (here a bar no run can pass: the finished run again).
+rc=0
+/usr/bin/python3 "$here/train_detector.py" --data "$work/data" --out "$work/run" --steps 8 --batch 2 \
+  --val-every-seq 2 --val-frames 8 --seed 1 --min-val-detection 1.01 > "$work/guard.log" || rc=$?
+test "$rc" -eq 3
+grep -q "is under --min-val-detection" "$work/guard.log"
+test -s "$work/run/model.onnx"
 # Stopped and resumed, a run gives the uninterrupted run's model bit for bit
 # (the checkpoint holds the augmentation stream's state): each trainer of a
 # shipped model, run straight through and with --stop-after then resumed.
@@ -30,7 +42,8 @@ same_model_when_resumed() {  # TRAINER STOP_STEP ARGS...
   name=$(basename "$trainer" .py)
   /usr/bin/python3 "$here/$trainer" "$@" --out "$work/$name-straight" > /dev/null
   /usr/bin/python3 "$here/$trainer" "$@" --out "$work/$name-resumed" --stop-after "$stop" | tee "$work/$name-stop.log"
-  grep -q "stopped at step $stop (--stop-after)" "$work/$name-stop.log" && test ! -e "$work/$name-resumed/model.onnx"
+  grep -q "stopped at step $stop (--stop-after)" "$work/$name-stop.log"
+  test ! -e "$work/$name-resumed/model.onnx"
   /usr/bin/python3 "$here/$trainer" "$@" --out "$work/$name-resumed" | tee "$work/$name-resume.log"
   grep -q "at step $stop, its random state restored" "$work/$name-resume.log"
   cmp "$work/$name-straight/model.onnx" "$work/$name-resumed/model.onnx"
@@ -44,7 +57,8 @@ same_model_when_resumed train_edge_refiner.py 3 --data "$work/data" --steps 6 --
 # Fine-tuning: a new run from those weights (step 0, a fresh schedule).
 /usr/bin/python3 "$here/train_detector.py" --data "$work/data" --out "$work/ft" --init "$work/run/checkpoint.pt" \
   --steps 2 --batch 2 --eval-every 100 --log-every 1 --val-every-seq 2 --val-frames 8 --seed 2 | tee "$work/ft.log"
-grep -q "fine-tuning from .* (its step 8)" "$work/ft.log" && test -s "$work/ft/model.onnx"
+grep -q "fine-tuning from .* (its step 8)" "$work/ft.log"
+test -s "$work/ft/model.onnx"
 # An untrained net has low peaks: a low threshold makes points to compare;
 # no orientation rule, which PyTorch does not reproduce (parity is of the networks).
 # One instrument: the arg-max decoding that parity.py reproduces.
@@ -63,7 +77,9 @@ head_round_trip() {  # TRAINER OUT_NAME
   /usr/bin/python3 "$here/$1" --detector "$work/run/model.onnx" --data "$work/data" --out "$work/$2" \
     --cache "$work/run/cache" --steps 4 --batch 2 --eval-every 100 --log-every 1 --val-every-seq 2 --val-frames 8 \
     --seed 1 | tee "$work/$2.log"
-  grep -q "resumed from .* at step 3" "$work/$2.log" && test -s "$work/$2/model.onnx" && test -s "$work/$2/curves.png"
+  grep -q "resumed from .* at step 3" "$work/$2.log"
+  test -s "$work/$2/model.onnx"
+  test -s "$work/$2/curves.png"
   "$lapose" detect --input "$work/data" --detector "$work/$2/model.onnx" --refiner none --orient-min-contrast 0 --detector-recheck-jump 0 \
     --out "$work/cpp_$2.csv" --confidence-threshold 0.01 --max-frames 12 --max-instruments 1 --quiet
   /usr/bin/python3 "$here/parity.py" --checkpoint "$work/$2/checkpoint.pt" --input "$work/data" \
@@ -78,12 +94,14 @@ head_round_trip train_quarter_head.py quarter
 /usr/bin/python3 "$here/train_quarter_head.py" --detector "$work/run/model.onnx" --data "$work/data" --out "$work/quarter-ft" \
   --cache "$work/run/cache" --init "$work/quarter/checkpoint.pt" --backbone-lr-scale 0.5 --distill 2-5 --steps 2 --batch 2 \
   --eval-every 100 --log-every 1 --val-every-seq 2 --val-frames 8 --seed 1 | tee "$work/quarter-ft.log"
-grep -q "fine-tuning from .*quarter/checkpoint.pt" "$work/quarter-ft.log" && test -s "$work/quarter-ft/model.onnx"
+grep -q "fine-tuning from .*quarter/checkpoint.pt" "$work/quarter-ft.log"
+test -s "$work/quarter-ft/model.onnx"
 /usr/bin/python3 -c "import sys, torch; a, b = (torch.load(p)['model']['net.stem.0.weight'] for p in sys.argv[1:]); assert not torch.equal(a, b)" \
   "$work/quarter/checkpoint.pt" "$work/quarter-ft/checkpoint.pt"
 /usr/bin/python3 "$here/train_refiner.py" --data "$work/data" --out "$work/refiner" --steps 4 --batch 4 \
   --eval-every 2 --checkpoint-every 2 --log-every 1 --val-every-seq 2 --val-frames 8 --seed 1
-test -s "$work/refiner/model.onnx" && test -s "$work/refiner/curves.png"
+test -s "$work/refiner/model.onnx"
+test -s "$work/refiner/curves.png"
 "$lapose" detect --input "$work/data" --detector "$work/run/model.onnx" --refiner "$work/refiner/model.onnx" --orient-min-contrast 0 --detector-recheck-jump 0 \
   --out "$work/cpp_refined.csv" --confidence-threshold 0.01 --max-frames 12 --max-instruments 1 --quiet
 /usr/bin/python3 "$here/parity.py" --checkpoint "$work/run/checkpoint.pt" \
@@ -92,7 +110,9 @@ test -s "$work/refiner/model.onnx" && test -s "$work/refiner/curves.png"
 /usr/bin/python3 "$here/train_edge_refiner.py" --data "$work/data" --test "$work/data" --out "$work/edge" --steps 4 \
   --batch 16 --strips-per-side 4 --eval-every 2 --checkpoint-every 2 --log-every 1 --val-every-seq 2 --seed 1 --recompress-fraction 0.5 --blur-fraction 0.5 \
   | tee "$work/edge.log"
-test -s "$work/edge/model.onnx" && test -s "$work/edge/curves.png" && test -s "$work/edge/validation.json"
+test -s "$work/edge/model.onnx"
+test -s "$work/edge/curves.png"
+test -s "$work/edge/validation.json"
 grep -q "PyTorch vs OpenCV DNN: max offset difference" "$work/edge.log"
 "$lapose" eval --data "$work/data" --edge-refiner "$work/edge/model.onnx" --out "$work/eval-edge" --max-frames 6 \
   > "$work/eval-edge.txt"

@@ -449,6 +449,9 @@ def main():
     ap.add_argument("--confidence-threshold", type=float, default=0.3,
                     help="default point threshold written into the model (choose it on tool-free frames)")
     add_init_argument(ap)
+    ap.add_argument("--min-val-detection", type=float, default=0.0, metavar="FRAC",
+                    help="exit 3 after the export when the final validation finds >= 2 points on fewer than this "
+                         "fraction of the frames with a tool (0: no check); scripts/train-detector.sh uses 0.3")
     add_stop_after_argument(ap)
     ap.add_argument("--export-only", action="store_true",
                     help="export OUT/checkpoint.pt to OUT/model.onnx (e.g. mid-training) and stop")
@@ -544,6 +547,17 @@ def main():
                 args.export_input)
     log(f"exported {os.path.join(args.out, 'model.onnx')}; validation mean {v['mean_px_all']:.2f} px, "
         f"detection {100 * v['detection_rate']:.1f} %")
+    # Why a check: the recipe's outcome depends on the seed, and a seed can
+    # give a network whose points 2-5 stay below the threshold (seed 8 of the
+    # shipped recipe: validation detection 2.2 % against 58.5 % for seed 7,
+    # and through the pipeline the unseen scope's depth 1.59 mm against
+    # 0.35; models/README.md). The files stay for a look; the exit stops a
+    # script before it installs them.
+    if v["detection_rate"] < args.min_val_detection:
+        log(f"validation detection {100 * v['detection_rate']:.1f} % is under --min-val-detection "
+            f"{100 * args.min_val_detection:.0f} %: this run's points 2-5 did not train; not for shipping "
+            f"(try another --seed; the run is kept in {args.out})")
+        sys.exit(3)
 
 
 if __name__ == "__main__":
