@@ -76,16 +76,24 @@ std::vector<std::string> PoseColumns(const std::string& csv) {
   return out;
 }
 
+// Small() into `name`_0 and `changed` into `name`_1, for an option that must
+// change the look and leave the poses: both complete, the same pose columns.
+void GenerateBaseAndChanged(const std::string& name, const GeneratorOptions& changed, std::string* base_dir,
+                            std::string* changed_dir) {
+  *base_dir = TempDir(name + "_0");
+  *changed_dir = TempDir(name + "_1");
+  ASSERT_TRUE(GenerateDataset(Small(), *base_dir, false, false).complete);
+  ASSERT_TRUE(GenerateDataset(changed, *changed_dir, false, false).complete);
+  const auto base = PoseColumns(ReadAll(fs::path(*base_dir) / "ground_truth.csv"));
+  ASSERT_EQ(base.size(), 13u);  // header + 12 images
+  EXPECT_EQ(base, PoseColumns(ReadAll(fs::path(*changed_dir) / "ground_truth.csv")));
+}
+
 TEST(Generator, InstrumentVarietyChangesTheLookNotThePoses) {
-  const std::string a = TempDir("variety_0"), b = TempDir("variety_1");
   GeneratorOptions varied = Small();
   varied.appearance.instrument_variety = 1.0;
-  ASSERT_TRUE(GenerateDataset(Small(), a, false, false).complete);
-  ASSERT_TRUE(GenerateDataset(varied, b, false, false).complete);
-  const auto pa = PoseColumns(ReadAll(fs::path(a) / "ground_truth.csv"));
-  const auto pb = PoseColumns(ReadAll(fs::path(b) / "ground_truth.csv"));
-  ASSERT_EQ(pa.size(), 13u);  // header + 12 images
-  EXPECT_EQ(pa, pb);
+  std::string a, b;
+  ASSERT_NO_FATAL_FAILURE(GenerateBaseAndChanged("variety", varied, &a, &b));
   // The head is drawn per sequence: its pixel count relative to the
   // configured head's changes, differently in the two sequences.
   auto head_px = [](const std::string& dir, int frame) {
@@ -114,13 +122,10 @@ TEST(Generator, InstrumentVarietyChangesTheLookNotThePoses) {
 }
 
 TEST(Generator, LightJitterMovesEachSequencesLightNotThePoses) {
-  const std::string a = TempDir("light_0"), b = TempDir("light_1");
   GeneratorOptions jittered = Small();
   jittered.appearance.light_offset_jitter_mm = 8.0;
-  ASSERT_TRUE(GenerateDataset(Small(), a, false, false).complete);
-  ASSERT_TRUE(GenerateDataset(jittered, b, false, false).complete);
-  EXPECT_EQ(PoseColumns(ReadAll(fs::path(a) / "ground_truth.csv")),
-            PoseColumns(ReadAll(fs::path(b) / "ground_truth.csv")));
+  std::string a, b;
+  ASSERT_NO_FATAL_FAILURE(GenerateBaseAndChanged("light", jittered, &a, &b));
   // The manifest says where each sequence's light was: within the disc about
   // the configured offset, its distance along the optical axis kept, a
   // different place per sequence.
