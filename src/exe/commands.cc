@@ -277,6 +277,10 @@ int RunEval(int argc, char** argv) {
                  "without the point spacing: refuse edge pairs narrower than this fraction of the learned mask's width "
                  "(0: off)")
       ->capture_default_str();
+  app.add_option("--width-floor-mask-fallback", p.width_floor_mask_fallback,
+                 "when no edge pair is as wide as the floor (the points' spacing, or the mask) asks, search once more "
+                 "with the floor at this fraction of the learned mask's width (0: off)")
+      ->capture_default_str();
   app.add_option("--segmentation-band-px", p.contour.segmentation_band_px,
                  "segmentation contour: keep image edges this close to the learned outline (0: the outline alone)")
       ->capture_default_str();

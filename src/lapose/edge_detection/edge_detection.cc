@@ -782,6 +782,15 @@ void EdgeDetector::Refine(const cv::Mat& grey, ImageSegment* left_seg, ImageSegm
   }
 }
 
+double EdgeDetector::PairWidthPx(const ImageSegment& left, const ImageSegment& right,
+                                 const std::vector<cv::Point2d>& points) {
+  if (points.size() < 2) return 0;
+  cv::Point2d p0, d;
+  PointsLine(points, &p0, &d);
+  const auto [tip_px, base_px] = EndWidthsPx(left.tip_px, left.base_px, right.tip_px, right.base_px, p0, {-d.y, d.x});
+  return 0.5 * (tip_px + base_px);
+}
+
 double EdgeDetector::MidlineOffsetPx(const ImageSegment& left, const ImageSegment& right,
                                      const std::vector<cv::Point2d>& points) {
   if (points.size() < 2) return 0;

@@ -162,6 +162,10 @@ class EdgeDetector {
   // ends; the line the search and MirrorPairs use).
   static double MidlineOffsetPx(const ImageSegment& left, const ImageSegment& right,
                                 const std::vector<cv::Point2d>& points);
+  // A pair's width (px) at its middle: the mean of its two ends' widths
+  // across the points' line (the width Process() holds to min_width_px).
+  static double PairWidthPx(const ImageSegment& left, const ImageSegment& right,
+                            const std::vector<cv::Point2d>& points);
   // Whether a pair moved after the search (`left`, `right`; from `searched_*`)
   // is no shaft's: its sides cross, its ends' width ratio (wider / narrower,
   // widths across the points' line) grew by more than kMaxTaperGrowth, or it

@@ -108,6 +108,8 @@ void GeometryPipelineOptions::Check() const {
     throw InputError("mirror_asymmetry_px and mirror_prior_margin_deg must be >= 0 (px, deg; 0 px: off)");
   if (!(mask_width_floor >= 0 && mask_width_floor < 1))
     throw InputError("mask_width_floor must be in [0, 1) (a fraction of the learned mask's width)");
+  if (!(width_floor_mask_fallback >= 0 && width_floor_mask_fallback < 1))
+    throw InputError("width_floor_mask_fallback must be in [0, 1) (a fraction of the learned mask's width; 0: off)");
   incision.Check();
   contour.Check();
   edges.Check();
@@ -206,7 +208,8 @@ bool GeometryContourStage(const cv::Mat& bgr, const ShaftMaskView& shaft_mask, c
     w->contour = contour_detector.ProcessMask(shaft_mask.frame);
   else
     w->contour = contour_detector.Process(bgr, w->points, w->grey);
-  if (o.contour.variant != ContourVariant::kMask && o.mask_width_floor > 0 && !shaft_mask.empty())
+  if (o.contour.variant != ContourVariant::kMask && (o.mask_width_floor > 0 || o.width_floor_mask_fallback > 0) &&
+      !shaft_mask.empty())
     w->mask_width_px = MaskWidthAcross(shaft_mask, w->points);
   r.contour_ms = Ms(t0, Clock::now());
   return true;
@@ -227,7 +230,7 @@ bool GeometryEdgeStage(const GeometryPipelineOptions& o, GeometryWork* w) {
       min_width_px = 0.8 * 2 * o.pose.shaft_radius_mm * px_per_step / w->spacing_mm;
     }
   }
-  const double spacing_floor_px = min_width_px;  // 0 without the points' spacing
+  double spacing_floor_px = min_width_px;  // 0 without the points' spacing
   if (min_width_px <= 0 && w->mask_width_px > 0) min_width_px = o.mask_width_floor * w->mask_width_px;
   // Runner-up pairs are only worth refining when the last stage can judge
   // them: by the points' reprojection (needs the spacing). (Judging them by
@@ -254,6 +257,19 @@ bool GeometryEdgeStage(const GeometryPipelineOptions& o, GeometryWork* w) {
     EdgeSearchResult retry = edge_detector.Process(w->contour.edges, points, w->grey, min_width_px);
     if (retry.ok && midline_offset(retry) < midline_offset(r.edges)) r.edges = std::move(retry);
     else if (!r.edges.ok) r.edges = std::move(retry);  // keeps the retry's reason
+  }
+  const double fallback_floor_px = o.width_floor_mask_fallback * w->mask_width_px;
+  if (!r.edges.ok && r.edges.no_wide_pair && fallback_floor_px > 0 && fallback_floor_px < min_width_px) {
+    // Still no pair as wide as the floor, after the second chance too: the
+    // floor may overstate the width (see the option). The rest of the stage
+    // then works with the lower floor.
+    EdgeSearchResult retry = edge_detector.Process(w->contour.edges, points, w->grey, fallback_floor_px);
+    if (retry.ok) {
+      r.edges = std::move(retry);
+      min_width_px = fallback_floor_px;
+      if (spacing_floor_px > 0) spacing_floor_px = fallback_floor_px;
+      r.width_floor_lowered = true;
+    }
   }
   // A side left on its shadow's ramp: after the choice above, which compares
   // the searches' own pairs.
@@ -694,7 +710,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
          "est_z_mm,err_x_mm,err_y_mm,err_z_mm,err_mm,orientation_err_deg,point_residual_px,detect_ms,contour_ms,edges_ms,tip_ms,"
          "pose_ms,points_found,p1_err_px,p2_err_px,p3_err_px,p4_err_px,p5_err_px,left_edge_err_px,right_edge_err_px,"
          "edge_angle_err_deg,err_along_axis_mm,gt_axis_x,gt_axis_y,gt_axis_z,est_axis_x,est_axis_y,est_axis_z,incision_prior,tip_reprojection_px,"
-         "width_err_tip_px,width_err_base_px,pair_length_px,mask_width_px\n";
+         "width_err_tip_px,width_err_base_px,pair_length_px,mask_width_px,pair_width_px\n";
   std::vector<double> ex, ey, ez, ee, eo, t_det, t_con, t_edg, t_tip, t_pose;
   std::array<std::vector<double>, 5> pose_point_px;
   int with_pose = 0, fully_visible = 0, fully_visible_with_pose = 0;
@@ -710,6 +726,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   int refinements_refused = 0;                // pairs the refiner left implausible (frames without a pair)
   int junctions = 0, junctions_rim_fitted = 0;  // the tip module's junctions, and those its rim fit placed
   int poses_reflected = 0;  // poses from the points folded through point 1 (GeometryReflectRetry)
+  int poses_width_floor_lowered = 0;  // poses after the width floor fell (width_floor_mask_fallback)
   // One frame's points: the learned detector's, or the ground truth's with
   // noise (seeded per frame, so a second pass over a frame sees the same).
   auto detect = [&](const GroundTruthRow& gt, const cv::Mat& bgr_in, PixelDetection* det_out, std::vector<cv::Point2d>* pts_out,
@@ -873,6 +890,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
       refinements_refused += r.edge_refinement.implausible;
     }
     poses_reflected += r.ok && r.points_reflected;
+    poses_width_floor_lowered += r.ok && r.width_floor_lowered;
     if (r.tip.ok) {
       ++junctions;
       junctions_rim_fitted += r.tip.rim_fitted;
@@ -960,6 +978,8 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     }
     csv << ',';
     if (work.mask_width_px > 0) csv << work.mask_width_px;
+    csv << ',';
+    if (r.edges.ok) csv << EdgeDetector::PairWidthPx(r.edges.left, r.edges.right, work.points);
     csv << '\n';
     const int gt_points = gt.NumPointsPresent();
     if (gt_points >= 2) {
@@ -1004,6 +1024,8 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     s["edge_refiner"] = "none";
   s["tip"] = {{"rim_fit", pipe.tip.rim_fit}, {"junctions", junctions}, {"rim_fitted", junctions_rim_fitted}};
   s["reflect_retry"] = {{"enabled", pipe.reflect_retry}, {"poses", poses_reflected}};
+  s["width_floor_lowered"] = {{"fraction_of_mask", pipe.width_floor_mask_fallback},
+                              {"poses", poses_width_floor_lowered}};
   s["oracle_noise_px"] = eval.oracle_noise_px;
   {
     Json wr = Json::array();
@@ -1129,6 +1151,14 @@ std::string FormatSummary(const Json& s) {
   if (s.contains("reflect_retry") && s["reflect_retry"]["poses"].get<int>() > 0) {
     std::snprintf(buf, sizeof(buf), "reflect retry: %d poses from points 2-5 folded through point 1\n",
                   s["reflect_retry"]["poses"].get<int>());
+    os << buf;
+  }
+  if (s.contains("width_floor_lowered") && s["width_floor_lowered"]["poses"].get<int>() > 0) {
+    std::snprintf(buf, sizeof(buf),
+                  "width floor lowered: %d poses from a pair narrower than the width floor asked for "
+                  "(at least %.2f of the mask's width)\n",
+                  s["width_floor_lowered"]["poses"].get<int>(),
+                  s["width_floor_lowered"]["fraction_of_mask"].get<double>());
     os << buf;
   }
   if (s.contains("tip") && s["tip"]["rim_fit"].get<bool>()) {

@@ -64,6 +64,20 @@ struct GeometryPipelineOptions {
   // shaded side, so the bound is loose; the specular stripe is a third of
   // the shaft; on the unseen-scope test set 0.75 beat 0.6 and 0.85). 0 disables.
   double mask_width_floor = 0.75;
+  // When no pair is as wide as the floor asks (the points' spacing, or the
+  // mask_width_floor), after the brightness second chance too (which finds
+  // the shaft's own faint edges first, where it can), the search runs once
+  // more with the floor lowered to this fraction of the learned mask's
+  // median width across the points (0: no second search). Why: that median
+  // is taken along the points, and with the shaft pointed at the scope (a
+  // new scope of the selection set, configs/detector-select.yaml: axis 20
+  // deg off the view direction) the network spread points 2-5 about 5x too
+  // far, onto the shaft's part near the scope, where it is far wider: the
+  // mask measured 1.5-1.6x the pair's middle width, the 0.75 floor refused
+  // the true pair, and 50 of 480 views got no pose (with this, all 50 get
+  // one, median 0.36 mm). Half the mask still refuses the specular stripe
+  // (about a third of the shaft).
+  double width_floor_mask_fallback = 0.5;
   // The incision-point prior (IncisionEstimator): fused into the pose with
   // the edges (and the points) once the caller's estimator has placed the
   // incision. RunGeometry itself keeps no state; eval and the tracker own
@@ -130,6 +144,9 @@ struct GeometryResult {
   // The pose came from the points folded through point 1 (reflect_retry);
   // GeometryWork::points holds them as folded.
   bool points_reflected = false;
+  // No pair met the width floor; the mask's lower floor found one
+  // (width_floor_mask_fallback).
+  bool width_floor_lowered = false;
   EdgeRefinement edge_refinement;  // what the learned edge refiner moved (nothing when it is off)
   // The pose before the incision prior was fused (what the incision
   // estimator learns from), and whether the prior shaped `pose`.

@@ -370,6 +370,31 @@ TEST(Geometry, LearnedMaskWidthRefusesTheSpecularStripesPair) {
   }
 }
 
+// The shaft pointed at the scope: the learned points run on toward the
+// scope, where the shaft is far wider, and the mask's width measured along
+// them (here 100 px) asks for pairs of 75 px where the shaft's are 60.
+// The second search at half the mask's width finds the shaft's pair.
+TEST(Geometry, APairNarrowerThanTheMasksFloorIsFoundOnTheSecondSearch) {
+  CameraModel cam = CameraModel::FromHorizontalFov(1920, 1080, 70);
+  cv::Mat img(1080, 1920, CV_8UC3, cv::Scalar(40, 40, 170));
+  cv::rectangle(img, cv::Rect(0, 470, 1300, 60), cv::Scalar::all(30), cv::FILLED);
+  cv::Mat mask(1080, 1920, CV_8U, cv::Scalar(0));
+  cv::rectangle(mask, cv::Rect(0, 450, 1300, 100), cv::Scalar(255), cv::FILLED);
+  const std::vector<cv::Point2d> pts = {{1200, 500}, {1000, 500}, {800, 500}, {600, 500}, {400, 500}};
+  GeometryPipelineOptions o;
+  o.width_floor_mask_fallback = 0;
+  const GeometryResult refused = RunGeometry(img, pts, cam, o, {}, 0.0, mask);
+  EXPECT_FALSE(refused.ok);
+  EXPECT_EQ(refused.failed_stage, "edges");
+  EXPECT_NE(refused.reason.find("75 px wide"), std::string::npos) << refused.reason;  // 0.75 x 100 px
+  o.width_floor_mask_fallback = 0.5;
+  const GeometryResult found = RunGeometry(img, pts, cam, o, {}, 0.0, mask);
+  ASSERT_TRUE(found.edges.ok) << found.reason;
+  EXPECT_TRUE(found.width_floor_lowered);
+  EXPECT_NEAR(EdgeDetector::PairWidthPx(found.edges.left, found.edges.right, pts), 60, 2);
+  EXPECT_LT(EdgeDetector::MidlineOffsetPx(found.edges.left, found.edges.right, pts), 1.5);
+}
+
 TEST(Geometry, APairOffThePointsLineTakesTheSecondChance) {
   // A dark shaft (rows 470-530) on red tissue, with a grey strip along its
   // lower side (rows 530-560): the colour edges are the shaft's upper border

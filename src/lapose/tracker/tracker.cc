@@ -207,6 +207,7 @@ Json TrackerOptions::ToJson() const {
           {"second_chance_asymmetry_px", geometry.second_chance_asymmetry_px},
           {"use_point_spacing", geometry.use_point_spacing},
           {"mask_width_floor", geometry.mask_width_floor},
+          {"width_floor_mask_fallback", geometry.width_floor_mask_fallback},
           {"shaft_radius_mm", geometry.pose.shaft_radius_mm}};
 }
 
@@ -308,6 +309,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
   f.Get("second_chance_asymmetry_px", &geometry.second_chance_asymmetry_px);
   f.Get("use_point_spacing", &geometry.use_point_spacing);
   f.Get("mask_width_floor", &geometry.mask_width_floor);
+  f.Get("width_floor_mask_fallback", &geometry.width_floor_mask_fallback);
   f.Get("shaft_radius_mm", &geometry.pose.shaft_radius_mm);
   f.Finish();
 }
