@@ -1,24 +1,34 @@
 #!/usr/bin/env bash
-# Reproduces the shipped detector end to end, with fixed seeds:
-#   1. generate the two training sets and the held-out test sets,
-#   2. train the detector (resumes from runs/detector/checkpoint.pt if
-#      interrupted), then the point-1 refiner (runs/refiner/checkpoint.pt),
-#      then the edge refiner on its own three 1080p sets (one of quick
-#      moves) and two small-frame sets upscaled to the working resolution,
-#      with motion blur (runs/edge-refiner/),
-#   3. export them to ONNX and install them as models/lapose-detector.onnx,
+# Trains the shipped models end to end, with fixed seeds:
+#   1. generate the two training sets, the held-out test sets and the
+#      selection set (configs/detector-select.yaml),
+#   2. train the point-1 refiner (resumes from runs/refiner/checkpoint.pt if
+#      interrupted), then the edge refiner on its own three 1080p sets (one
+#      of quick moves) and two small-frame sets upscaled to the working
+#      resolution, with motion blur (runs/edge-refiner/),
+#   3. train the detector once per seed of DETECTOR_SEEDS (default "7 9";
+#      runs/detector-sSEED/, each resumable) and keep the seed whose poses,
+#      through the whole C++ pipeline with the two refiners above, are best
+#      on the selection set (train/select_detector.py; a run that fails the
+#      trainer's validation guard is left out). Why several: the recipe's
+#      result swings with the seed (seed 8 gave a network whose points 2-5
+#      stay under the threshold; models/README.md),
+#   4. install the three as models/lapose-detector.onnx,
 #      models/lapose-refiner.onnx and models/lapose-edge-refiner.onnx,
-#   4. evaluate it through the C++ path (lapose eval / detect) and check
+#   5. evaluate them through the C++ path (lapose eval / detect) and check
 #      PyTorch-vs-C++ parity.
-# About 1 h 55 min on a 2-core CPU (detector ~36 min, refiner ~61 min, edge
-# refiner ~12 min; docs/detector.md), plus generating the data. Run from the repository
-# root after building (cmake --build build). STEPS, REFINER_STEPS and
-# EDGE_REFINER_STEPS override the step counts.
+# On a 2-core CPU: refiner ~61 min, edge refiner ~13 min, the detector
+# 26-36 min per seed, the choice ~2 min: about 2 h 10 min with the two
+# default seeds (docs/detector.md), plus generating the data. Run from the
+# repository root after building (cmake --build build). STEPS,
+# REFINER_STEPS and EDGE_REFINER_STEPS override the step counts,
+# DETECTOR_SEEDS the seeds (one seed: no choice to make).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 lapose=./build/lapose
 steps=${STEPS:-7000}
-for c in train-a train-b train-edges train-edges-variety train-edges-640 train-edges-960 train-edges-fast detector-test detector-negatives; do
+seeds=${DETECTOR_SEEDS:-7 9}
+for c in train-a train-b train-edges train-edges-variety train-edges-640 train-edges-960 train-edges-fast detector-test detector-negatives detector-select; do
   if [ ! -f "data/$c/manifest.json" ]; then
     "$lapose" generate --config "configs/$c.yaml" --out "data/$c" --overwrite
   fi
@@ -27,28 +37,52 @@ done
 for c in train-edges-640 train-edges-960; do
   [ -f "data/${c}up/ground_truth.csv" ] || /usr/bin/python3 train/upscale_dataset.py "data/$c" "data/${c}up" --width 1280
 done
-/usr/bin/python3 train/train_detector.py --data data/train-a --data data/train-b --out runs/detector \
-  --cache runs/cache --steps "$steps" --batch 8 --lr 1.5e-3 --eval-every 1500 --checkpoint-every 500 \
-  --log-every 100 --val-frames 300 --seed 7 --min-val-detection 0.3
-# The shipped export: the threshold chosen on tool-free frames (models/README.md)
-# and the input the C++ path runs at (320x192; trained at 384x224).
-/usr/bin/python3 train/train_detector.py --data data/train-a --data data/train-b --out runs/detector \
-  --cache runs/cache --steps "$steps" --export-only --confidence-threshold 0.15 --export-input 320 192
-cp runs/detector/model.onnx models/lapose-detector.onnx
+# The point-1 refiner and the edge refiner first: the detector's seeds are
+# chosen through the whole pipeline, with these two.
 /usr/bin/python3 train/train_refiner.py --data data/train-a --data data/train-b --out runs/refiner --reference-width 960 \
   --steps "${REFINER_STEPS:-15000}" --batch 64 --lr 2e-3 --eval-every 1000 --log-every 100 --val-frames 600 --seed 11
-cp runs/refiner/model.onnx models/lapose-refiner.onnx
 # Exits 1 if the exported model and PyTorch differ by 0.1 px or more.
 # Motion blur: the fast set (50 mm/s) and 30 % of the strips smeared across
 # the side (models/README.md, "Motion blur").
 /usr/bin/python3 train/train_edge_refiner.py --data data/train-edges --data data/train-edges-variety \
   --data data/train-edges-640up --data data/train-edges-960up --data data/train-edges-fast --test data/detector-test \
   --out runs/edge-refiner --steps "${EDGE_REFINER_STEPS:-8000}" --seed 13 --blur-fraction 0.3 --max-blur-px 16
+# The detector under each seed of DETECTOR_SEEDS (each resumes from its own
+# runs/detector-sSEED/checkpoint.pt). A run whose final validation finds >= 2
+# points on fewer than 30 % of the tool frames exits 3 (seed 8 did: 2.2 %)
+# and is left out of the choice.
+candidates=()
+for seed in $seeds; do
+  run=runs/detector-s$seed
+  rc=0
+  /usr/bin/python3 train/train_detector.py --data data/train-a --data data/train-b --out "$run" \
+    --cache runs/cache --steps "$steps" --batch 8 --lr 1.5e-3 --eval-every 1500 --checkpoint-every 500 \
+    --log-every 100 --val-frames 300 --seed "$seed" --min-val-detection 0.3 || rc=$?
+  if [ "$rc" -eq 3 ]; then
+    touch "$run/guard_failed"
+  elif [ "$rc" -ne 0 ]; then
+    exit "$rc"
+  else
+    rm -f "$run/guard_failed"
+  fi
+  # The shipped export: the threshold chosen on tool-free frames (models/README.md)
+  # and the input the C++ path runs at (320x192; trained at 384x224).
+  /usr/bin/python3 train/train_detector.py --data data/train-a --data data/train-b --out "$run" \
+    --cache runs/cache --steps "$steps" --export-only --confidence-threshold 0.15 --export-input 320 192
+  candidates+=(--candidate "$run")
+done
+# The seed whose poses are best on the selection set (capped mean tip error;
+# train/select_detector.py), a set no training or test set shares.
+/usr/bin/python3 train/select_detector.py --data data/detector-select --refiner runs/refiner/model.onnx \
+  --edge-refiner runs/edge-refiner/model.onnx "${candidates[@]}" --out results/detector-select
+chosen=$(/usr/bin/python3 -c 'import json; print(json.load(open("results/detector-select/selection.json"))["chosen_run"])')
+cp "$chosen/model.onnx" models/lapose-detector.onnx
+cp runs/refiner/model.onnx models/lapose-refiner.onnx
 cp runs/edge-refiner/model.onnx models/lapose-edge-refiner.onnx
 "$lapose" eval --data data/detector-test --detector model --out results/detector-test
 "$lapose" eval --data data/detector-negatives --detector model --out results/detector-negatives
 "$lapose" detect --input data/detector-test --detector model --out results/detector-test/points.csv --max-frames 100 --max-instruments 1 \
   --orient-min-contrast 0 --detector-recheck-jump 0  # parity compares the networks alone, frame by frame
-/usr/bin/python3 train/parity.py --checkpoint runs/detector/checkpoint.pt --refiner-checkpoint runs/refiner/checkpoint.pt \
+/usr/bin/python3 train/parity.py --checkpoint "$chosen/checkpoint.pt" --refiner-checkpoint runs/refiner/checkpoint.pt \
   --input-size 320 192 --threshold 0.15 --input data/detector-test --cpp results/detector-test/points.csv \
   --out results/detector-test/parity.json

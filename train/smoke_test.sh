@@ -166,4 +166,28 @@ assert len(dl) == a["frames_with_pose"] and max(map(abs, dl)) < 0.5, dl
 assert abs(shift) < 0.25 and abs(width) < 0.25, (shift, width)
 assert abs(statistics.median(dz)) < 0.15, dz
 PY
+# The recipe's choice among seeds (train/select_detector.py): two candidates
+# scored through lapose eval, a third left out by the guard's mark; the
+# choice is the lower capped mean tip error; with none scorable it exits 1.
+cp -r "$work/ft" "$work/guarded"
+touch "$work/guarded/guard_failed"
+/usr/bin/python3 "$here/select_detector.py" --data "$work/data" --refiner "$work/refiner/model.onnx" \
+  --edge-refiner "$work/edge/model.onnx" --candidate "$work/run" --candidate "$work/ft" --candidate "$work/guarded" \
+  --out "$work/select" --lapose "$lapose" > "$work/select.log"
+/usr/bin/python3 - "$work/select/selection.json" <<'PY'
+import json, math, sys
+s = json.load(open(sys.argv[1]))
+c = s["candidates"]
+assert "guard" in c["guarded"]["not_scored"], c["guarded"]
+scores = {k: c[k]["capped_mean_tip_error_mm"] for k in ("run", "ft")}
+assert all(math.isfinite(v) and 0 <= v <= s["cap_mm"] for v in scores.values()), scores
+best = min(scores, key=scores.get)
+assert s["chosen"] == c[best]["model"] and s["chosen_run"].endswith(best), (s["chosen"], scores)
+PY
+rc=0
+/usr/bin/python3 "$here/select_detector.py" --data "$work/data" --refiner "$work/refiner/model.onnx" \
+  --edge-refiner "$work/edge/model.onnx" --candidate "$work/guarded" --out "$work/select-none" --lapose "$lapose" \
+  > "$work/select-none.log" 2>&1 || rc=$?
+test "$rc" -eq 1
+grep -q "no candidate could be scored" "$work/select-none.log"
 echo "smoke test passed"
