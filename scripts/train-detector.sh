@@ -11,8 +11,10 @@
 #      through the whole C++ pipeline with the two refiners above, are best
 #      on the selection set (train/select_detector.py; a run that fails the
 #      trainer's validation guard is left out). Why several: the recipe's
-#      result swings with the seed (seed 8 gave a network whose points 2-5
-#      stay under the threshold; models/README.md),
+#      result swings with the seed (seeds 8 and 9 gave networks whose
+#      points 2-5 stay under the threshold, seed 7 did not; models/README.md),
+#      and on another CPU the same seed need not give the same floats, so
+#      seed 7's luck need not carry over: a second seed is the hedge,
 #   4. install the three as models/lapose-detector.onnx,
 #      models/lapose-refiner.onnx and models/lapose-edge-refiner.onnx,
 #   5. evaluate them through the C++ path (lapose eval / detect) and check

@@ -562,15 +562,34 @@ def make_sample(caches, pick, pick_free, aug, rng, mosaic_p=0.25, circle_p=0.25)
     return img, lab, pts, pres
 
 
-def heatmap_targets(pts, pres):
-    """Gaussian heatmaps [5, OUT_H, OUT_W] at output cells."""
+def heatmap_targets(pts, pres, along_sigma_growth_cells=0.0):
+    """Gaussian heatmaps [5, OUT_H, OUT_W] at output cells.
+
+    along_sigma_growth_cells > 0: point k's Gaussian (k = 0 for point 1) is
+    stretched along the shaft to HEATMAP_SIGMA_CELLS + k * growth, across it
+    it stays HEATMAP_SIGMA_CELLS. Why: a point 10-40 mm up a featureless
+    shaft can be placed across the shaft but hardly along it; the focal
+    loss's negatives, weighted by (1 - target)^4, then punish every cell of
+    the shaft near the point, and in most seeds points 2-5 learnt to stay
+    under the threshold (train_detector.py --min-val-detection)."""
     ys, xs = np.mgrid[0:OUT_H, 0:OUT_W].astype(np.float32)
     t = np.zeros((NUM_POINTS, OUT_H, OUT_W), np.float32)
-    for k in range(NUM_POINTS):
-        if not pres[k]:
-            continue
+    present = [k for k in range(NUM_POINTS) if pres[k]]
+    u = None
+    if along_sigma_growth_cells > 0 and len(present) >= 2:
+        d = pts[present[-1]] - pts[present[0]]
+        n = float(np.hypot(d[0], d[1]))
+        if n > 1e-6:
+            u = d / n
+    for k in present:
         gx, gy = (pts[k, 0] + 0.5) / STRIDE - 0.5, (pts[k, 1] + 0.5) / STRIDE - 0.5
-        t[k] = np.exp(-((xs - gx) ** 2 + (ys - gy) ** 2) / (2 * HEATMAP_SIGMA_CELLS ** 2))
+        if u is None or k == 0:
+            t[k] = np.exp(-((xs - gx) ** 2 + (ys - gy) ** 2) / (2 * HEATMAP_SIGMA_CELLS ** 2))
+            continue
+        along = (xs - gx) * u[0] + (ys - gy) * u[1]
+        across = -(xs - gx) * u[1] + (ys - gy) * u[0]
+        s_along = HEATMAP_SIGMA_CELLS + k * along_sigma_growth_cells
+        t[k] = np.exp(-along ** 2 / (2 * s_along ** 2) - across ** 2 / (2 * HEATMAP_SIGMA_CELLS ** 2))
     return t
 
 

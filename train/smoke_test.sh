@@ -54,6 +54,30 @@ same_model_when_resumed train_refiner.py 1 --data "$work/data" --steps 4 --batch
   --log-every 1 --val-every-seq 2 --val-frames 8 --seed 1
 same_model_when_resumed train_edge_refiner.py 3 --data "$work/data" --steps 6 --batch 16 --strips-per-side 4 --eval-every 2 \
   --checkpoint-every 2 --log-every 1 --val-every-seq 2 --seed 1 --blur-fraction 0.5
+# Targets stretched along the shaft (--along-sigma-growth): point 1 stays
+# round, point k's Gaussian grows along the points' line only, each peaks
+# at its point; a run with them trains and exports.
+/usr/bin/python3 - "$here" <<'PY'
+import sys
+sys.path.insert(0, sys.argv[1])
+import numpy as np
+import lapose_detector as ld
+pts = np.array([[100, 100], [140, 100], [180, 100], [220, 100], [260, 100]], np.float32)
+pres = np.ones(5, bool)
+round_t, long_t = ld.heatmap_targets(pts, pres), ld.heatmap_targets(pts, pres, 2.0)
+assert np.array_equal(round_t[0], long_t[0])
+for k in range(1, 5):
+    iy, ix = np.unravel_index(long_t[k].argmax(), long_t[k].shape)
+    cx, cy = (pts[k] + 0.5) / ld.STRIDE - 0.5
+    assert abs(ix - cx) <= 1 and abs(iy - cy) <= 1, (k, ix, iy)
+    row, col = long_t[k][int(round(cy))], long_t[k][:, int(round(cx))]
+    assert (row > 0.5).sum() > (col > 0.5).sum() + 2 * k, k  # longer along the line than across
+    assert (col > 0.5).sum() == (round_t[k][:, int(round(cx))] > 0.5).sum(), k  # across: unchanged
+PY
+/usr/bin/python3 "$here/train_detector.py" --data "$work/data" --out "$work/long" --steps 2 --batch 2 \
+  --eval-every 100 --log-every 1 --val-every-seq 2 --val-frames 8 --seed 1 --along-sigma-growth 2 > /dev/null
+/usr/bin/python3 -c "import onnx, sys; m = {p.key: p.value for p in onnx.load(sys.argv[1]).metadata_props}; assert float(m['along_sigma_growth_cells']) == 2, m" \
+  "$work/long/model.onnx"
 # Fine-tuning: a new run from those weights (step 0, a fresh schedule).
 /usr/bin/python3 "$here/train_detector.py" --data "$work/data" --out "$work/ft" --init "$work/run/checkpoint.pt" \
   --steps 2 --batch 2 --eval-every 100 --log-every 1 --val-every-seq 2 --val-frames 8 --seed 2 | tee "$work/ft.log"

@@ -61,13 +61,13 @@ def frame_pickers(train_sets, free_sets, rng):
     return pick, (pick_free if all(len(f) for f in free_sets) else None)
 
 
-def batch_tensors(samples):
+def batch_tensors(samples, along_sigma_growth_cells=0.0):
     imgs = np.stack([s[0] for s in samples]).astype(np.float32) / 255.0
     x = torch.from_numpy(imgs).permute(0, 3, 1, 2).contiguous()
     labels = torch.from_numpy(np.stack([s[1] for s in samples]).astype(np.int64))
     pts = torch.from_numpy(np.stack([s[2] for s in samples]).astype(np.float32))
     pres = torch.from_numpy(np.stack([s[3] for s in samples]).astype(np.uint8))
-    heat = torch.from_numpy(np.stack([ld.heatmap_targets(s[2], s[3]) for s in samples]))
+    heat = torch.from_numpy(np.stack([ld.heatmap_targets(s[2], s[3], along_sigma_growth_cells) for s in samples]))
     return x, labels, pts, pres, heat
 
 
@@ -449,6 +449,9 @@ def main():
     ap.add_argument("--confidence-threshold", type=float, default=0.3,
                     help="default point threshold written into the model (choose it on tool-free frames)")
     add_init_argument(ap)
+    ap.add_argument("--along-sigma-growth", type=float, default=0.0, metavar="CELLS",
+                    help="stretch point k's target Gaussian along the shaft by k*CELLS output cells (0: round; "
+                         "lapose_detector.heatmap_targets)")
     ap.add_argument("--min-val-detection", type=float, default=0.0, metavar="FRAC",
                     help="exit 3 after the export when the final validation finds >= 2 points on fewer than this "
                          "fraction of the frames with a tool (0: no check); scripts/train-detector.sh uses 0.3")
@@ -484,7 +487,7 @@ def main():
         if not os.path.exists(ckpt_path):
             raise SystemExit(f"--export-only: no checkpoint at {ckpt_path}")
         export_onnx(model, os.path.join(args.out, "model.onnx"), spacing,
-                    training_metadata(args, step, width_multiplier=args.width), args.confidence_threshold,
+                    training_metadata(args, step, width_multiplier=args.width, along_sigma_growth_cells=args.along_sigma_growth), args.confidence_threshold,
                     args.export_input)
         log(f"exported {os.path.join(args.out, 'model.onnx')} from step {step}")
         return
@@ -503,7 +506,7 @@ def main():
         for g in opt.param_groups:
             g["lr"] = lr_at(step)
         samples = [ld.make_sample(caches, pick, pick_free, aug, rng) for _ in range(args.batch)]
-        x, labels, pts, pres, heat_t = batch_tensors(samples)
+        x, labels, pts, pres, heat_t = batch_tensors(samples, args.along_sigma_growth)
         x = x.to(memory_format=torch.channels_last)
         heat, mask = model(x)
         loss, l_heat, l_soft, l_mask = detector_losses(heat, mask, labels, pts, pres, heat_t)
@@ -543,7 +546,7 @@ def main():
     with open(os.path.join(args.out, "validation.json"), "w") as f:
         json.dump(v, f, indent=2)
     export_onnx(model, os.path.join(args.out, "model.onnx"), spacing,
-                training_metadata(args, step, width_multiplier=args.width), args.confidence_threshold,
+                training_metadata(args, step, width_multiplier=args.width, along_sigma_growth_cells=args.along_sigma_growth), args.confidence_threshold,
                 args.export_input)
     log(f"exported {os.path.join(args.out, 'model.onnx')}; validation mean {v['mean_px_all']:.2f} px, "
         f"detection {100 * v['detection_rate']:.1f} %")
