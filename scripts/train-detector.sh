@@ -60,13 +60,8 @@ for seed in $seeds; do
   /usr/bin/python3 train/train_detector.py --data data/train-a --data data/train-b --out "$run" \
     --cache runs/cache --steps "$steps" --batch 8 --lr 1.5e-3 --eval-every 1500 --checkpoint-every 500 \
     --log-every 100 --val-frames 300 --seed "$seed" --min-val-detection 0.3 || rc=$?
-  if [ "$rc" -eq 3 ]; then
-    touch "$run/guard_failed"
-  elif [ "$rc" -ne 0 ]; then
-    exit "$rc"
-  else
-    rm -f "$run/guard_failed"
-  fi
+  # 3: the guard failed; the trainer left $run/guard_failed, which the choice reads.
+  [ "$rc" -eq 0 ] || [ "$rc" -eq 3 ] || exit "$rc"
   # The shipped export: the threshold chosen on tool-free frames (models/README.md)
   # and the input the C++ path runs at (320x192; trained at 384x224).
   /usr/bin/python3 train/train_detector.py --data data/train-a --data data/train-b --out "$run" \

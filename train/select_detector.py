@@ -13,8 +13,9 @@ Score (lower is better): the capped mean tip error, the mean over the frames
 with a tool of min(tip error, CAP) in mm, a frame without a pose counting
 CAP (--cap-mm, default 10). It weighs accuracy and lost frames in one
 number, in the unit users judge the tracker by, and a few gross errors
-cannot dominate it. A candidate whose training exited 3 (the trainer's
---min-val-detection guard) or that has no export is not scored.
+cannot dominate it. A candidate whose training failed the trainer's
+--min-val-detection guard (it exited 3 and left RUN/guard_failed) or that
+has no export is not scored.
 
   /usr/bin/python3 train/select_detector.py --data data/detector-select \\
       --refiner runs/refiner/model.onnx --edge-refiner runs/edge-refiner/model.onnx \\
@@ -115,12 +116,12 @@ def main():
     scored = {k: v for k, v in results.items() if "not_scored" not in v}
     chosen = min(scored, key=lambda k: scored[k]["capped_mean_tip_error_mm"]) if scored else None
     print(f"{'candidate':<20} {'capped mean':>11} {'poses':>9} {'tip med':>8} {'Z med':>7} {'orient':>7} {'p1 px':>6}")
+    def fmt(x, spec):  # medians are null without a pose
+        return "-" if x is None else format(x, spec)
     for k, v in results.items():
         if "not_scored" in v:
             print(f"{k:<20} {'-':>11}   not scored: {v['not_scored']}")
             continue
-        def fmt(x, spec):  # medians are null without a pose
-            return "-" if x is None else format(x, spec)
         print(f"{k:<20} {v['capped_mean_tip_error_mm']:>8.3f} mm {v['frames_with_pose']:>4}/{v['frames_with_tool']:<4} "
               f"{fmt(v['tip_error_median_mm'], '>5.3f')} mm {fmt(v['z_error_median_mm'], '>5.3f')} "
               f"{fmt(v['orientation_median_deg'], '>6.3f')}° {fmt(v['point1_mean_px'], '>6.2f')}"

@@ -33,6 +33,11 @@ rc=0
 test "$rc" -eq 3
 grep -q "is under --min-val-detection" "$work/guard.log"
 test -s "$work/run/model.onnx"
+grep -q "is under --min-val-detection" "$work/run/guard_failed"  # the mark train/select_detector.py reads
+# The same run again without the bar passes and takes the mark away.
+/usr/bin/python3 "$here/train_detector.py" --data "$work/data" --out "$work/run" --steps 8 --batch 2 \
+  --val-every-seq 2 --val-frames 8 --seed 1 > /dev/null
+test ! -e "$work/run/guard_failed"
 # Stopped and resumed, a run gives the uninterrupted run's model bit for bit
 # (the checkpoint holds the augmentation stream's state): each trainer of a
 # shipped model, run straight through and with --stop-after then resumed.
@@ -194,7 +199,7 @@ PY
 # scored through lapose eval, a third left out by the guard's mark; the
 # choice is the lower capped mean tip error; with none scorable it exits 1.
 cp -r "$work/ft" "$work/guarded"
-touch "$work/guarded/guard_failed"
+echo "validation detection 0.0 % is under --min-val-detection 30 %" > "$work/guarded/guard_failed"
 /usr/bin/python3 "$here/select_detector.py" --data "$work/data" --refiner "$work/refiner/model.onnx" \
   --edge-refiner "$work/edge/model.onnx" --candidate "$work/run" --candidate "$work/ft" --candidate "$work/guarded" \
   --out "$work/select" --lapose "$lapose" > "$work/select.log"

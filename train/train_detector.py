@@ -480,15 +480,18 @@ def main():
     def lr_at(step):
         return cosine_lr(step, args.steps, args.lr, warmup)
 
+    def export_metadata(step):
+        return training_metadata(args, step, width_multiplier=args.width,
+                                 along_sigma_growth_cells=args.along_sigma_growth)
+
     ckpt_path = os.path.join(args.out, "checkpoint.pt")
     step, log_rows, rng = resume(ckpt_path, model, opt, args.seed, "" if args.export_only else args.init)
 
     if args.export_only:
         if not os.path.exists(ckpt_path):
             raise SystemExit(f"--export-only: no checkpoint at {ckpt_path}")
-        export_onnx(model, os.path.join(args.out, "model.onnx"), spacing,
-                    training_metadata(args, step, width_multiplier=args.width, along_sigma_growth_cells=args.along_sigma_growth), args.confidence_threshold,
-                    args.export_input)
+        export_onnx(model, os.path.join(args.out, "model.onnx"), spacing, export_metadata(step),
+                    args.confidence_threshold, args.export_input)
         log(f"exported {os.path.join(args.out, 'model.onnx')} from step {step}")
         return
 
@@ -545,9 +548,8 @@ def main():
     v = evaluate(model, caches, val_sets, 10 ** 9)
     with open(os.path.join(args.out, "validation.json"), "w") as f:
         json.dump(v, f, indent=2)
-    export_onnx(model, os.path.join(args.out, "model.onnx"), spacing,
-                training_metadata(args, step, width_multiplier=args.width, along_sigma_growth_cells=args.along_sigma_growth), args.confidence_threshold,
-                args.export_input)
+    export_onnx(model, os.path.join(args.out, "model.onnx"), spacing, export_metadata(step),
+                args.confidence_threshold, args.export_input)
     log(f"exported {os.path.join(args.out, 'model.onnx')}; validation mean {v['mean_px_all']:.2f} px, "
         f"detection {100 * v['detection_rate']:.1f} %")
     # Why a check: the recipe's outcome depends on the seed, and a seed can
@@ -555,12 +557,19 @@ def main():
     # shipped recipe: validation detection 2.2 % against 58.5 % for seed 7,
     # and through the pipeline the unseen scope's depth 1.59 mm against
     # 0.35; models/README.md). The files stay for a look; the exit stops a
-    # script before it installs them.
+    # script before it installs them, and OUT/guard_failed tells
+    # train/select_detector.py to leave the run out.
+    guard_mark = os.path.join(args.out, "guard_failed")
     if v["detection_rate"] < args.min_val_detection:
-        log(f"validation detection {100 * v['detection_rate']:.1f} % is under --min-val-detection "
-            f"{100 * args.min_val_detection:.0f} %: this run's points 2-5 did not train; not for shipping "
-            f"(try another --seed; the run is kept in {args.out})")
+        msg = (f"validation detection {100 * v['detection_rate']:.1f} % is under --min-val-detection "
+               f"{100 * args.min_val_detection:.0f} %: this run's points 2-5 did not train; not for shipping "
+               f"(try another --seed; the run is kept in {args.out})")
+        with open(guard_mark, "w") as f:
+            f.write(msg + "\n")
+        log(msg)
         sys.exit(3)
+    if os.path.exists(guard_mark):
+        os.remove(guard_mark)
 
 
 if __name__ == "__main__":
