@@ -687,13 +687,25 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     scaled_rows.push_back(std::move(g));
     r = &scaled_rows.back();
   }
-  std::unique_ptr<PixelDetector> detector;
-  if (eval.detector != "oracle") {
-    DetectorOptions d = eval.detector_options;
-    d.model = eval.detector;
-    d.compute_mask = false;  // the width bound and the segmentation contour read mask_logits
-    detector = MakePixelDetector(d);
-    CheckDetectorForContour(pipe.contour, *detector);
+  // One detector per scope: a learned detector remembers the last frame's
+  // point 1 (the jump recheck, DetectorOptions::recheck_jump_fraction), and
+  // that memory belongs to one scope's stream of frames, as in the tracker.
+  // The rows interleave the scopes (frame 0 of each, then frame 1, ...), so
+  // one shared detector compared each frame with another scope's and
+  // rechecked nearly all of them (the selection set: 430 of 480 frames).
+  // Each pass over the rows starts them afresh (reset_detectors), so every
+  // pass sees what the first did.
+  DetectorOptions detector_options = eval.detector_options;
+  detector_options.model = eval.detector;
+  detector_options.compute_mask = false;  // the width bound and the segmentation contour read mask_logits
+  const bool detector = eval.detector != "oracle";
+  std::string detector_description;
+  std::unique_ptr<PixelDetector> spare_detector;  // made (and checked) up front: bad options fail before any frame
+  std::map<int, std::unique_ptr<PixelDetector>> scope_detectors;
+  if (detector) {
+    spare_detector = MakePixelDetector(detector_options);
+    CheckDetectorForContour(pipe.contour, *spare_detector);
+    detector_description = spare_detector->Describe();
   } else if (pipe.contour.variant == ContourVariant::kSegmentation) {
     throw InputError("--contour segmentation needs a learned detector's mask (--detector model or PATH.onnx); "
                      "with the oracle use --contour mask");
@@ -735,9 +747,12 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     std::vector<cv::Point2d>& pts = *pts_out;
     std::vector<int>& idx = *idx_out;
     if (detector) {
+      std::unique_ptr<PixelDetector>& scope_detector = scope_detectors[gt.camera];
+      if (!scope_detector)
+        scope_detector = spare_detector ? std::move(spare_detector) : MakePixelDetector(detector_options);
       // On the frame as read (`bgr` is its working-resolution copy), as the
       // tracker does: module 1 sees what it would without the upscaling.
-      det = detector->Detect(bgr_in);
+      det = scope_detector->Detect(bgr_in);
       det.ToWorking(work_of(gt));
       det.PresentPoints(&pts, &idx);
     } else {
@@ -752,6 +767,11 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
         idx.push_back(k);
       }
     }
+  };
+  auto reset_detectors = [&] {
+    if (!scope_detectors.empty()) spare_detector = std::move(scope_detectors.begin()->second);
+    scope_detectors.clear();
+    if (spare_detector) spare_detector->ResetStream();
   };
   auto mask_for = [&](const GroundTruthRow& gt, const PixelDetection& det) {
     ShaftMaskView mask;
@@ -797,6 +817,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   auto unscored_pass = [&](const char* label, std::map<int, IncisionSchedule>* learn,
                            std::vector<DepthSample>* samples) {
     std::map<int, IncisionEstimator> causal;
+    reset_detectors();
     Progress pass_progress(label, static_cast<int64_t>(rows.size()), show_progress);
     for (size_t i = 0; i < rows.size(); ++i) {
       const GroundTruthRow* row = rows[i];
@@ -851,6 +872,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
       for (size_t k = 0; k < members.size(); ++k) smoothed_tips[members[k]] = out[k];
     }
   }
+  reset_detectors();
   Progress progress("eval", static_cast<int64_t>(rows.size()), show_progress);
   for (size_t i = 0; i < rows.size(); ++i) {
     const GroundTruthRow& gt = *rows[i];
@@ -1010,8 +1032,13 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   progress.Finish();
   Json s;
   s["dataset"] = data.dir();
-  s["detector"] = detector ? detector->Describe() : std::string("oracle");
-  if (detector) s["detector_rechecked_frames"] = detector->rechecked_frames();
+  s["detector"] = detector ? detector_description : std::string("oracle");
+  if (detector) {
+    // The measured pass's (each pass starts its detectors afresh).
+    int rechecked = 0;
+    for (const auto& [camera, d] : scope_detectors) rechecked += d->rechecked_frames();
+    s["detector_rechecked_frames"] = rechecked;
+  }
   if (edge_refiner)
     s["edge_refiner"] = {{"model", edge_refiner->path()},
                          {"undistorted_fit", pipe.edge_refiner.undistorted_fit},

@@ -260,6 +260,10 @@ class HeatmapDetector final : public PixelDetector {
   }
 
   int rechecked_frames() const override { return rechecks_; }
+  void ResetStream() override {
+    has_last_tip_ = false;
+    rechecks_ = 0;
+  }
 
  private:
   std::vector<cv::Mat> Forward(const std::vector<cv::Mat>& images) {
@@ -595,6 +599,7 @@ class RefinedDetector final : public PixelDetector {
   double point_spacing_mm() const override { return base_->point_spacing_mm(); }
   bool has_shaft_mask() const override { return base_->has_shaft_mask(); }
   int rechecked_frames() const override { return base_->rechecked_frames(); }
+  void ResetStream() override { base_->ResetStream(); }
   std::string Describe() const override {
     return base_->Describe() + ", point 1 refined by " + path_ + " (" + std::to_string(crop_) + " px crop, " +
            std::to_string(views_n_) + (views_n_ == 1 ? " view)" : " views)");
@@ -656,6 +661,7 @@ class OrientedDetector final : public PixelDetector {
   double point_spacing_mm() const override { return base_->point_spacing_mm(); }
   bool has_shaft_mask() const override { return base_->has_shaft_mask(); }
   int rechecked_frames() const override { return base_->rechecked_frames(); }
+  void ResetStream() override { base_->ResetStream(); }
   std::string Describe() const override {
     return base_->Describe() + cv::format(", points oriented by the dark shaft (%.0f grey levels)", min_contrast_);
   }

@@ -199,6 +199,10 @@ class PixelDetector {
   // Frames looked at again by the jump recheck so far
   // (DetectorOptions::recheck_jump_fraction).
   virtual int rechecked_frames() const { return 0; }
+  // A new stream of frames begins (another video, or the same one again):
+  // forgets the frames seen so far, what the jump recheck compares with and
+  // its count (rechecked_frames() is 0 after it).
+  virtual void ResetStream() {}
 };
 
 // Loads a model; throws InputError naming the file and what is wrong.

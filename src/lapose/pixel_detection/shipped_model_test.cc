@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <opencv2/imgcodecs.hpp>
 
 #include "lapose/dataset/dataset.h"
@@ -396,10 +397,87 @@ TEST(ShippedModel, TheJumpRecheckLooksAgainOnlyWhenPointOneJumps) {
     ASSERT_TRUE(flipped.present && by_two.present);
     EXPECT_LT(cv::norm(flipped.px - by_two.px), 1e-3);  // one batch of two against two runs of one
     EXPECT_GE(after_first, before);
+    // A new stream (another scope's frames, a second pass): nothing to jump
+    // from, so the mirrored frame is the one view's answer, and the count
+    // starts again.
+    rechecking->ResetStream();
+    EXPECT_EQ(rechecking->rechecked_frames(), 0);
+    EXPECT_EQ(rechecking->Detect(mirrored).points[0].px, one_view->Detect(mirrored).points[0].px);
+    EXPECT_EQ(rechecking->rechecked_frames(), 0);
+    rechecking->Detect(bgr);  // the jump back: rechecked
+    EXPECT_EQ(rechecking->rechecked_frames(), 1);
     ++tested;
   }
   RecordProperty("frames_tested", tested);
   EXPECT_GE(tested, 3);
+  fs::remove_all(dir);
+}
+
+// `lapose eval` on a set of several scopes: the rows interleave them (frame
+// 0 of each scope, then frame 1, ...), and the jump recheck compares a
+// frame with the last one its detector saw. Each scope has a detector of
+// its own, so a scope's results are the same evaluated with the others or
+// alone (--camera); one detector shared by all compared every frame with
+// another scope's and rechecked nearly all of them (430 of the selection
+// set's 480 frames).
+TEST(ShippedModel, AScopesEvaluationDoesNotDependOnTheOtherScopesInTheSet) {
+  GeneratorOptions g = FreshFrames();
+  g.seed = 515151;
+  g.frames = 8;
+  g.sequence_frames = 8;
+  g.scopes.resize(2);
+  g.scopes[1] = g.scopes[0];
+  g.scopes[1].azimuth_deg = -70;  // the tip elsewhere in the image: 5 % of the width is 96 px
+  const fs::path dir = fs::temp_directory_path() / "lapose_eval_scopes_test";
+  fs::remove_all(dir);
+  ASSERT_TRUE(GenerateDataset(g, (dir / "data").string(), true, false).complete);
+  const Dataset ds = Dataset::Open((dir / "data").string());
+  GeometryPipelineOptions p;
+  p.use_point_spacing = false;  // as `lapose eval --detector model` runs
+  EvalOptions e;
+  e.detector = "model";
+  const Json both = Evaluate(ds, e, p, (dir / "both").string(), false);
+  // per_frame.csv's rows of one scope, the timing columns left out.
+  auto rows_of = [&](const fs::path& out, int camera) {
+    std::ifstream f(out / "per_frame.csv");
+    std::string line;
+    std::getline(f, line);
+    std::vector<std::string> kept;
+    while (std::getline(f, line)) {
+      std::vector<std::string> cells;
+      std::string cell;
+      bool quoted = false;
+      for (char ch : line) {
+        if (ch == '"') quoted = !quoted;
+        if (ch == ',' && !quoted) {
+          cells.push_back(cell);
+          cell.clear();
+        } else {
+          cell += ch;
+        }
+      }
+      cells.push_back(cell);
+      if (std::stoi(cells.at(1)) != camera) continue;
+      for (int c = 20; c <= 24; ++c) cells.at(c).clear();  // detect_ms .. pose_ms
+      std::string joined;
+      for (const std::string& x : cells) joined += x + ",";
+      kept.push_back(joined);
+    }
+    return kept;
+  };
+  int rechecked_alone = 0;
+  for (int camera = 0; camera < 2; ++camera) {
+    e.camera = camera;
+    const fs::path out = dir / ("alone" + std::to_string(camera));
+    const Json alone = Evaluate(ds, e, p, out.string(), false);
+    rechecked_alone += alone["detector_rechecked_frames"].get<int>();
+    const auto a = rows_of(out, camera), b = rows_of(dir / "both", camera);
+    ASSERT_EQ(a.size(), 8u);
+    ASSERT_EQ(a.size(), b.size());
+    for (size_t i = 0; i < a.size(); ++i) EXPECT_EQ(a[i], b[i]) << "scope " << camera << ", row " << i;
+  }
+  EXPECT_EQ(both["detector_rechecked_frames"].get<int>(), rechecked_alone);
+  EXPECT_LE(rechecked_alone, 4);  // one sequence per scope: a tip moving smoothly rarely jumps 5 %
   fs::remove_all(dir);
 }
 

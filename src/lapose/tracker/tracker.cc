@@ -402,7 +402,9 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
   using Output = std::pair<TrackRecord, cv::Mat>;
   BoundedQueue<Output> q_out(o.output_queue_capacity, BoundedQueue<Output>::Policy::kBlock);
   const Clock::time_point t0 = Clock::now();
-  const int rechecked_before = impl_->detector->rechecked_frames();  // the detector may have run before (two passes)
+  // Each run is a stream of its own: a second pass (or another video) must
+  // not compare its first frame with the last one before it.
+  impl_->detector->ResetStream();
   auto now_us = [&] { return std::chrono::duration_cast<std::chrono::microseconds>(Clock::now() - t0).count(); };
   std::mutex err_mu;
   std::exception_ptr error;
@@ -726,7 +728,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
   if (error) std::rethrow_exception(error);
   summary.elapsed_s = std::chrono::duration<double>(Clock::now() - t0).count();
   summary.frames_read = frames_read;
-  summary.frames_detector_rechecked = impl_->detector->rechecked_frames() - rechecked_before;
+  summary.frames_detector_rechecked = impl_->detector->rechecked_frames();
   summary.dropped_per_queue = {q_detect.drops(), q_contour.drops(), q_edges.drops(), q_pose.drops()};
   for (int64_t d : summary.dropped_per_queue) summary.frames_dropped += d;
   summary.unreadable_frames = source.unreadable_frames();
