@@ -266,6 +266,14 @@ int RunEval(int argc, char** argv) {
                  "move a side that lies on its shadow's soft border to the border's foot when the profile falls "
                  "this much inward (grey levels; 0: off)")
       ->capture_default_str();
+  app.add_option("--incision-pair-recheck-cost", p.incision_pair_recheck_cost,
+                 "without the point spacing: when the pair fits the incision prior worse than this (the cost of "
+                 "fusing them, a sum of squares in units of sigma), try the search's runner-up pairs and take the best "
+                 "fit (0: off)")
+      ->capture_default_str();
+  app.add_option("--incision-pair-cost-ratio", p.incision_pair_cost_ratio,
+                 "a runner-up pair must fit at most this fraction of the chosen pair's cost")
+      ->capture_default_str();
   app.add_option("--mirror-prior-margin-deg", p.mirror_prior_margin_deg,
                  "a mirrored pair must point at the incision better by this much (deg)")
       ->capture_default_str();

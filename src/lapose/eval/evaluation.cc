@@ -108,6 +108,8 @@ void GeometryPipelineOptions::Check() const {
     throw InputError("mirror_asymmetry_px and mirror_prior_margin_deg must be >= 0 (px, deg; 0 px: off)");
   if (!(mask_width_floor >= 0 && mask_width_floor < 1))
     throw InputError("mask_width_floor must be in [0, 1) (a fraction of the learned mask's width)");
+  if (!(incision_pair_recheck_cost >= 0) || !(incision_pair_cost_ratio > 0 && incision_pair_cost_ratio <= 1))
+    throw InputError("incision_pair_recheck_cost must be >= 0 (0: off) and incision_pair_cost_ratio in (0, 1]");
   if (!(width_floor_mask_fallback >= 0 && width_floor_mask_fallback < 1))
     throw InputError("width_floor_mask_fallback must be in [0, 1) (a fraction of the learned mask's width; 0: off)");
   incision.Check();
@@ -215,6 +217,7 @@ bool GeometryContourStage(const cv::Mat& bgr, const ShaftMaskView& shaft_mask, c
   return true;
 }
 
+
 bool GeometryEdgeStage(const GeometryPipelineOptions& o, GeometryWork* w) {
   GeometryResult& r = w->result;
   const auto& points = w->points;
@@ -295,6 +298,8 @@ bool GeometryEdgeStage(const GeometryPipelineOptions& o, GeometryWork* w) {
       r.edges.reason = "the edge refiner turned a side: the pair tapers as no shaft does";
     }
   }
+  w->edge_min_width_px = min_width_px;
+  w->edge_spacing_floor_px = spacing_floor_px;
   r.edges_ms = Ms(t1, Clock::now());
   if (!r.edges.ok) {
     r.failed_stage = "edges";
@@ -340,10 +345,11 @@ struct FuseStart {
 };
 // Fits from `start` (the searched lines and junction) and writes the moved
 // lines, junction and pose into *r. With `incision` given but no direction
-// for the current tip, it changes nothing.
-void FusePose(const CameraModel& camera, const PoseEstimator& pose_estimator, const std::vector<cv::Point2d>& points,
-              const std::vector<int>& point_index, double spacing_mm, const IncisionEstimator* incision,
-              const GeometryPipelineOptions& o, const FuseStart& start, GeometryResult* r) {
+// for the current tip, it changes nothing. Returns the fit's final cost (the
+// sum of the squared residuals, each in units of its σ; -1: no fit).
+double FusePose(const CameraModel& camera, const PoseEstimator& pose_estimator, const std::vector<cv::Point2d>& points,
+                const std::vector<int>& point_index, double spacing_mm, const IncisionEstimator* incision,
+                const GeometryPipelineOptions& o, const FuseStart& start, GeometryResult* r) {
   using Vec5 = Eigen::Matrix<double, 5, 1>;
   const ImageSegment l0 = start.left, r0 = start.right;
   const cv::Point2d j0 = start.junction_px;
@@ -355,10 +361,10 @@ void FusePose(const CameraModel& camera, const PoseEstimator& pose_estimator, co
   double prior_sigma_rad = 0;
   if (incision) {
     double sigma_deg = 0;
-    if (!incision->DirectionFrom(r->pose.tip_in_cam_mm, &prior_axis, &sigma_deg) || !(sigma_deg > 0)) return;
+    if (!incision->DirectionFrom(r->pose.tip_in_cam_mm, &prior_axis, &sigma_deg) || !(sigma_deg > 0)) return -1;
     prior_sigma_rad = sigma_deg * M_PI / 180;
   }
-  if (n_points == 0 && !incision) return;
+  if (n_points == 0 && !incision) return -1;
   const int n_res = 5 + 2 * n_points + (incision ? 3 : 0);
   // Unknowns: the four line ends' moves across their lines and the
   // junction's move along the shaft (the tip module's uncertainty, which the
@@ -398,7 +404,7 @@ void FusePose(const CameraModel& camera, const PoseEstimator& pose_estimator, co
   Vec5 delta = Vec5::Zero();
   Eigen::VectorXd res, trial_res;
   PoseEstimate pose, trial_pose;
-  if (!evaluate(delta, &res, &pose)) return;
+  if (!evaluate(delta, &res, &pose)) return -1;
   for (int it = 0; it < 10; ++it) {
     Eigen::MatrixXd J(n_res, 5);
     constexpr double kH = 1e-3;  // px
@@ -407,7 +413,7 @@ void FusePose(const CameraModel& camera, const PoseEstimator& pose_estimator, co
       d[c] += kH;
       Eigen::VectorXd rc;
       PoseEstimate pc;
-      if (!evaluate(d, &rc, &pc)) return;
+      if (!evaluate(d, &rc, &pc)) return -1;
       J.col(c) = (rc - res) / kH;
     }
     const Vec5 step = (J.transpose() * J).ldlt().solve(-J.transpose() * res);
@@ -432,6 +438,28 @@ void FusePose(const CameraModel& camera, const PoseEstimator& pose_estimator, co
     for (int i = 5; i < 5 + 2 * n_points; ++i) sum += res[i] * res[i];
     r->point_residual_px = o.fuse_points_sigma_px * std::sqrt(sum / n_points);
   }
+  return res.squaredNorm();
+}
+
+// How well a pair's pose fits the incision prior: the cost of FusePose with
+// the prior alone (the lines and junction free to move by their σ, the axis'
+// angle to the incision in the prior's), a sum of squares; 1e18 when there
+// is no fit. `*angle_deg`: the unfused axis' angle to the incision. (That
+// angle alone misjudges right pairs: the edges-alone tilt is noisy, 0.1° in
+// one line tilting the axis by about 2°, which the fit absorbs cheaply.)
+double IncisionFitCost(const GeometryPipelineOptions& o, const PoseEstimator& pose_estimator, const CameraModel& camera,
+                       const ImageSegment& left, const ImageSegment& right, const cv::Point2d& junction_px,
+                       const PoseEstimate& pose, const GeometryWork& w, double* angle_deg) {
+  *angle_deg = 1e9;
+  Eigen::Vector3d u;
+  double sigma_deg;
+  if (!pose.ok || !w.incision->DirectionFrom(pose.tip_in_cam_mm, &u, &sigma_deg)) return 1e18;
+  *angle_deg = std::acos(std::clamp(pose.axis_in_cam.dot(u), -1.0, 1.0)) * 180 / M_PI;
+  GeometryResult scratch;
+  scratch.pose = pose;
+  const double cost = FusePose(camera, pose_estimator, w.points, w.point_index, 0.0, w.incision, o,
+                               FuseStart{left, right, junction_px}, &scratch);
+  return cost >= 0 ? cost : 1e18;
 }
 }  // namespace
 
@@ -537,6 +565,54 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
       }
     }
   }
+  if (spacing_mm <= 0 && o.incision_pair_recheck_cost > 0 && w->incision && w->incision->has_estimate() &&
+      r.tip.ok && r.pose.ok) {
+    // GeometryPipelineOptions::incision_pair_recheck_cost: after every rule
+    // above (the mirror by asymmetry, the more specific remedy, first), on
+    // this stage's thread, which holds the incision estimate (the tracker
+    // learns it on its pose thread and gives that thread an edge refiner of
+    // its own, GeometryWork::edge_refiner).
+    double angle;
+    r.pair_incision_cost = IncisionFitCost(o, pose_estimator, camera, r.edges.left, r.edges.right,
+                                           r.tip.junction_px, r.pose, *w, &angle);
+    r.pair_incision_angle_deg = angle;
+    if (r.pair_incision_cost > o.incision_pair_recheck_cost) {
+      const auto t = Clock::now();
+      // The search again, now keeping its runners-up (the edge stage kept
+      // none without the spacing: most frames never need them), at the
+      // floor that stage ended with; each refined as the chosen pair was.
+      EdgeSearchOptions edge_options = o.edges;
+      if (edge_options.max_alternatives <= 0) edge_options.max_alternatives = EdgeSearchOptions().max_alternatives;
+      const EdgeSearchResult again =
+          EdgeDetector(edge_options).Process(w->contour.edges, points, grey, w->edge_min_width_px);
+      r.edges_ms += Ms(t, Clock::now());  // edge-stage work, as the mirror retry's
+      double best = std::min(o.incision_pair_recheck_cost, r.pair_incision_cost * o.incision_pair_cost_ratio);
+      for (auto pair : again.ok ? again.alternatives : decltype(again.alternatives){}) {
+        EdgeRefinement refinement;
+        const auto t_refine = Clock::now();
+        if (w->edge_refiner && !w->bgr.empty()) {
+          const auto searched = pair;
+          refinement = w->edge_refiner->Refine(w->bgr, &pair.first, &pair.second, &camera);
+          if ((refinement.moved[0] || refinement.moved[1]) &&
+              EdgeDetector::RefinedPairImplausible(searched.first, searched.second, pair.first, pair.second, points,
+                                                   w->edge_spacing_floor_px))
+            continue;
+        }
+        r.edges_ms += Ms(t_refine, Clock::now());
+        TipDetectionResult tip;
+        PoseEstimate pose;
+        double unused;
+        if (!solve(pair.first, pair.second, &tip, &pose, &unused)) continue;
+        const double cost =
+            IncisionFitCost(o, pose_estimator, camera, pair.first, pair.second, tip.junction_px, pose, *w, &angle);
+        if (!(cost < best)) continue;
+        best = cost;
+        keep(pair, tip, pose, r.point_residual_px, false);
+        r.edge_refinement = refinement;
+        r.pair_chosen_by_incision = true;
+      }
+    }
+  }
   if (!r.tip.ok) {
     r.failed_stage = "tip";
     r.reason = r.tip.reason;
@@ -559,6 +635,7 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
   // fused orientation came out worse (0.76° against 0.61° mean; depth 0.40
   // against 0.47 mm).
   r.pose_without_prior = r.pose;
+  if (r.pair_chosen_by_incision) r.pose_without_prior.ok = false;
   // One joint fit from the searched lines: points (if any) and prior together.
   if (can_fuse && w->incision && o.incision.prior_sigma_deg > 0)
     FusePose(camera, pose_estimator, points, point_index, fuse_spacing_mm, w->incision, o, searched_lines, &r);
@@ -722,7 +799,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
          "est_z_mm,err_x_mm,err_y_mm,err_z_mm,err_mm,orientation_err_deg,point_residual_px,detect_ms,contour_ms,edges_ms,tip_ms,"
          "pose_ms,points_found,p1_err_px,p2_err_px,p3_err_px,p4_err_px,p5_err_px,left_edge_err_px,right_edge_err_px,"
          "edge_angle_err_deg,err_along_axis_mm,gt_axis_x,gt_axis_y,gt_axis_z,est_axis_x,est_axis_y,est_axis_z,incision_prior,tip_reprojection_px,"
-         "width_err_tip_px,width_err_base_px,pair_length_px,mask_width_px,pair_width_px\n";
+         "width_err_tip_px,width_err_base_px,pair_length_px,mask_width_px,pair_width_px,pair_incision_cost,pair_incision_angle_deg\n";
   std::vector<double> ex, ey, ez, ee, eo, t_det, t_con, t_edg, t_tip, t_pose;
   std::array<std::vector<double>, 5> pose_point_px;
   int with_pose = 0, fully_visible = 0, fully_visible_with_pose = 0;
@@ -739,6 +816,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   int junctions = 0, junctions_rim_fitted = 0;  // the tip module's junctions, and those its rim fit placed
   int poses_reflected = 0;  // poses from the points folded through point 1 (GeometryReflectRetry)
   int poses_width_floor_lowered = 0;  // poses after the width floor fell (width_floor_mask_fallback)
+  int poses_pair_by_incision = 0;     // poses from a runner-up pair chosen by the incision (incision_pair_recheck_cost)
   // One frame's points: the learned detector's, or the ground truth's with
   // noise (seeded per frame, so a second pass over a frame sees the same).
   auto detect = [&](const GroundTruthRow& gt, const cv::Mat& bgr_in, PixelDetection* det_out, std::vector<cv::Point2d>* pts_out,
@@ -913,6 +991,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     }
     poses_reflected += r.ok && r.points_reflected;
     poses_width_floor_lowered += r.ok && r.width_floor_lowered;
+    poses_pair_by_incision += r.ok && r.pair_chosen_by_incision;
     if (r.tip.ok) {
       ++junctions;
       junctions_rim_fitted += r.tip.rim_fitted;
@@ -1002,6 +1081,10 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     if (work.mask_width_px > 0) csv << work.mask_width_px;
     csv << ',';
     if (r.edges.ok) csv << EdgeDetector::PairWidthPx(r.edges.left, r.edges.right, work.points);
+    csv << ',';
+    if (r.pair_incision_cost >= 0 && r.pair_incision_cost < 1e17) csv << r.pair_incision_cost;
+    csv << ',';
+    if (r.pair_incision_angle_deg >= 0 && r.pair_incision_angle_deg < 1e8) csv << r.pair_incision_angle_deg;
     csv << '\n';
     const int gt_points = gt.NumPointsPresent();
     if (gt_points >= 2) {
@@ -1053,6 +1136,9 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   s["reflect_retry"] = {{"enabled", pipe.reflect_retry}, {"poses", poses_reflected}};
   s["width_floor_lowered"] = {{"fraction_of_mask", pipe.width_floor_mask_fallback},
                               {"poses", poses_width_floor_lowered}};
+  s["pair_by_incision"] = {{"recheck_cost", pipe.incision_pair_recheck_cost},
+                           {"cost_ratio", pipe.incision_pair_cost_ratio},
+                           {"poses", poses_pair_by_incision}};
   s["oracle_noise_px"] = eval.oracle_noise_px;
   {
     Json wr = Json::array();
@@ -1186,6 +1272,13 @@ std::string FormatSummary(const Json& s) {
                   "(at least %.2f of the mask's width)\n",
                   s["width_floor_lowered"]["poses"].get<int>(),
                   s["width_floor_lowered"]["fraction_of_mask"].get<double>());
+    os << buf;
+  }
+  if (s.contains("pair_by_incision") && s["pair_by_incision"]["poses"].get<int>() > 0) {
+    std::snprintf(buf, sizeof(buf),
+                  "pair by incision: %d poses from a runner-up pair (the chosen one fitted the incision at a cost "
+                  "over %.0f)\n",
+                  s["pair_by_incision"]["poses"].get<int>(), s["pair_by_incision"]["recheck_cost"].get<double>());
     os << buf;
   }
   if (s.contains("tip") && s["tip"]["rim_fit"].get<bool>()) {

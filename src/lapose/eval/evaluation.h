@@ -101,6 +101,20 @@ struct GeometryPipelineOptions {
   // trade within the runs' noise, and 3 stays.
   double mirror_asymmetry_px = 3.0;
   double mirror_prior_margin_deg = 1.0;
+  // Without the point spacing (learned points), with an incision estimate:
+  // when the chosen pair, after every rule above, fits the incision badly —
+  // the cost of fusing it with the incision prior alone (FusePose: the line
+  // ends' and junction's moves in their σ, the axis' angle to the incision
+  // in the prior's; a sum of squares) is over incision_pair_recheck_cost —
+  // the edge search's runner-up pairs are refined as the chosen one was and
+  // solved, and the one that fits best is taken if its cost is under
+  // incision_pair_recheck_cost and under incision_pair_cost_ratio × the
+  // chosen pair's. A pair from a shadow's border or a tissue edge gives a
+  // pose tens of mm off in depth that the prior cannot reconcile (the
+  // selection set: costs 94-3,800); a right pair's is under 2 on 99 % of
+  // frames (docs/geometry-pipeline.md, edges item 7). 0: off.
+  double incision_pair_recheck_cost = 25.0;
+  double incision_pair_cost_ratio = 0.25;
   // canny_chroma's second chance (AddBrightnessEdges, faint brightness
   // edges added and the search run again) is taken when the edges hold no
   // shaft-wide pair, and also when the chosen pair's midline strays this far
@@ -147,6 +161,15 @@ struct GeometryResult {
   // No pair met the width floor; the mask's lower floor found one
   // (width_floor_mask_fallback).
   bool width_floor_lowered = false;
+  // The pair was a runner-up, taken for agreeing with the incision
+  // (incision_pair_recheck_cost). Its pose is not learned from (it would
+  // only confirm the estimate): pose_without_prior.ok is false.
+  bool pair_chosen_by_incision = false;
+  // The chosen pair's fit to the incision before the recheck (FusePose's
+  // cost with the prior alone; -1: not computed) and its unfused axis'
+  // angle to the incision (deg).
+  double pair_incision_cost = -1;
+  double pair_incision_angle_deg = -1;
   EdgeRefinement edge_refinement;  // what the learned edge refiner moved (nothing when it is off)
   // The pose before the incision prior was fused (what the incision
   // estimator learns from), and whether the prior shaped `pose`.
@@ -187,8 +210,14 @@ struct GeometryWork {
   cv::Mat grey;
   // The learned mask's median width across the points' line (px; 0: no mask).
   double mask_width_px = 0.0;
+  // The width floors the edge stage ended with (px; 0: none): the
+  // tip/pose stage's recheck of the pair (incision_pair_recheck_cost)
+  // searches at them.
+  double edge_min_width_px = 0.0, edge_spacing_floor_px = 0.0;
   const IncisionEstimator* incision = nullptr;  // the caller's, read by the tip/pose stage (may be null)
-  EdgeRefiner* edge_refiner = nullptr;          // the caller's, run by the edge stage (may be null: off)
+  // The caller's, run by the edge stage and by the tip/pose stage's recheck
+  // (may be null: off); a threaded caller sets each stage's own.
+  EdgeRefiner* edge_refiner = nullptr;
   const CameraModel* camera = nullptr;          // the frame's calibration, for the edge refiner (may be null)
   ContourResult contour;
   GeometryResult result;

@@ -423,6 +423,62 @@ TEST(Geometry, APairOffThePointsLineTakesTheSecondChance) {
   EXPECT_LT(EdgeDetector::MidlineOffsetPx(retried.edges.left, retried.edges.right, pts), 1.5);
 }
 
+// Learned points (no spacing, no mask): a decoy pair the search prefers —
+// a dark band twice the shaft's width painted under it, like a shadow
+// cast on both sides — gives a pose far too near whose axis the incision
+// prior cannot reconcile; the recheck (incision_pair_recheck_cost) takes the
+// runner-up that fits the incision: the shaft's own pair.
+TEST(Geometry, APairTheIncisionCannotReconcileGivesWayToARunnerUpThatFits) {
+  CameraModel cam;
+  const auto frames = CleanTestFrames(6, 5, &cam);
+  ASSERT_GE(frames.size(), 4u);
+  const IncisionEstimator estimator = TrainedIncisionEstimator(frames, nullptr);
+  ASSERT_TRUE(estimator.has_estimate());
+  int checked = 0, decoyed = 0, rechecked = 0;
+  double worst_with_mm = 0;
+  for (const TestFrame& f : frames) {
+    cv::Mat bgr = f.bgr.clone();
+    // The band: the shaft's outline widened to twice its width, in a grey
+    // darker than the floor; the shaft drawn over it again.
+    const cv::Point2d l0(f.gt.edge_left.u0_px, f.gt.edge_left.v0_px), l1(f.gt.edge_left.u1_px, f.gt.edge_left.v1_px);
+    const cv::Point2d r0(f.gt.edge_right.u0_px, f.gt.edge_right.v0_px), r1(f.gt.edge_right.u1_px, f.gt.edge_right.v1_px);
+    const cv::Point2d m0 = 0.5 * (l0 + r0), m1 = 0.5 * (l1 + r1);
+    std::vector<cv::Point> band = {m0 + 2.0 * (l0 - m0), m1 + 2.0 * (l1 - m1), m1 + 2.0 * (r1 - m1), m0 + 2.0 * (r0 - m0)};
+    cv::fillConvexPoly(bgr, band, cv::Scalar::all(70), cv::LINE_AA);
+    f.bgr.copyTo(bgr, f.labels > 0);
+    std::vector<cv::Point2d> pts;
+    for (const auto& p : f.gt.points) pts.emplace_back(p.u_px, p.v_px);
+    GeometryPipelineOptions o;
+    o.mirror_asymmetry_px = 0;  // judged here: the recheck alone
+    const GeometryResult with = RunGeometry(bgr, pts, cam, o, {}, 0.0, ShaftMaskView(), &estimator);
+    o.incision_pair_recheck_cost = 0;
+    const GeometryResult without = RunGeometry(bgr, pts, cam, o, {}, 0.0, ShaftMaskView(), &estimator);
+    if (!without.ok) continue;
+    ++checked;
+    const double without_mm = (without.pose.tip_in_cam_mm - f.gt.tip_in_cam_mm).norm();
+    decoyed += without_mm > 10;
+    ASSERT_TRUE(with.ok) << with.reason;
+    rechecked += with.pair_chosen_by_incision;
+    const double with_mm = (with.pose.tip_in_cam_mm - f.gt.tip_in_cam_mm).norm();
+    worst_with_mm = std::max(worst_with_mm, with_mm);
+    // The clean frame: its pair fits (cost under 2 here), nothing rechecked,
+    // the pose the same as with the recheck off.
+    o.incision_pair_recheck_cost = GeometryPipelineOptions().incision_pair_recheck_cost;
+    const GeometryResult clean = RunGeometry(f.bgr, pts, cam, o, {}, 0.0, ShaftMaskView(), &estimator);
+    o.incision_pair_recheck_cost = 0;
+    const GeometryResult clean_off = RunGeometry(f.bgr, pts, cam, o, {}, 0.0, ShaftMaskView(), &estimator);
+    ASSERT_TRUE(clean.ok && clean_off.ok);
+    EXPECT_FALSE(clean.pair_chosen_by_incision);
+    EXPECT_LT(clean.pair_incision_cost, 2.0);
+    EXPECT_EQ((clean.pose.tip_in_cam_mm - clean_off.pose.tip_in_cam_mm).norm(), 0.0);
+  }
+  ASSERT_GE(checked, 4);
+  RecordProperty("worst_tip_error_with_mm", std::to_string(worst_with_mm));
+  EXPECT_EQ(decoyed, checked);  // measured: 52-67 mm too near, every frame
+  EXPECT_EQ(rechecked, checked);
+  EXPECT_LT(worst_with_mm, 3.0);  // measured: 1.1-2.2 mm
+}
+
 TEST(Geometry, NoPointsOrNoToolGiveNoPoseWithAReason) {
   CameraModel cam = CameraModel::FromHorizontalFov(1920, 1080, 70);
   cv::Mat blank(1080, 1920, CV_8UC3, cv::Scalar(120, 120, 120));

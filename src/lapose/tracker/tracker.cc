@@ -204,6 +204,8 @@ Json TrackerOptions::ToJson() const {
           {"mirror_asymmetry_px", geometry.mirror_asymmetry_px},
           {"reflect_retry", geometry.reflect_retry},
           {"mirror_prior_margin_deg", geometry.mirror_prior_margin_deg},
+          {"incision_pair_recheck_cost", geometry.incision_pair_recheck_cost},
+          {"incision_pair_cost_ratio", geometry.incision_pair_cost_ratio},
           {"second_chance_asymmetry_px", geometry.second_chance_asymmetry_px},
           {"use_point_spacing", geometry.use_point_spacing},
           {"mask_width_floor", geometry.mask_width_floor},
@@ -306,6 +308,8 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
   f.Get("mirror_asymmetry_px", &geometry.mirror_asymmetry_px);
   f.Get("reflect_retry", &geometry.reflect_retry);
   f.Get("mirror_prior_margin_deg", &geometry.mirror_prior_margin_deg);
+  f.Get("incision_pair_recheck_cost", &geometry.incision_pair_recheck_cost);
+  f.Get("incision_pair_cost_ratio", &geometry.incision_pair_cost_ratio);
   f.Get("second_chance_asymmetry_px", &geometry.second_chance_asymmetry_px);
   f.Get("use_point_spacing", &geometry.use_point_spacing);
   f.Get("mask_width_floor", &geometry.mask_width_floor);
@@ -348,7 +352,8 @@ struct Tracker::Impl {
   CameraModel camera;        // at the working resolution: what the stages use
   std::unique_ptr<PixelDetector> detector;
   // The edge refiner's network is not thread-safe: one for the edge stage,
-  // one for the pose stage's measurement around predicted points (null: off).
+  // one for the pose stage (its measurement around predicted points, the
+  // reflect retry, the pair's recheck by the incision; null: off).
   std::unique_ptr<EdgeRefiner> edge_refiner, predicted_edge_refiner;
   IncisionSchedule learned;                  // the last Run's (finished)
   std::optional<IncisionSchedule> given;     // UseIncision's
@@ -538,6 +543,9 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
     const IncisionEstimator* incision_prior =
         !use_prior ? nullptr : given ? given->For(w.frame_id) : &learning.causal();
     w.geo.incision = incision_prior;
+    // The stage may refine runner-up pairs (incision_pair_recheck_cost):
+    // with this thread's edge refiner, not the edge thread's.
+    w.geo.edge_refiner = impl_->predicted_edge_refiner.get();
     if (!w.failed && !GeometryTipPoseStage(impl_->camera, o.geometry, &w.geo)) {
       w.failed = true;
       w.failed_stage = w.geo.result.failed_stage;
