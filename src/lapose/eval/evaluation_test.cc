@@ -172,6 +172,20 @@ IncisionEstimator TrainedIncisionEstimator(const std::vector<TestFrame>& frames,
   return estimator;
 }
 
+// Clean frames of one spiral (seed 5) and an estimator that has seen the
+// shaft pivot about their incision (TrainedIncisionEstimator).
+struct PivotingScene {
+  CameraModel cam;
+  std::vector<TestFrame> frames;
+  IncisionEstimator estimator;
+};
+PivotingScene CleanPivotingScene() {
+  PivotingScene scene;
+  scene.frames = CleanTestFrames(6, 5, &scene.cam);
+  scene.estimator = TrainedIncisionEstimator(scene.frames, nullptr);
+  return scene;
+}
+
 // A dark shaft against its own shadow has no edge on that side. Painting the
 // surround beyond the left edge in the shaft's own colour removes that edge;
 // with the point spacing known, the mirror retry takes the right edge's mirror
@@ -303,11 +317,10 @@ TEST(Geometry, TheIncisionPriorSharpensTheAxisFromNoisyEdges) {
 // recovers the pose (the band's border is not the shaft's silhouette: its
 // convergence, and so the wrong pair's tilt, disagree with the incision).
 TEST(Geometry, MirrorByAsymmetryRecoversASideWithoutAnEdgeForLearnedPoints) {
-  CameraModel cam;
-  const auto frames = CleanTestFrames(6, 5, &cam);
-  ASSERT_GE(frames.size(), 4u);
-  const IncisionEstimator estimator = TrainedIncisionEstimator(frames, nullptr);
-  ASSERT_TRUE(estimator.has_estimate());
+  const PivotingScene scene = CleanPivotingScene();
+  ASSERT_GE(scene.frames.size(), 4u);
+  ASSERT_TRUE(scene.estimator.has_estimate());
+  const auto& [cam, frames, estimator] = scene;
   int checked = 0, mirrored = 0;
   double worst_with_mm = 0, sum_without_mm = 0;
   for (const TestFrame& f : frames) {
@@ -429,11 +442,10 @@ TEST(Geometry, APairOffThePointsLineTakesTheSecondChance) {
 // prior cannot reconcile; the recheck (incision_pair_recheck_cost) takes the
 // runner-up that fits the incision: the shaft's own pair.
 TEST(Geometry, APairTheIncisionCannotReconcileGivesWayToARunnerUpThatFits) {
-  CameraModel cam;
-  const auto frames = CleanTestFrames(6, 5, &cam);
-  ASSERT_GE(frames.size(), 4u);
-  const IncisionEstimator estimator = TrainedIncisionEstimator(frames, nullptr);
-  ASSERT_TRUE(estimator.has_estimate());
+  const PivotingScene scene = CleanPivotingScene();
+  ASSERT_GE(scene.frames.size(), 4u);
+  ASSERT_TRUE(scene.estimator.has_estimate());
+  const auto& [cam, frames, estimator] = scene;
   int checked = 0, decoyed = 0, rechecked = 0;
   double worst_with_mm = 0;
   for (const TestFrame& f : frames) {
