@@ -585,9 +585,61 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
       if (edge_options.max_alternatives <= 0) edge_options.max_alternatives = EdgeSearchOptions().max_alternatives;
       const EdgeSearchResult again =
           EdgeDetector(edge_options).Process(w->contour.edges, points, grey, w->edge_min_width_px);
+      std::vector<std::pair<ImageSegment, ImageSegment>> candidates;
+      if (again.ok) {
+        candidates = again.alternatives;
+        // And each side of every pair (the chosen one too) with its mirror
+        // image about the points' line: where one side has no edge at all
+        // (a light shaft on a light floor), no searched pair holds it.
+        std::vector<std::pair<ImageSegment, ImageSegment>> sources = {{r.edges.left, r.edges.right}};
+        sources.insert(sources.end(), again.alternatives.begin(), again.alternatives.end());
+        const auto mirrored = EdgeDetector(o.edges).MirrorPairs(sources, points, grey);
+        candidates.insert(candidates.end(), mirrored.begin(), mirrored.end());
+      }
       r.edges_ms += Ms(t, Clock::now());  // edge-stage work, as the mirror retry's
       double best = std::min(o.incision_pair_recheck_cost, r.pair_incision_cost * o.incision_pair_cost_ratio);
-      for (auto pair : again.ok ? again.alternatives : decltype(again.alternatives){}) {
+      const double lowered_floor_px = o.width_floor_mask_fallback * w->mask_width_px;
+      const double candidate_floor_px =
+          lowered_floor_px > 0 ? std::min(w->edge_min_width_px, lowered_floor_px) : w->edge_min_width_px;
+      // A width floor holds for every candidate (a side mirrored about a
+      // line near it makes a narrow pair, a pose far too deep that a loose
+      // prior at that distance barely judges): the search's, or the mask's
+      // lowered one (width_floor_mask_fallback) where that is lower, since
+      // on a steep view the mask overstates the width. And no pair whose
+      // midline strays from the points' line (second_chance_asymmetry_px):
+      // the points lie on the projected axis, so such a pair has a side that
+      // is not the shaft's, and a wrong width can still fit the prior (the
+      // incision fixes the tilt for each depth, not the depth: selection
+      // set, a side 25 px inside, 90 mm too deep, cost under 25). Checked
+      // after the refiner: checked before it too, to spare it the hopeless
+      // ones, it lost candidates that it would have put on the silhouette.
+      auto admissible = [&](const std::pair<ImageSegment, ImageSegment>& p) {
+        return EdgeDetector::PairWidthPx(p.first, p.second, points) >= candidate_floor_px &&
+               !(o.second_chance_asymmetry_px > 0 &&
+                 EdgeDetector::MidlineOffsetPx(p.first, p.second, points) > o.second_chance_asymmetry_px);
+      };
+      // Refining a candidate costs a network run per side (about 1.5 ms
+      // each, and the search plus its mirrors give up to ~47): the
+      // candidates are ranked by their fit as searched, and only the best
+      // kMaxRefined are refined and judged again.
+      constexpr size_t kMaxRefined = 4;
+      if (w->edge_refiner && candidates.size() > kMaxRefined) {
+        std::vector<std::pair<double, size_t>> ranked;
+        for (size_t i = 0; i < candidates.size(); ++i) {
+          TipDetectionResult tip;
+          PoseEstimate pose;
+          double unused;
+          if (!solve(candidates[i].first, candidates[i].second, &tip, &pose, &unused)) continue;
+          ranked.emplace_back(IncisionFitCost(o, pose_estimator, camera, candidates[i].first, candidates[i].second,
+                                              tip.junction_px, pose, *w, &angle),
+                              i);
+        }
+        std::sort(ranked.begin(), ranked.end());
+        std::vector<std::pair<ImageSegment, ImageSegment>> kept;
+        for (size_t k = 0; k < std::min(kMaxRefined, ranked.size()); ++k) kept.push_back(candidates[ranked[k].second]);
+        candidates = std::move(kept);
+      }
+      for (auto pair : candidates) {
         EdgeRefinement refinement;
         const auto t_refine = Clock::now();
         if (w->edge_refiner && !w->bgr.empty()) {
@@ -599,6 +651,7 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
             continue;
         }
         r.edges_ms += Ms(t_refine, Clock::now());
+        if (!admissible(pair)) continue;
         TipDetectionResult tip;
         PoseEstimate pose;
         double unused;

@@ -321,8 +321,8 @@ TEST(Geometry, MirrorByAsymmetryRecoversASideWithoutAnEdgeForLearnedPoints) {
   ASSERT_GE(scene.frames.size(), 4u);
   ASSERT_TRUE(scene.estimator.has_estimate());
   const auto& [cam, frames, estimator] = scene;
-  int checked = 0, mirrored = 0;
-  double worst_with_mm = 0, sum_without_mm = 0;
+  int checked = 0, mirrored = 0, by_incision = 0;
+  double worst_with_mm = 0, sum_without_mm = 0, worst_rechecked_mm = 0;
   for (const TestFrame& f : frames) {
     if (!f.gt.edges_valid) continue;
     const cv::Mat bgr = HideLeftEdge(f, 15, 45);
@@ -334,21 +334,35 @@ TEST(Geometry, MirrorByAsymmetryRecoversASideWithoutAnEdgeForLearnedPoints) {
     GeometryPipelineOptions o;
     o.edges.weak_side_ratio = 0;  // no mirror from the search itself
     o.second_chance_asymmetry_px = 0;  // nor the second chance (see MirrorRetryRecoversAShaftSideWithoutAnEdge)
+    // Nor the pair's recheck by the incision: the mirror rule alone is judged
+    // here (the recheck, with its own mirrored candidates, recovers these
+    // frames too: 1.04 mm mean without the rule).
+    o.incision_pair_recheck_cost = 0;
     const GeometryResult with = RunGeometry(bgr, pts, cam, o, {}, 0.0, mask, &estimator);
     o.mirror_asymmetry_px = 0;
     const GeometryResult without = RunGeometry(bgr, pts, cam, o, {}, 0.0, mask, &estimator);
+    // Without the rule but with the recheck: its mirrored candidates (each
+    // side of each searched pair with its mirror image) find the pair too.
+    o.incision_pair_recheck_cost = GeometryPipelineOptions().incision_pair_recheck_cost;
+    const GeometryResult rechecked = RunGeometry(bgr, pts, cam, o, {}, 0.0, mask, &estimator);
     ++checked;
     ASSERT_TRUE(with.ok) << with.reason;
+    ASSERT_TRUE(rechecked.ok) << rechecked.reason;
     mirrored += with.mirrored_pair;
+    by_incision += rechecked.pair_chosen_by_incision;
     worst_with_mm = std::max(worst_with_mm, (with.pose.tip_in_cam_mm - f.gt.tip_in_cam_mm).norm());
+    worst_rechecked_mm = std::max(worst_rechecked_mm, (rechecked.pose.tip_in_cam_mm - f.gt.tip_in_cam_mm).norm());
     sum_without_mm += without.ok ? (without.pose.tip_in_cam_mm - f.gt.tip_in_cam_mm).norm() : 100.0;
   }
   ASSERT_GE(checked, 4);
   RecordProperty("worst_tip_error_with_mm", std::to_string(worst_with_mm));
   RecordProperty("mean_tip_error_without_mm", std::to_string(sum_without_mm / checked));
+  RecordProperty("worst_tip_error_rechecked_mm", std::to_string(worst_rechecked_mm));
   EXPECT_EQ(mirrored, checked);
   EXPECT_LT(worst_with_mm, 2.0);
   EXPECT_GT(sum_without_mm / checked, 3.0 * worst_with_mm);
+  EXPECT_EQ(by_incision, checked);
+  EXPECT_LT(worst_rechecked_mm, 3.0);
 }
 
 TEST(Geometry, LearnedMaskWidthRefusesTheSpecularStripesPair) {
