@@ -333,6 +333,7 @@ Json TrackSummary::ToJson() const {
           {"frames_held", frames_held},
           {"frames_tracked", frames_tracked},
           {"frames_points_reflected", frames_points_reflected},
+          {"frames_pair_by_incision", frames_pair_by_incision},
           {"frames_detector_rechecked", frames_detector_rechecked},
           {"frames_with_several_instruments", frames_with_several_instruments},
           {"unreadable_frames", unreadable_frames},
@@ -645,6 +646,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
       r.has_pose = true;
       r.incision_prior = g.incision_prior_used;
       r.points_reflected = g.points_reflected;
+      r.pair_by_incision = g.pair_chosen_by_incision;
       r.tip_in_cam_mm = g.pose.tip_in_cam_mm;
       r.axis_in_cam = g.pose.axis_in_cam;
       r.junction_px = g.tip.junction_px;
@@ -706,6 +708,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
     summary.frames_tracked += r.status == "tracked";
     summary.frames_with_incision_prior += r.incision_prior;
     summary.frames_points_reflected += r.status == "ok" && r.points_reflected;
+    summary.frames_pair_by_incision += r.status == "ok" && r.pair_by_incision;
     summary.frames_held += r.status == "held";
     latency.push_back(r.latency_ms);
     t_det.push_back(r.detect_ms);

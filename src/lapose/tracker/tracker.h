@@ -96,6 +96,9 @@ struct TrackRecord {
   // The pose came from points 2-5 folded through point 1 after the
   // detector's own failed (GeometryReflectRetry); `points` are the folded.
   bool points_reflected = false;
+  // The edge pair is a runner-up, taken because the chosen one fitted the
+  // incision prior badly (GeometryPipelineOptions::incision_pair_recheck_cost).
+  bool pair_by_incision = false;
   double point_residual_px = -1;
   std::array<ShaftPoint, 5> points;
   bool has_edges = false;
@@ -129,6 +132,7 @@ struct TrackSummary {
   // Poses shaped by the incision prior, and the incision learned (camera frame).
   int64_t frames_with_incision_prior = 0;
   int64_t frames_points_reflected = 0;  // ok poses from the folded points (GeometryReflectRetry)
+  int64_t frames_pair_by_incision = 0;  // ok poses from a runner-up pair (incision_pair_recheck_cost)
   int64_t frames_detector_rechecked = 0;  // DetectorOptions::recheck_jump_fraction fired
   // The priors came from an earlier pass (Tracker::UseIncision) made of
   // this many stretches (the scope or trocar moved between two).
