@@ -112,8 +112,10 @@ struct GeometryPipelineOptions {
   // chosen pair's. A pair from a shadow's border or a tissue edge gives a
   // pose tens of mm off in depth that the prior cannot reconcile (the
   // selection set: costs 94-3,800); a right pair's is under 2 on 99 % of
-  // frames (docs/geometry-pipeline.md, edges item 7). 0: off.
-  double incision_pair_recheck_cost = 25.0;
+  // frames (docs/geometry-pipeline.md, edges item 7; 10 beat 25 and 50 on
+  // the small frames and quick moves, 5 turned quick moves' orientation
+  // worse). 0: off.
+  double incision_pair_recheck_cost = 10.0;
   double incision_pair_cost_ratio = 0.25;
   // canny_chroma's second chance (AddBrightnessEdges, faint brightness
   // edges added and the search run again) is taken when the edges hold no
