@@ -217,7 +217,6 @@ bool GeometryContourStage(const cv::Mat& bgr, const ShaftMaskView& shaft_mask, c
   return true;
 }
 
-
 bool GeometryEdgeStage(const GeometryPipelineOptions& o, GeometryWork* w) {
   GeometryResult& r = w->result;
   const auto& points = w->points;
@@ -461,6 +460,27 @@ double IncisionFitCost(const GeometryPipelineOptions& o, const PoseEstimator& po
                                FuseStart{left, right, junction_px}, &scratch);
   return cost >= 0 ? cost : 1e18;
 }
+
+// The candidates of the pair's recheck by the incision (in GeometryTipPoseStage):
+// the search again, now keeping its runners-up (the edge stage kept none
+// without the spacing: most frames never need them), at the floor that stage
+// ended with; and each side of every pair (the chosen one too) with its
+// mirror image about the points' line: where one side has no edge at all (a
+// light shaft on a light floor), no searched pair holds it.
+std::vector<std::pair<ImageSegment, ImageSegment>> RecheckCandidates(const GeometryPipelineOptions& o,
+                                                                     const GeometryWork& w) {
+  EdgeSearchOptions edge_options = o.edges;
+  if (edge_options.max_alternatives <= 0) edge_options.max_alternatives = EdgeSearchOptions().max_alternatives;
+  const EdgeSearchResult again =
+      EdgeDetector(edge_options).Process(w.contour.edges, w.points, w.grey, w.edge_min_width_px);
+  if (!again.ok) return {};
+  std::vector<std::pair<ImageSegment, ImageSegment>> candidates = again.alternatives;
+  std::vector<std::pair<ImageSegment, ImageSegment>> sources = {{w.result.edges.left, w.result.edges.right}};
+  sources.insert(sources.end(), again.alternatives.begin(), again.alternatives.end());
+  const auto mirrored = EdgeDetector(o.edges).MirrorPairs(sources, w.points, w.grey);
+  candidates.insert(candidates.end(), mirrored.begin(), mirrored.end());
+  return candidates;
+}
 }  // namespace
 
 bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptions& o, GeometryWork* w) {
@@ -578,24 +598,7 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
     r.pair_incision_angle_deg = angle;
     if (r.pair_incision_cost > o.incision_pair_recheck_cost) {
       const auto t = Clock::now();
-      // The search again, now keeping its runners-up (the edge stage kept
-      // none without the spacing: most frames never need them), at the
-      // floor that stage ended with; each refined as the chosen pair was.
-      EdgeSearchOptions edge_options = o.edges;
-      if (edge_options.max_alternatives <= 0) edge_options.max_alternatives = EdgeSearchOptions().max_alternatives;
-      const EdgeSearchResult again =
-          EdgeDetector(edge_options).Process(w->contour.edges, points, grey, w->edge_min_width_px);
-      std::vector<std::pair<ImageSegment, ImageSegment>> candidates;
-      if (again.ok) {
-        candidates = again.alternatives;
-        // And each side of every pair (the chosen one too) with its mirror
-        // image about the points' line: where one side has no edge at all
-        // (a light shaft on a light floor), no searched pair holds it.
-        std::vector<std::pair<ImageSegment, ImageSegment>> sources = {{r.edges.left, r.edges.right}};
-        sources.insert(sources.end(), again.alternatives.begin(), again.alternatives.end());
-        const auto mirrored = EdgeDetector(o.edges).MirrorPairs(sources, points, grey);
-        candidates.insert(candidates.end(), mirrored.begin(), mirrored.end());
-      }
+      std::vector<std::pair<ImageSegment, ImageSegment>> candidates = RecheckCandidates(o, *w);
       r.edges_ms += Ms(t, Clock::now());  // edge-stage work, as the mirror retry's
       double best = std::min(o.incision_pair_recheck_cost, r.pair_incision_cost * o.incision_pair_cost_ratio);
       const double lowered_floor_px = o.width_floor_mask_fallback * w->mask_width_px;
@@ -641,16 +644,16 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
       }
       for (auto pair : candidates) {
         EdgeRefinement refinement;
-        const auto t_refine = Clock::now();
         if (w->edge_refiner && !w->bgr.empty()) {
           const auto searched = pair;
+          const auto t_refine = Clock::now();
           refinement = w->edge_refiner->Refine(w->bgr, &pair.first, &pair.second, &camera);
+          r.edges_ms += Ms(t_refine, Clock::now());
           if ((refinement.moved[0] || refinement.moved[1]) &&
               EdgeDetector::RefinedPairImplausible(searched.first, searched.second, pair.first, pair.second, points,
                                                    w->edge_spacing_floor_px))
             continue;
         }
-        r.edges_ms += Ms(t_refine, Clock::now());
         if (!admissible(pair)) continue;
         TipDetectionResult tip;
         PoseEstimate pose;
@@ -823,19 +826,19 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   // The rows interleave the scopes (frame 0 of each, then frame 1, ...), so
   // one shared detector compared each frame with another scope's and
   // rechecked nearly all of them (the selection set: 430 of 480 frames).
-  // Each pass over the rows starts them afresh (reset_detectors), so every
-  // pass sees what the first did.
+  // Each pass over the rows starts their streams afresh (reset_detectors),
+  // so every pass sees what the first did.
   DetectorOptions detector_options = eval.detector_options;
   detector_options.model = eval.detector;
   detector_options.compute_mask = false;  // the width bound and the segmentation contour read mask_logits
   const bool detector = eval.detector != "oracle";
   std::string detector_description;
-  std::unique_ptr<PixelDetector> spare_detector;  // made (and checked) up front: bad options fail before any frame
+  std::unique_ptr<PixelDetector> first_detector;  // made (and checked) up front: bad options fail before any frame
   std::map<int, std::unique_ptr<PixelDetector>> scope_detectors;
   if (detector) {
-    spare_detector = MakePixelDetector(detector_options);
-    CheckDetectorForContour(pipe.contour, *spare_detector);
-    detector_description = spare_detector->Describe();
+    first_detector = MakePixelDetector(detector_options);
+    CheckDetectorForContour(pipe.contour, *first_detector);
+    detector_description = first_detector->Describe();
   } else if (pipe.contour.variant == ContourVariant::kSegmentation) {
     throw InputError("--contour segmentation needs a learned detector's mask (--detector model or PATH.onnx); "
                      "with the oracle use --contour mask");
@@ -880,7 +883,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     if (detector) {
       std::unique_ptr<PixelDetector>& scope_detector = scope_detectors[gt.camera];
       if (!scope_detector)
-        scope_detector = spare_detector ? std::move(spare_detector) : MakePixelDetector(detector_options);
+        scope_detector = first_detector ? std::move(first_detector) : MakePixelDetector(detector_options);
       // On the frame as read (`bgr` is its working-resolution copy), as the
       // tracker does: module 1 sees what it would without the upscaling.
       det = scope_detector->Detect(bgr_in);
@@ -900,9 +903,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     }
   };
   auto reset_detectors = [&] {
-    if (!scope_detectors.empty()) spare_detector = std::move(scope_detectors.begin()->second);
-    scope_detectors.clear();
-    if (spare_detector) spare_detector->ResetStream();
+    for (auto& [camera, d] : scope_detectors) d->ResetStream();
   };
   auto mask_for = [&](const GroundTruthRow& gt, const PixelDetection& det) {
     ShaftMaskView mask;
