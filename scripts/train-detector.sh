@@ -25,61 +25,94 @@
 # repository root after building (cmake --build build). STEPS,
 # REFINER_STEPS and EDGE_REFINER_STEPS override the step counts,
 # DETECTOR_SEEDS the seeds (one seed: no choice to make).
+#
+# Where it reads and writes (defaults: the repository's data/, runs/,
+# results/ and models/, and ./build/lapose): LAPOSE_DATA, LAPOSE_RUNS,
+# LAPOSE_RESULTS, LAPOSE_MODELS_OUT, LAPOSE. GENERATE_ARGS is appended to
+# every `lapose generate` (e.g. "--frames 8 --width 480 --height 270"),
+# TRAIN_ARGS to every trainer's call (flags all three take: --batch,
+# --val-every-seq, --eval-every, --checkpoint-every, --log-every),
+# EXPORT_THRESHOLD replaces the exported confidence threshold (0.15, chosen
+# on tool-free frames; parity then uses it too) and MIN_VAL_DETECTION the
+# detector's validation guard (0.3). Those exist for the recipe's own
+# end-to-end test (train/recipe_smoke_test.sh, in CTest): the whole script
+# at a few frames and steps, installing into a scratch folder.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-lapose=./build/lapose
+lapose=${LAPOSE:-./build/lapose}
+data=${LAPOSE_DATA:-data}
+runs=${LAPOSE_RUNS:-runs}
+results=${LAPOSE_RESULTS:-results}
+models=${LAPOSE_MODELS_OUT:-models}
 steps=${STEPS:-7000}
 seeds=${DETECTOR_SEEDS:-7 9}
+threshold=${EXPORT_THRESHOLD:-0.15}
+min_val_detection=${MIN_VAL_DETECTION:-0.3}
+read -r -a generate_args <<< "${GENERATE_ARGS:-}"
+read -r -a train_args <<< "${TRAIN_ARGS:-}"
+if [ ! -x "$lapose" ]; then
+  echo "train-detector.sh: no lapose binary at $lapose (build first: cmake --build build, or set LAPOSE)" >&2
+  exit 2
+fi
+mkdir -p "$data" "$runs" "$results" "$models"
 for c in train-a train-b train-edges train-edges-variety train-edges-640 train-edges-960 train-edges-fast detector-test detector-negatives detector-select; do
-  if [ ! -f "data/$c/manifest.json" ]; then
-    "$lapose" generate --config "configs/$c.yaml" --out "data/$c" --overwrite
+  if [ ! -f "$data/$c/manifest.json" ]; then
+    "$lapose" generate --config "configs/$c.yaml" --out "$data/$c" --overwrite "${generate_args[@]}"
   fi
 done
 # The small-frame sets as the tracker's geometry sees them (1280 wide).
 for c in train-edges-640 train-edges-960; do
-  [ -f "data/${c}up/ground_truth.csv" ] || /usr/bin/python3 train/upscale_dataset.py "data/$c" "data/${c}up" --width 1280
+  [ -f "$data/${c}up/ground_truth.csv" ] || /usr/bin/python3 train/upscale_dataset.py "$data/$c" "$data/${c}up" --width 1280
 done
 # The point-1 refiner and the edge refiner first: the detector's seeds are
 # chosen through the whole pipeline, with these two.
-/usr/bin/python3 train/train_refiner.py --data data/train-a --data data/train-b --out runs/refiner --reference-width 960 \
-  --steps "${REFINER_STEPS:-15000}" --batch 64 --lr 2e-3 --eval-every 1000 --log-every 100 --val-frames 600 --seed 11
+/usr/bin/python3 train/train_refiner.py --data "$data/train-a" --data "$data/train-b" --out "$runs/refiner" --reference-width 960 \
+  --steps "${REFINER_STEPS:-15000}" --batch 64 --lr 2e-3 --eval-every 1000 --log-every 100 --val-frames 600 --seed 11 \
+  "${train_args[@]}"
 # Exits 1 if the exported model and PyTorch differ by 0.1 px or more.
 # Motion blur: the fast set (50 mm/s) and 30 % of the strips smeared across
 # the side (models/README.md, "Motion blur").
-/usr/bin/python3 train/train_edge_refiner.py --data data/train-edges --data data/train-edges-variety \
-  --data data/train-edges-640up --data data/train-edges-960up --data data/train-edges-fast --test data/detector-test \
-  --out runs/edge-refiner --steps "${EDGE_REFINER_STEPS:-8000}" --seed 13 --blur-fraction 0.3 --max-blur-px 16
+/usr/bin/python3 train/train_edge_refiner.py --data "$data/train-edges" --data "$data/train-edges-variety" \
+  --data "$data/train-edges-640up" --data "$data/train-edges-960up" --data "$data/train-edges-fast" --test "$data/detector-test" \
+  --out "$runs/edge-refiner" --steps "${EDGE_REFINER_STEPS:-8000}" --seed 13 --blur-fraction 0.3 --max-blur-px 16 \
+  "${train_args[@]}"
 # The detector under each seed of DETECTOR_SEEDS (each resumes from its own
 # runs/detector-sSEED/checkpoint.pt). A run whose final validation finds >= 2
 # points on fewer than 30 % of the tool frames exits 3 (seed 8 did: 2.2 %)
 # and is left out of the choice.
 candidates=()
 for seed in $seeds; do
-  run=runs/detector-s$seed
+  run=$runs/detector-s$seed
   rc=0
-  /usr/bin/python3 train/train_detector.py --data data/train-a --data data/train-b --out "$run" \
-    --cache runs/cache --steps "$steps" --batch 8 --lr 1.5e-3 --eval-every 1500 --checkpoint-every 500 \
-    --log-every 100 --val-frames 300 --seed "$seed" --min-val-detection 0.3 || rc=$?
+  /usr/bin/python3 train/train_detector.py --data "$data/train-a" --data "$data/train-b" --out "$run" \
+    --cache "$runs/cache" --steps "$steps" --batch 8 --lr 1.5e-3 --eval-every 1500 --checkpoint-every 500 \
+    --log-every 100 --val-frames 300 --seed "$seed" --min-val-detection "$min_val_detection" "${train_args[@]}" || rc=$?
   # 3: the guard failed; the trainer left $run/guard_failed, which the choice reads.
   [ "$rc" -eq 0 ] || [ "$rc" -eq 3 ] || exit "$rc"
   # The shipped export: the threshold chosen on tool-free frames (models/README.md)
   # and the input the C++ path runs at (320x192; trained at 384x224).
-  /usr/bin/python3 train/train_detector.py --data data/train-a --data data/train-b --out "$run" \
-    --cache runs/cache --steps "$steps" --export-only --confidence-threshold 0.15 --export-input 320 192
+  /usr/bin/python3 train/train_detector.py --data "$data/train-a" --data "$data/train-b" --out "$run" \
+    --cache "$runs/cache" --steps "$steps" --export-only --confidence-threshold "$threshold" --export-input 320 192 \
+    "${train_args[@]}"
   candidates+=(--candidate "$run")
 done
 # The seed whose poses are best on the selection set (capped mean tip error;
 # train/select_detector.py), a set no training or test set shares.
-/usr/bin/python3 train/select_detector.py --data data/detector-select --refiner runs/refiner/model.onnx \
-  --edge-refiner runs/edge-refiner/model.onnx "${candidates[@]}" --out results/detector-select
-chosen=$(/usr/bin/python3 -c 'import json; print(json.load(open("results/detector-select/selection.json"))["chosen_run"])')
-cp "$chosen/model.onnx" models/lapose-detector.onnx
-cp runs/refiner/model.onnx models/lapose-refiner.onnx
-cp runs/edge-refiner/model.onnx models/lapose-edge-refiner.onnx
-"$lapose" eval --data data/detector-test --detector model --out results/detector-test
-"$lapose" eval --data data/detector-negatives --detector model --out results/detector-negatives
-"$lapose" detect --input data/detector-test --detector model --out results/detector-test/points.csv --max-frames 100 --max-instruments 1 \
+/usr/bin/python3 train/select_detector.py --data "$data/detector-select" --refiner "$runs/refiner/model.onnx" \
+  --edge-refiner "$runs/edge-refiner/model.onnx" "${candidates[@]}" --out "$results/detector-select" --lapose "$lapose"
+chosen=$(/usr/bin/python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["chosen_run"])' \
+  "$results/detector-select/selection.json")
+cp "$chosen/model.onnx" "$models/lapose-detector.onnx"
+cp "$runs/refiner/model.onnx" "$models/lapose-refiner.onnx"
+cp "$runs/edge-refiner/model.onnx" "$models/lapose-edge-refiner.onnx"
+echo "train-detector.sh: installed $chosen/model.onnx and the two refiners in $models/" >&2
+# `--detector model` and its companions resolve in $models from here on.
+export LAPOSE_MODEL_DIR
+LAPOSE_MODEL_DIR=$(cd "$models" && pwd)
+"$lapose" eval --data "$data/detector-test" --detector model --out "$results/detector-test"
+"$lapose" eval --data "$data/detector-negatives" --detector model --out "$results/detector-negatives"
+"$lapose" detect --input "$data/detector-test" --detector model --out "$results/detector-test/points.csv" --max-frames 100 --max-instruments 1 \
   --orient-min-contrast 0 --detector-recheck-jump 0  # parity compares the networks alone, frame by frame
-/usr/bin/python3 train/parity.py --checkpoint "$chosen/checkpoint.pt" --refiner-checkpoint runs/refiner/checkpoint.pt \
-  --input-size 320 192 --threshold 0.15 --input data/detector-test --cpp results/detector-test/points.csv \
-  --out results/detector-test/parity.json
+/usr/bin/python3 train/parity.py --checkpoint "$chosen/checkpoint.pt" --refiner-checkpoint "$runs/refiner/checkpoint.pt" \
+  --input-size 320 192 --threshold "$threshold" --input "$data/detector-test" --cpp "$results/detector-test/points.csv" \
+  --out "$results/detector-test/parity.json"

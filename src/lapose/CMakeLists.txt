@@ -77,6 +77,11 @@ if(LAPOSE_BUILD_TESTS)
   add_test(NAME DetectorTrainingSmokeAndParity
            COMMAND bash ${PROJECT_SOURCE_DIR}/train/smoke_test.sh $<TARGET_FILE:lapose>)
   set_tests_properties(DetectorTrainingSmokeAndParity PROPERTIES TIMEOUT 900 ENVIRONMENT "OPENCV_LOG_LEVEL=ERROR")
+  # The shipped models' recipe, scripts/train-detector.sh, run whole at a
+  # few frames and steps into a scratch folder (about 40 s here).
+  add_test(NAME DetectorRecipeEndToEnd
+           COMMAND bash ${PROJECT_SOURCE_DIR}/train/recipe_smoke_test.sh $<TARGET_FILE:lapose>)
+  set_tests_properties(DetectorRecipeEndToEnd PROPERTIES TIMEOUT 600 ENVIRONMENT "OPENCV_LOG_LEVEL=ERROR")
   # train/eval_invivo.py --track (the whole pipeline scored in 2D, as on the
   # real in-vivo frames) on generated frames with annotations from their truth.
   add_test(NAME InvivoScorerOnKnownFrames
