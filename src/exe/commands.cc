@@ -274,6 +274,10 @@ int RunEval(int argc, char** argv) {
   app.add_option("--incision-pair-cost-ratio", p.incision_pair_cost_ratio,
                  "a runner-up pair must fit at most this fraction of the chosen pair's cost")
       ->capture_default_str();
+  app.add_option("--max-pose-incision-cost", p.max_pose_incision_cost,
+                 "without the point spacing: withhold a pose whose pair, after the recheck, still fits the incision "
+                 "prior worse than this (the same cost; 0: off)")
+      ->capture_default_str();
   app.add_option("--mirror-prior-margin-deg", p.mirror_prior_margin_deg,
                  "a mirrored pair must point at the incision better by this much (deg)")
       ->capture_default_str();

@@ -123,6 +123,10 @@ void PrintSummary(const TrackSummary& s, const char* who) {
     std::fprintf(stderr, "%s: %lld frames had more than one instrument in view; each tracked the one with the most "
                  "confident tip (see the reason column)\n",
                  who, static_cast<long long>(s.frames_with_several_instruments));
+  if (s.frames_rejected_by_incision > 0)
+    std::fprintf(stderr, "%s: %lld poses withheld: their edge pair fitted the incision at a cost over "
+                 "max_pose_incision_cost (the reason column says which)\n",
+                 who, static_cast<long long>(s.frames_rejected_by_incision));
   if (s.working_size != s.input_size)
     std::fprintf(stderr, "%s: %dx%d frames upscaled to %dx%d for the pipeline (--min-working-width; outputs in the "
                  "frames' own pixels)\n",

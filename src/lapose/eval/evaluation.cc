@@ -110,6 +110,7 @@ void GeometryPipelineOptions::Check() const {
     throw InputError("mask_width_floor must be in [0, 1) (a fraction of the learned mask's width)");
   if (!(incision_pair_recheck_cost >= 0) || !(incision_pair_cost_ratio > 0 && incision_pair_cost_ratio <= 1))
     throw InputError("incision_pair_recheck_cost must be >= 0 (0: off) and incision_pair_cost_ratio in (0, 1]");
+  if (!(max_pose_incision_cost >= 0)) throw InputError("max_pose_incision_cost must be >= 0 (0: off)");
   if (!(width_floor_mask_fallback >= 0 && width_floor_mask_fallback < 1))
     throw InputError("width_floor_mask_fallback must be in [0, 1) (a fraction of the learned mask's width; 0: off)");
   incision.Check();
@@ -585,8 +586,8 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
       }
     }
   }
-  if (spacing_mm <= 0 && o.incision_pair_recheck_cost > 0 && w->incision && w->incision->has_estimate() &&
-      r.tip.ok && r.pose.ok) {
+  if (spacing_mm <= 0 && (o.incision_pair_recheck_cost > 0 || o.max_pose_incision_cost > 0) && w->incision &&
+      w->incision->has_estimate() && r.tip.ok && r.pose.ok) {
     // GeometryPipelineOptions::incision_pair_recheck_cost: after every rule
     // above (the mirror by asymmetry, the more specific remedy, first), on
     // this stage's thread, which holds the incision estimate (the tracker
@@ -596,7 +597,8 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
     r.pair_incision_cost = IncisionFitCost(o, pose_estimator, camera, r.edges.left, r.edges.right,
                                            r.tip.junction_px, r.pose, *w, &angle);
     r.pair_incision_angle_deg = angle;
-    if (r.pair_incision_cost > o.incision_pair_recheck_cost) {
+    r.pose_incision_cost = r.pair_incision_cost;
+    if (o.incision_pair_recheck_cost > 0 && r.pair_incision_cost > o.incision_pair_recheck_cost) {
       const auto t = Clock::now();
       std::vector<std::pair<ImageSegment, ImageSegment>> candidates = RecheckCandidates(o, *w);
       r.edges_ms += Ms(t, Clock::now());  // edge-stage work, as the mirror retry's
@@ -666,6 +668,7 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
         keep(pair, tip, pose, r.point_residual_px, false);
         r.edge_refinement = refinement;
         r.pair_chosen_by_incision = true;
+        r.pose_incision_cost = cost;
       }
     }
   }
@@ -692,6 +695,19 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
   // against 0.47 mm).
   r.pose_without_prior = r.pose;
   if (r.pair_chosen_by_incision) r.pose_without_prior.ok = false;
+  if (o.max_pose_incision_cost > 0 && r.pose_incision_cost > o.max_pose_incision_cost) {
+    // Withheld, but learned from as every other pose without the prior:
+    // were it not, a trocar that moved would leave every new pose at odds
+    // with the old estimate, and none would ever reset it.
+    r.rejected_by_incision = true;
+    r.failed_stage = "pose";
+    char why[120];
+    std::snprintf(why, sizeof(why), "pose at odds with the incision (its pair's cost %.0f > %.0f)", r.pose_incision_cost,
+                  o.max_pose_incision_cost);
+    r.reason = why;
+    r.pose.ok = false;
+    return false;
+  }
   // One joint fit from the searched lines: points (if any) and prior together.
   if (can_fuse && w->incision && o.incision.prior_sigma_deg > 0)
     FusePose(camera, pose_estimator, points, point_index, fuse_spacing_mm, w->incision, o, searched_lines, &r);
@@ -855,7 +871,8 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
          "est_z_mm,err_x_mm,err_y_mm,err_z_mm,err_mm,orientation_err_deg,point_residual_px,detect_ms,contour_ms,edges_ms,tip_ms,"
          "pose_ms,points_found,p1_err_px,p2_err_px,p3_err_px,p4_err_px,p5_err_px,left_edge_err_px,right_edge_err_px,"
          "edge_angle_err_deg,err_along_axis_mm,gt_axis_x,gt_axis_y,gt_axis_z,est_axis_x,est_axis_y,est_axis_z,incision_prior,tip_reprojection_px,"
-         "width_err_tip_px,width_err_base_px,pair_length_px,mask_width_px,pair_width_px,pair_incision_cost,pair_incision_angle_deg\n";
+         "width_err_tip_px,width_err_base_px,pair_length_px,mask_width_px,pair_width_px,pair_incision_cost,pair_incision_angle_deg,"
+         "pose_incision_cost\n";
   std::vector<double> ex, ey, ez, ee, eo, t_det, t_con, t_edg, t_tip, t_pose;
   std::array<std::vector<double>, 5> pose_point_px;
   int with_pose = 0, fully_visible = 0, fully_visible_with_pose = 0;
@@ -873,6 +890,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   int poses_reflected = 0;  // poses from the points folded through point 1 (GeometryReflectRetry)
   int poses_width_floor_lowered = 0;  // poses after the width floor fell (width_floor_mask_fallback)
   int poses_pair_by_incision = 0;     // poses from a runner-up pair chosen by the incision (incision_pair_recheck_cost)
+  int poses_withheld_by_incision = 0;  // poses withheld for their fit to the incision (max_pose_incision_cost)
   // One frame's points: the learned detector's, or the ground truth's with
   // noise (seeded per frame, so a second pass over a frame sees the same).
   auto detect = [&](const GroundTruthRow& gt, const cv::Mat& bgr_in, PixelDetection* det_out, std::vector<cv::Point2d>* pts_out,
@@ -966,7 +984,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
       RunGeometryInto(bgr, pts, work_of(*row).camera(), pipe, idx, spacing_mm, mask_for(*row, det), prior,
                       edge_refiner.get(), &work);
       const GeometryResult& r = work.result;
-      if (r.ok && r.pose_without_prior.ok) {
+      if ((r.ok || r.rejected_by_incision) && r.pose_without_prior.ok) {
         if (learning)
           learning->Add(static_cast<int64_t>(i), r.pose_without_prior.tip_in_cam_mm, r.pose_without_prior.axis_in_cam);
         if (causal_estimator) causal_estimator->Add(r.pose_without_prior.tip_in_cam_mm, r.pose_without_prior.axis_in_cam);
@@ -1035,7 +1053,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
         ++frames_smoothed;
       }
     }
-    if (incision && r.ok && r.pose_without_prior.ok)
+    if (incision && (r.ok || r.rejected_by_incision) && r.pose_without_prior.ok)
       incision->Add(r.pose_without_prior.tip_in_cam_mm, r.pose_without_prior.axis_in_cam);
     frames_with_prior += r.ok && r.incision_prior_used;
     if (r.edges.ok || r.edge_refinement.implausible) {
@@ -1046,6 +1064,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     poses_reflected += r.ok && r.points_reflected;
     poses_width_floor_lowered += r.ok && r.width_floor_lowered;
     poses_pair_by_incision += r.ok && r.pair_chosen_by_incision;
+    poses_withheld_by_incision += r.rejected_by_incision;
     if (r.tip.ok) {
       ++junctions;
       junctions_rim_fitted += r.tip.rim_fitted;
@@ -1139,6 +1158,8 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     if (r.pair_incision_cost >= 0 && r.pair_incision_cost < 1e17) csv << r.pair_incision_cost;
     csv << ',';
     if (r.pair_incision_angle_deg >= 0 && r.pair_incision_angle_deg < 1e8) csv << r.pair_incision_angle_deg;
+    csv << ',';
+    if (r.pose_incision_cost >= 0 && r.pose_incision_cost < 1e17) csv << r.pose_incision_cost;
     csv << '\n';
     const int gt_points = gt.NumPointsPresent();
     if (gt_points >= 2) {
@@ -1192,7 +1213,9 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
                               {"poses", poses_width_floor_lowered}};
   s["pair_by_incision"] = {{"recheck_cost", pipe.incision_pair_recheck_cost},
                            {"cost_ratio", pipe.incision_pair_cost_ratio},
-                           {"poses", poses_pair_by_incision}};
+                           {"poses", poses_pair_by_incision},
+                           {"max_pose_cost", pipe.max_pose_incision_cost},
+                           {"poses_withheld", poses_withheld_by_incision}};
   s["oracle_noise_px"] = eval.oracle_noise_px;
   {
     Json wr = Json::array();
@@ -1333,6 +1356,12 @@ std::string FormatSummary(const Json& s) {
                   "pair by incision: %d poses from a runner-up pair (the chosen one fitted the incision at a cost "
                   "over %.0f)\n",
                   s["pair_by_incision"]["poses"].get<int>(), s["pair_by_incision"]["recheck_cost"].get<double>());
+    os << buf;
+  }
+  if (s.contains("pair_by_incision") && s["pair_by_incision"].value("poses_withheld", 0) > 0) {
+    std::snprintf(buf, sizeof(buf),
+                  "withheld by incision: %d poses whose pair still fitted the incision at a cost over %.0f\n",
+                  s["pair_by_incision"]["poses_withheld"].get<int>(), s["pair_by_incision"]["max_pose_cost"].get<double>());
     os << buf;
   }
   if (s.contains("tip") && s["tip"]["rim_fit"].get<bool>()) {

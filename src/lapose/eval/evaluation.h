@@ -117,6 +117,19 @@ struct GeometryPipelineOptions {
   // worse). 0: off.
   double incision_pair_recheck_cost = 10.0;
   double incision_pair_cost_ratio = 0.25;
+  // After that recheck: a pose whose pair still fits the incision at a cost
+  // over this (the same cost; the runner-up's when one was taken) is not
+  // given (failed_stage "pose"): no runner-up reconciled it, and such poses
+  // are mostly gross errors, which hurt a skills report more than a frame
+  // without a pose (a 50 mm jump is path length and jerk). Its pose
+  // without the prior is still learned from, as before, so that a moved
+  // trocar still resets the estimate. Measured over eleven generated sets
+  // (4,620 frames with a tool; docs/geometry-pipeline.md, edges item 8):
+  // off 46 poses over 3 mm; 20, 30 or 50: 35, 12 poses fewer (11 of them
+  // over 3 mm, the other 2.4 mm off); 100: 36; 300: 38. Real in-vivo frames:
+  // no change (no incision estimate forms there). The threshold was chosen
+  // on those sets (the plateau's lenient end). 0: off.
+  double max_pose_incision_cost = 50.0;
   // canny_chroma's second chance (AddBrightnessEdges, faint brightness
   // edges added and the search run again) is taken when the edges hold no
   // shaft-wide pair, and also when the chosen pair's midline strays this far
@@ -172,6 +185,11 @@ struct GeometryResult {
   // angle to the incision (deg).
   double pair_incision_cost = -1;
   double pair_incision_angle_deg = -1;
+  // The same for the pose's final pair, after the recheck (-1: not computed).
+  double pose_incision_cost = -1;
+  // The pose was withheld for that cost (max_pose_incision_cost); its pose
+  // without the prior stays learnable (pose_without_prior.ok).
+  bool rejected_by_incision = false;
   EdgeRefinement edge_refinement;  // what the learned edge refiner moved (nothing when it is off)
   // The pose before the incision prior was fused (what the incision
   // estimator learns from), and whether the prior shaped `pose`.

@@ -450,6 +450,19 @@ TEST(Geometry, APairOffThePointsLineTakesTheSecondChance) {
   EXPECT_LT(EdgeDetector::MidlineOffsetPx(retried.edges.left, retried.edges.right, pts), 1.5);
 }
 
+// The frame with a decoy under the shaft: its outline widened to twice its
+// width, in a grey darker than the floor, the shaft drawn over it again.
+cv::Mat WithDecoyBand(const TestFrame& f) {
+  cv::Mat bgr = f.bgr.clone();
+  const cv::Point2d l0(f.gt.edge_left.u0_px, f.gt.edge_left.v0_px), l1(f.gt.edge_left.u1_px, f.gt.edge_left.v1_px);
+  const cv::Point2d r0(f.gt.edge_right.u0_px, f.gt.edge_right.v0_px), r1(f.gt.edge_right.u1_px, f.gt.edge_right.v1_px);
+  const cv::Point2d m0 = 0.5 * (l0 + r0), m1 = 0.5 * (l1 + r1);
+  std::vector<cv::Point> band = {m0 + 2.0 * (l0 - m0), m1 + 2.0 * (l1 - m1), m1 + 2.0 * (r1 - m1), m0 + 2.0 * (r0 - m0)};
+  cv::fillConvexPoly(bgr, band, cv::Scalar::all(70), cv::LINE_AA);
+  f.bgr.copyTo(bgr, f.labels > 0);
+  return bgr;
+}
+
 // Learned points (no spacing, no mask): a decoy pair the search prefers —
 // a dark band twice the shaft's width painted under it, like a shadow
 // cast on both sides — gives a pose far too near whose axis the incision
@@ -463,15 +476,7 @@ TEST(Geometry, APairTheIncisionCannotReconcileGivesWayToARunnerUpThatFits) {
   int checked = 0, decoyed = 0, rechecked = 0;
   double worst_with_mm = 0;
   for (const TestFrame& f : frames) {
-    cv::Mat bgr = f.bgr.clone();
-    // The band: the shaft's outline widened to twice its width, in a grey
-    // darker than the floor; the shaft drawn over it again.
-    const cv::Point2d l0(f.gt.edge_left.u0_px, f.gt.edge_left.v0_px), l1(f.gt.edge_left.u1_px, f.gt.edge_left.v1_px);
-    const cv::Point2d r0(f.gt.edge_right.u0_px, f.gt.edge_right.v0_px), r1(f.gt.edge_right.u1_px, f.gt.edge_right.v1_px);
-    const cv::Point2d m0 = 0.5 * (l0 + r0), m1 = 0.5 * (l1 + r1);
-    std::vector<cv::Point> band = {m0 + 2.0 * (l0 - m0), m1 + 2.0 * (l1 - m1), m1 + 2.0 * (r1 - m1), m0 + 2.0 * (r0 - m0)};
-    cv::fillConvexPoly(bgr, band, cv::Scalar::all(70), cv::LINE_AA);
-    f.bgr.copyTo(bgr, f.labels > 0);
+    const cv::Mat bgr = WithDecoyBand(f);
     std::vector<cv::Point2d> pts;
     for (const auto& p : f.gt.points) pts.emplace_back(p.u_px, p.v_px);
     GeometryPipelineOptions o;
@@ -503,6 +508,52 @@ TEST(Geometry, APairTheIncisionCannotReconcileGivesWayToARunnerUpThatFits) {
   EXPECT_EQ(decoyed, checked);  // measured: 52-67 mm too near, every frame
   EXPECT_EQ(rechecked, checked);
   EXPECT_LT(worst_with_mm, 3.0);  // measured: 1.1-2.2 mm
+}
+
+// The same decoy with the recheck off: max_pose_incision_cost withholds
+// every decoyed pose (the pair still at odds with the incision) and keeps
+// its pose without the prior learnable; the clean frames pass untouched,
+// and with the recheck on the runner-up it takes passes too.
+TEST(Geometry, APoseTheIncisionCannotReconcileIsWithheldButStillLearnedFrom) {
+  const PivotingScene scene = CleanPivotingScene();
+  ASSERT_GE(scene.frames.size(), 4u);
+  const auto& [cam, frames, estimator] = scene;
+  int checked = 0;
+  for (const TestFrame& f : frames) {
+    const cv::Mat bgr = WithDecoyBand(f);
+    std::vector<cv::Point2d> pts;
+    for (const auto& p : f.gt.points) pts.emplace_back(p.u_px, p.v_px);
+    GeometryPipelineOptions o;
+    o.mirror_asymmetry_px = 0;
+    o.incision_pair_recheck_cost = 0;
+    const GeometryResult given = RunGeometry(bgr, pts, cam, o, {}, 0.0, ShaftMaskView(), &estimator);
+    if (!given.ok) continue;
+    ++checked;
+    EXPECT_FALSE(given.rejected_by_incision);
+    o.max_pose_incision_cost = 30;
+    const GeometryResult withheld = RunGeometry(bgr, pts, cam, o, {}, 0.0, ShaftMaskView(), &estimator);
+    EXPECT_GT(withheld.pose_incision_cost, 30.0);  // the decoy: 52-67 mm too near
+    EXPECT_FALSE(withheld.ok);
+    EXPECT_TRUE(withheld.rejected_by_incision);
+    EXPECT_EQ(withheld.failed_stage, "pose");
+    EXPECT_NE(withheld.reason.find("at odds with the incision"), std::string::npos) << withheld.reason;
+    ASSERT_TRUE(withheld.pose_without_prior.ok);
+    EXPECT_EQ((withheld.pose_without_prior.tip_in_cam_mm - given.pose_without_prior.tip_in_cam_mm).norm(), 0.0);
+    // The recheck on: its runner-up fits (cost < 10) and stands.
+    o.incision_pair_recheck_cost = GeometryPipelineOptions().incision_pair_recheck_cost;
+    const GeometryResult rechecked = RunGeometry(bgr, pts, cam, o, {}, 0.0, ShaftMaskView(), &estimator);
+    ASSERT_TRUE(rechecked.ok) << rechecked.reason;
+    EXPECT_TRUE(rechecked.pair_chosen_by_incision);
+    EXPECT_LT(rechecked.pose_incision_cost, o.incision_pair_recheck_cost);
+    // A clean frame passes, its pose unchanged by the rule.
+    const GeometryResult clean = RunGeometry(f.bgr, pts, cam, o, {}, 0.0, ShaftMaskView(), &estimator);
+    o.max_pose_incision_cost = 0;
+    const GeometryResult clean_off = RunGeometry(f.bgr, pts, cam, o, {}, 0.0, ShaftMaskView(), &estimator);
+    ASSERT_TRUE(clean.ok && clean_off.ok) << clean.reason;
+    EXPECT_LT(clean.pose_incision_cost, 2.0);
+    EXPECT_EQ((clean.pose.tip_in_cam_mm - clean_off.pose.tip_in_cam_mm).norm(), 0.0);
+  }
+  EXPECT_GE(checked, 4);
 }
 
 TEST(Geometry, NoPointsOrNoToolGiveNoPoseWithAReason) {

@@ -75,6 +75,7 @@ std::string TrackJsonLine(const TrackRecord& r) {
       pose_pts.push_back(r.pose_points_px[k] ? Json{r.pose_points_px[k]->x, r.pose_points_px[k]->y} : Json(nullptr));
     j["pose_points_px"] = pose_pts;
   }
+  if (r.incision_cost >= 0 && r.incision_cost < 1e17) j["incision_cost"] = r.incision_cost;
   if (!r.reason.empty()) j["reason"] = r.reason;
   return j.dump() + "\n";
 }

@@ -206,6 +206,7 @@ Json TrackerOptions::ToJson() const {
           {"mirror_prior_margin_deg", geometry.mirror_prior_margin_deg},
           {"incision_pair_recheck_cost", geometry.incision_pair_recheck_cost},
           {"incision_pair_cost_ratio", geometry.incision_pair_cost_ratio},
+          {"max_pose_incision_cost", geometry.max_pose_incision_cost},
           {"second_chance_asymmetry_px", geometry.second_chance_asymmetry_px},
           {"use_point_spacing", geometry.use_point_spacing},
           {"mask_width_floor", geometry.mask_width_floor},
@@ -310,6 +311,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
   f.Get("mirror_prior_margin_deg", &geometry.mirror_prior_margin_deg);
   f.Get("incision_pair_recheck_cost", &geometry.incision_pair_recheck_cost);
   f.Get("incision_pair_cost_ratio", &geometry.incision_pair_cost_ratio);
+  f.Get("max_pose_incision_cost", &geometry.max_pose_incision_cost);
   f.Get("second_chance_asymmetry_px", &geometry.second_chance_asymmetry_px);
   f.Get("use_point_spacing", &geometry.use_point_spacing);
   f.Get("mask_width_floor", &geometry.mask_width_floor);
@@ -334,6 +336,7 @@ Json TrackSummary::ToJson() const {
           {"frames_tracked", frames_tracked},
           {"frames_points_reflected", frames_points_reflected},
           {"frames_pair_by_incision", frames_pair_by_incision},
+          {"frames_rejected_by_incision", frames_rejected_by_incision},
           {"frames_detector_rechecked", frames_detector_rechecked},
           {"frames_with_several_instruments", frames_with_several_instruments},
           {"unreadable_frames", unreadable_frames},
@@ -627,6 +630,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
       r.left = g.edges.left;
       r.right = g.edges.right;
     }
+    r.incision_cost = g.pose_incision_cost;  // -1 unless the tip/pose stage computed it
     if (!w.failed && g.ok) {
       r.status = tracked ? "tracked" : "ok";
       if (tracked && anchor < 0)
@@ -666,6 +670,13 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
     } else {
       r.status = w.failed_stage == "detect" && w.detection.NumPresent() == 0 ? "no_tool" : "no_pose";
       r.reason = w.reason.empty() ? g.reason : w.reason;
+      // A pose withheld for its fit to the incision is learned from as an
+      // ok one would be (GeometryPipelineOptions::max_pose_incision_cost).
+      if (g.rejected_by_incision && !tracked) {
+        ++summary.frames_rejected_by_incision;
+        if (use_prior && !given && g.pose_without_prior.ok)
+          learning.Add(w.frame_id, g.pose_without_prior.tip_in_cam_mm, g.pose_without_prior.axis_in_cam);
+      }
       ++since_good;
       if (have_last_good && since_good <= o.hold_last_good_frames) {
         r.status = "held";
