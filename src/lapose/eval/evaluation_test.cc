@@ -450,19 +450,6 @@ TEST(Geometry, APairOffThePointsLineTakesTheSecondChance) {
   EXPECT_LT(EdgeDetector::MidlineOffsetPx(retried.edges.left, retried.edges.right, pts), 1.5);
 }
 
-// The frame with a decoy under the shaft: its outline widened to twice its
-// width, in a grey darker than the floor, the shaft drawn over it again.
-cv::Mat WithDecoyBand(const TestFrame& f) {
-  cv::Mat bgr = f.bgr.clone();
-  const cv::Point2d l0(f.gt.edge_left.u0_px, f.gt.edge_left.v0_px), l1(f.gt.edge_left.u1_px, f.gt.edge_left.v1_px);
-  const cv::Point2d r0(f.gt.edge_right.u0_px, f.gt.edge_right.v0_px), r1(f.gt.edge_right.u1_px, f.gt.edge_right.v1_px);
-  const cv::Point2d m0 = 0.5 * (l0 + r0), m1 = 0.5 * (l1 + r1);
-  std::vector<cv::Point> band = {m0 + 2.0 * (l0 - m0), m1 + 2.0 * (l1 - m1), m1 + 2.0 * (r1 - m1), m0 + 2.0 * (r0 - m0)};
-  cv::fillConvexPoly(bgr, band, cv::Scalar::all(70), cv::LINE_AA);
-  f.bgr.copyTo(bgr, f.labels > 0);
-  return bgr;
-}
-
 // Learned points (no spacing, no mask): a decoy pair the search prefers —
 // a dark band twice the shaft's width painted under it, like a shadow
 // cast on both sides — gives a pose far too near whose axis the incision

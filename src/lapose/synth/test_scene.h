@@ -3,6 +3,7 @@
 // own (the renderer's outlines are within 0.25 px of the true contour).
 #pragma once
 
+#include <opencv2/imgproc.hpp>
 #include <vector>
 
 #include "lapose/synth/generator.h"
@@ -45,6 +46,21 @@ inline std::vector<TestFrame> CleanTestFrames(int count, uint64_t seed, CameraMo
     if (f.gt.NumPointsPresent() == 5 && f.gt.edges_valid) out.push_back(f);
   }
   return out;
+}
+
+// The frame with a decoy under its shaft: the shaft's outline widened to
+// twice its width, in a grey darker than the floor, the shaft drawn over it
+// again (a shadow cast on both sides: the edge search prefers its pair,
+// whose pose is tens of mm too near).
+inline cv::Mat WithDecoyBand(const TestFrame& f) {
+  cv::Mat bgr = f.bgr.clone();
+  const cv::Point2d l0(f.gt.edge_left.u0_px, f.gt.edge_left.v0_px), l1(f.gt.edge_left.u1_px, f.gt.edge_left.v1_px);
+  const cv::Point2d r0(f.gt.edge_right.u0_px, f.gt.edge_right.v0_px), r1(f.gt.edge_right.u1_px, f.gt.edge_right.v1_px);
+  const cv::Point2d m0 = 0.5 * (l0 + r0), m1 = 0.5 * (l1 + r1);
+  std::vector<cv::Point> band = {m0 + 2.0 * (l0 - m0), m1 + 2.0 * (l1 - m1), m1 + 2.0 * (r1 - m1), m0 + 2.0 * (r0 - m0)};
+  cv::fillConvexPoly(bgr, band, cv::Scalar::all(70), cv::LINE_AA);
+  f.bgr.copyTo(bgr, f.labels > 0);
+  return bgr;
 }
 
 }  // namespace lapose

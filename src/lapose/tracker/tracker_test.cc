@@ -10,6 +10,7 @@
 #include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
+#include <set>
 #include <thread>
 
 #include "lapose/synth/test_scene.h"
@@ -230,6 +231,67 @@ TEST(Tracker, LearnsTheIncisionFromItsOwnPosesAndUsesIt) {
   EXPECT_LT((s.incision_in_cam_mm - truth).norm(), 15.0);
   EXPECT_NE(TrackCsvRow(recs.back()).find(",1,"), std::string::npos);
   EXPECT_NE(TrackJsonLine(recs.back()).find("\"incision_prior\":true"), std::string::npos);
+}
+
+// Without the points' spacing (as with the learned detector) and with the
+// pair's recheck off, decoyed frames (a dark band under the shaft: a pose
+// tens of mm too near) after the warm-up are withheld by
+// max_pose_incision_cost, with the reason and their cost, and still learned
+// from: the run's incision estimate is the same with the rule and without.
+TEST(Tracker, WithholdsAPoseAtOddsWithTheIncisionAndStillLearnsFromIt) {
+  const Scene& sc = TestScene();
+  auto det = std::make_unique<LookupDetector>();
+  std::vector<cv::Mat> frames;
+  std::set<int> decoyed;
+  for (int loop = 0; loop < 4; ++loop)
+    for (size_t i = 0; i < sc.frames.size(); ++i) {
+      const TestFrame& f = sc.frames[i];
+      if (loop >= 2 && i % 3 == 1) {
+        decoyed.insert(static_cast<int>(frames.size()));
+        frames.push_back(WithDecoyBand(f));
+      } else {
+        frames.push_back(f.bgr);
+      }
+    }
+  for (const auto& f : sc.frames) det->Add(f.bgr, f.gt);
+  for (const auto& f : sc.frames) det->Add(WithDecoyBand(f), f.gt);
+  auto run = [&](double max_cost, TrackSummary* s) {
+    TrackerOptions o = TestOptions("offline");
+    o.geometry.use_point_spacing = false;
+    o.geometry.incision_pair_recheck_cost = 0;
+    o.geometry.max_pose_incision_cost = max_cost;
+    auto d = std::make_unique<LookupDetector>(*det);
+    Tracker t(o, sc.camera, std::move(d));
+    auto src = MemoryFrameSource(frames, 30.0);
+    std::vector<TrackRecord> out;
+    *s = t.Run(*src, [&](const TrackRecord& r, const cv::Mat&) { out.push_back(r); });
+    return out;
+  };
+  TrackSummary s_off, s_on;
+  const auto off = run(0, &s_off), on = run(50, &s_on);
+  ASSERT_EQ(off.size(), frames.size());
+  ASSERT_EQ(on.size(), frames.size());
+  int withheld = 0;
+  for (size_t i = 0; i < on.size(); ++i) {
+    const bool decoy = decoyed.count(static_cast<int>(i)) > 0;
+    if (on[i].status == "no_pose" && on[i].reason.find("at odds with the incision") != std::string::npos) {
+      ++withheld;
+      EXPECT_TRUE(decoy) << "frame " << i;
+      EXPECT_GT(on[i].incision_cost, 50.0);
+      EXPECT_EQ(off[i].status, "ok");  // without the rule: a pose, far off
+      EXPECT_GT((off[i].tip_in_cam_mm - sc.frames[i % sc.frames.size()].gt.tip_in_cam_mm).norm(), 10.0);
+      EXPECT_NE(TrackJsonLine(on[i]).find("\"incision_cost\""), std::string::npos);
+    } else if (!decoy) {
+      EXPECT_EQ(on[i].status, off[i].status) << "frame " << i;
+      EXPECT_EQ((on[i].tip_in_cam_mm - off[i].tip_in_cam_mm).norm(), 0.0) << "frame " << i;
+    }
+  }
+  RecordProperty("withheld", withheld);
+  EXPECT_GE(withheld, static_cast<int>(decoyed.size()) - 1);
+  EXPECT_EQ(s_on.frames_rejected_by_incision, withheld);
+  EXPECT_EQ(s_off.frames_rejected_by_incision, 0);
+  ASSERT_TRUE(s_on.has_incision && s_off.has_incision);
+  EXPECT_EQ((s_on.incision_in_cam_mm - s_off.incision_in_cam_mm).norm(), 0.0);  // learned from alike
 }
 
 // Two passes over a recording: the second reads the first's incision, so
