@@ -195,6 +195,12 @@ assert len(dl) == a["frames_with_pose"] and max(map(abs, dl)) < 0.5, dl
 assert abs(shift) < 0.25 and abs(width) < 0.25, (shift, width)
 assert abs(statistics.median(dz)) < 0.15, dz
 PY
+# Point 5's error split into each sequence's depth bias and the rest
+# (train/depth_bias_by_sequence.py) on that evaluation: it reads the set's
+# scopes and the evaluation's rows, and the oracle range takes the error
+# down to what the axis leaves.
+/usr/bin/python3 "$here/depth_bias_by_sequence.py" --data "$work/data" --eval "$work/eval-small" --point 3 | tee "$work/bias.txt"
+grep -q "^point 3 mean error: .* px as evaluated" "$work/bias.txt"
 # The recipe's choice among seeds (train/select_detector.py): two candidates
 # scored through lapose eval, a third left out by the guard's mark; the
 # choice is the lower capped mean tip error; with none scorable it exits 1.
