@@ -12,8 +12,10 @@ as for training (train_edge_refiner.cut_strips; --per-side per side, each
 displaced across the side by up to --max-displacement-px), run through the
 ONNX model with OpenCV DNN (the C++ path's library), and the error
 prediction − truth (px, along the strip's inward normal) is summarised:
-overall, and binned by the grey level just outside the silhouette and by
-the contrast between just inside and just outside. Why these bins: the
+overall, binned by the grey level just outside the silhouette and by
+the contrast between just inside and just outside, and per sequence (the
+lean one scene shares, which biases its depth; its RMS over the sequences
+compares models). Why these bins: the
 depth's bias on unseen scenes comes from sides where a dark shaft meets a
 dark surround (models/README.md, "Not good enough yet").
 Prints the table and writes it as JSON to --out.
@@ -58,7 +60,7 @@ def main():
     # frames) and reused beside the output: comparing models reads the same strips.
     cache = (f"{os.path.splitext(args.out)[0]}.strips-{args.per_side}-{args.max_displacement_px:g}-"
              f"{args.seed}.npz")
-    strips, offsets, _ = te.cut_strips(args.data, cache, args.per_side, args.seed, args.max_displacement_px)
+    strips, offsets, sequences = te.cut_strips(args.data, cache, args.per_side, args.seed, args.max_displacement_px)
     net = cv2.dnn.readNetFromONNX(args.model)
     pred = []
     for i in range(0, len(strips), 512):
@@ -76,6 +78,15 @@ def main():
                by_outside_grey={f"{lo}-{hi}": summary(err[(outside >= lo) & (outside < hi)]) for lo, hi in GREY_BINS},
                by_contrast_in_minus_out={f"{lo}..{hi}": summary(err[(contrast >= lo) & (contrast < hi)])
                                          for lo, hi in CONTRAST_BINS})
+    # Per sequence (one scene: lighting, surround, instrument): the lean that
+    # a sequence shares is what biases its depth (the pair's width, both
+    # sides' lean together), and it cancels in the overall mean; its RMS over
+    # the sequences is the figure to compare models by (models/README.md,
+    # "Not good enough yet": r = 0.88 against the pipeline's width error at
+    # the tip, per sequence).
+    rep["by_sequence"] = {str(int(q)): summary(err[sequences == q]) for q in np.unique(sequences)}
+    seq_means = np.array([v["mean_px"] for v in rep["by_sequence"].values()])
+    rep["sequence_lean_rms_px"] = float(np.sqrt(np.mean(seq_means ** 2)))
     print(f"{args.data}: {len(err)} strips; error = prediction - truth (px, + = into the shaft)")
     print(f"  all                      n={rep['all']['n']:5d} mean {rep['all']['mean_px']:+.3f} "
           f"median {rep['all']['median_px']:+.3f} |e| {rep['all']['mean_abs_px']:.3f}")
@@ -84,6 +95,8 @@ def main():
             if v["n"]:
                 print(f"  {title:16s} {k:>9s} n={v['n']:5d} mean {v['mean_px']:+.3f} median {v['median_px']:+.3f} "
                       f"|e| {v['mean_abs_px']:.3f}")
+    print(f"  per sequence: mean lean {seq_means.min():+.3f} to {seq_means.max():+.3f} px over {len(seq_means)} "
+          f"sequences, RMS {rep['sequence_lean_rms_px']:.3f} px (x 2 sides: the width's bias)")
     with open(args.out, "w") as f:
         json.dump(rep, f, indent=2)
 
