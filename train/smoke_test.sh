@@ -195,6 +195,14 @@ assert len(dl) == a["frames_with_pose"] and max(map(abs, dl)) < 0.5, dl
 assert abs(shift) < 0.25 and abs(width) < 0.25, (shift, width)
 assert abs(statistics.median(dz)) < 0.15, dz
 PY
+# The paired-strip experiment (train/paired_edge_refiner_experiment.py):
+# both modes train on the same cut strips and report the per-sequence lean.
+for mode in paired single; do
+  /usr/bin/python3 "$here/paired_edge_refiner_experiment.py" --mode "$mode" --data "$work/data" --test "$work/data" \
+    --cache "$work/pair-cache" --out "$work/pair-$mode" --steps 3 --batch 8 --per-frame 2 --val-every-seq 2 > /dev/null
+  /usr/bin/python3 -c "import json, math, sys; r = json.load(open(sys.argv[1])); t = list(r['tests'].values())[0]; \
+assert r['mode'] == sys.argv[2] and t['strips'] > 0 and math.isfinite(t['sequence_lean_rms_px']), r" "$work/pair-$mode.json" "$mode"
+done
 # Point 5's error split into each sequence's depth bias and the rest
 # (train/depth_bias_by_sequence.py) on that evaluation: it reads the set's
 # scopes and the evaluation's rows, and the oracle range takes the error

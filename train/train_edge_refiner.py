@@ -69,6 +69,36 @@ def displacement(rng, max_px=20.0):
     return rng.uniform(-max_px, max_px)
 
 
+def cut_side_strip(img, mask, sil, mid, k, rng, max_displacement_px):
+    """One strip across side `sil` (its projected samples; `mid` the axis's)
+    at sample k: its direction jittered, displaced across the side and shifted
+    along it; (strip, offset px to the true side along the strip's normal),
+    or None where the side has no direction or something else covers it
+    (the label mask)."""
+    q = sil[k]
+    t_true = sil[k + 1] - sil[k - 1]
+    if not np.linalg.norm(t_true) > 0:
+        return None
+    t_true = t_true / np.linalg.norm(t_true)
+    n_true = np.array([-t_true[1], t_true[0]])
+    if np.dot(mid[k] - q, n_true) < 0:
+        n_true = -n_true
+    if mask is not None:
+        a = np.round(q + 2.0 * n_true).astype(int)
+        b = np.round(q - 2.0 * n_true).astype(int)
+        if mask[a[1], a[0]] != 1 or mask[b[1], b[0]] == 1:
+            return None  # something else covers the side here
+    ang = math.radians(rng.normal(0, 0.7))
+    c, s = math.cos(ang), math.sin(ang)
+    t = np.array([c * t_true[0] - s * t_true[1], s * t_true[0] + c * t_true[1]])
+    n = np.array([-t[1], t[0]])
+    if np.dot(n, n_true) < 0:
+        n = -n
+    p = q - displacement(rng, max_displacement_px) * n_true + rng.uniform(-4, 4) * t_true
+    # Where p + k n crosses the true side (the line through q along t_true).
+    return le.cut_strip(img, p, t, n), cross2(q - p, t_true) / cross2(n, t_true)
+
+
 def cut_strips(data_dir, path, per_side, seed, max_displacement_px=20.0, recompress_fraction=0.0):
     """(strips [N, ALONG, ACROSS, 3] uint8, offset px [N], |displacement| px
     [N], sequence id [N]); cached at `path`. A `recompress_fraction` of the
@@ -113,30 +143,11 @@ def cut_strips(data_dir, path, per_side, seed, max_displacement_px=20.0, recompr
             if len(idx) == 0:
                 continue
             for k in rng.choice(idx, per_side):
-                q = sil[k]
-                t_true = sil[k + 1] - sil[k - 1]
-                if not np.linalg.norm(t_true) > 0:
+                cut = cut_side_strip(img, mask, sil, mid, k, rng, max_displacement_px)
+                if cut is None:
                     continue
-                t_true /= np.linalg.norm(t_true)
-                n_true = np.array([-t_true[1], t_true[0]])
-                if np.dot(mid[k] - q, n_true) < 0:
-                    n_true = -n_true
-                if mask is not None:
-                    a = np.round(q + 2.0 * n_true).astype(int)
-                    b = np.round(q - 2.0 * n_true).astype(int)
-                    if mask[a[1], a[0]] != 1 or mask[b[1], b[0]] == 1:
-                        continue  # something else covers the side here
-                ang = math.radians(rng.normal(0, 0.7))
-                c, s = math.cos(ang), math.sin(ang)
-                t = np.array([c * t_true[0] - s * t_true[1], s * t_true[0] + c * t_true[1]])
-                n = np.array([-t[1], t[0]])
-                if np.dot(n, n_true) < 0:
-                    n = -n
-                p = q - displacement(rng, max_displacement_px) * n_true + rng.uniform(-4, 4) * t_true
-                # Where p + k n crosses the true side (the line through q along t_true).
-                off = cross2(q - p, t_true) / cross2(n, t_true)
-                strips.append(le.cut_strip(img, p, t, n))
-                offsets.append(off)
+                strips.append(cut[0])
+                offsets.append(cut[1])
                 # Sequence numbers restart per scope: number them over the set.
                 seqs.append(seq_ids.setdefault((r["camera"], r["sequence"]), len(seq_ids)))
         if fi % 250 == 0:
