@@ -17,10 +17,15 @@ per-scene bias from frame-to-frame noise.
 import argparse
 import collections
 import csv
+import json
 import os
+import sys
 
 import cv2
 import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from train_edge_refiner import read_camera  # noqa: E402
 
 
 def main():
@@ -30,33 +35,27 @@ def main():
     ap.add_argument("--point", type=int, default=5, help="which point (2-5) to score")
     a = ap.parse_args()
     gt_path, pf_path = os.path.join(a.data, "ground_truth.csv"), os.path.join(a.eval, "per_frame.csv")
-    for p in (gt_path, pf_path):
+    for p in (gt_path, pf_path, os.path.join(a.data, "manifest.json")):
         if not os.path.isfile(p):
             raise SystemExit(f"depth_bias_by_sequence: no {p}")
     gt = {(r["frame"], r["camera"]): r for r in csv.DictReader(open(gt_path))}
-    cams = {}
-    spacing = 10.0  # mm between points (conventions.md); the manifest's when given
-    try:
-        import json
-        spacing = float(json.load(open(os.path.join(a.data, "manifest.json"))).get("point_spacing_mm", spacing))
-    except (OSError, ValueError):
-        pass
+    with open(os.path.join(a.data, "manifest.json")) as f:
+        manifest = json.load(f)
+    spacing = float(manifest.get("point_spacing_mm", 10.0))  # mm between points (conventions.md)
+    cams = [read_camera(os.path.join(a.data, c)) for c in manifest["cameras"]]
     recs, seq = [], collections.defaultdict(list)
     for r in csv.DictReader(open(pf_path)):
         if r["status"] != "ok" or r["gt_x_mm"] == "":
             continue
         g = gt[(r["frame"], r["camera"])]
         cam = r["camera"]
-        if cam not in cams:
-            fs = cv2.FileStorage(os.path.join(a.data, "cameras", f"cam{cam}.yaml"), cv2.FILE_STORAGE_READ)
-            cams[cam] = (fs.getNode("camera_matrix").mat(), fs.getNode("distortion_coefficients").mat())
         tip = np.array([float(r[f"est_{c}_mm"]) for c in "xyz"])
         axis = np.array([float(r[f"est_axis_{c}"]) for c in "xyz"])
         tip_true = np.array([float(r[f"gt_{c}_mm"]) for c in "xyz"])
         e = np.linalg.norm(tip) / np.linalg.norm(tip_true) - 1
         key = (cam, g["sequence"])
         seq[key].append(e)
-        recs.append((g, key, cams[cam], tip, axis, e))
+        recs.append((g, key, cams[int(cam)], tip, axis, e))
     if not recs:
         raise SystemExit("depth_bias_by_sequence: no posed frames with a tool in " + pf_path)
     med = {k: float(np.median(v)) for k, v in seq.items()}

@@ -628,16 +628,21 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
       // candidates are ranked by their fit as searched, and only the best
       // kMaxRefined are refined and judged again.
       constexpr size_t kMaxRefined = 4;
+      // A candidate solved and scored: false when it gives no pose.
+      auto solve_and_fit = [&](const std::pair<ImageSegment, ImageSegment>& p, TipDetectionResult* tip,
+                               PoseEstimate* pose, double* cost) {
+        double unused;
+        if (!solve(p.first, p.second, tip, pose, &unused)) return false;
+        *cost = IncisionFitCost(o, pose_estimator, camera, p.first, p.second, tip->junction_px, *pose, *w, &angle);
+        return true;
+      };
       if (w->edge_refiner && candidates.size() > kMaxRefined) {
         std::vector<std::pair<double, size_t>> ranked;
         for (size_t i = 0; i < candidates.size(); ++i) {
           TipDetectionResult tip;
           PoseEstimate pose;
-          double unused;
-          if (!solve(candidates[i].first, candidates[i].second, &tip, &pose, &unused)) continue;
-          ranked.emplace_back(IncisionFitCost(o, pose_estimator, camera, candidates[i].first, candidates[i].second,
-                                              tip.junction_px, pose, *w, &angle),
-                              i);
+          double cost;
+          if (solve_and_fit(candidates[i], &tip, &pose, &cost)) ranked.emplace_back(cost, i);
         }
         std::sort(ranked.begin(), ranked.end());
         std::vector<std::pair<ImageSegment, ImageSegment>> kept;
@@ -659,11 +664,8 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
         if (!admissible(pair)) continue;
         TipDetectionResult tip;
         PoseEstimate pose;
-        double unused;
-        if (!solve(pair.first, pair.second, &tip, &pose, &unused)) continue;
-        const double cost =
-            IncisionFitCost(o, pose_estimator, camera, pair.first, pair.second, tip.junction_px, pose, *w, &angle);
-        if (!(cost < best)) continue;
+        double cost;
+        if (!solve_and_fit(pair, &tip, &pose, &cost) || !(cost < best)) continue;
         best = cost;
         keep(pair, tip, pose, r.point_residual_px, false);
         r.edge_refinement = refinement;
@@ -715,6 +717,7 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
     r.failed_stage = "pose";
     r.reason = "pose inconsistent with the shaft points (reprojection " + std::to_string(r.point_residual_px) + " px)";
     r.pose.ok = false;
+    r.pose_without_prior.ok = false;  // not learned from
     return false;
   }
   r.ok = true;
@@ -984,7 +987,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
       RunGeometryInto(bgr, pts, work_of(*row).camera(), pipe, idx, spacing_mm, mask_for(*row, det), prior,
                       edge_refiner.get(), &work);
       const GeometryResult& r = work.result;
-      if ((r.ok || r.rejected_by_incision) && r.pose_without_prior.ok) {
+      if (r.pose_without_prior.ok) {
         if (learning)
           learning->Add(static_cast<int64_t>(i), r.pose_without_prior.tip_in_cam_mm, r.pose_without_prior.axis_in_cam);
         if (causal_estimator) causal_estimator->Add(r.pose_without_prior.tip_in_cam_mm, r.pose_without_prior.axis_in_cam);
@@ -1053,7 +1056,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
         ++frames_smoothed;
       }
     }
-    if (incision && (r.ok || r.rejected_by_incision) && r.pose_without_prior.ok)
+    if (incision && r.pose_without_prior.ok)
       incision->Add(r.pose_without_prior.tip_in_cam_mm, r.pose_without_prior.axis_in_cam);
     frames_with_prior += r.ok && r.incision_prior_used;
     if (r.edges.ok || r.edge_refinement.implausible) {

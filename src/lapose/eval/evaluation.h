@@ -192,7 +192,10 @@ struct GeometryResult {
   bool rejected_by_incision = false;
   EdgeRefinement edge_refinement;  // what the learned edge refiner moved (nothing when it is off)
   // The pose before the incision prior was fused (what the incision
-  // estimator learns from), and whether the prior shaped `pose`.
+  // estimator learns from), and whether the prior shaped `pose`. Its `ok`
+  // says whether the frame may be learned from, with or without a pose:
+  // false for a runner-up pair and for a pose refused by
+  // max_point_residual_px, true for one withheld by max_pose_incision_cost.
   PoseEstimate pose_without_prior;
   bool incision_prior_used = false;
 };

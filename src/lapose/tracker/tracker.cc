@@ -631,6 +631,11 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
       r.right = g.edges.right;
     }
     r.incision_cost = g.pose_incision_cost;  // -1 unless the tip/pose stage computed it
+    // What the incision learns from: a measured frame's pose without the
+    // prior, whether the frame keeps a pose or it was withheld for its fit to
+    // the incision (GeometryResult::pose_without_prior); never predicted points.
+    if (!tracked && use_prior && !given && g.pose_without_prior.ok)
+      learning.Add(w.frame_id, g.pose_without_prior.tip_in_cam_mm, g.pose_without_prior.axis_in_cam);
     if (!w.failed && g.ok) {
       r.status = tracked ? "tracked" : "ok";
       if (tracked && anchor < 0)
@@ -644,8 +649,6 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
         measured_frame = w.frame_id;
         measured_tip = g.pose.tip_in_cam_mm;
         measured_axis = g.pose.axis_in_cam;
-        if (use_prior && !given && g.pose_without_prior.ok)
-          learning.Add(w.frame_id, g.pose_without_prior.tip_in_cam_mm, g.pose_without_prior.axis_in_cam);
       }
       r.has_pose = true;
       r.incision_prior = g.incision_prior_used;
@@ -670,13 +673,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
     } else {
       r.status = w.failed_stage == "detect" && w.detection.NumPresent() == 0 ? "no_tool" : "no_pose";
       r.reason = w.reason.empty() ? g.reason : w.reason;
-      // A pose withheld for its fit to the incision is learned from as an
-      // ok one would be (GeometryPipelineOptions::max_pose_incision_cost).
-      if (g.rejected_by_incision && !tracked) {
-        ++summary.frames_rejected_by_incision;
-        if (use_prior && !given && g.pose_without_prior.ok)
-          learning.Add(w.frame_id, g.pose_without_prior.tip_in_cam_mm, g.pose_without_prior.axis_in_cam);
-      }
+      summary.frames_rejected_by_incision += g.rejected_by_incision && !tracked;
       ++since_good;
       if (have_last_good && since_good <= o.hold_last_good_frames) {
         r.status = "held";
