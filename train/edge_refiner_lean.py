@@ -8,9 +8,12 @@ far), and where?
       --model runs/edge-refiner/model.onnx --out results/lean-new.json
 
 Strips are cut across the true silhouette of each frame's two sides exactly
-as for training (train_edge_refiner.cut_strips; --per-side per side, each
+as for training (train_edge_refiner.cut_strip_pairs: both sides at --per-side
+places along the shaft, each
 displaced across the side by up to --max-displacement-px), run through the
-ONNX model with OpenCV DNN (the C++ path's library), and the error
+ONNX model with OpenCV DNN (the C++ path's library; a paired model given
+each side's strip with the opposite one, a single model the side's own, so
+both kinds are scored on the same strips), and the error
 prediction − truth (px, along the strip's inward normal) is summarised:
 overall, binned by the grey level just outside the silhouette and by
 the contrast between just inside and just outside, and per sequence (the
@@ -58,13 +61,15 @@ def main():
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     # The strips are cut once per set and recipe (a few seconds a hundred
     # frames) and reused beside the output: comparing models reads the same strips.
-    cache = (f"{os.path.splitext(args.out)[0]}.strips-{args.per_side}-{args.max_displacement_px:g}-"
+    cache = (f"{os.path.splitext(args.out)[0]}.pairs-{args.per_side}-{args.max_displacement_px:g}-"
              f"{args.seed}.npz")
-    strips, offsets, sequences = te.cut_strips(args.data, cache, args.per_side, args.seed, args.max_displacement_px)
+    strips, other, offsets, sequences = te.cut_strip_pairs(args.data, cache, args.per_side, args.seed,
+                                                           args.max_displacement_px)
     net = cv2.dnn.readNetFromONNX(args.model)
+    net_input = le.pair_input(strips, other) if le.onnx_is_paired(args.model) else strips
     pred = []
     for i in range(0, len(strips), 512):
-        net.setInput(cv2.dnn.blobFromImages(list(strips[i:i + 512]), 1.0 / 255.0))
+        net.setInput(cv2.dnn.blobFromImages(list(net_input[i:i + 512]), 1.0 / 255.0))
         pred.append(net.forward().reshape(-1, 2)[:, 0])
     err = np.concatenate(pred) - offsets
     # Grey levels 2-6 px either side of the true silhouette (the shaft is on

@@ -21,6 +21,16 @@ n, pointing into the shaft):
 so p lies midway between the two centre columns and the shaft is on the
 right. The network returns (offset, log_scale): the silhouette lies at
 p + offset * n (px), with a Laplace scale exp(log_scale) px.
+
+A paired model (metadata paired = 1; train_edge_refiner.py --paired) also
+sees the shaft's opposite side: its input is 2 * STRIP_ACROSS px wide, the
+opposite side's strip (cut the same way from that side, at the same place
+along the shaft) on the left and the side's own strip on the right
+(pair_input), so the shaft lies between the halves' inner ends. Why: where a
+side's silhouette is ambiguous (a dark limb against a dark or blurred
+surround) the other side shows how this scene lights this shaft, and a
+single-strip network's per-scene lean is what biases a scene's depth
+(models/README.md, "Not good enough yet").
 """
 import cv2
 import numpy as np
@@ -46,12 +56,28 @@ def cut_strip(img, p, t, n):
     return cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
 
-class EdgeNet(nn.Module):
-    """About 2.4 M multiply-adds per strip: a frame's 16 strips cost about
-    as much as a tenth of the detector."""
+def pair_input(own, other):
+    """A paired model's input from [N, ALONG, ACROSS, 3] strips: the opposite
+    side's on the left, the side's own on the right."""
+    return np.concatenate([other, own], axis=2)
 
-    def __init__(self):
+
+def onnx_is_paired(path):
+    """Whether an exported edge refiner is paired (its metadata; models
+    before the paired form carry no such key)."""
+    import onnx
+    meta = {p.key: p.value for p in onnx.load(path).metadata_props}
+    return meta.get("paired", "0") == "1"
+
+
+class EdgeNet(nn.Module):
+    """About 2.4 M multiply-adds per strip (twice that paired): a frame's 16
+    strips cost about as much as a tenth of the detector. `across`: the
+    input's width (2 * STRIP_ACROSS for a paired model)."""
+
+    def __init__(self, across=STRIP_ACROSS):
         super().__init__()
+        self.across = across
 
         def conv(cin, cout):
             return nn.Sequential(nn.Conv2d(cin, cout, 3, 1, 1), nn.ReLU(inplace=True))
@@ -59,11 +85,11 @@ class EdgeNet(nn.Module):
             conv(3, 12), nn.AvgPool2d(2),                     # 8 x 24
             conv(12, 24), conv(24, 24), nn.AvgPool2d((2, 1)),  # 4 x 24
             conv(24, 32), nn.AvgPool2d((4, 1)))               # 1 x 24: across resolution kept for the offset
-        self.head = nn.Sequential(nn.Flatten(1), nn.Linear(32 * (STRIP_ACROSS // 2), 32), nn.ReLU(inplace=True),
+        self.head = nn.Sequential(nn.Flatten(1), nn.Linear(32 * (across // 2), 32), nn.ReLU(inplace=True),
                                   nn.Linear(32, 2))
 
     def forward(self, x):
-        # x: BGR in [0, 1], N x 3 x STRIP_ALONG x STRIP_ACROSS.
+        # x: BGR in [0, 1], N x 3 x STRIP_ALONG x across.
         return self.head(self.features((x - 0.45) * 4.0))
 
 
@@ -90,5 +116,5 @@ def silhouettes(tip_mm, axis, radius_mm, K, dist, s_mm):
 
 
 def to_tensor(strips):
-    """uint8 [N, STRIP_ALONG, STRIP_ACROSS, 3] BGR -> float tensor NCHW in [0, 1]."""
+    """uint8 [N, STRIP_ALONG, across, 3] BGR -> float tensor NCHW in [0, 1]."""
     return torch.from_numpy(np.ascontiguousarray(strips.transpose(0, 3, 1, 2))).float() / 255.0

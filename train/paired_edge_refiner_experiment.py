@@ -14,7 +14,8 @@ and `paired` (the opposite side's strip, cut at the same distance along the
 shaft, beside it: 16x96), and prints, for each --test set, the offset error
 of strips cut across the true silhouette (displaced up to 3 px) and its mean
 per sequence, with that mean's RMS over the sequences: the figure that
-predicts the per-scene depth bias. The C++ path does not run a paired model.
+predicts the per-scene depth bias. The recipe's trainer has the paired mode
+itself (train_edge_refiner.py --paired); this keeps the like-for-like test.
 
   /usr/bin/python3 train/paired_edge_refiner_experiment.py --mode paired --out runs/pair-exp/paired \\
       --data data/train-edges --data data/train-edges-variety --data data/train-edges-640up \\
@@ -27,99 +28,21 @@ predicts the per-scene depth bias. The C++ path does not run a paired model.
 Writes OUT.pt (weights) and OUT.json (the test figures).
 """
 import argparse
-import csv
 import json
 import os
 import sys
 import time
 
-import cv2
 import numpy as np
 import torch
-import torch.nn as nn
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import lapose_edge_refiner as le  # noqa: E402
 import train_edge_refiner as te  # noqa: E402
 
 
-def cut_pairs(data_dir, path, per_frame, seed, max_displacement_px):
-    """Both sides' strips at the same axial samples: (own, other, own's offset,
-    sequence id), each pair giving two samples (each side as `own`); cached."""
-    if os.path.exists(path):
-        z = np.load(path)
-        return z["own"], z["other"], z["off"], z["seq"]
-    with open(os.path.join(data_dir, "manifest.json")) as f:
-        manifest = json.load(f)
-    if not manifest.get("complete", False):
-        raise SystemExit(f"{data_dir}: dataset is incomplete (no complete manifest); regenerate it")
-    radius = float(manifest["shaft_radius_mm"])
-    cams = [te.read_camera(os.path.join(data_dir, c)) for c in manifest["cameras"]]
-    rng = np.random.default_rng(seed)
-    s_mm = np.arange(0.0, 150.0, 0.5)
-    own, other, offs, seqs, ids = [], [], [], [], {}
-    with open(os.path.join(data_dir, "ground_truth.csv")) as f:
-        rows = list(csv.DictReader(f))
-    for r in rows:
-        if r["visible"] != "1" or r["edges_valid"] != "1":
-            continue
-        img = cv2.imread(os.path.join(data_dir, r["image"]), cv2.IMREAD_COLOR)
-        if img is None:
-            raise SystemExit(f"{data_dir}/{r['image']}: cannot read image")
-        mask = cv2.imread(os.path.join(data_dir, r["mask"]), cv2.IMREAD_UNCHANGED) if r.get("mask") else None
-        K, dist = cams[int(r["camera"])]
-        tip = np.array([float(r[k]) for k in ("tip_x_mm", "tip_y_mm", "tip_z_mm")])
-        axis = np.array([float(r[k]) for k in ("axis_x", "axis_y", "axis_z")])
-        left, right, mid = le.silhouettes(tip, axis, radius, K, dist, s_mm)
-        h, w = img.shape[:2]
-
-        def in_frame(sil):
-            return (np.isfinite(sil).all(1) & (sil[:, 0] > te.BORDER_PX) & (sil[:, 0] < w - 1 - te.BORDER_PX) &
-                    (sil[:, 1] > te.BORDER_PX) & (sil[:, 1] < h - 1 - te.BORDER_PX))
-        inside = (s_mm >= te.MIN_TIP_DISTANCE_MM) & in_frame(left) & in_frame(right)
-        inside[0] = inside[-1] = False
-        idx = np.where(inside)[0]
-        if len(idx) == 0:
-            continue
-        sq = ids.setdefault((r["camera"], r["sequence"]), len(ids))
-        for k in rng.choice(idx, per_frame):
-            a = te.cut_side_strip(img, mask, left, mid, k, rng, max_displacement_px)
-            b = te.cut_side_strip(img, mask, right, mid, k, rng, max_displacement_px)
-            if a is None or b is None:
-                continue
-            own += [a[0], b[0]]
-            other += [b[0], a[0]]
-            offs += [a[1], b[1]]
-            seqs += [sq, sq]
-    if not own:
-        raise SystemExit(f"{data_dir}: no frame gave a pair of strips")
-    own, other, offs, seqs = np.stack(own), np.stack(other), np.array(offs, np.float32), np.array(seqs)
-    np.savez(path, own=own, other=other, off=offs, seq=seqs)
-    return own, other, offs, seqs
-
-
-class StripNet(nn.Module):
-    """The edge refiner's network (lapose_edge_refiner.EdgeNet) for a strip
-    `across` px wide."""
-
-    def __init__(self, across):
-        super().__init__()
-
-        def conv(cin, cout):
-            return nn.Sequential(nn.Conv2d(cin, cout, 3, 1, 1), nn.ReLU(inplace=True))
-        self.features = nn.Sequential(conv(3, 12), nn.AvgPool2d(2), conv(12, 24), conv(24, 24), nn.AvgPool2d((2, 1)),
-                                      conv(24, 32), nn.AvgPool2d((4, 1)))
-        self.head = nn.Sequential(nn.Flatten(1), nn.Linear(32 * (across // 2), 32), nn.ReLU(inplace=True),
-                                  nn.Linear(32, 2))
-
-    def forward(self, x):
-        return self.head(self.features((x - 0.45) * 4.0))
-
-
 def network_input(own, other, paired):
-    # The opposite side on the left, the side's own strip on the right: both
-    # cut outside -> inside, so the shaft lies between the two halves' inner ends.
-    return np.concatenate([other, own], axis=2) if paired else own
+    return le.pair_input(own, other) if paired else own
 
 
 def main():
@@ -145,7 +68,7 @@ def main():
     torch.set_num_threads(a.threads)
     torch.manual_seed(a.seed)
     rng = np.random.default_rng(a.seed)
-    parts = [cut_pairs(d, os.path.join(a.cache, f"train-{i}-{os.path.basename(os.path.normpath(d))}.npz"),
+    parts = [te.cut_strip_pairs(d, os.path.join(a.cache, f"train-{i}-{os.path.basename(os.path.normpath(d))}.npz"),
                        a.per_frame, a.seed + i, 20.0) for i, d in enumerate(a.data)]
     own = np.concatenate([p[0] for p in parts])
     other = np.concatenate([p[1] for p in parts])
@@ -153,7 +76,7 @@ def main():
     seq = np.concatenate([p[3] + 100000 * i for i, p in enumerate(parts)])
     train_idx = np.where(seq % a.val_every_seq != a.val_every_seq - 1)[0]
     te.log(f"{a.mode}: {len(train_idx)} training strips")
-    model = StripNet(2 * le.STRIP_ACROSS if paired else le.STRIP_ACROSS)
+    model = le.EdgeNet(2 * le.STRIP_ACROSS if paired else le.STRIP_ACROSS)
     opt = torch.optim.AdamW(model.parameters(), lr=1e-3, weight_decay=1e-4)
     t0 = time.time()
     for step in range(a.steps):
@@ -176,7 +99,7 @@ def main():
     model.eval()
     rep = dict(mode=a.mode, steps=a.steps, seed=a.seed, tests={})
     for d in a.test:
-        o, t, f, s = cut_pairs(d, os.path.join(a.cache, f"test-{os.path.basename(os.path.normpath(d))}.npz"), 4, 99,
+        o, t, f, s = te.cut_strip_pairs(d, os.path.join(a.cache, f"test-{os.path.basename(os.path.normpath(d))}.npz"), 4, 99,
                                3.0)
         with torch.no_grad():
             p = torch.cat([model(le.to_tensor(network_input(o[i:i + 1024], t[i:i + 1024], paired)))[:, 0]

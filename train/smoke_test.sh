@@ -146,6 +146,33 @@ grep -q "PyTorch vs OpenCV DNN: max offset difference" "$work/edge.log"
 "$lapose" eval --data "$work/data" --edge-refiner "$work/edge/model.onnx" --out "$work/eval-edge" --max-frames 6 \
   > "$work/eval-edge.txt"
 test -s "$work/eval-edge/summary.json"
+# The paired form (--paired: the opposite side's strip beside each side's
+# own): trains, exports with paired = 1, parity holds, the C++ path runs it
+# and refines sides with it, and it refuses to resume a single run.
+/usr/bin/python3 "$here/train_edge_refiner.py" --data "$work/data" --test "$work/data" --out "$work/edge-paired" \
+  --steps 4 --batch 16 --strips-per-side 4 --eval-every 2 --checkpoint-every 2 --log-every 1 --val-every-seq 2 --seed 1 \
+  --blur-fraction 0.5 --paired | tee "$work/edge-paired.log"
+grep -q "PyTorch vs OpenCV DNN: max offset difference" "$work/edge-paired.log"
+/usr/bin/python3 - "$work/edge-paired/model.onnx" "$here" <<'PY'
+import sys
+sys.path.insert(0, sys.argv[2])
+import lapose_edge_refiner as le
+assert le.onnx_is_paired(sys.argv[1]), "a --paired model's metadata must say paired = 1"
+PY
+if /usr/bin/python3 "$here/train_edge_refiner.py" --data "$work/data" --out "$work/edge-paired" --steps 6 \
+  --strips-per-side 4 > "$work/edge-paired-resume.txt" 2>&1; then
+  echo "resuming a --paired run without --paired must fail" >&2; exit 1
+fi
+grep -q "trained with --paired" "$work/edge-paired-resume.txt"
+"$lapose" eval --data "$work/data" --edge-refiner "$work/edge-paired/model.onnx" --out "$work/eval-edge-paired" \
+  --max-frames 6 > "$work/eval-edge-paired.txt"
+/usr/bin/python3 - "$work/eval-edge-paired/summary.json" <<'PY'
+import json, sys
+e = json.load(open(sys.argv[1]))["edge_refiner"]
+assert e["model"].endswith("edge-paired/model.onnx") and e["sides_of_pairs"] > 0 and e["sides_moved"] > 0, e
+PY
+/usr/bin/python3 "$here/edge_refiner_lean.py" --data "$work/data" --model "$work/edge-paired/model.onnx" --per-side 2 \
+  --out "$work/lean/lean-paired.json" > /dev/null
 # The edge refiner's signed error across the true silhouette (its lean), with
 # the smoke model: strips cut, every one scored, the bins add up.
 /usr/bin/python3 "$here/edge_refiner_lean.py" --data "$work/data" --model "$work/edge/model.onnx" --per-side 2 \

@@ -18,6 +18,11 @@ contrast, noise) are drawn per batch, and with --blur-fraction a motion
 blur across the side (motion_blur below). Every tenth sequence is validation;
 --test cuts strips the same way from a set the network never saw.
 
+With --paired the network also sees the opposite side (lapose_edge_refiner
+pair_input): both sides' strips are cut at the same places along the shaft,
+each side in turn the one placed, and the model's metadata says paired = 1
+(the C++ refiner then cuts the opposite side's strip beside each of its own).
+
 Writes into --out: checkpoint.pt, train_log.csv, curves.png, model.onnx,
 validation.json (offset error before = the displacement, and after, px).
 """
@@ -42,6 +47,7 @@ from train_detector import (add_stop_after_argument, cosine_lr, log, plot_curves
 
 MIN_TIP_DISTANCE_MM = 2.5  # strips start behind the head (the C++ side: 0.6 pair widths from the tip end)
 BORDER_PX = 30             # a strip's centre at least this far inside the frame
+S_MM = np.arange(0.0, 150.0, 0.5)  # axial samples of the shaft's silhouettes (mm from the tip)
 
 
 def read_camera(path):
@@ -99,27 +105,40 @@ def cut_side_strip(img, mask, sil, mid, k, rng, max_displacement_px):
     return le.cut_strip(img, p, t, n), cross2(q - p, t_true) / cross2(n, t_true)
 
 
-def cut_strips(data_dir, path, per_side, seed, max_displacement_px=20.0, recompress_fraction=0.0):
-    """(strips [N, ALONG, ACROSS, 3] uint8, offset px [N], |displacement| px
-    [N], sequence id [N]); cached at `path`. A `recompress_fraction` of the
-    frames is JPEG-encoded again at quality 20-70 before its strips are cut:
-    8x8-block quantisation and 4:2:0 chroma, as scope video's codecs leave
-    them (the generator's frames are JPEG at 90)."""
-    if os.path.exists(path):
-        z = np.load(path)
-        return z["strips"], z["offsets"], z["sequence"]
+def in_frame_px(sil, w, h):
+    """Which samples of a projected side lie BORDER_PX inside a w x h frame."""
+    return (np.isfinite(sil).all(1) & (sil[:, 0] > BORDER_PX) & (sil[:, 0] < w - 1 - BORDER_PX) &
+            (sil[:, 1] > BORDER_PX) & (sil[:, 1] < h - 1 - BORDER_PX))
+
+
+def stations(in_frame):
+    """Indices into S_MM a strip may be cut at: behind the head, inside the
+    frame, and not an end sample (a side's direction needs both neighbours)."""
+    ok = (S_MM >= MIN_TIP_DISTANCE_MM) & in_frame
+    ok[0] = ok[-1] = False
+    return np.where(ok)[0]
+
+
+def tool_frames(data_dir, rng, recompress_fraction, what):
+    """A set's frames with the whole shaft's silhouette known: yields (frame
+    image, label mask or None, sequence id numbered over the set, (left, right,
+    axis) projected at S_MM). A `recompress_fraction` of the frames is
+    JPEG-encoded again at quality 20-70 first: 8x8-block quantisation and
+    4:2:0 chroma, as scope video's codecs leave them (the generator's frames
+    are JPEG at 90). Progress is logged as `what` counted so far (a
+    callable)."""
     with open(os.path.join(data_dir, "manifest.json")) as f:
         manifest = json.load(f)
     if not manifest.get("complete", False):
         raise SystemExit(f"{data_dir}: dataset is incomplete (no complete manifest); regenerate it")
     radius = float(manifest["shaft_radius_mm"])
     cams = [read_camera(os.path.join(data_dir, c)) for c in manifest["cameras"]]
-    rng = np.random.default_rng(seed)
-    s_mm = np.arange(0.0, 150.0, 0.5)
-    strips, offsets, seqs, seq_ids = [], [], [], {}
+    seq_ids = {}
     with open(os.path.join(data_dir, "ground_truth.csv")) as f:
         rows = list(csv.DictReader(f))
     for fi, r in enumerate(rows):
+        if fi % 250 == 0:
+            log(f"{data_dir}: frame {fi}/{len(rows)}, {what()}")
         if r["visible"] != "1" or r["edges_valid"] != "1":
             continue
         img = cv2.imread(os.path.join(data_dir, r["image"]), cv2.IMREAD_COLOR)
@@ -133,13 +152,25 @@ def cut_strips(data_dir, path, per_side, seed, max_displacement_px=20.0, recompr
         K, dist = cams[int(r["camera"])]
         tip = np.array([float(r[k]) for k in ("tip_x_mm", "tip_y_mm", "tip_z_mm")])
         axis = np.array([float(r[k]) for k in ("axis_x", "axis_y", "axis_z")])
-        left, right, mid = le.silhouettes(tip, axis, radius, K, dist, s_mm)
+        # Sequence numbers restart per scope: number them over the set.
+        yield (img, mask, seq_ids.setdefault((r["camera"], r["sequence"]), len(seq_ids)),
+               le.silhouettes(tip, axis, radius, K, dist, S_MM))
+
+
+def cut_strips(data_dir, path, per_side, seed, max_displacement_px=20.0, recompress_fraction=0.0):
+    """(strips [N, ALONG, ACROSS, 3] uint8, offset px [N], sequence id [N]),
+    `per_side` strips across each side of each frame (tool_frames; its
+    `recompress_fraction`); cached at `path`."""
+    if os.path.exists(path):
+        z = np.load(path)
+        return z["strips"], z["offsets"], z["sequence"]
+    rng = np.random.default_rng(seed)
+    strips, offsets, seqs = [], [], []
+    for img, mask, sq, (left, right, mid) in tool_frames(data_dir, rng, recompress_fraction,
+                                                        lambda: f"{len(strips)} strips"):
         h, w = img.shape[:2]
         for sil in (left, right):
-            inside = ((s_mm >= MIN_TIP_DISTANCE_MM) & np.isfinite(sil).all(1) & (sil[:, 0] > BORDER_PX) &
-                      (sil[:, 0] < w - 1 - BORDER_PX) & (sil[:, 1] > BORDER_PX) & (sil[:, 1] < h - 1 - BORDER_PX))
-            inside[0] = inside[-1] = False
-            idx = np.where(inside)[0]
+            idx = stations(in_frame_px(sil, w, h))
             if len(idx) == 0:
                 continue
             for k in rng.choice(idx, per_side):
@@ -148,13 +179,67 @@ def cut_strips(data_dir, path, per_side, seed, max_displacement_px=20.0, recompr
                     continue
                 strips.append(cut[0])
                 offsets.append(cut[1])
-                # Sequence numbers restart per scope: number them over the set.
-                seqs.append(seq_ids.setdefault((r["camera"], r["sequence"]), len(seq_ids)))
-        if fi % 250 == 0:
-            log(f"strips {data_dir}: frame {fi}/{len(rows)}, {len(strips)} strips")
+                seqs.append(sq)
+    if not strips:
+        raise SystemExit(f"{data_dir}: no frame gave a strip (no tool frame with a side in view)")
     strips, offsets, seqs = np.stack(strips), np.array(offsets, np.float32), np.array(seqs)
     np.savez(path, strips=strips, offsets=offsets, sequence=seqs)
     return strips, offsets, seqs
+
+
+def cut_strip_pairs(data_dir, path, per_frame, seed, max_displacement_px=20.0, recompress_fraction=0.0):
+    """Both sides' strips at `per_frame` axial samples of each frame, each
+    side cut, displaced and turned on its own (cut_side_strip) and each pair
+    giving two samples, either side as the one placed: (own [N, ALONG,
+    ACROSS, 3] uint8, the opposite side's [N, ...], own's offset px [N],
+    sequence id [N]); cached at `path`. `recompress_fraction` as in
+    tool_frames."""
+    if os.path.exists(path):
+        z = np.load(path)
+        return z["own"], z["other"], z["off"], z["seq"]
+    rng = np.random.default_rng(seed)
+    own, other, offs, seqs = [], [], [], []
+    for img, mask, sq, (left, right, mid) in tool_frames(data_dir, rng, recompress_fraction,
+                                                        lambda: f"{len(own)} strips in pairs"):
+        h, w = img.shape[:2]
+        idx = stations(in_frame_px(left, w, h) & in_frame_px(right, w, h))
+        if len(idx) == 0:
+            continue
+        for k in rng.choice(idx, per_frame):
+            a = cut_side_strip(img, mask, left, mid, k, rng, max_displacement_px)
+            b = cut_side_strip(img, mask, right, mid, k, rng, max_displacement_px)
+            if a is None or b is None:
+                continue
+            own += [a[0], b[0]]
+            other += [b[0], a[0]]
+            offs += [a[1], b[1]]
+            seqs += [sq, sq]
+    if not own:
+        raise SystemExit(f"{data_dir}: no frame gave a pair of strips (no tool frame with both sides in view)")
+    own, other, offs, seqs = np.stack(own), np.stack(other), np.array(offs, np.float32), np.array(seqs)
+    np.savez(path, own=own, other=other, off=offs, seq=seqs)
+    return own, other, offs, seqs
+
+
+def load_strips(data_dir, path_stem, per_side, seed, max_displacement_px, recompress_fraction, paired):
+    """The network's input strips for one set: (strips uint8 [N, ALONG,
+    across, 3], offset px [N], sequence id [N]). Paired: per_side axial
+    samples a frame, each giving both sides' samples (pair_input)."""
+    if not paired:
+        return cut_strips(data_dir, path_stem + ".npz", per_side, seed, max_displacement_px, recompress_fraction)
+    own, other, offs, seqs = cut_strip_pairs(data_dir, path_stem + "-paired.npz", per_side, seed,
+                                             max_displacement_px, recompress_fraction)
+    return le.pair_input(own, other), offs, seqs
+
+
+def blur_strips(strips, rng, fraction, max_px, paired):
+    """motion_blur, a paired input's two halves each on its own (a smear
+    must not carry one side's strip into the other's)."""
+    if not paired:
+        return motion_blur(strips, rng, fraction, max_px)
+    half = strips.shape[2] // 2
+    return np.concatenate([motion_blur(strips[:, :, :half], rng, fraction, max_px),
+                           motion_blur(strips[:, :, half:], rng, fraction, max_px)], axis=2)
 
 
 def motion_blur(strips, rng, fraction, max_px):
@@ -235,14 +320,18 @@ def evaluate(model, strips, offsets, max_offset_px):
 def export_onnx(model, path, extra, max_offset_px):
     import onnx
     model.eval()
-    x = torch.zeros(1, 3, le.STRIP_ALONG, le.STRIP_ACROSS)
+    paired = model.across == 2 * le.STRIP_ACROSS
+    x = torch.zeros(1, 3, le.STRIP_ALONG, model.across)
     torch.onnx.export(model, x, path, input_names=["strips"], output_names=["offset_logscale"], opset_version=11,
                       do_constant_folding=True, dynamic_axes={"strips": {0: "n"}, "offset_logscale": {0: "n"}})
     m = onnx.load(path)
     meta = {"lapose_format": "lapose-edge-refiner-v1", "strip_along": str(le.STRIP_ALONG),
             "strip_across": str(le.STRIP_ACROSS), "max_offset_px": str(max_offset_px),
-            "input_layout": "NCHW BGR, pixel/255, strips across a side, shaft on the right "
-                            "(train/lapose_edge_refiner.py)",
+            "paired": "1" if paired else "0",
+            "input_layout": ("NCHW BGR, pixel/255, the opposite side's strip (strip_across px) on the left and the "
+                             "side's own on the right, each across its side with the shaft toward the middle"
+                             if paired else "NCHW BGR, pixel/255, strips across a side, shaft on the right") +
+                            " (train/lapose_edge_refiner.py)",
             "output": "offset (px along the strip's inward normal), log Laplace scale (px)"}
     write_metadata(m, path, meta, extra)
 
@@ -281,6 +370,9 @@ def main():
                     help="photometric augmentation: a strip's grey levels multiplied by a gain drawn in [LO, HI]")
     ap.add_argument("--contrast-range", type=float, nargs=2, default=[0.7, 1.3], metavar=("LO", "HI"),
                     help="photometric augmentation: a strip's contrast about its mean scaled by a factor in [LO, HI]")
+    ap.add_argument("--paired", action="store_true",
+                    help="the network also sees the opposite side's strip at the same place along the shaft "
+                         "(lapose_edge_refiner.pair_input; twice the work per strip)")
     ap.add_argument("--steps", type=int, default=4000)
     ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--lr", type=float, default=2e-3)
@@ -310,10 +402,15 @@ def main():
     for d in args.data + ([args.test] if args.test else []):
         if not os.path.isdir(d):
             raise SystemExit(f"{d}: no such folder (generate it with lapose generate)")
-    model = le.EdgeNet()
+    ckpt_path = os.path.join(args.out, "checkpoint.pt")
+    if os.path.exists(ckpt_path):
+        was_paired = bool(torch.load(ckpt_path, map_location="cpu").get("args", {}).get("paired", False))
+        if was_paired != args.paired:
+            raise SystemExit(f"{ckpt_path}: trained {'with' if was_paired else 'without'} --paired; give the same "
+                             f"flag to resume, or another --out")
+    model = le.EdgeNet(2 * le.STRIP_ACROSS if args.paired else le.STRIP_ACROSS)
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=1e-4)
     warmup = min(200, args.steps // 10)
-    ckpt_path = os.path.join(args.out, "checkpoint.pt")
     step, log_rows, rng = resume(ckpt_path, model, opt, args.seed)
     meta = lambda: training_metadata(args, step, strips_per_side=args.strips_per_side)  # noqa: E731
     # The largest offset the C++ path takes from this model (its metadata):
@@ -326,8 +423,9 @@ def main():
         log(f"exported {os.path.join(args.out, 'model.onnx')} from step {step}")
         return
 
-    parts = [cut_strips(d, os.path.join(args.out, f"strips-{i}.npz"), args.strips_per_side, args.seed + i,
-                        args.max_displacement_px, args.recompress_fraction) for i, d in enumerate(args.data)]
+    parts = [load_strips(d, os.path.join(args.out, f"strips-{i}"), args.strips_per_side, args.seed + i,
+                         args.max_displacement_px, args.recompress_fraction, args.paired)
+             for i, d in enumerate(args.data)]
     strips = np.concatenate([p[0] for p in parts])
     offsets = np.concatenate([p[1] for p in parts])
     seqs = np.concatenate([p[2] + 100000 * i for i, p in enumerate(parts)])
@@ -347,8 +445,10 @@ def main():
         for g in opt.param_groups:
             g["lr"] = cosine_lr(step, args.steps, args.lr, warmup)
         pick = rng.choice(train_idx, args.batch)
-        x = le.to_tensor(augment(motion_blur(strips[pick], rng, args.blur_fraction, args.max_blur_px), rng,
-                                 args.gain_range, args.contrast_range))
+        # One gain, cast, contrast and flip for a paired input's two halves:
+        # the same scene's light on both sides.
+        x = le.to_tensor(augment(blur_strips(strips[pick], rng, args.blur_fraction, args.max_blur_px, args.paired),
+                                 rng, args.gain_range, args.contrast_range))
         y = torch.from_numpy(offsets[pick])
         out = model(x)
         # Laplace negative log-likelihood: an L1 on the offset that also
@@ -387,8 +487,8 @@ def main():
         return
     result = dict(validation=evaluate(model, strips[val_idx], offsets[val_idx], max_offset_px))
     if args.test:
-        ts, to, _ = cut_strips(args.test, os.path.join(args.out, "strips-test.npz"), args.strips_per_side,
-                               args.seed + 1000, args.max_displacement_px)
+        ts, to, _ = load_strips(args.test, os.path.join(args.out, "strips-test"), args.strips_per_side,
+                                args.seed + 1000, args.max_displacement_px, 0.0, args.paired)
         result["test"] = dict(evaluate(model, ts, to, max_offset_px), data=args.test)
         log(f"test {args.test}: offset {result['test']['before_mean_px']:.2f} -> "
             f"{result['test']['after_mean_px']:.3f} px mean (median {result['test']['after_median_px']:.3f})")

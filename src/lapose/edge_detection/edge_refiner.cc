@@ -32,6 +32,9 @@ struct EdgeRefiner::Impl {
   std::string path;
   int along = 0, across = 0;
   double max_offset_px = 0;
+  // A paired model (metadata paired = 1) also sees the opposite side: its
+  // input is the opposite side's strip, then the side's own, side by side.
+  bool paired = false;
   cv::dnn::Net net;
   // One pass: strips across the `active` sides, the network, the fits;
   // moves those sides (by at most max_offset_px at either end).
@@ -68,9 +71,15 @@ EdgeRefiner::EdgeRefiner(const EdgeRefinerOptions& options) : impl_(std::make_un
   m.max_offset_px = std::stod(NeedKey(meta, "max_offset_px", m.path));
   if (m.along < 2 || m.across < 8 || !(m.max_offset_px > 0))
     throw InputError("edge refiner '" + m.path + "': implausible strip_along/strip_across/max_offset_px metadata");
+  // Models before the paired form carry no such key: single strips.
+  const auto paired = meta.find("paired");
+  if (paired != meta.end() && paired->second != "0" && paired->second != "1")
+    throw InputError("edge refiner '" + m.path + "': metadata paired is '" + paired->second + "', not 0 or 1");
+  m.paired = paired != meta.end() && paired->second == "1";
   m.net = LoadOnnxNet(m.path, "edge refiner");
   // With both sides' strips in a batch, as most frames run it.
-  const std::vector<cv::Mat> strips(2 * m.o.strips_per_side, cv::Mat::zeros(m.along, m.across, CV_8UC3));
+  const std::vector<cv::Mat> strips(2 * m.o.strips_per_side,
+                                    cv::Mat::zeros(m.along, (m.paired ? 2 : 1) * m.across, CV_8UC3));
   WarmUpOnnxNet(m.net, cv::dnn::blobFromImages(strips, 1.0 / 255.0, cv::Size(), cv::Scalar(), false, false, CV_32F));
 }
 
@@ -126,11 +135,15 @@ EdgeRefinement EdgeRefiner::Impl::Once(const cv::Mat& bgr, const CameraModel* ca
   ImageSegment* sides[2] = {left, right};
   SidePlan plan[2];
   const double x_hi = bgr.cols - 1 - m.o.border_px, y_hi = bgr.rows - 1 - m.o.border_px;
+  const auto in_frame = [&](const cv::Point2d& c) {
+    return c.x >= m.o.border_px && c.x <= x_hi && c.y >= m.o.border_px && c.y <= y_hi;
+  };
+  // Both sides' directions (a paired model looks across at an inactive side
+  // too), then the active sides' stations.
   for (int k = 0; k < 2; ++k) {
     const ImageSegment& seg = *sides[k];
     const ImageSegment& other = *sides[1 - k];
     SidePlan& p = plan[k];
-    if (!active[k]) continue;
     const cv::Point2d d = seg.base_px - seg.tip_px;
     p.length = std::hypot(d.x, d.y);
     if (!(p.length > 1)) continue;
@@ -139,29 +152,51 @@ EdgeRefinement EdgeRefiner::Impl::Once(const cv::Mat& bgr, const CameraModel* ca
     p.n = cv::Point2d(-p.t.y, p.t.x);
     const cv::Point2d to_other = 0.5 * (other.tip_px + other.base_px) - 0.5 * (seg.tip_px + seg.base_px);
     if (p.n.dot(to_other) < 0) p.n = -p.n;
-    const double width = std::abs((other.tip_px - seg.tip_px).dot(p.n));
+  }
+  // Where a paired model's opposite strip sits for a station c of side k:
+  // the foot of c on the other side (the training cut both at one axial
+  // sample; the two differ by a few px along, within the ±4 px the strips
+  // were shifted along their sides).
+  const auto opposite = [&](int k, const cv::Point2d& c) {
+    const SidePlan& q = plan[1 - k];
+    return q.tip + (c - q.tip).dot(q.t) * q.t;
+  };
+  for (int k = 0; k < 2; ++k) {
+    SidePlan& p = plan[k];
+    if (!active[k] || !(p.length > 1)) continue;
+    if (m.paired && !(plan[1 - k].length > 1)) continue;
+    const double width = std::abs((sides[1 - k]->tip_px - p.tip).dot(p.n));
     for (double s : StripStationsPx(p.length, width, m.o)) {
       const cv::Point2d c = p.tip + s * p.t;
-      if (c.x >= m.o.border_px && c.x <= x_hi && c.y >= m.o.border_px && c.y <= y_hi) p.s.push_back(s);
+      if (in_frame(c) && (!m.paired || in_frame(opposite(k, c)))) p.s.push_back(s);
     }
     if (static_cast<int>(p.s.size()) < m.o.min_strips) p.s.clear();
   }
   // Both sides' strips in one batch.
   std::vector<cv::Mat> strips;
   cv::Mat map_x(m.along, m.across, CV_32F), map_y(m.along, m.across, CV_32F);
-  for (const SidePlan& p : plan) {
-    for (double s : p.s) {
-      const cv::Point2d c = p.tip + s * p.t;
-      for (int i = 0; i < m.along; ++i) {
-        for (int j = 0; j < m.across; ++j) {
-          const double a = i - (m.along - 1) / 2.0, b = j - (m.across - 1) / 2.0;
-          map_x.at<float>(i, j) = static_cast<float>(c.x + a * p.t.x + b * p.n.x);
-          map_y.at<float>(i, j) = static_cast<float>(c.y + a * p.t.y + b * p.n.y);
-        }
+  const auto cut = [&](const cv::Point2d& c, const SidePlan& p) {
+    for (int i = 0; i < m.along; ++i) {
+      for (int j = 0; j < m.across; ++j) {
+        const double a = i - (m.along - 1) / 2.0, b = j - (m.across - 1) / 2.0;
+        map_x.at<float>(i, j) = static_cast<float>(c.x + a * p.t.x + b * p.n.x);
+        map_y.at<float>(i, j) = static_cast<float>(c.y + a * p.t.y + b * p.n.y);
       }
-      cv::Mat strip;
-      cv::remap(bgr, strip, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_REPLICATE);
-      strips.push_back(strip);
+    }
+    cv::Mat strip;
+    cv::remap(bgr, strip, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+    return strip;
+  };
+  for (int k = 0; k < 2; ++k) {
+    for (double s : plan[k].s) {
+      const cv::Point2d c = plan[k].tip + s * plan[k].t;
+      if (!m.paired) {
+        strips.push_back(cut(c, plan[k]));
+        continue;
+      }
+      cv::Mat pair;
+      cv::hconcat(cut(opposite(k, c), plan[1 - k]), cut(c, plan[k]), pair);
+      strips.push_back(pair);
     }
   }
   if (strips.empty()) return out;

@@ -22,6 +22,14 @@
 // line fit (weights 1/scale², Huber-reweighted) through its strips' points,
 // in the undistorted image when the frame's camera is given.
 //
+// A paired model (ONNX metadata paired = 1; train_edge_refiner.py --paired)
+// also sees the opposite side: each input is the opposite side's strip, cut
+// the same way across that side at the foot of the station on it, then the
+// side's own strip (2·across px wide). Why: where one side's silhouette is
+// ambiguous the other shows how the scene lights the shaft, and the
+// single-strip network's lean per scene is what biases a scene's depth
+// (models/README.md, "Not good enough yet").
+//
 // Not thread-safe (the network keeps buffers): one instance per thread.
 #pragma once
 
