@@ -18,7 +18,8 @@ prediction − truth (px, along the strip's inward normal) is summarised:
 overall, binned by the grey level just outside the silhouette and by
 the contrast between just inside and just outside, and per sequence (the
 lean one scene shares, which biases its depth; its RMS over the sequences
-compares models). Why these bins: the
+screens models — a screen, not a verdict: judge a candidate through the
+pipeline, models/README.md). Why these bins: the
 depth's bias on unseen scenes comes from sides where a dark shaft meets a
 dark surround (models/README.md, "Not good enough yet").
 Prints the table and writes it as JSON to --out.
@@ -86,7 +87,8 @@ def main():
     # Per sequence (one scene: lighting, surround, instrument): the lean that
     # a sequence shares is what biases its depth (the pair's width, both
     # sides' lean together), and it cancels in the overall mean; its RMS over
-    # the sequences is the figure to compare models by (models/README.md,
+    # the sequences screens models (a lower RMS did not always mean a better
+    # pipeline: the paired model, models/README.md; also
     # "Not good enough yet": r = 0.88 against the pipeline's width error at
     # the tip, per sequence).
     rep["by_sequence"] = {str(int(q)): summary(err[sequences == q]) for q in np.unique(sequences)}
