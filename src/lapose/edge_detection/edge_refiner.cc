@@ -161,6 +161,13 @@ EdgeRefinement EdgeRefiner::Impl::Once(const cv::Mat& bgr, const CameraModel* ca
     const SidePlan& q = plan[1 - k];
     return q.tip + (c - q.tip).dot(q.t) * q.t;
   };
+  // A station has an opposite strip only where the foot falls on the other
+  // side itself (the training cut both strips where both sides are seen).
+  const auto has_opposite = [&](int k, const cv::Point2d& c) {
+    const SidePlan& q = plan[1 - k];
+    const double along = (c - q.tip).dot(q.t);
+    return along >= 0 && along <= q.length && in_frame(opposite(k, c));
+  };
   for (int k = 0; k < 2; ++k) {
     SidePlan& p = plan[k];
     if (!active[k] || !(p.length > 1)) continue;
@@ -168,7 +175,7 @@ EdgeRefinement EdgeRefiner::Impl::Once(const cv::Mat& bgr, const CameraModel* ca
     const double width = std::abs((sides[1 - k]->tip_px - p.tip).dot(p.n));
     for (double s : StripStationsPx(p.length, width, m.o)) {
       const cv::Point2d c = p.tip + s * p.t;
-      if (in_frame(c) && (!m.paired || in_frame(opposite(k, c)))) p.s.push_back(s);
+      if (in_frame(c) && (!m.paired || has_opposite(k, c))) p.s.push_back(s);
     }
     if (static_cast<int>(p.s.size()) < m.o.min_strips) p.s.clear();
   }
