@@ -431,5 +431,24 @@ TEST(EdgeRefinerStrips, StayWithinTheSpanFromTheTip) {
   EXPECT_THROW(o.Check(), InputError);
 }
 
+// A paired model's opposite strip sits at the foot of the station on the
+// other side, perpendicular to that side, and only where the foot falls on
+// the side itself: beyond its tip or base end there is no side to see.
+TEST(EdgeRefinerStrips, TheOppositeStripSitsAtTheFootOnTheOtherSide) {
+  const ImageSegment other{{0, 0}, {300, 400}};  // 500 px long, direction (0.6, 0.8)
+  const cv::Point2d t(0.6, 0.8), n(-0.8, 0.6);
+  cv::Point2d foot;
+  // 200 px along the other side and 40 px across it.
+  ASSERT_TRUE(OppositeStripCentre(other, 200.0 * t + 40.0 * n, &foot));
+  EXPECT_NEAR(foot.x, 120.0, 1e-9);
+  EXPECT_NEAR(foot.y, 160.0, 1e-9);
+  // Just inside its ends there is still a side; past them, none.
+  EXPECT_TRUE(OppositeStripCentre(other, 1.0 * t - 30.0 * n, &foot));
+  EXPECT_TRUE(OppositeStripCentre(other, 499.0 * t + 30.0 * n, &foot));
+  EXPECT_FALSE(OppositeStripCentre(other, -5.0 * t + 30.0 * n, &foot));
+  EXPECT_FALSE(OppositeStripCentre(other, 505.0 * t + 30.0 * n, &foot));
+  EXPECT_FALSE(OppositeStripCentre(ImageSegment{{10, 10}, {10, 10}}, cv::Point2d(20, 20), &foot));
+}
+
 }  // namespace
 }  // namespace lapose

@@ -128,6 +128,16 @@ std::vector<double> StripStationsPx(double side_length_px, double pair_width_px,
   return s;
 }
 
+bool OppositeStripCentre(const ImageSegment& other, const cv::Point2d& c, cv::Point2d* foot) {
+  const cv::Point2d d = other.base_px - other.tip_px;
+  const double length = std::hypot(d.x, d.y);
+  if (!(length > 0)) return false;
+  const cv::Point2d t = d / length;
+  const double along = (c - other.tip_px).dot(t);
+  *foot = other.tip_px + along * t;
+  return along >= 0 && along <= length;
+}
+
 EdgeRefinement EdgeRefiner::Impl::Once(const cv::Mat& bgr, const CameraModel* camera, ImageSegment* left,
                                        ImageSegment* right, const bool active[2]) {
   const Impl& m = *this;
@@ -153,20 +163,14 @@ EdgeRefinement EdgeRefiner::Impl::Once(const cv::Mat& bgr, const CameraModel* ca
     const cv::Point2d to_other = 0.5 * (other.tip_px + other.base_px) - 0.5 * (seg.tip_px + seg.base_px);
     if (p.n.dot(to_other) < 0) p.n = -p.n;
   }
-  // Where a paired model's opposite strip sits for a station c of side k:
-  // the foot of c on the other side (the training cut both at one axial
-  // sample; the two differ by a few px along, within the ±4 px the strips
-  // were shifted along their sides).
   const auto opposite = [&](int k, const cv::Point2d& c) {
-    const SidePlan& q = plan[1 - k];
-    return q.tip + (c - q.tip).dot(q.t) * q.t;
+    cv::Point2d foot;
+    OppositeStripCentre(*sides[1 - k], c, &foot);
+    return foot;
   };
-  // A station has an opposite strip only where the foot falls on the other
-  // side itself (the training cut both strips where both sides are seen).
   const auto has_opposite = [&](int k, const cv::Point2d& c) {
-    const SidePlan& q = plan[1 - k];
-    const double along = (c - q.tip).dot(q.t);
-    return along >= 0 && along <= q.length && in_frame(opposite(k, c));
+    cv::Point2d foot;
+    return OppositeStripCentre(*sides[1 - k], c, &foot) && in_frame(foot);
   };
   for (int k = 0; k < 2; ++k) {
     SidePlan& p = plan[k];

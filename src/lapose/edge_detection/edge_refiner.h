@@ -130,6 +130,14 @@ struct EdgeRefinement {
 // strips_per_side of them evenly spaced; before the frame-border test.
 std::vector<double> StripStationsPx(double side_length_px, double pair_width_px, const EdgeRefinerOptions& o);
 
+// Where a paired model's opposite strip is cut for a strip centred at `c`
+// on one side: `*foot`, the foot of c on the other side's line (training
+// cut both strips at one axial sample; the two places differ by a few px
+// along the side, within the ±4 px the training strips were shifted).
+// False where the foot falls beyond the other side's ends (no side there
+// to see) or the other side has no length.
+bool OppositeStripCentre(const ImageSegment& other, const cv::Point2d& c, cv::Point2d* foot);
+
 class EdgeRefiner {
  public:
   // Loads the model; throws InputError naming the file and what is wrong.
