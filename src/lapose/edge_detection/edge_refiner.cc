@@ -51,6 +51,7 @@ struct SidePlan {
   cv::Point2d tip, t, n;
   double length = 0;
   std::vector<double> s;  // along-positions of its strips (px from the tip end)
+  std::vector<cv::Point2d> opposite;  // a paired model's: each strip's opposite centre (OppositeStripCentre)
 };
 }  // namespace
 
@@ -163,15 +164,6 @@ EdgeRefinement EdgeRefiner::Impl::Once(const cv::Mat& bgr, const CameraModel* ca
     const cv::Point2d to_other = 0.5 * (other.tip_px + other.base_px) - 0.5 * (seg.tip_px + seg.base_px);
     if (p.n.dot(to_other) < 0) p.n = -p.n;
   }
-  const auto opposite = [&](int k, const cv::Point2d& c) {
-    cv::Point2d foot;
-    OppositeStripCentre(*sides[1 - k], c, &foot);
-    return foot;
-  };
-  const auto has_opposite = [&](int k, const cv::Point2d& c) {
-    cv::Point2d foot;
-    return OppositeStripCentre(*sides[1 - k], c, &foot) && in_frame(foot);
-  };
   for (int k = 0; k < 2; ++k) {
     SidePlan& p = plan[k];
     if (!active[k] || !(p.length > 1)) continue;
@@ -179,9 +171,13 @@ EdgeRefinement EdgeRefiner::Impl::Once(const cv::Mat& bgr, const CameraModel* ca
     const double width = std::abs((sides[1 - k]->tip_px - p.tip).dot(p.n));
     for (double s : StripStationsPx(p.length, width, m.o)) {
       const cv::Point2d c = p.tip + s * p.t;
-      if (in_frame(c) && (!m.paired || has_opposite(k, c))) p.s.push_back(s);
+      if (!in_frame(c)) continue;
+      cv::Point2d foot;
+      if (m.paired && !(OppositeStripCentre(*sides[1 - k], c, &foot) && in_frame(foot))) continue;
+      p.s.push_back(s);
+      if (m.paired) p.opposite.push_back(foot);
     }
-    if (static_cast<int>(p.s.size()) < m.o.min_strips) p.s.clear();
+    if (static_cast<int>(p.s.size()) < m.o.min_strips) p.s.clear(), p.opposite.clear();
   }
   // Both sides' strips in one batch.
   std::vector<cv::Mat> strips;
@@ -199,14 +195,14 @@ EdgeRefinement EdgeRefiner::Impl::Once(const cv::Mat& bgr, const CameraModel* ca
     return strip;
   };
   for (int k = 0; k < 2; ++k) {
-    for (double s : plan[k].s) {
-      const cv::Point2d c = plan[k].tip + s * plan[k].t;
+    for (size_t i = 0; i < plan[k].s.size(); ++i) {
+      const cv::Mat own = cut(plan[k].tip + plan[k].s[i] * plan[k].t, plan[k]);
       if (!m.paired) {
-        strips.push_back(cut(c, plan[k]));
+        strips.push_back(own);
         continue;
       }
       cv::Mat pair;
-      cv::hconcat(cut(opposite(k, c), plan[1 - k]), cut(c, plan[k]), pair);
+      cv::hconcat(cut(plan[k].opposite[i], plan[1 - k]), own, pair);
       strips.push_back(pair);
     }
   }
