@@ -19,9 +19,10 @@
 #      models/lapose-refiner.onnx and models/lapose-edge-refiner.onnx,
 #   5. evaluate them through the C++ path (lapose eval / detect) and check
 #      PyTorch-vs-C++ parity.
-# On a 2-core CPU: refiner ~61 min, edge refiner ~13 min, the detector
-# 26-36 min per seed, the choice ~2 min: about 2 h 10 min with the two
-# default seeds (docs/detector.md), plus generating the data. Run from the
+# On a 2-core CPU: refiner ~61 min, edge refiner ~35 min (24,000 steps;
+# at 8,000 it measured worse through the pipeline, models/README.md "Three
+# times as long"), the detector 26-36 min per seed, the choice ~2 min:
+# about 2 h 30 min with the two default seeds (docs/detector.md), plus generating the data. Run from the
 # repository root after building (cmake --build build). STEPS,
 # REFINER_STEPS and EDGE_REFINER_STEPS override the step counts,
 # DETECTOR_SEEDS the seeds (one seed: no choice to make).
@@ -74,7 +75,7 @@ done
 # the side (models/README.md, "Motion blur").
 /usr/bin/python3 train/train_edge_refiner.py --data "$data/train-edges" --data "$data/train-edges-variety" \
   --data "$data/train-edges-640up" --data "$data/train-edges-960up" --data "$data/train-edges-fast" --test "$data/detector-test" \
-  --out "$runs/edge-refiner" --steps "${EDGE_REFINER_STEPS:-8000}" --seed 13 --blur-fraction 0.3 --max-blur-px 16 \
+  --out "$runs/edge-refiner" --steps "${EDGE_REFINER_STEPS:-24000}" --seed 13 --blur-fraction 0.3 --max-blur-px 16 \
   "${train_args[@]}"
 # The detector under each seed of DETECTOR_SEEDS (each resumes from its own
 # runs/detector-sSEED/checkpoint.pt). A run whose final validation finds >= 2

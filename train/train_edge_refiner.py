@@ -3,7 +3,7 @@
 
   /usr/bin/python3 train/train_edge_refiner.py --data data/train-edges \
       --data data/train-edges-variety --test data/detector-test \
-      --out runs/edge-refiner --steps 8000 --seed 13
+      --out runs/edge-refiner --steps 24000 --seed 13
   (resumes from runs/edge-refiner/checkpoint.pt when it exists; the shipped
   model's data sets and flags: scripts/train-detector.sh)
 
