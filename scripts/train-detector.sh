@@ -22,8 +22,9 @@
 # On a 2-core CPU: refiner ~61 min, edge refiner ~35 min (24,000 steps;
 # at 8,000 it measured worse through the pipeline, models/README.md "Three
 # times as long"), the detector 26-36 min per seed, the choice ~2 min:
-# about 2 h 30 min with the two default seeds (docs/detector.md), plus generating the data. Run from the
-# repository root after building (cmake --build build). STEPS,
+# about 2 h 30 min with the two default seeds (docs/detector.md), plus
+# generating the data. Run from the repository root after building
+# (cmake --build build). STEPS,
 # REFINER_STEPS and EDGE_REFINER_STEPS override the step counts,
 # DETECTOR_SEEDS the seeds (one seed: no choice to make).
 #

@@ -177,7 +177,10 @@ EdgeRefinement EdgeRefiner::Impl::Once(const cv::Mat& bgr, const CameraModel* ca
       p.s.push_back(s);
       if (m.paired) p.opposite.push_back(foot);
     }
-    if (static_cast<int>(p.s.size()) < m.o.min_strips) p.s.clear(), p.opposite.clear();
+    if (static_cast<int>(p.s.size()) < m.o.min_strips) {
+      p.s.clear();
+      p.opposite.clear();
+    }
   }
   // Both sides' strips in one batch.
   std::vector<cv::Mat> strips;
