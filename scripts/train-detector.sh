@@ -6,15 +6,17 @@
 #      interrupted), then the edge refiner on its own three 1080p sets (one
 #      of quick moves) and two small-frame sets upscaled to the working
 #      resolution, with motion blur (runs/edge-refiner/),
-#   3. train the detector once per seed of DETECTOR_SEEDS (default "7 9";
+#   3. train the detector once per seed of DETECTOR_SEEDS (default "7 10";
 #      runs/detector-sSEED/, each resumable) and keep the seed whose poses,
 #      through the whole C++ pipeline with the two refiners above, are best
 #      on the selection set (train/select_detector.py; a run that fails the
 #      trainer's validation guard is left out). Why several: the recipe's
-#      result swings with the seed (seeds 8 and 9 gave networks whose
-#      points 2-5 stay under the threshold, seed 7 did not; models/README.md),
-#      and on another CPU the same seed need not give the same floats, so
-#      seed 7's luck need not carry over: a second seed is the hedge,
+#      result swings with the seed (of seeds 7-12 here, only 7 and 10 gave
+#      networks whose points 2-5 train; models/README.md), and on another
+#      CPU the same seed need not give the same floats, so one seed's luck
+#      need not carry over: a second seed is the hedge. Why 7 and 10: the
+#      two that pass the guard on this machine, so the choice here is
+#      between two usable networks (seed 9, the default before, fails it),
 #   4. install the three as models/lapose-detector.onnx,
 #      models/lapose-refiner.onnx and models/lapose-edge-refiner.onnx,
 #   5. evaluate them through the C++ path (lapose eval / detect) and check
@@ -47,7 +49,7 @@ runs=${LAPOSE_RUNS:-runs}
 results=${LAPOSE_RESULTS:-results}
 models=${LAPOSE_MODELS_OUT:-models}
 steps=${STEPS:-7000}
-seeds=${DETECTOR_SEEDS:-7 9}
+seeds=${DETECTOR_SEEDS:-7 10}
 threshold=${EXPORT_THRESHOLD:-0.15}
 min_val_detection=${MIN_VAL_DETECTION:-0.3}
 read -r -a generate_args <<< "${GENERATE_ARGS:-}"

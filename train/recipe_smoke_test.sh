@@ -22,7 +22,7 @@ shipped_before=$(md5sum "$repo"/models/*.onnx)
 LAPOSE="$lapose" LAPOSE_DATA="$work/data" LAPOSE_RUNS="$work/runs" LAPOSE_RESULTS="$work/results" \
   LAPOSE_MODELS_OUT="$work/models" GENERATE_ARGS="--frames 8 --width 480 --height 270 --sequence-frames 4 --quiet" \
   TRAIN_ARGS="--batch 4 --val-every-seq 2 --eval-every 2 --checkpoint-every 2 --log-every 1" \
-  STEPS=2 REFINER_STEPS=2 EDGE_REFINER_STEPS=2 DETECTOR_SEEDS="7 9" EXPORT_THRESHOLD=0.01 MIN_VAL_DETECTION=0 \
+  STEPS=2 REFINER_STEPS=2 EDGE_REFINER_STEPS=2 DETECTOR_SEEDS="7 10" EXPORT_THRESHOLD=0.01 MIN_VAL_DETECTION=0 \
   bash "$repo/scripts/train-detector.sh" > "$work/recipe.log" 2>&1 || {
   rc=$?
   tail -40 "$work/recipe.log"
@@ -33,7 +33,7 @@ for f in lapose-detector.onnx lapose-refiner.onnx lapose-edge-refiner.onnx; do
   test -s "$work/models/$f"
 done
 test -s "$work/runs/detector-s7/model.onnx"
-test -s "$work/runs/detector-s9/model.onnx"
+test -s "$work/runs/detector-s10/model.onnx"
 test -s "$work/results/detector-test/summary.json"
 test -s "$work/results/detector-negatives/summary.json"
 test -s "$work/results/detector-test/parity.json"
@@ -42,8 +42,14 @@ import filecmp, json, os, sys
 w = sys.argv[1]
 sel = json.load(open(f"{w}/results/detector-select/selection.json"))
 chosen = sel["chosen_run"]
+# Each seed's export names its own run's seed (the export command passes
+# none; the metadata comes from the run's checkpoint).
+import onnx
+for seed in ("7", "10"):
+    meta = {p.key: p.value for p in onnx.load(f"{w}/runs/detector-s{seed}/model.onnx").metadata_props}
+    assert meta["training_seed"] == seed, (seed, meta["training_seed"])
 # Both seeds were scored and the installed detector is the chosen run's.
-assert os.path.basename(chosen) in ("detector-s7", "detector-s9"), chosen
+assert os.path.basename(chosen) in ("detector-s7", "detector-s10"), chosen
 assert filecmp.cmp(f"{chosen}/model.onnx", f"{w}/models/lapose-detector.onnx", shallow=False)
 assert filecmp.cmp(f"{w}/runs/refiner/model.onnx", f"{w}/models/lapose-refiner.onnx", shallow=False)
 assert filecmp.cmp(f"{w}/runs/edge-refiner/model.onnx", f"{w}/models/lapose-edge-refiner.onnx", shallow=False)

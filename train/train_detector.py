@@ -271,6 +271,18 @@ def add_init_argument(ap):
                          "schedule; ignored when OUT already has a checkpoint to resume)")
 
 
+def run_facts(args, ckpt_path):
+    """The arguments the checkpoint's run was trained with (saved in it as
+    `args`) over `args`, for an --export-only export's metadata. Why: the
+    export command need not repeat the training's flags, and its defaults
+    are not the run's (scripts/train-detector.sh passes no --seed to its
+    export, and a seed-10 run's model said training_seed 7)."""
+    ck = torch.load(ckpt_path, map_location="cpu")
+    facts = dict(vars(args))
+    facts.update(ck.get("args") or {})
+    return types.SimpleNamespace(**facts)
+
+
 def training_metadata(args, step, **more):
     """The training facts both trainers write into an exported model."""
     return dict(training_steps=step, training_seed=args.seed, training_data=";".join(args.data),
@@ -480,9 +492,9 @@ def main():
     def lr_at(step):
         return cosine_lr(step, args.steps, args.lr, warmup)
 
-    def export_metadata(step):
-        return training_metadata(args, step, width_multiplier=args.width,
-                                 along_sigma_growth_cells=args.along_sigma_growth)
+    def export_metadata(step, run=args):
+        return training_metadata(run, step, width_multiplier=run.width,
+                                 along_sigma_growth_cells=run.along_sigma_growth)
 
     ckpt_path = os.path.join(args.out, "checkpoint.pt")
     step, log_rows, rng = resume(ckpt_path, model, opt, args.seed, "" if args.export_only else args.init)
@@ -490,8 +502,8 @@ def main():
     if args.export_only:
         if not os.path.exists(ckpt_path):
             raise SystemExit(f"--export-only: no checkpoint at {ckpt_path}")
-        export_onnx(model, os.path.join(args.out, "model.onnx"), spacing, export_metadata(step),
-                    args.confidence_threshold, args.export_input)
+        export_onnx(model, os.path.join(args.out, "model.onnx"), spacing,
+                    export_metadata(step, run_facts(args, ckpt_path)), args.confidence_threshold, args.export_input)
         log(f"exported {os.path.join(args.out, 'model.onnx')} from step {step}")
         return
 

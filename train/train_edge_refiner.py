@@ -41,7 +41,7 @@ import torch
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import lapose_detector as ld  # noqa: E402
 import lapose_edge_refiner as le  # noqa: E402
-from train_detector import (add_stop_after_argument, cosine_lr, log, plot_curves, resume,  # noqa: E402
+from train_detector import (add_stop_after_argument, cosine_lr, log, plot_curves, resume, run_facts,  # noqa: E402
                             save_checkpoint, stop_on_signal, stop_requested, stopped_early, training_metadata,
                             write_metadata, write_train_log)
 
@@ -419,7 +419,9 @@ def main():
     if args.export_only:
         if not os.path.exists(ckpt_path):
             raise SystemExit(f"--export-only: no checkpoint at {ckpt_path}")
-        export_onnx(model, os.path.join(args.out, "model.onnx"), meta(), max_offset_px)
+        run = run_facts(args, ckpt_path)  # the run's seed, data and strips, not this command's defaults
+        export_onnx(model, os.path.join(args.out, "model.onnx"),
+                    training_metadata(run, step, strips_per_side=run.strips_per_side), max_offset_px)
         log(f"exported {os.path.join(args.out, 'model.onnx')} from step {step}")
         return
 

@@ -31,7 +31,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import lapose_detector as ld  # noqa: E402
 import lapose_refiner as lr  # noqa: E402
 from train_detector import (add_init_argument, add_stop_after_argument, cosine_lr, log, plot_curves,  # noqa: E402
-                            resume, save_checkpoint, stop_on_signal, stop_requested, stopped_early,
+                            resume, run_facts, save_checkpoint, stop_on_signal, stop_requested, stopped_early,
                             training_metadata, write_metadata, write_train_log)
 
 PATCH = 160  # room for the displaced, rotated and scaled crop
@@ -188,7 +188,8 @@ def main():
     if args.export_only:
         if not os.path.exists(ckpt_path):
             raise SystemExit(f"--export-only: no checkpoint at {ckpt_path}")
-        export_onnx(model, os.path.join(args.out, "model.onnx"), args.reference_width, training_metadata(args, step))
+        export_onnx(model, os.path.join(args.out, "model.onnx"), args.reference_width,
+                    training_metadata(run_facts(args, ckpt_path), step))  # the run's seed and data
         log(f"exported {os.path.join(args.out, 'model.onnx')} from step {step}")
         return
 
