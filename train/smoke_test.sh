@@ -99,7 +99,7 @@ test -s "$work/ft/model.onnx"
 # one ONNX with three outputs; train_quarter_head.py: heatmaps and mask at
 # /4, on the frozen backbone): trains, resumes, exports, and lapose detect
 # places the points as PyTorch does (parity.py reads the head's checkpoint).
-head_round_trip() {  # TRAINER OUT_NAME
+head_round_trip() {  # TRAINER OUT_NAME SEED_KEY
   /usr/bin/python3 "$here/$1" --detector "$work/run/model.onnx" --data "$work/data" --out "$work/$2" \
     --cache "$work/run/cache" --steps 3 --batch 2 --eval-every 3 --checkpoint-every 2 --log-every 1 --val-every-seq 2 \
     --val-frames 8 --seed 1
@@ -113,9 +113,15 @@ head_round_trip() {  # TRAINER OUT_NAME
     --out "$work/cpp_$2.csv" --confidence-threshold 0.01 --max-frames 12 --max-instruments 1 --quiet
   /usr/bin/python3 "$here/parity.py" --checkpoint "$work/$2/checkpoint.pt" --input "$work/data" \
     --cpp "$work/cpp_$2.csv" --threshold 0.01 --tolerance-px 0.1
+  # Exported again without --seed: the metadata keeps the run's seed (1), not
+  # the trainer's default.
+  /usr/bin/python3 "$here/$1" --detector "$work/run/model.onnx" --data "$work/data" --out "$work/$2" \
+    --cache "$work/run/cache" --steps 4 --val-every-seq 2 --export-only
+  /usr/bin/python3 -c "import onnx, sys; m = {p.key: p.value for p in onnx.load(sys.argv[1]).metadata_props}; \
+assert m[sys.argv[2]] == '1', m[sys.argv[2]]" "$work/$2/model.onnx" "$3"
 }
-head_round_trip train_offsets.py offsets
-head_round_trip train_quarter_head.py quarter
+head_round_trip train_offsets.py offsets offset_training_seed
+head_round_trip train_quarter_head.py quarter head_training_seed
 /usr/bin/python3 -c "import onnx, sys; m = {p.key: p.value for p in onnx.load(sys.argv[1]).metadata_props}; assert m['stride'] == '4', m" \
   "$work/quarter/model.onnx"
 # The backbone fine-tuned with it, from that checkpoint, points 2-5 learnt

@@ -416,7 +416,11 @@ def start_head(args, dmeta, build, trainable, export):
     if args.export_only:
         if not os.path.exists(ckpt_path):
             raise SystemExit(f"--export-only: no checkpoint at {ckpt_path}")
-        export(model, os.path.join(args.out, "model.onnx"), args.detector, step, args)
+        # The run's own seed, data and head flags; this command's export size
+        # and threshold.
+        run = run_facts(args, ckpt_path)
+        run.export_input, run.confidence_threshold = args.export_input, getattr(args, "confidence_threshold", None)
+        export(model, os.path.join(args.out, "model.onnx"), args.detector, step, run)
         log(f"exported {os.path.join(args.out, 'model.onnx')} from step {step}")
         return None
     pick, pick_free, aug = sampler(train_sets, free_sets, rng)
