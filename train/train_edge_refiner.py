@@ -412,16 +412,15 @@ def main():
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=1e-4)
     warmup = min(200, args.steps // 10)
     step, log_rows, rng = resume(ckpt_path, model, opt, args.seed)
-    meta = lambda: training_metadata(args, step, strips_per_side=args.strips_per_side)  # noqa: E731
+    meta = lambda run=args: training_metadata(run, step, strips_per_side=run.strips_per_side)  # noqa: E731
     # The largest offset the C++ path takes from this model (its metadata):
     # a fifth beyond the widest displacement it was trained on.
     max_offset_px = 1.2 * args.max_displacement_px
     if args.export_only:
         if not os.path.exists(ckpt_path):
             raise SystemExit(f"--export-only: no checkpoint at {ckpt_path}")
-        run = run_facts(args, ckpt_path)  # the run's seed, data and strips, not this command's defaults
-        export_onnx(model, os.path.join(args.out, "model.onnx"),
-                    training_metadata(run, step, strips_per_side=run.strips_per_side), max_offset_px)
+        run = run_facts(args, ckpt_path)  # the run's seed, data, strips and displacement, not this command's
+        export_onnx(model, os.path.join(args.out, "model.onnx"), meta(run), 1.2 * run.max_displacement_px)
         log(f"exported {os.path.join(args.out, 'model.onnx')} from step {step}")
         return
 
