@@ -6,29 +6,34 @@
 #      interrupted), then the edge refiner on its own three 1080p sets (one
 #      of quick moves) and two small-frame sets upscaled to the working
 #      resolution, with motion blur (runs/edge-refiner/),
-#   3. train the detector once per seed of DETECTOR_SEEDS (default "7 10";
-#      runs/detector-sSEED/, each resumable) and keep the seed whose poses,
-#      through the whole C++ pipeline with the two refiners above, are best
-#      on the selection set (train/select_detector.py; a run that fails the
-#      trainer's validation guard is left out). Why several: the recipe's
-#      result swings with the seed (of seeds 7-12 here, only 7 and 10 gave
-#      networks whose points 2-5 train; models/README.md), and on another
-#      CPU the same seed need not give the same floats, so one seed's luck
-#      need not carry over: a second seed is the hedge. Why 7 and 10: the
-#      two that pass the guard on this machine, so the choice here is
-#      between two usable networks (seed 9, the default before, fails it),
+#   3. train the detector once per seed of DETECTOR_SEEDS (default "10 11";
+#      runs/detector-sSEED/, each resumable), then a second cosine cycle of
+#      DETECTOR_RESTART_STEPS (default 3500) from that run's weights, fresh
+#      optimizer and schedule (runs/detector-sSEED-c2/, resumable; 0: none),
+#      and keep the seed whose poses, through the whole C++ pipeline with
+#      the two refiners above, are best on the selection set
+#      (train/select_detector.py; a run that fails the trainer's validation
+#      guard is left out). Why the second cycle: in one cycle points 2-5
+#      train on 2 of 6 seeds here (7-12); the second cycle took seed 11,
+#      which had failed (validation detection 4.7 %), to 99.4 %, and seed 10
+#      from 88.8 to 97.8 %, its poses' depth on eight test sets 0.319 ->
+#      0.284 mm (models/README.md, "A second cycle"). Why several seeds: on
+#      another CPU the same seed need not give the same floats, so one
+#      seed's luck need not carry over: a second seed is the hedge. Why 10
+#      and 11: the two whose second cycle was measured here (seed 7's was
+#      not); the choice installs seed 10's second cycle,
 #   4. install the three as models/lapose-detector.onnx,
 #      models/lapose-refiner.onnx and models/lapose-edge-refiner.onnx,
 #   5. evaluate them through the C++ path (lapose eval / detect) and check
 #      PyTorch-vs-C++ parity.
 # On a 2-core CPU: refiner ~61 min, edge refiner ~35 min (24,000 steps;
 # at 8,000 it measured worse through the pipeline, models/README.md "Three
-# times as long"), the detector 26-36 min per seed, the choice ~2 min:
-# about 2 h 30 min with the two default seeds (docs/detector.md), plus
-# generating the data. Run from the repository root after building
-# (cmake --build build). STEPS,
-# REFINER_STEPS and EDGE_REFINER_STEPS override the step counts,
-# DETECTOR_SEEDS the seeds (one seed: no choice to make).
+# times as long"), the detector 23-36 min per seed and 13 min more for its
+# second cycle, the choice ~1 min: about 2 h 55 min with the two default
+# seeds (docs/detector.md), plus generating the data. Run from the
+# repository root after building (cmake --build build). STEPS,
+# REFINER_STEPS, EDGE_REFINER_STEPS and DETECTOR_RESTART_STEPS override the
+# step counts, DETECTOR_SEEDS the seeds (one seed: no choice to make).
 #
 # Where it reads and writes (defaults: the repository's data/, runs/,
 # results/ and models/, and ./build/lapose): LAPOSE_DATA, LAPOSE_RUNS,
@@ -49,7 +54,8 @@ runs=${LAPOSE_RUNS:-runs}
 results=${LAPOSE_RESULTS:-results}
 models=${LAPOSE_MODELS_OUT:-models}
 steps=${STEPS:-7000}
-seeds=${DETECTOR_SEEDS:-7 10}
+seeds=${DETECTOR_SEEDS:-10 11}
+restart_steps=${DETECTOR_RESTART_STEPS:-3500}
 threshold=${EXPORT_THRESHOLD:-0.15}
 min_val_detection=${MIN_VAL_DETECTION:-0.3}
 read -r -a generate_args <<< "${GENERATE_ARGS:-}"
@@ -81,22 +87,39 @@ done
   --out "$runs/edge-refiner" --steps "${EDGE_REFINER_STEPS:-24000}" --seed 13 --blur-fraction 0.3 --max-blur-px 16 \
   "${train_args[@]}"
 # The detector under each seed of DETECTOR_SEEDS (each resumes from its own
-# runs/detector-sSEED/checkpoint.pt). A run whose final validation finds >= 2
-# points on fewer than 30 % of the tool frames exits 3 (seed 8 did: 2.2 %)
-# and is left out of the choice.
+# runs/detector-sSEED/checkpoint.pt), then its second cycle. The guard
+# judges the last cycle: a run whose final validation finds >= 2 points on
+# fewer than 30 % of the tool frames exits 3 (seed 8 did: 2.2 %) and is
+# left out of the choice; a first cycle that would fail it is what the
+# second cycle is for (seed 11: 4.7 % after the first, 99.4 % after the
+# second), so it is not judged.
+first_guard=$min_val_detection
+[ "$restart_steps" -gt 0 ] && first_guard=0
 candidates=()
 for seed in $seeds; do
   run=$runs/detector-s$seed
   rc=0
   /usr/bin/python3 train/train_detector.py --data "$data/train-a" --data "$data/train-b" --out "$run" \
     --cache "$runs/cache" --steps "$steps" --batch 8 --lr 1.5e-3 --eval-every 1500 --checkpoint-every 500 \
-    --log-every 100 --val-frames 300 --seed "$seed" --min-val-detection "$min_val_detection" "${train_args[@]}" || rc=$?
+    --log-every 100 --val-frames 300 --seed "$seed" --min-val-detection "$first_guard" "${train_args[@]}" || rc=$?
   # 3: the guard failed; the trainer left $run/guard_failed, which the choice reads.
   [ "$rc" -eq 0 ] || [ "$rc" -eq 3 ] || exit "$rc"
+  run_steps=$steps
+  if [ "$restart_steps" -gt 0 ]; then
+    # --init is ignored once $run-c2 has a checkpoint of its own (resume).
+    rc=0
+    /usr/bin/python3 train/train_detector.py --data "$data/train-a" --data "$data/train-b" --out "$run-c2" \
+      --cache "$runs/cache" --init "$run/checkpoint.pt" --steps "$restart_steps" --batch 8 --lr 1.5e-3 \
+      --eval-every 1500 --checkpoint-every 500 --log-every 100 --val-frames 300 --seed "$seed" \
+      --min-val-detection "$min_val_detection" "${train_args[@]}" || rc=$?
+    [ "$rc" -eq 0 ] || [ "$rc" -eq 3 ] || exit "$rc"
+    run=$run-c2
+    run_steps=$restart_steps
+  fi
   # The shipped export: the threshold chosen on tool-free frames (models/README.md)
   # and the input the C++ path runs at (320x192; trained at 384x224).
   /usr/bin/python3 train/train_detector.py --data "$data/train-a" --data "$data/train-b" --out "$run" \
-    --cache "$runs/cache" --steps "$steps" --export-only --confidence-threshold "$threshold" --export-input 320 192 \
+    --cache "$runs/cache" --steps "$run_steps" --export-only --confidence-threshold "$threshold" --export-input 320 192 \
     "${train_args[@]}"
   candidates+=(--candidate "$run")
 done

@@ -3,9 +3,9 @@
 # a few frames and steps (not of the models' quality: train/smoke_test.sh
 # checks each trainer, this the script's wiring): every data set generated,
 # the point-1 refiner and the edge refiner trained, the detector under two
-# seeds, the choice between them through lapose eval, the install, the
-# evaluations and the PyTorch-vs-C++ parity, in the script's present order,
-# into a scratch folder. A flag renamed in a trainer, a step reordered or a
+# seeds, each with its second cycle, the choice between them through
+# lapose eval, the install, the evaluations and the PyTorch-vs-C++ parity,
+# in the script's present order, into a scratch folder. A flag renamed in a trainer, a step reordered or a
 # path mistyped fails here in a minute or two instead of after two hours of
 # training. The shipped files in models/ must come out untouched.
 # Usage: train/recipe_smoke_test.sh PATH/TO/lapose
@@ -22,7 +22,7 @@ shipped_before=$(md5sum "$repo"/models/*.onnx)
 LAPOSE="$lapose" LAPOSE_DATA="$work/data" LAPOSE_RUNS="$work/runs" LAPOSE_RESULTS="$work/results" \
   LAPOSE_MODELS_OUT="$work/models" GENERATE_ARGS="--frames 8 --width 480 --height 270 --sequence-frames 4 --quiet" \
   TRAIN_ARGS="--batch 4 --val-every-seq 2 --eval-every 2 --checkpoint-every 2 --log-every 1" \
-  STEPS=2 REFINER_STEPS=2 EDGE_REFINER_STEPS=2 DETECTOR_SEEDS="7 10" EXPORT_THRESHOLD=0.01 MIN_VAL_DETECTION=0 \
+  STEPS=2 REFINER_STEPS=2 EDGE_REFINER_STEPS=2 DETECTOR_SEEDS="10 11" DETECTOR_RESTART_STEPS=2 EXPORT_THRESHOLD=0.01 MIN_VAL_DETECTION=0 \
   bash "$repo/scripts/train-detector.sh" > "$work/recipe.log" 2>&1 || {
   rc=$?
   tail -40 "$work/recipe.log"
@@ -32,8 +32,10 @@ LAPOSE="$lapose" LAPOSE_DATA="$work/data" LAPOSE_RUNS="$work/runs" LAPOSE_RESULT
 for f in lapose-detector.onnx lapose-refiner.onnx lapose-edge-refiner.onnx; do
   test -s "$work/models/$f"
 done
-test -s "$work/runs/detector-s7/model.onnx"
-test -s "$work/runs/detector-s10/model.onnx"
+for seed in 10 11; do  # each seed's first cycle and its second
+  test -s "$work/runs/detector-s$seed/checkpoint.pt"
+  test -s "$work/runs/detector-s$seed-c2/model.onnx"
+done
 test -s "$work/results/detector-test/summary.json"
 test -s "$work/results/detector-negatives/summary.json"
 test -s "$work/results/detector-test/parity.json"
@@ -45,11 +47,15 @@ chosen = sel["chosen_run"]
 # Each seed's export names its own run's seed (the export command passes
 # none; the metadata comes from the run's checkpoint).
 import onnx
-for seed in ("7", "10"):
-    meta = {p.key: p.value for p in onnx.load(f"{w}/runs/detector-s{seed}/model.onnx").metadata_props}
+# The candidates are the second cycles, each started from its own seed's
+# first cycle.
+for seed in ("10", "11"):
+    meta = {p.key: p.value for p in onnx.load(f"{w}/runs/detector-s{seed}-c2/model.onnx").metadata_props}
     assert meta["training_seed"] == seed, (seed, meta["training_seed"])
+    assert meta["fine_tuned_from"] == f"{w}/runs/detector-s{seed}/checkpoint.pt", meta["fine_tuned_from"]
 # Both seeds were scored and the installed detector is the chosen run's.
-assert os.path.basename(chosen) in ("detector-s7", "detector-s10"), chosen
+assert os.path.basename(chosen) in ("detector-s10-c2", "detector-s11-c2"), chosen
+assert set(sel["candidates"]) == {"detector-s10-c2", "detector-s11-c2"}, sel["candidates"]
 assert filecmp.cmp(f"{chosen}/model.onnx", f"{w}/models/lapose-detector.onnx", shallow=False)
 assert filecmp.cmp(f"{w}/runs/refiner/model.onnx", f"{w}/models/lapose-refiner.onnx", shallow=False)
 assert filecmp.cmp(f"{w}/runs/edge-refiner/model.onnx", f"{w}/models/lapose-edge-refiner.onnx", shallow=False)
