@@ -95,24 +95,25 @@ done
 # second), so it is not judged.
 first_guard=$min_val_detection
 [ "$restart_steps" -gt 0 ] && first_guard=0
+# One detector cycle: OUT STEPS GUARD [more trainer flags]. Exit status 3
+# (the guard failed; the trainer left OUT/guard_failed, which the choice
+# reads) lets the recipe go on; any other failure stops it.
+train_cycle() {
+  local out=$1 cycle_steps=$2 guard=$3 rc=0
+  shift 3
+  /usr/bin/python3 train/train_detector.py --data "$data/train-a" --data "$data/train-b" --out "$out" \
+    --cache "$runs/cache" --steps "$cycle_steps" --batch 8 --lr 1.5e-3 --eval-every 1500 --checkpoint-every 500 \
+    --log-every 100 --val-frames 300 --min-val-detection "$guard" "$@" "${train_args[@]}" || rc=$?
+  [ "$rc" -eq 0 ] || [ "$rc" -eq 3 ] || exit "$rc"
+}
 candidates=()
 for seed in $seeds; do
   run=$runs/detector-s$seed
-  rc=0
-  /usr/bin/python3 train/train_detector.py --data "$data/train-a" --data "$data/train-b" --out "$run" \
-    --cache "$runs/cache" --steps "$steps" --batch 8 --lr 1.5e-3 --eval-every 1500 --checkpoint-every 500 \
-    --log-every 100 --val-frames 300 --seed "$seed" --min-val-detection "$first_guard" "${train_args[@]}" || rc=$?
-  # 3: the guard failed; the trainer left $run/guard_failed, which the choice reads.
-  [ "$rc" -eq 0 ] || [ "$rc" -eq 3 ] || exit "$rc"
+  train_cycle "$run" "$steps" "$first_guard" --seed "$seed"
   run_steps=$steps
   if [ "$restart_steps" -gt 0 ]; then
     # --init is ignored once $run-c2 has a checkpoint of its own (resume).
-    rc=0
-    /usr/bin/python3 train/train_detector.py --data "$data/train-a" --data "$data/train-b" --out "$run-c2" \
-      --cache "$runs/cache" --init "$run/checkpoint.pt" --steps "$restart_steps" --batch 8 --lr 1.5e-3 \
-      --eval-every 1500 --checkpoint-every 500 --log-every 100 --val-frames 300 --seed "$seed" \
-      --min-val-detection "$min_val_detection" "${train_args[@]}" || rc=$?
-    [ "$rc" -eq 0 ] || [ "$rc" -eq 3 ] || exit "$rc"
+    train_cycle "$run-c2" "$restart_steps" "$min_val_detection" --seed "$seed" --init "$run/checkpoint.pt"
     run=$run-c2
     run_steps=$restart_steps
   fi

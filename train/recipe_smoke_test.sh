@@ -5,9 +5,9 @@
 # the point-1 refiner and the edge refiner trained, the detector under two
 # seeds, each with its second cycle, the choice between them through
 # lapose eval, the install, the evaluations and the PyTorch-vs-C++ parity,
-# in the script's present order, into a scratch folder. A flag renamed in a trainer, a step reordered or a
-# path mistyped fails here in a minute or two instead of after two hours of
-# training. The shipped files in models/ must come out untouched.
+# in the script's present order, into a scratch folder. A flag renamed in a
+# trainer, a step reordered or a path mistyped fails here in a minute or two
+# instead of after two hours of training. The shipped files in models/ must come out untouched.
 # Usage: train/recipe_smoke_test.sh PATH/TO/lapose
 set -euo pipefail
 lapose=${1:?usage: recipe_smoke_test.sh PATH/TO/lapose}
