@@ -594,11 +594,21 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
     // learns it on its pose thread and gives that thread an edge refiner of
     // its own, GeometryWork::edge_refiner).
     double angle;
-    r.pair_incision_cost = IncisionFitCost(o, pose_estimator, camera, r.edges.left, r.edges.right,
-                                           r.tip.junction_px, r.pose, *w, &angle);
-    r.pair_incision_angle_deg = angle;
+    const double primary_cost = IncisionFitCost(o, pose_estimator, camera, r.edges.left, r.edges.right,
+                                                r.tip.junction_px, r.pose, *w, &angle);
+    // A pose at whose tip the estimate gives no direction (the tip within
+    // IncisionOptions::min_distance_mm of it, or the estimate too loose
+    // there) or that the prior cannot be fused with is not judged: neither
+    // rechecked nor withheld. Judged as infinitely costly, it was withheld
+    // as "at odds" with a prior that had nothing to say about it: on the
+    // real in-vivo frames (a hand-held scope, where a poor estimate forms)
+    // 29 of 43 withheld poses, most of them right (models/README.md). On the
+    // generated test sets no pose's pair is unjudged.
+    const bool judged = primary_cost < 1e17;
+    r.pair_incision_cost = judged ? primary_cost : -1;
+    r.pair_incision_angle_deg = judged ? angle : -1;
     r.pose_incision_cost = r.pair_incision_cost;
-    if (o.incision_pair_recheck_cost > 0 && r.pair_incision_cost > o.incision_pair_recheck_cost) {
+    if (judged && o.incision_pair_recheck_cost > 0 && r.pair_incision_cost > o.incision_pair_recheck_cost) {
       const auto t = Clock::now();
       std::vector<std::pair<ImageSegment, ImageSegment>> candidates = RecheckCandidates(o, *w);
       r.edges_ms += Ms(t, Clock::now());  // edge-stage work, as the mirror retry's

@@ -497,6 +497,47 @@ TEST(Geometry, APairTheIncisionCannotReconcileGivesWayToARunnerUpThatFits) {
   EXPECT_LT(worst_with_mm, 3.0);  // measured: 1.1-2.2 mm
 }
 
+// A pose the incision estimate has nothing to say about is not judged by
+// it: here the estimate lies 20 mm up the shaft from the frame's own tip,
+// inside IncisionOptions::min_distance_mm, where it gives no direction.
+// Neither rechecked nor withheld (judged as infinitely costly, such poses
+// were withheld as "at odds", 29 of 43 withheld poses on the real in-vivo
+// frames); the pose is the one without any estimate.
+TEST(Geometry, APoseTheIncisionCannotJudgeIsNeitherRecheckedNorWithheld) {
+  CameraModel cam;
+  const auto frames = CleanTestFrames(6, 5, &cam);
+  ASSERT_GE(frames.size(), 4u);
+  int checked = 0;
+  for (const TestFrame& f : frames) {
+    const Eigen::Vector3d near = f.gt.tip_in_cam_mm + 20.0 * f.gt.axis_in_cam;
+    IncisionEstimator estimator;
+    Rng rng(23);
+    for (int i = 0; i < 200; ++i) {  // axes through `near` from tips 150-250 mm away
+      const Eigen::Vector3d u = Eigen::Vector3d(rng.Uniform(-0.5, 0.5), rng.Uniform(-0.5, 0.5), -1).normalized();
+      estimator.Add(near - rng.Uniform(150, 250) * u, u);
+    }
+    ASSERT_TRUE(estimator.has_estimate());
+    ASSERT_LT((estimator.incision_in_cam_mm() - near).norm(), 1.0);
+    std::vector<cv::Point2d> pts;
+    for (const auto& p : f.gt.points) pts.emplace_back(p.u_px, p.v_px);
+    GeometryPipelineOptions o;
+    o.max_pose_incision_cost = 1e-6;  // any judged pose would be withheld
+    const GeometryResult with = RunGeometry(f.bgr, pts, cam, o, {}, 0.0, ShaftMaskView(), &estimator);
+    const GeometryResult none = RunGeometry(f.bgr, pts, cam, o, {}, 0.0, ShaftMaskView(), nullptr);
+    if (!none.ok) continue;
+    ++checked;
+    ASSERT_TRUE(with.ok) << with.reason;
+    EXPECT_FALSE(with.rejected_by_incision);
+    EXPECT_FALSE(with.pair_chosen_by_incision);
+    EXPECT_EQ(with.pair_incision_cost, -1);
+    EXPECT_EQ(with.pose_incision_cost, -1);
+    EXPECT_FALSE(with.incision_prior_used);
+    EXPECT_EQ((with.pose.tip_in_cam_mm - none.pose.tip_in_cam_mm).norm(), 0.0);
+    EXPECT_EQ((with.pose.axis_in_cam - none.pose.axis_in_cam).norm(), 0.0);
+  }
+  EXPECT_GE(checked, 4);
+}
+
 // The same decoy with the recheck off: max_pose_incision_cost withholds
 // every decoyed pose (the pair still at odds with the incision) and keeps
 // its pose without the prior learnable; the clean frames pass untouched,

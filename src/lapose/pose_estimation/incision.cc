@@ -31,6 +31,7 @@ void IncisionOptions::Check() const {
   if (!(min_distance_mm >= 0)) throw InputError("incision.min_distance_mm must be >= 0 (mm)");
   if (!(reset_angle_deg > 0)) throw InputError("incision.reset_angle_deg must be > 0 (deg)");
   if (!(reset_consistency_deg > 0)) throw InputError("incision.reset_consistency_deg must be > 0 (deg)");
+  if (!(max_spread_deg > 0)) throw InputError("incision.max_spread_deg must be > 0 (deg)");
   if (!(plane_weight > 0)) throw InputError("incision.plane_weight must be > 0 (1: every direction alike)");
   if (!(tilt_distance_exponent >= 0 && tilt_distance_exponent <= 1))
     throw InputError("incision.tilt_distance_exponent must be in [0, 1] (0: angles, 1: distances)");
@@ -64,6 +65,7 @@ IncisionEstimator IncisionEstimator::Snapshot() const {
   s.residual_deg_ = residual_deg_;
   s.resets_ = resets_;
   s.disagreements_ignored_ = disagreements_ignored_;
+  s.fits_too_spread_ = fits_too_spread_;
   return s;
 }
 
@@ -220,9 +222,16 @@ void IncisionEstimator::Refit() {
       }
     }
   }
+  residual_deg_ = MedianOf(f.angles_deg);
+  if (residual_deg_ > o_.max_spread_deg) {
+    // The axes share no point (IncisionOptions::max_spread_deg): no prior
+    // until they do. The next fit starts afresh, not from this point.
+    ++fits_too_spread_;
+    has_estimate_ = false;
+    return;
+  }
   covariance_ = f.covariance;
   incision_in_cam_mm_ = f.incision_in_cam_mm;
-  residual_deg_ = MedianOf(f.angles_deg);
   has_estimate_ = true;
 }
 

@@ -77,6 +77,18 @@ struct IncisionOptions {
   // point to a median angle of at most this (deg); newest poses that agree
   // on no point are a stretch of wrong edge pairs, and the estimate stands.
   double reset_consistency_deg = 3.0;
+  // No estimate while the observed axes spread about the fitted point by a
+  // median angle above this (deg): they pass through no one point, so
+  // there is no fixed pivot to learn (a hand-held scope that moves all the
+  // time, an instrument not held in a trocar). Measured with the learned
+  // points and the shipped refiners: on every generated test set the spread
+  // stays under 2.1° (640×480, the noisiest; 1080p sets under 1°); on the
+  // real in-vivo frames (a hand-held scope) the estimate that formed spread
+  // 12-37°, and the prior it gave withheld right poses (models/README.md,
+  // "The incision on a moving scope"). Equal to reset_angle_deg: newest
+  // poses that far off signal a move, and a whole window that far off has
+  // no point at all.
+  double max_spread_deg = 6.0;
   // Weight of a pose's residual across its interpretation plane (the plane
   // through the camera centre and its axis, fixed by the image line; as an
   // angle seen from the camera) against its residual within the plane (the
@@ -119,8 +131,11 @@ class IncisionEstimator {
   // (deg: prior_sigma_deg and the estimate's own uncertainty there, in
   // quadrature). False when there is no estimate.
   bool DirectionFrom(const Eigen::Vector3d& tip_in_cam_mm, Eigen::Vector3d* axis_in_cam, double* sigma_deg) const;
-  // Robust spread of the observed axes about the estimate (deg, median).
+  // Robust spread of the observed axes about the last fit (deg, median);
+  // over IncisionOptions::max_spread_deg the fit is no estimate.
   double residual_deg() const { return residual_deg_; }
+  // Refits whose spread was over max_spread_deg (no estimate from them).
+  int fits_too_spread() const { return fits_too_spread_; }
   int observations() const { return static_cast<int>(obs_.size()); }
   int resets() const { return resets_; }
   // Times the newest observations disagreed with the estimate without
@@ -150,6 +165,7 @@ class IncisionEstimator {
   int since_fit_ = 0;
   int resets_ = 0;
   int disagreements_ignored_ = 0;
+  int fits_too_spread_ = 0;
   bool has_estimate_ = false;
   Eigen::Vector3d incision_in_cam_mm_ = Eigen::Vector3d::Zero();
   Eigen::Matrix3d covariance_ = Eigen::Matrix3d::Zero();  // of the estimate (mm²)

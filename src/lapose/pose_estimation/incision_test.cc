@@ -151,6 +151,45 @@ TEST(Incision, AStretchOfWrongAxesIsNotAMove) {
   EXPECT_LT(err_mm, 8.0);
 }
 
+TEST(Incision, AxesThroughNoOnePointGiveNoEstimate) {
+  // A scope that moves all the time (hand-held, as on the real in-vivo
+  // frames): the point the shaft pivots about moves in the camera's frame,
+  // here by up to 40 mm each way (about 11° seen from the tips),
+  // from one pose to the next, so the axes pass through no one point. Any
+  // point fitted to them would be a prior that holds nowhere.
+  const Eigen::Vector3d centre(90, -150, 15);
+  Rng rng(31);
+  IncisionEstimator moving, fixed;
+  IncisionOptions lax;
+  lax.max_spread_deg = 90;
+  IncisionEstimator moving_lax(lax);
+  for (int i = 0; i < 300; ++i) {
+    const Eigen::Vector3d tip = RandomTip(&rng);
+    const Eigen::Vector3d shaken =
+        centre + Eigen::Vector3d(rng.Uniform(-40, 40), rng.Uniform(-40, 40), rng.Uniform(-40, 40));
+    const Eigen::Vector3d axis = NoisyAxis(tip, shaken, 1.0, &rng);
+    moving.Add(tip, axis);
+    moving_lax.Add(tip, axis);
+    fixed.Add(tip, NoisyAxis(tip, centre, 2.0, &rng));
+  }
+  RecordProperty("moving_spread_deg", std::to_string(moving.residual_deg()));
+  RecordProperty("fixed_spread_deg", std::to_string(fixed.residual_deg()));
+  EXPECT_FALSE(moving.has_estimate());
+  EXPECT_GE(moving.fits_too_spread(), 25);  // every refit once the warm-up is over
+  EXPECT_GT(moving.residual_deg(), IncisionOptions().max_spread_deg);
+  Eigen::Vector3d dir;
+  double sigma = 0;
+  EXPECT_FALSE(moving.DirectionFrom({0, 0, 100}, &dir, &sigma));
+  // The same axes with the gate wide open: a point is fitted (the gate, not
+  // the fit, refused it).
+  EXPECT_TRUE(moving_lax.has_estimate());
+  EXPECT_EQ(moving_lax.fits_too_spread(), 0);
+  // A fixed pivot with 2° noise per component stays well inside the gate.
+  ASSERT_TRUE(fixed.has_estimate());
+  EXPECT_EQ(fixed.fits_too_spread(), 0);
+  EXPECT_LT(fixed.residual_deg(), 3.5);
+}
+
 TEST(Incision, WeighingTheImageLineAboveTheTiltPlacesItBetter) {
   // Axes as the edges measure them: their image line to a fifth of a degree
   // (across the plane through the camera centre and the axis), their tilt
@@ -298,6 +337,9 @@ TEST(Incision, OptionsCheckNamesTheBadValue) {
   EXPECT_THROW(o.Check(), InputError);
   o = IncisionOptions();
   o.tilt_distance_exponent = 1.5;
+  EXPECT_THROW(o.Check(), InputError);
+  o = IncisionOptions();
+  o.max_spread_deg = 0;
   EXPECT_THROW(o.Check(), InputError);
 }
 

@@ -199,6 +199,7 @@ Json TrackerOptions::ToJson() const {
                         {"min_distance_mm", geometry.incision.min_distance_mm},
                         {"reset_angle_deg", geometry.incision.reset_angle_deg},
                         {"reset_consistency_deg", geometry.incision.reset_consistency_deg},
+                        {"max_spread_deg", geometry.incision.max_spread_deg},
                         {"plane_weight", geometry.incision.plane_weight},
                         {"tilt_distance_exponent", geometry.incision.tilt_distance_exponent}}},
           {"mirror_asymmetry_px", geometry.mirror_asymmetry_px},
@@ -302,6 +303,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
     g.Get("min_distance_mm", &geometry.incision.min_distance_mm);
     g.Get("reset_angle_deg", &geometry.incision.reset_angle_deg);
     g.Get("reset_consistency_deg", &geometry.incision.reset_consistency_deg);
+    g.Get("max_spread_deg", &geometry.incision.max_spread_deg);
     g.Get("plane_weight", &geometry.incision.plane_weight);
     g.Get("tilt_distance_exponent", &geometry.incision.tilt_distance_exponent);
     g.Finish();
@@ -324,7 +326,9 @@ Json TrackSummary::ToJson() const {
   Json incision = {{"frames_with_prior", frames_with_incision_prior},
                    {"placed", has_incision},
                    {"from_earlier_pass", incision_from_earlier_pass},
-                   {"stretches", incision_stretches}};
+                   {"stretches", incision_stretches},
+                   {"fits_too_spread", incision_fits_too_spread}};
+  if (incision_spread_deg >= 0) incision["spread_deg"] = incision_spread_deg;
   if (has_incision) incision["in_cam_mm"] = {incision_in_cam_mm.x(), incision_in_cam_mm.y(), incision_in_cam_mm.z()};
   return {{"frames_read", frames_read},
           {"incision", incision},
@@ -762,6 +766,9 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
   if (summary.has_incision) summary.incision_in_cam_mm = last->incision_in_cam_mm();
   summary.incision_from_earlier_pass = given != nullptr;
   summary.incision_stretches = given ? given->stretches() : learning.stretches();
+  summary.incision_fits_too_spread = learning.causal().fits_too_spread();
+  if (learning.causal().observations() >= o.geometry.incision.min_frames)
+    summary.incision_spread_deg = learning.causal().residual_deg();
   if (!given) impl_->learned = std::move(learning);
   summary.fps = summary.elapsed_s > 0 ? summary.frames_processed / summary.elapsed_s : 0;
   summary.latency_p50_ms = Quantile(latency, 0.5, 0.0);

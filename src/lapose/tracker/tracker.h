@@ -147,6 +147,11 @@ struct TrackSummary {
   int incision_stretches = 0;
   bool has_incision = false;
   Eigen::Vector3d incision_in_cam_mm = Eigen::Vector3d::Zero();
+  // The run's own estimator at the end: refits refused for the axes'
+  // spread about the point (IncisionOptions::max_spread_deg) and the last
+  // fit's spread (deg, -1: never fitted).
+  int incision_fits_too_spread = 0;
+  double incision_spread_deg = -1;
   int64_t unreadable_frames = 0;
   std::vector<int64_t> dropped_per_queue;  // before detect, contour, edges, pose
   double elapsed_s = 0, fps = 0;
