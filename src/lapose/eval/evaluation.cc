@@ -443,23 +443,24 @@ double FusePose(const CameraModel& camera, const PoseEstimator& pose_estimator, 
 
 // How well a pair's pose fits the incision prior: the cost of FusePose with
 // the prior alone (the lines and junction free to move by their σ, the axis'
-// angle to the incision in the prior's), a sum of squares; 1e18 when there
-// is no fit. `*angle_deg`: the unfused axis' angle to the incision. (That
+// angle to the incision in the prior's), a sum of squares; kNoIncisionFit
+// when there is none (no direction at the pose's tip, or the fit failed). `*angle_deg`: the unfused axis' angle to the incision. (That
 // angle alone misjudges right pairs: the edges-alone tilt is noisy, 0.1° in
 // one line tilting the axis by about 2°, which the fit absorbs cheaply.)
+constexpr double kNoIncisionFit = 1e18;
 double IncisionFitCost(const GeometryPipelineOptions& o, const PoseEstimator& pose_estimator, const CameraModel& camera,
                        const ImageSegment& left, const ImageSegment& right, const cv::Point2d& junction_px,
                        const PoseEstimate& pose, const GeometryWork& w, double* angle_deg) {
   *angle_deg = 1e9;
   Eigen::Vector3d u;
   double sigma_deg;
-  if (!pose.ok || !w.incision->DirectionFrom(pose.tip_in_cam_mm, &u, &sigma_deg)) return 1e18;
+  if (!pose.ok || !w.incision->DirectionFrom(pose.tip_in_cam_mm, &u, &sigma_deg)) return kNoIncisionFit;
   *angle_deg = std::acos(std::clamp(pose.axis_in_cam.dot(u), -1.0, 1.0)) * 180 / M_PI;
   GeometryResult scratch;
   scratch.pose = pose;
   const double cost = FusePose(camera, pose_estimator, w.points, w.point_index, 0.0, w.incision, o,
                                FuseStart{left, right, junction_px}, &scratch);
-  return cost >= 0 ? cost : 1e18;
+  return cost >= 0 ? cost : kNoIncisionFit;
 }
 
 // The candidates of the pair's recheck by the incision (in GeometryTipPoseStage):
@@ -604,7 +605,7 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
     // real in-vivo frames (a hand-held scope, where a poor estimate forms)
     // 29 of 43 withheld poses, most of them right (models/README.md). On the
     // generated test sets no pose's pair is unjudged.
-    const bool judged = primary_cost < 1e17;
+    const bool judged = primary_cost != kNoIncisionFit;
     r.pair_incision_cost = judged ? primary_cost : -1;
     r.pair_incision_angle_deg = judged ? angle : -1;
     r.pose_incision_cost = r.pair_incision_cost;

@@ -43,7 +43,7 @@ void IncisionEstimator::Reset() {
   obs_.clear();
   since_fit_ = 0;
   has_estimate_ = false;
-  residual_deg_ = 0;
+  residual_deg_ = -1;
 }
 
 bool IncisionEstimator::Add(const Eigen::Vector3d& tip, const Eigen::Vector3d& axis) {

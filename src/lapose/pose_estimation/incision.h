@@ -131,8 +131,9 @@ class IncisionEstimator {
   // (deg: prior_sigma_deg and the estimate's own uncertainty there, in
   // quadrature). False when there is no estimate.
   bool DirectionFrom(const Eigen::Vector3d& tip_in_cam_mm, Eigen::Vector3d* axis_in_cam, double* sigma_deg) const;
-  // Robust spread of the observed axes about the last fit (deg, median);
-  // over IncisionOptions::max_spread_deg the fit is no estimate.
+  // Robust spread of the observed axes about the last fit (deg, median;
+  // -1 before any fit); over IncisionOptions::max_spread_deg the fit is no
+  // estimate.
   double residual_deg() const { return residual_deg_; }
   // Refits whose spread was over max_spread_deg (no estimate from them).
   int fits_too_spread() const { return fits_too_spread_; }
@@ -169,7 +170,7 @@ class IncisionEstimator {
   bool has_estimate_ = false;
   Eigen::Vector3d incision_in_cam_mm_ = Eigen::Vector3d::Zero();
   Eigen::Matrix3d covariance_ = Eigen::Matrix3d::Zero();  // of the estimate (mm²)
-  double residual_deg_ = 0;
+  double residual_deg_ = -1;
 };
 
 // The incision prior for an offline second pass over a recording.

@@ -767,8 +767,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
   summary.incision_from_earlier_pass = given != nullptr;
   summary.incision_stretches = given ? given->stretches() : learning.stretches();
   summary.incision_fits_too_spread = learning.causal().fits_too_spread();
-  if (learning.causal().observations() >= o.geometry.incision.min_frames)
-    summary.incision_spread_deg = learning.causal().residual_deg();
+  summary.incision_spread_deg = learning.causal().residual_deg();
   if (!given) impl_->learned = std::move(learning);
   summary.fps = summary.elapsed_s > 0 ? summary.frames_processed / summary.elapsed_s : 0;
   summary.latency_p50_ms = Quantile(latency, 0.5, 0.0);
