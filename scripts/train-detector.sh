@@ -6,34 +6,44 @@
 #      interrupted), then the edge refiner on its own three 1080p sets (one
 #      of quick moves) and two small-frame sets upscaled to the working
 #      resolution, with motion blur (runs/edge-refiner/),
-#   3. train the detector once per seed of DETECTOR_SEEDS (default "10 11";
-#      runs/detector-sSEED/, each resumable), then a second cosine cycle of
-#      DETECTOR_RESTART_STEPS (default 3500) from that run's weights, fresh
-#      optimizer and schedule (runs/detector-sSEED-c2/, resumable; 0: none),
-#      and keep the seed whose poses, through the whole C++ pipeline with
-#      the two refiners above, are best on the selection set
-#      (train/select_detector.py; a run that fails the trainer's validation
-#      guard is left out). Why the second cycle: in one cycle points 2-5
-#      train on 2 of 6 seeds here (7-12); the second cycle took seed 11,
-#      which had failed (validation detection 4.7 %), to 99.4 %, and seed 10
-#      from 88.8 to 97.8 %, its poses' depth on eight test sets 0.319 ->
-#      0.284 mm (models/README.md, "A second cycle"). Why several seeds: on
-#      another CPU the same seed need not give the same floats, so one
-#      seed's luck need not carry over: a second seed is the hedge. Why 10
-#      and 11: the two whose second cycle was measured here (seed 7's was
-#      not); the choice installs seed 10's second cycle,
+#   3. train the detector under the seeds of DETECTOR_SEEDS in turn
+#      (default "10 11"; runs/detector-sSEED/, each resumable), each then
+#      given a second cosine cycle of DETECTOR_RESTART_STEPS (default 3500)
+#      from its weights, fresh optimizer and schedule
+#      (runs/detector-sSEED-c2/, resumable; 0: none), until
+#      DETECTOR_CANDIDATES of them (default 1) pass the trainer's
+#      validation guard: a seed that fails it is followed by the next (none
+#      passing: exit 3, nothing installed). Of those that pass, keep the
+#      seed whose poses, through the whole C++ pipeline with the two
+#      refiners above, are best on the selection set
+#      (train/select_detector.py, which scores a lone candidate too). Why
+#      the second cycle: in one cycle points 2-5 train on 2 of 6 seeds here
+#      (7-12); the second cycle took seed 11, which had failed (validation
+#      detection 4.7 %), to 99.4 %, and seed 10 from 88.8 to 97.8 %, its
+#      poses' depth on eight test sets 0.319 -> 0.284 mm (models/README.md,
+#      "A second cycle"). Why a next seed: on another CPU the same seed need
+#      not give the same floats, so seed 10's luck need not carry over
+#      there; seed 11 is the hedge, trained only when needed.
+#      DETECTOR_CANDIDATES=2 trains both and chooses between them (the
+#      recipe's default until 2026-12-24: seed 10 won, 0.603 against
+#      0.609 mm capped mean, and the second seed costs about 40 minutes).
+#      Why 10 and 11: the two whose second cycle was measured here (seed
+#      7's was not),
 #   4. install the three as models/lapose-detector.onnx,
 #      models/lapose-refiner.onnx and models/lapose-edge-refiner.onnx,
 #   5. evaluate them through the C++ path (lapose eval / detect) and check
 #      PyTorch-vs-C++ parity.
-# On a 2-core CPU: refiner ~61 min, edge refiner ~35 min (24,000 steps;
-# at 8,000 it measured worse through the pipeline, models/README.md "Three
-# times as long"), the detector 23-36 min per seed and 13 min more for its
-# second cycle, the choice ~1 min: about 2 h 55 min with the two default
-# seeds (docs/detector.md), plus generating the data. Run from the
+# On a 2-core CPU (measured 2026-12-24, from scratch, the steps in this
+# order): the data 13 min, the point-1 refiner 30 min, the edge refiner
+# 27-32 min (24,000 steps; at 8,000 it measured worse through the
+# pipeline, models/README.md "Three times as long"), the detector about
+# 26 min per seed and 13 more for its second cycle, the choice and the
+# checks a few minutes: about two hours with one seed that passes
+# (docs/detector.md has the measured run), 40 minutes more for each
+# further seed trained. Run from the
 # repository root after building (cmake --build build). STEPS,
 # REFINER_STEPS, EDGE_REFINER_STEPS and DETECTOR_RESTART_STEPS override the
-# step counts, DETECTOR_SEEDS the seeds (one seed: no choice to make).
+# step counts, DETECTOR_SEEDS and DETECTOR_CANDIDATES the seeds.
 #
 # Where it reads and writes (defaults: the repository's data/, runs/,
 # results/ and models/, and ./build/lapose): LAPOSE_DATA, LAPOSE_RUNS,
@@ -55,7 +65,12 @@ results=${LAPOSE_RESULTS:-results}
 models=${LAPOSE_MODELS_OUT:-models}
 steps=${STEPS:-7000}
 seeds=${DETECTOR_SEEDS:-10 11}
+wanted=${DETECTOR_CANDIDATES:-1}
 restart_steps=${DETECTOR_RESTART_STEPS:-3500}
+if ! [[ "$wanted" =~ ^[1-9][0-9]*$ ]]; then
+  echo "train-detector.sh: DETECTOR_CANDIDATES='$wanted': give how many seeds that pass the guard to choose among (1, 2, ...)" >&2
+  exit 2
+fi
 threshold=${EXPORT_THRESHOLD:-0.15}
 min_val_detection=${MIN_VAL_DETECTION:-0.3}
 read -r -a generate_args <<< "${GENERATE_ARGS:-}"
@@ -65,6 +80,15 @@ if [ ! -x "$lapose" ]; then
   exit 2
 fi
 mkdir -p "$data" "$runs" "$results" "$models"
+# A line before each long step, with the clock and the minutes so far, so
+# that whoever watches a run of hours (or reads its log afterwards) sees
+# where it is and where the time went; the trainers' own lines say how far
+# each step has got.
+recipe_start=$SECONDS
+stage() {
+  printf 'train-detector.sh: [%s, %d min in] %s\n' "$(date +%H:%M:%S)" $(((SECONDS - recipe_start) / 60)) "$*" >&2
+}
+stage "generating the data sets that are missing in $data/"
 for c in train-a train-b train-edges train-edges-variety train-edges-640 train-edges-960 train-edges-fast detector-test detector-negatives detector-select; do
   if [ ! -f "$data/$c/manifest.json" ]; then
     "$lapose" generate --config "configs/$c.yaml" --out "$data/$c" --overwrite "${generate_args[@]}"
@@ -74,6 +98,7 @@ done
 for c in train-edges-640 train-edges-960; do
   [ -f "$data/${c}up/ground_truth.csv" ] || /usr/bin/python3 train/upscale_dataset.py "$data/$c" "$data/${c}up" --width 1280
 done
+stage "training the point-1 refiner ($runs/refiner/)"
 # The point-1 refiner and the edge refiner first: the detector's seeds are
 # chosen through the whole pipeline, with these two.
 /usr/bin/python3 train/train_refiner.py --data "$data/train-a" --data "$data/train-b" --out "$runs/refiner" --reference-width 960 \
@@ -82,6 +107,7 @@ done
 # Exits 1 if the exported model and PyTorch differ by 0.1 px or more.
 # Motion blur: the fast set (50 mm/s) and 30 % of the strips smeared across
 # the side (models/README.md, "Motion blur").
+stage "training the edge refiner ($runs/edge-refiner/)"
 /usr/bin/python3 train/train_edge_refiner.py --data "$data/train-edges" --data "$data/train-edges-variety" \
   --data "$data/train-edges-640up" --data "$data/train-edges-960up" --data "$data/train-edges-fast" --test "$data/detector-test" \
   --out "$runs/edge-refiner" --steps "${EDGE_REFINER_STEPS:-24000}" --seed 13 --blur-fraction 0.3 --max-blur-px 16 \
@@ -107,12 +133,17 @@ train_cycle() {
   [ "$rc" -eq 0 ] || [ "$rc" -eq 3 ] || exit "$rc"
 }
 candidates=()
+passed=0
 for seed in $seeds; do
+  # Enough seeds have passed the guard: the rest are not trained.
+  [ "$passed" -ge "$wanted" ] && break
   run=$runs/detector-s$seed
+  stage "training the detector, seed $seed, first cycle ($run/)"
   train_cycle "$run" "$steps" "$first_guard" --seed "$seed"
   run_steps=$steps
   if [ "$restart_steps" -gt 0 ]; then
     # --init is ignored once $run-c2 has a checkpoint of its own (resume).
+    stage "training the detector, seed $seed, second cycle ($run-c2/)"
     train_cycle "$run-c2" "$restart_steps" "$min_val_detection" --seed "$seed" --init "$run/checkpoint.pt"
     run=$run-c2
     run_steps=$restart_steps
@@ -123,7 +154,19 @@ for seed in $seeds; do
     --cache "$runs/cache" --steps "$run_steps" --export-only --confidence-threshold "$threshold" --export-input 320 192 \
     "${train_args[@]}"
   candidates+=(--candidate "$run")
+  if [ -e "$run/guard_failed" ]; then
+    stage "seed $seed failed the validation guard ($(cat "$run/guard_failed")); next seed"
+  else
+    passed=$((passed + 1))
+  fi
 done
+if [ "$passed" -eq 0 ]; then
+  echo "train-detector.sh: no seed of DETECTOR_SEEDS ($seeds) gave a detector that passes the validation guard" \
+    "(MIN_VAL_DETECTION $min_val_detection; each run's reason in $runs/detector-sSEED*/guard_failed): nothing installed;" \
+    "try further seeds, e.g. DETECTOR_SEEDS=\"12 13\"" >&2
+  exit 3
+fi
+stage "choosing among the seeds on $data/detector-select"
 # The seed whose poses are best on the selection set (capped mean tip error;
 # train/select_detector.py), a set no training or test set shares.
 /usr/bin/python3 train/select_detector.py --data "$data/detector-select" --refiner "$runs/refiner/model.onnx" \
@@ -137,6 +180,7 @@ echo "train-detector.sh: installed $chosen/model.onnx and the two refiners in $m
 # `--detector model` and its companions resolve in $models from here on.
 export LAPOSE_MODEL_DIR
 LAPOSE_MODEL_DIR=$(cd "$models" && pwd)
+stage "evaluating the installed models and checking PyTorch-vs-C++ parity"
 "$lapose" eval --data "$data/detector-test" --detector model --out "$results/detector-test"
 "$lapose" eval --data "$data/detector-negatives" --detector model --out "$results/detector-negatives"
 "$lapose" detect --input "$data/detector-test" --detector model --out "$results/detector-test/points.csv" --max-frames 100 --max-instruments 1 \
@@ -144,3 +188,4 @@ LAPOSE_MODEL_DIR=$(cd "$models" && pwd)
 /usr/bin/python3 train/parity.py --checkpoint "$chosen/checkpoint.pt" --refiner-checkpoint "$runs/refiner/checkpoint.pt" \
   --input-size 320 192 --threshold "$threshold" --input "$data/detector-test" --cpp "$results/detector-test/points.csv" \
   --out "$results/detector-test/parity.json"
+stage "done"

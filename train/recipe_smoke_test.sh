@@ -3,9 +3,12 @@
 # a few frames and steps (not of the models' quality: train/smoke_test.sh
 # checks each trainer, this the script's wiring): every data set generated,
 # the point-1 refiner and the edge refiner trained, the detector under two
-# seeds, each with its second cycle, the choice between them through
-# lapose eval, the install, the evaluations and the PyTorch-vs-C++ parity,
-# in the script's present order, into a scratch folder. A flag renamed in a
+# seeds (DETECTOR_CANDIDATES=2), each with its second cycle, the choice
+# between them through lapose eval, the install, the evaluations and the
+# PyTorch-vs-C++ parity, in the script's present order, into a scratch
+# folder; then, resuming on the same folders, the default (seed 10 passes,
+# seed 11 is never trained, seed 10 is installed) and a guard that no seed
+# passes (each tried, exit 3, nothing installed). A flag renamed in a
 # trainer, a step reordered or a path mistyped fails here in a minute or two
 # instead of after two hours of training. The shipped files in models/ must come out untouched.
 # Usage: train/recipe_smoke_test.sh PATH/TO/lapose
@@ -18,15 +21,42 @@ trap 'rm -rf "$work"' EXIT
 shipped_before=$(md5sum "$repo"/models/*.onnx)
 # Two sequences of four frames per set (the validation split takes every
 # second); an untrained network's peaks are low, hence the export threshold
-# of 0.01 (parity then has points to compare) and no validation guard.
-LAPOSE="$lapose" LAPOSE_DATA="$work/data" LAPOSE_RUNS="$work/runs" LAPOSE_RESULTS="$work/results" \
-  LAPOSE_MODELS_OUT="$work/models" GENERATE_ARGS="--frames 8 --width 480 --height 270 --sequence-frames 4 --quiet" \
-  TRAIN_ARGS="--batch 4 --val-every-seq 2 --eval-every 2 --checkpoint-every 2 --log-every 1" \
-  STEPS=2 REFINER_STEPS=2 EDGE_REFINER_STEPS=2 DETECTOR_SEEDS="10 11" DETECTOR_RESTART_STEPS=2 EXPORT_THRESHOLD=0.01 MIN_VAL_DETECTION=0 \
-  bash "$repo/scripts/train-detector.sh" > "$work/recipe.log" 2>&1 || {
+# of 0.01 (parity then has points to compare) and no validation guard
+# (MIN_VAL_DETECTION 0) unless the caller gives one. recipe MODELS_OUT LOG
+# [VAR=VALUE...] runs the script into $work with those settings.
+recipe() {
+  local models_out=$1 log=$2
+  shift 2
+  env LAPOSE="$lapose" LAPOSE_DATA="$work/data" LAPOSE_RUNS="$work/runs" LAPOSE_RESULTS="$work/results" \
+    LAPOSE_MODELS_OUT="$models_out" GENERATE_ARGS="--frames 8 --width 480 --height 270 --sequence-frames 4 --quiet" \
+    TRAIN_ARGS="--batch 4 --val-every-seq 2 --eval-every 2 --checkpoint-every 2 --log-every 1" \
+    STEPS=2 REFINER_STEPS=2 EDGE_REFINER_STEPS=2 DETECTOR_SEEDS="10 11" DETECTOR_RESTART_STEPS=2 EXPORT_THRESHOLD=0.01 \
+    MIN_VAL_DETECTION=0 "$@" bash "$repo/scripts/train-detector.sh" > "$log" 2>&1
+}
+# The steps a log announces, folders and the clock left out.
+steps_of() { grep 'train-detector.sh: \[' "$1" | sed -E 's/.*min in\] //; s/ \(.*\)$//; s/ (in|on) [^ ]*$//'; }
+# Both seeds trained and chosen between (DETECTOR_CANDIDATES=2).
+recipe "$work/models" "$work/recipe.log" DETECTOR_CANDIDATES=2 || {
   rc=$?
   tail -40 "$work/recipe.log"
   echo "recipe_smoke_test: scripts/train-detector.sh exited $rc" >&2
+  exit 1
+}
+# Each long step announced, in this order, and the end reached (folders
+# and the clock left out).
+diff <(steps_of "$work/recipe.log") - <<'STEPS' || {
+generating the data sets that are missing
+training the point-1 refiner
+training the edge refiner
+training the detector, seed 10, first cycle
+training the detector, seed 10, second cycle
+training the detector, seed 11, first cycle
+training the detector, seed 11, second cycle
+choosing among the seeds
+evaluating the installed models and checking PyTorch-vs-C++ parity
+done
+STEPS
+  echo "recipe_smoke_test: the recipe's step lines (above: < the log, > expected) are not the expected ones" >&2
   exit 1
 }
 for f in lapose-detector.onnx lapose-refiner.onnx lapose-edge-refiner.onnx; do
@@ -67,6 +97,33 @@ p = json.load(open(f"{w}/results/detector-test/parity.json"))
 assert p["points_compared"] > 0 and p["max_px"] < p["tolerance_px"], p
 print("recipe smoke: chosen", os.path.basename(chosen), "| detector:", s["detector"][:120])
 PY
+# The default (one seed that passes is enough): run again on the same
+# folders (every trainer resumes at its last step), seed 11 is not looked
+# at, and seed 10's second cycle, the one candidate, is installed.
+recipe "$work/models-one" "$work/recipe-one.log" || {
+  tail -40 "$work/recipe-one.log"
+  echo "recipe_smoke_test: scripts/train-detector.sh with one candidate failed" >&2
+  exit 1
+}
+if steps_of "$work/recipe-one.log" | grep -q 'seed 11'; then
+  steps_of "$work/recipe-one.log" >&2
+  echo "recipe_smoke_test: with DETECTOR_CANDIDATES 1 and seed 10 passing, seed 11 was trained" >&2
+  exit 1
+fi
+cmp "$work/runs/detector-s10-c2/model.onnx" "$work/models-one/lapose-detector.onnx"
+/usr/bin/python3 -c 'import json, sys; c = json.load(open(sys.argv[1]))["candidates"]; assert list(c) == ["detector-s10-c2"], c' \
+  "$work/results/detector-select/selection.json"
+# No seed passes a guard no run can meet: each seed is tried in turn, the
+# script exits 3 and says so, nothing is installed.
+rc=0
+recipe "$work/models-none" "$work/recipe-none.log" MIN_VAL_DETECTION=1.01 || rc=$?
+if [ "$rc" -ne 3 ] || ! grep -q 'no seed of DETECTOR_SEEDS (10 11) gave a detector that passes' "$work/recipe-none.log" ||
+  [ "$(steps_of "$work/recipe-none.log" | grep -c 'failed the validation guard')" -ne 2 ] ||
+  [ -e "$work/models-none/lapose-detector.onnx" ]; then
+  tail -20 "$work/recipe-none.log"
+  echo "recipe_smoke_test: with no seed passing the guard the script exited $rc (expected 3, both seeds tried, nothing installed)" >&2
+  exit 1
+fi
 shipped_after=$(md5sum "$repo"/models/*.onnx)
 test "$shipped_before" = "$shipped_after"
 echo "recipe_smoke_test: scripts/train-detector.sh ran end to end ($(grep -c . "$work/recipe.log") log lines)"

@@ -78,10 +78,12 @@ if(LAPOSE_BUILD_TESTS)
            COMMAND bash ${PROJECT_SOURCE_DIR}/train/smoke_test.sh $<TARGET_FILE:lapose>)
   set_tests_properties(DetectorTrainingSmokeAndParity PROPERTIES TIMEOUT 900 ENVIRONMENT "OPENCV_LOG_LEVEL=ERROR")
   # The shipped models' recipe, scripts/train-detector.sh, run whole at a
-  # few frames and steps into a scratch folder (about 40 s here).
+  # few frames and steps into a scratch folder, then twice more resuming on
+  # it (one candidate; no seed passing the guard): 5.5 min here beside a
+  # training run, so the time limit has room.
   add_test(NAME DetectorRecipeEndToEnd
            COMMAND bash ${PROJECT_SOURCE_DIR}/train/recipe_smoke_test.sh $<TARGET_FILE:lapose>)
-  set_tests_properties(DetectorRecipeEndToEnd PROPERTIES TIMEOUT 600 ENVIRONMENT "OPENCV_LOG_LEVEL=ERROR")
+  set_tests_properties(DetectorRecipeEndToEnd PROPERTIES TIMEOUT 1200 ENVIRONMENT "OPENCV_LOG_LEVEL=ERROR")
   # train/eval_invivo.py --track (the whole pipeline scored in 2D, as on the
   # real in-vivo frames) on generated frames with annotations from their truth.
   add_test(NAME InvivoScorerOnKnownFrames
