@@ -79,8 +79,8 @@ if(LAPOSE_BUILD_TESTS)
   set_tests_properties(DetectorTrainingSmokeAndParity PROPERTIES TIMEOUT 900 ENVIRONMENT "OPENCV_LOG_LEVEL=ERROR")
   # The shipped models' recipe, scripts/train-detector.sh, run whole at a
   # few frames and steps into a scratch folder, then twice more resuming on
-  # it (one candidate; no seed passing the guard): 5.5 min here beside a
-  # training run, so the time limit has room.
+  # it (one candidate; no seed passing the guard): 2 min 20 s in the CI
+  # run here, 5.5 min beside a training run, so the time limit has room.
   add_test(NAME DetectorRecipeEndToEnd
            COMMAND bash ${PROJECT_SOURCE_DIR}/train/recipe_smoke_test.sh $<TARGET_FILE:lapose>)
   set_tests_properties(DetectorRecipeEndToEnd PROPERTIES TIMEOUT 1200 ENVIRONMENT "OPENCV_LOG_LEVEL=ERROR")
