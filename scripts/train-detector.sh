@@ -67,6 +67,10 @@ steps=${STEPS:-7000}
 seeds=${DETECTOR_SEEDS:-10 11}
 wanted=${DETECTOR_CANDIDATES:-1}
 restart_steps=${DETECTOR_RESTART_STEPS:-3500}
+if ! [[ "$seeds" =~ [0-9] ]]; then
+  echo "train-detector.sh: DETECTOR_SEEDS='$seeds': give the detector's seeds to try, in order (default \"10 11\")" >&2
+  exit 2
+fi
 if ! [[ "$wanted" =~ ^[1-9][0-9]*$ ]]; then
   echo "train-detector.sh: DETECTOR_CANDIDATES='$wanted': give how many seeds that pass the guard to choose among (1, 2, ...)" >&2
   exit 2
@@ -165,6 +169,9 @@ if [ "$passed" -eq 0 ]; then
     "(MIN_VAL_DETECTION $min_val_detection; each run's reason in $runs/detector-sSEED*/guard_failed): nothing installed;" \
     "try further seeds, e.g. DETECTOR_SEEDS=\"12 13\"" >&2
   exit 3
+fi
+if [ "$passed" -lt "$wanted" ]; then
+  stage "only $passed of the DETECTOR_CANDIDATES $wanted seeds wanted passed the guard; choosing among those"
 fi
 stage "choosing among the seeds on $data/detector-select"
 # The seed whose poses are best on the selection set (capped mean tip error;

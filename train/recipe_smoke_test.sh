@@ -35,6 +35,16 @@ recipe() {
 }
 # The steps a log announces, folders and the clock left out.
 steps_of() { grep 'train-detector.sh: \[' "$1" | sed -E 's/.*min in\] //; s/ \(.*\)$//; s/ (in|on) [^ ]*$//'; }
+# Settings the script cannot use are refused before it starts (exit 2).
+for bad in "DETECTOR_CANDIDATES=0" "DETECTOR_CANDIDATES=two" "DETECTOR_SEEDS= "; do
+  rc=0
+  recipe "$work/models-bad" "$work/recipe-bad.log" "$bad" || rc=$?
+  if [ "$rc" -ne 2 ] || [ -e "$work/data" ]; then
+    cat "$work/recipe-bad.log" >&2
+    echo "recipe_smoke_test: with $bad the script exited $rc (expected 2, before it made anything)" >&2
+    exit 1
+  fi
+done
 # Both seeds trained and chosen between (DETECTOR_CANDIDATES=2).
 recipe "$work/models" "$work/recipe.log" DETECTOR_CANDIDATES=2 || {
   rc=$?
