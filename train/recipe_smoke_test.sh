@@ -8,9 +8,11 @@
 # PyTorch-vs-C++ parity, in the script's present order, into a scratch
 # folder; then, resuming on the same folders, the default (seed 10 passes,
 # seed 11 is never trained, seed 10 is installed) and a guard that no seed
-# passes (each tried, exit 3, nothing installed). A flag renamed in a
+# passes (each tried, exit 3, nothing installed); before all that, settings
+# the script cannot use must be refused (exit 2). A flag renamed in a
 # trainer, a step reordered or a path mistyped fails here in a minute or two
-# instead of after two hours of training. The shipped files in models/ must come out untouched.
+# instead of after two hours of training. The shipped files in models/ must
+# come out untouched.
 # Usage: train/recipe_smoke_test.sh PATH/TO/lapose
 set -euo pipefail
 lapose=${1:?usage: recipe_smoke_test.sh PATH/TO/lapose}

@@ -444,9 +444,10 @@ double FusePose(const CameraModel& camera, const PoseEstimator& pose_estimator, 
 // How well a pair's pose fits the incision prior: the cost of FusePose with
 // the prior alone (the lines and junction free to move by their σ, the axis'
 // angle to the incision in the prior's), a sum of squares; kNoIncisionFit
-// when there is none (no direction at the pose's tip, or the fit failed). `*angle_deg`: the unfused axis' angle to the incision. (That
-// angle alone misjudges right pairs: the edges-alone tilt is noisy, 0.1° in
-// one line tilting the axis by about 2°, which the fit absorbs cheaply.)
+// when there is none (no direction at the pose's tip, or the fit failed).
+// `*angle_deg`: the unfused axis' angle to the incision. (That angle alone
+// misjudges right pairs: the edges-alone tilt is noisy, 0.1° in one line
+// tilting the axis by about 2°, which the fit absorbs cheaply.)
 constexpr double kNoIncisionFit = 1e18;
 double IncisionFitCost(const GeometryPipelineOptions& o, const PoseEstimator& pose_estimator, const CameraModel& camera,
                        const ImageSegment& left, const ImageSegment& right, const cv::Point2d& junction_px,
