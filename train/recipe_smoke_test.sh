@@ -6,8 +6,9 @@
 # seeds (DETECTOR_CANDIDATES=2), each with its second cycle, the choice
 # between them through lapose eval, the install, the evaluations and the
 # PyTorch-vs-C++ parity, in the script's present order, into a scratch
-# folder; then, resuming on the same folders, the default (seed 10 passes,
-# seed 11 is never trained, seed 10 is installed) and a guard that no seed
+# folder; then, resuming on the same folders, the default through
+# `lapose train` (seed 10 passes, seed 11 is never trained, seed 10 is
+# installed) and a guard that no seed
 # passes (each tried, exit 3, nothing installed); before all that, settings
 # the script cannot use must be refused (exit 2). A flag renamed in a
 # trainer, a step reordered or a path mistyped fails here in a minute or two
@@ -26,14 +27,24 @@ shipped_before=$(md5sum "$repo"/models/*.onnx)
 # of 0.01 (parity then has points to compare) and no validation guard
 # (MIN_VAL_DETECTION 0) unless the caller gives one. recipe MODELS_OUT LOG
 # [VAR=VALUE...] runs the script into $work with those settings.
+small=(GENERATE_ARGS="--frames 8 --width 480 --height 270 --sequence-frames 4 --quiet"
+  TRAIN_ARGS="--batch 4 --val-every-seq 2 --eval-every 2 --checkpoint-every 2 --log-every 1"
+  STEPS=2 REFINER_STEPS=2 EDGE_REFINER_STEPS=2 DETECTOR_RESTART_STEPS=2 EXPORT_THRESHOLD=0.01 MIN_VAL_DETECTION=0)
 recipe() {
   local models_out=$1 log=$2
   shift 2
   env LAPOSE="$lapose" LAPOSE_DATA="$work/data" LAPOSE_RUNS="$work/runs" LAPOSE_RESULTS="$work/results" \
-    LAPOSE_MODELS_OUT="$models_out" GENERATE_ARGS="--frames 8 --width 480 --height 270 --sequence-frames 4 --quiet" \
-    TRAIN_ARGS="--batch 4 --val-every-seq 2 --eval-every 2 --checkpoint-every 2 --log-every 1" \
-    STEPS=2 REFINER_STEPS=2 EDGE_REFINER_STEPS=2 DETECTOR_SEEDS="10 11" DETECTOR_RESTART_STEPS=2 EXPORT_THRESHOLD=0.01 \
-    MIN_VAL_DETECTION=0 "$@" bash "$repo/scripts/train-detector.sh" > "$log" 2>&1
+    LAPOSE_MODELS_OUT="$models_out" "${small[@]}" DETECTOR_SEEDS="10 11" "$@" bash "$repo/scripts/train-detector.sh" \
+    > "$log" 2>&1
+}
+# The same through `lapose train`: its flags give the folders, the seeds
+# and the trainers' threads (appended to TRAIN_ARGS), LAPOSE is the binary
+# itself. recipe_cli MODELS_OUT LOG [lapose train flags...]
+recipe_cli() {
+  local models_out=$1 log=$2
+  shift 2
+  env -u LAPOSE "${small[@]}" "$lapose" train --data "$work/data" --runs "$work/runs" --results "$work/results" \
+    --models-out "$models_out" --seeds "10 11" "$@" > "$log" 2>&1
 }
 # The steps a log announces, folders and the clock left out.
 steps_of() { grep 'train-detector.sh: \[' "$1" | sed -E 's/.*min in\] //; s/ \(.*\)$//; s/ (in|on) [^ ]*$//'; }
@@ -109,14 +120,17 @@ p = json.load(open(f"{w}/results/detector-test/parity.json"))
 assert p["points_compared"] > 0 and p["max_px"] < p["tolerance_px"], p
 print("recipe smoke: chosen", os.path.basename(chosen), "| detector:", s["detector"][:120])
 PY
-# The default (one seed that passes is enough): run again on the same
-# folders (every trainer resumes at its last step), seed 11 is not looked
-# at, and seed 10's second cycle, the one candidate, is installed.
-recipe "$work/models-one" "$work/recipe-one.log" || {
+# The default (one seed that passes is enough), through lapose train: run
+# again on the same folders (every trainer resumes at its last step), seed
+# 11 is not looked at, and seed 10's second cycle, the one candidate, is
+# installed.
+recipe_cli "$work/models-one" "$work/recipe-one.log" --threads 2 || {
   tail -40 "$work/recipe-one.log"
-  echo "recipe_smoke_test: scripts/train-detector.sh with one candidate failed" >&2
+  echo "recipe_smoke_test: lapose train (scripts/train-detector.sh) with one candidate failed" >&2
   exit 1
 }
+grep -q "^lapose train: LAPOSE_MODELS_OUT=$work/models-one\$" "$work/recipe-one.log"
+grep -q "^lapose train: TRAIN_ARGS=--batch 4 .* --threads 2\$" "$work/recipe-one.log"
 if steps_of "$work/recipe-one.log" | grep -q 'seed 11'; then
   steps_of "$work/recipe-one.log" >&2
   echo "recipe_smoke_test: with DETECTOR_CANDIDATES 1 and seed 10 passing, seed 11 was trained" >&2

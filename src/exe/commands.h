@@ -13,5 +13,6 @@ int RunDetect(int argc, char** argv);
 int RunTrack(int argc, char** argv);
 int RunBench(int argc, char** argv);
 int RunMetrics(int argc, char** argv);
+int RunTrain(int argc, char** argv);
 
 }  // namespace lapose

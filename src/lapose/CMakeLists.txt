@@ -102,6 +102,10 @@ if(LAPOSE_BUILD_TESTS)
   add_test(NAME TrackRecordingFlagsCli
            COMMAND bash ${PROJECT_SOURCE_DIR}/src/exe/track_cli_test.sh $<TARGET_FILE:lapose>)
   set_tests_properties(TrackRecordingFlagsCli PROPERTIES TIMEOUT 300 ENVIRONMENT "OPENCV_LOG_LEVEL=ERROR")
+  # lapose train's flags reach scripts/train-detector.sh as its settings
+  # (a stand-in recipe), and misuse is refused before anything runs.
+  add_test(NAME TrainCommandCli COMMAND bash ${PROJECT_SOURCE_DIR}/src/exe/train_cli_test.sh $<TARGET_FILE:lapose>)
+  set_tests_properties(TrainCommandCli PROPERTIES TIMEOUT 60)
   # The README's main job, lapose demo, on a shorter clip: its outputs, its
   # errors within the pose targets, and the skills report.
   add_test(NAME DemoEndToEnd COMMAND bash ${PROJECT_SOURCE_DIR}/src/exe/demo_cli_test.sh $<TARGET_FILE:lapose>)
