@@ -47,7 +47,9 @@
 #
 # Where it reads and writes (defaults: the repository's data/, runs/,
 # results/ and models/, and ./build/lapose): LAPOSE_DATA, LAPOSE_RUNS,
-# LAPOSE_RESULTS, LAPOSE_MODELS_OUT, LAPOSE. GENERATE_ARGS is appended to
+# LAPOSE_RESULTS, LAPOSE_MODELS_OUT, LAPOSE, and LAPOSE_PYTHON (the
+# interpreter with Debian's PyTorch: /usr/bin/python3; checked at the
+# start). GENERATE_ARGS is appended to
 # every `lapose generate` (e.g. "--frames 8 --width 480 --height 270"),
 # TRAIN_ARGS to every trainer's call (flags all three take: --batch,
 # --val-every-seq, --eval-every, --checkpoint-every, --log-every),
@@ -79,6 +81,15 @@ threshold=${EXPORT_THRESHOLD:-0.15}
 min_val_detection=${MIN_VAL_DETECTION:-0.3}
 read -r -a generate_args <<< "${GENERATE_ARGS:-}"
 read -r -a train_args <<< "${TRAIN_ARGS:-}"
+# The trainers need Debian's PyTorch, ONNX and OpenCV under the system
+# interpreter (the python3 first on PATH may be another): checked before
+# anything is made, not 13 minutes in, after the data.
+python=${LAPOSE_PYTHON:-/usr/bin/python3}
+if ! "$python" -c 'import torch, onnx, cv2, numpy' > /dev/null 2>&1; then
+  echo "train-detector.sh: $python cannot import torch, onnx, cv2 and numpy, which the trainers need:" \
+    "install Debian's python3-torch python3-onnx python3-opencv python3-numpy (./scripts/install-deps.sh)" >&2
+  exit 2
+fi
 if [ ! -x "$lapose" ]; then
   echo "train-detector.sh: no lapose binary at $lapose (build first: cmake --build build, or set LAPOSE)" >&2
   exit 2
@@ -100,19 +111,19 @@ for c in train-a train-b train-edges train-edges-variety train-edges-640 train-e
 done
 # The small-frame sets as the tracker's geometry sees them (1280 wide).
 for c in train-edges-640 train-edges-960; do
-  [ -f "$data/${c}up/ground_truth.csv" ] || /usr/bin/python3 train/upscale_dataset.py "$data/$c" "$data/${c}up" --width 1280
+  [ -f "$data/${c}up/ground_truth.csv" ] || "$python" train/upscale_dataset.py "$data/$c" "$data/${c}up" --width 1280
 done
 stage "training the point-1 refiner ($runs/refiner/)"
 # The point-1 refiner and the edge refiner first: the detector's seeds are
 # chosen through the whole pipeline, with these two.
-/usr/bin/python3 train/train_refiner.py --data "$data/train-a" --data "$data/train-b" --out "$runs/refiner" --reference-width 960 \
+"$python" train/train_refiner.py --data "$data/train-a" --data "$data/train-b" --out "$runs/refiner" --reference-width 960 \
   --steps "${REFINER_STEPS:-15000}" --batch 64 --lr 2e-3 --eval-every 1000 --log-every 100 --val-frames 600 --seed 11 \
   "${train_args[@]}"
 # Exits 1 if the exported model and PyTorch differ by 0.1 px or more.
 # Motion blur: the fast set (50 mm/s) and 30 % of the strips smeared across
 # the side (models/README.md, "Motion blur").
 stage "training the edge refiner ($runs/edge-refiner/)"
-/usr/bin/python3 train/train_edge_refiner.py --data "$data/train-edges" --data "$data/train-edges-variety" \
+"$python" train/train_edge_refiner.py --data "$data/train-edges" --data "$data/train-edges-variety" \
   --data "$data/train-edges-640up" --data "$data/train-edges-960up" --data "$data/train-edges-fast" --test "$data/detector-test" \
   --out "$runs/edge-refiner" --steps "${EDGE_REFINER_STEPS:-24000}" --seed 13 --blur-fraction 0.3 --max-blur-px 16 \
   "${train_args[@]}"
@@ -131,7 +142,7 @@ first_guard=$min_val_detection
 train_cycle() {
   local out=$1 cycle_steps=$2 guard=$3 rc=0
   shift 3
-  /usr/bin/python3 train/train_detector.py --data "$data/train-a" --data "$data/train-b" --out "$out" \
+  "$python" train/train_detector.py --data "$data/train-a" --data "$data/train-b" --out "$out" \
     --cache "$runs/cache" --steps "$cycle_steps" --batch 8 --lr 1.5e-3 --eval-every 1500 --checkpoint-every 500 \
     --log-every 100 --val-frames 300 --min-val-detection "$guard" "$@" "${train_args[@]}" || rc=$?
   [ "$rc" -eq 0 ] || [ "$rc" -eq 3 ] || exit "$rc"
@@ -154,7 +165,7 @@ for seed in $seeds; do
   fi
   # The shipped export: the threshold chosen on tool-free frames (models/README.md)
   # and the input the C++ path runs at (320x192; trained at 384x224).
-  /usr/bin/python3 train/train_detector.py --data "$data/train-a" --data "$data/train-b" --out "$run" \
+  "$python" train/train_detector.py --data "$data/train-a" --data "$data/train-b" --out "$run" \
     --cache "$runs/cache" --steps "$run_steps" --export-only --confidence-threshold "$threshold" --export-input 320 192 \
     "${train_args[@]}"
   candidates+=(--candidate "$run")
@@ -176,9 +187,9 @@ fi
 stage "choosing among the seeds on $data/detector-select"
 # The seed whose poses are best on the selection set (capped mean tip error;
 # train/select_detector.py), a set no training or test set shares.
-/usr/bin/python3 train/select_detector.py --data "$data/detector-select" --refiner "$runs/refiner/model.onnx" \
+"$python" train/select_detector.py --data "$data/detector-select" --refiner "$runs/refiner/model.onnx" \
   --edge-refiner "$runs/edge-refiner/model.onnx" "${candidates[@]}" --out "$results/detector-select" --lapose "$lapose"
-chosen=$(/usr/bin/python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["chosen_run"])' \
+chosen=$("$python" -c 'import json, sys; print(json.load(open(sys.argv[1]))["chosen_run"])' \
   "$results/detector-select/selection.json")
 cp "$chosen/model.onnx" "$models/lapose-detector.onnx"
 cp "$runs/refiner/model.onnx" "$models/lapose-refiner.onnx"
@@ -192,7 +203,7 @@ stage "evaluating the installed models and checking PyTorch-vs-C++ parity"
 "$lapose" eval --data "$data/detector-negatives" --detector model --out "$results/detector-negatives"
 "$lapose" detect --input "$data/detector-test" --detector model --out "$results/detector-test/points.csv" --max-frames 100 --max-instruments 1 \
   --orient-min-contrast 0 --detector-recheck-jump 0  # parity compares the networks alone, frame by frame
-/usr/bin/python3 train/parity.py --checkpoint "$chosen/checkpoint.pt" --refiner-checkpoint "$runs/refiner/checkpoint.pt" \
+"$python" train/parity.py --checkpoint "$chosen/checkpoint.pt" --refiner-checkpoint "$runs/refiner/checkpoint.pt" \
   --input-size 320 192 --threshold "$threshold" --input "$data/detector-test" --cpp "$results/detector-test/points.csv" \
   --out "$results/detector-test/parity.json"
 stage "done"

@@ -48,8 +48,9 @@ recipe_cli() {
 }
 # The steps a log announces, folders and the clock left out.
 steps_of() { grep 'train-detector.sh: \[' "$1" | sed -E 's/.*min in\] //; s/ \(.*\)$//; s/ (in|on) [^ ]*$//'; }
-# Settings the script cannot use are refused before it starts (exit 2).
-for bad in "DETECTOR_CANDIDATES=0" "DETECTOR_CANDIDATES=two" "DETECTOR_SEEDS= "; do
+# Settings the script cannot use, and an interpreter without PyTorch, are
+# refused before it starts (exit 2).
+for bad in "DETECTOR_CANDIDATES=0" "DETECTOR_CANDIDATES=two" "DETECTOR_SEEDS= " "LAPOSE_PYTHON=/bin/false"; do
   rc=0
   recipe "$work/models-bad" "$work/recipe-bad.log" "$bad" || rc=$?
   if [ "$rc" -ne 2 ] || [ -e "$work/data" ]; then
