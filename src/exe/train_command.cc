@@ -26,18 +26,12 @@ namespace {
 
 constexpr int kMaxSteps = 10000000;  // a bound for the flags' check, far above any run's
 
-// What `lapose train` may set; empty / 0 / -1 leave the script's default
-// (or a value already in the environment) alone.
+// What `lapose train` may set; a setting whose flag is not given is left
+// to the script's default (or a value already in the environment).
 struct TrainCommandOptions {
   std::string data_dir, runs_dir, results_dir, models_out_dir;  // the script's LAPOSE_DATA etc.
-  std::string seeds;            // DETECTOR_SEEDS, e.g. "10 11": tried in turn
-  int candidates = 0;           // DETECTOR_CANDIDATES: seeds that must pass the guard (>= 1)
-  int steps = 0;                // STEPS: the detector's first cycle
-  int restart_steps = -1;       // DETECTOR_RESTART_STEPS: its second cycle (0: none)
-  int refiner_steps = 0;        // REFINER_STEPS
-  int edge_refiner_steps = 0;   // EDGE_REFINER_STEPS
-  int torch_threads = 0;        // --threads for every trainer (TRAIN_ARGS)
-  std::string script;           // the recipe; default: this source tree's
+  std::string seeds;                                            // DETECTOR_SEEDS, e.g. "10 11": tried in turn
+  std::string script;                                           // the recipe; default: this source tree's
 
   void Check() const {
     if (!seeds.empty() && seeds.find_first_of("0123456789") == std::string::npos)
@@ -52,37 +46,51 @@ struct TrainCommandOptions {
 }  // namespace
 
 int RunTrain(int argc, char** argv) {
-  CLI::App app("Train the shipped models from scratch with fixed seeds: generate the data, train the point-1 refiner, "
-               "the edge refiner and the detector (seed 10, two cosine cycles; the next seed only if it fails the "
-               "validation guard), install them, evaluate them through the C++ path and check PyTorch-vs-C++ "
-               "parity. About two hours on a 2-core CPU; every step resumes where it stopped. Runs "
-               "scripts/train-detector.sh (docs/detector.md, \"Training\"); flags not given keep the script's "
-               "defaults or the environment's settings (GENERATE_ARGS, TRAIN_ARGS, ... in the script's header).",
-               "lapose train");
+  CLI::App app(
+      "Train the shipped models from scratch with fixed seeds: generate the data, train the point-1 refiner, "
+      "the edge refiner and the detector (seed 10, two cosine cycles; the next seed only if it fails the "
+      "validation guard), install them, evaluate them through the C++ path and check PyTorch-vs-C++ "
+      "parity. About two hours on a 2-core CPU; every step resumes where it stopped. Runs "
+      "scripts/train-detector.sh (docs/detector.md, \"Training\"); flags not given keep the script's "
+      "defaults or the environment's settings (GENERATE_ARGS, TRAIN_ARGS, ... in the script's header).",
+      "lapose train");
   TrainCommandOptions o;
 #ifdef LAPOSE_SOURCE_DIR
   o.script = (fs::path(LAPOSE_SOURCE_DIR) / "scripts" / "train-detector.sh").string();
 #endif
   bool dry_run = false;
-  app.add_option("--data", o.data_dir, "data sets: made here where missing, read where present (default: the tree's data/)");
+  app.add_option("--data", o.data_dir,
+                 "data sets: made here where missing, read where present (default: the tree's data/)");
   app.add_option("--runs", o.runs_dir, "training runs and their checkpoints (default: the tree's runs/)");
   app.add_option("--results", o.results_dir, "evaluations (default: the tree's results/)");
-  app.add_option("--models-out", o.models_out_dir,
-                 "where the three trained models are installed (default: the tree's models/, replacing the shipped ones)");
+  app.add_option(
+      "--models-out", o.models_out_dir,
+      "where the three trained models are installed (default: the tree's models/, replacing the shipped ones)");
   app.add_option("--seeds", o.seeds, "the detector's seeds, tried in turn (default \"10 11\")");
-  app.add_option("--candidates", o.candidates, "seeds that must pass the guard before the choice among them (default 1)")
-      ->check(CLI::Range(1, 100));
-  app.add_option("--steps", o.steps, "the detector's first cycle, in steps (default 7000)")->check(CLI::Range(1, kMaxSteps));
-  app.add_option("--restart-steps", o.restart_steps, "its second cycle, in steps (default 3500; 0: none)")
-      ->check(CLI::Range(0, kMaxSteps));
-  app.add_option("--refiner-steps", o.refiner_steps, "the point-1 refiner, in steps (default 15000)")
-      ->check(CLI::Range(1, kMaxSteps));
-  app.add_option("--edge-refiner-steps", o.edge_refiner_steps, "the edge refiner, in steps (default 24000)")
-      ->check(CLI::Range(1, kMaxSteps));
-  app.add_option("--threads", o.torch_threads,
-                 "PyTorch threads of every trainer (default 2; 1 leaves a core free and takes about 1.8x as long, "
-                 "and gives other floats: docs/detector.md)")
-      ->check(CLI::Range(1, 256));
+  // The counts: flag, the script's setting, its range, help. Only those
+  // given reach the script (CLI11's count()).
+  struct Count {
+    const char* flag;
+    const char* setting;
+    int min, max;
+    const char* help;
+    int value = 0;
+    CLI::Option* option = nullptr;
+  };
+  std::vector<Count> counts = {
+      {"--candidates", "DETECTOR_CANDIDATES", 1, 100,
+       "seeds that must pass the guard before the choice among them (default 1)"},
+      {"--steps", "STEPS", 1, kMaxSteps, "the detector's first cycle, in steps (default 7000)"},
+      {"--restart-steps", "DETECTOR_RESTART_STEPS", 0, kMaxSteps, "its second cycle, in steps (default 3500; 0: none)"},
+      {"--refiner-steps", "REFINER_STEPS", 1, kMaxSteps, "the point-1 refiner, in steps (default 15000)"},
+      {"--edge-refiner-steps", "EDGE_REFINER_STEPS", 1, kMaxSteps, "the edge refiner, in steps (default 24000)"},
+  };
+  for (Count& c : counts) c.option = app.add_option(c.flag, c.value, c.help)->check(CLI::Range(c.min, c.max));
+  int torch_threads = 0;
+  CLI::Option* threads = app.add_option("--threads", torch_threads,
+                                        "PyTorch threads of every trainer (default 2; 1 leaves a core free and takes "
+                                        "about 1.8x as long, and gives other floats: docs/detector.md)")
+                             ->check(CLI::Range(1, 256));
   app.add_option("--script", o.script, "the recipe to run (default: this build's source tree's)");
   app.add_flag("--dry-run", dry_run, "print the settings and the command, run nothing");
   bool exit_now;
@@ -101,17 +109,14 @@ int RunTrain(int argc, char** argv) {
   path("LAPOSE_RESULTS", o.results_dir);
   path("LAPOSE_MODELS_OUT", o.models_out_dir);
   if (!o.seeds.empty()) env["DETECTOR_SEEDS"] = o.seeds;
-  if (o.candidates > 0) env["DETECTOR_CANDIDATES"] = std::to_string(o.candidates);
-  if (o.steps > 0) env["STEPS"] = std::to_string(o.steps);
-  if (o.restart_steps >= 0) env["DETECTOR_RESTART_STEPS"] = std::to_string(o.restart_steps);
-  if (o.refiner_steps > 0) env["REFINER_STEPS"] = std::to_string(o.refiner_steps);
-  if (o.edge_refiner_steps > 0) env["EDGE_REFINER_STEPS"] = std::to_string(o.edge_refiner_steps);
-  if (o.torch_threads > 0) {
+  for (const Count& c : counts)
+    if (c.option->count()) env[c.setting] = std::to_string(c.value);
+  if (threads->count()) {
     // Appended: the trainers' flags parse last-wins, and TRAIN_ARGS may
     // already hold others (the recipe's CI test sets batch and steps there).
     const char* given = std::getenv("TRAIN_ARGS");
     env["TRAIN_ARGS"] =
-        (given && *given ? std::string(given) + " " : std::string()) + "--threads " + std::to_string(o.torch_threads);
+        (given && *given ? std::string(given) + " " : std::string()) + "--threads " + std::to_string(torch_threads);
   }
   // The recipe's evaluations run this very binary unless told otherwise.
   if (!std::getenv("LAPOSE")) {
