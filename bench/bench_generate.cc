@@ -15,6 +15,8 @@
 #include "lapose/edge_detection/edge_detection.h"
 #include "lapose/edge_detection/edge_refiner.h"
 #include "lapose/pixel_detection/pixel_detection.h"
+#include "lapose/pixel_detection/area_resize.h"
+#include "lapose/pixel_detection/fast_layers.h"
 #include "lapose/tip_detection/tip_detection.h"
 #include "lapose/util/memory.h"
 #include "lapose/synth/generator.h"
@@ -263,15 +265,25 @@ BENCHMARK(BM_Detect1080p)->DenseRange(0, 5)->Unit(benchmark::kMillisecond)->UseR
 // The steps of module 1 timed in turn within every iteration, so that they
 // share the machine's state: this CPU's speed drifts by up to 30 % between
 // runs minutes apart, which makes separate cases hard to compare. Counters
-// are per-step medians (ms): the letterbox resize (one-step area and the
-// two-step path the detector takes), the network at 320x192 and 384x224,
-// the refiner (crop resize + network) and the dark-shaft orientation rule.
+// are per-step medians (ms): the letterbox resize (one-step area, two-step
+// by cv::resize, and two-step as the detector makes it, resize320_lapose),
+// the network at 320x192 and 384x224, the refiner (crop resize + network)
+// and the dark-shaft orientation rule;
+// the network and the refiner also with OpenCV's own layers
+// (*_opencv_layers), the baseline of lapose's (fast_layers.h).
 void BM_DetectSteps1080p(benchmark::State& state) {
   using Clock = std::chrono::steady_clock;
   const ModuleFrame& f = TheModuleFrame();
-  cv::dnn::Net net320 = cv::dnn::readNetFromONNX(ResolveModelPath("model"));
-  cv::dnn::Net net384 = cv::dnn::readNetFromONNX(ResolveModelPath("model"));
-  cv::dnn::Net refiner = cv::dnn::readNetFromONNX(ResolveModelPath("model", "lapose-refiner.onnx"));
+  // The nets as the detector reads them (LoadOnnxNet: lapose's upsampling
+  // and dilated depthwise layers, fast_layers.h), and their baselines with
+  // OpenCV's own layers, timed side by side.
+  cv::dnn::Net net320 = LoadOnnxNet(ResolveModelPath("model"), "model");
+  cv::dnn::Net net384 = LoadOnnxNet(ResolveModelPath("model"), "model");
+  cv::dnn::Net refiner = LoadOnnxNet(ResolveModelPath("model", "lapose-refiner.onnx"), "refiner");
+  UseFastLayers(false);
+  cv::dnn::Net net320_opencv_layers = LoadOnnxNet(ResolveModelPath("model"), "model");
+  cv::dnn::Net refiner_opencv_layers = LoadOnnxNet(ResolveModelPath("model", "lapose-refiner.onnx"), "refiner");
+  UseFastLayers(true);
   cv::Mat c320 = cv::Mat::zeros(192, 320, CV_8UC3), c384 = cv::Mat::zeros(224, 384, CV_8UC3), half, crop, b320, b384, bref;
   std::map<std::string, std::vector<double>> ms;
   auto timed = [&](const char* name, auto&& step) {
@@ -286,6 +298,11 @@ void BM_DetectSteps1080p(benchmark::State& state) {
       cv::resize(f.bgr, half, {960, 540}, 0, 0, cv::INTER_AREA);
       cv::resize(half, c320(cv::Rect(0, 0, 320, 180)), {320, 180}, 0, 0, cv::INTER_AREA);
     });
+    timed("resize320_lapose", [&] {  // the detector's: the 3x step by lapose::ResizeArea
+      cv::resize(f.bgr, half, {960, 540}, 0, 0, cv::INTER_AREA);
+      cv::Mat content = c320(cv::Rect(0, 0, 320, 180));
+      ResizeArea(half, content);
+    });
     timed("resize384", [&] { cv::resize(f.bgr, c384(cv::Rect(0, 0, 384, 216)), {384, 216}, 0, 0, cv::INTER_AREA); });
     cv::dnn::blobFromImage(c320, b320, 1.0 / 255.0);
     cv::dnn::blobFromImage(c384, b384, 1.0 / 255.0);
@@ -293,6 +310,10 @@ void BM_DetectSteps1080p(benchmark::State& state) {
     timed("net320", [&] {
       net320.setInput(b320);
       net320.forward(outs, net320.getUnconnectedOutLayersNames());
+    });
+    timed("net320_opencv_layers", [&] {
+      net320_opencv_layers.setInput(b320);
+      net320_opencv_layers.forward(outs, net320_opencv_layers.getUnconnectedOutLayersNames());
     });
     timed("net384", [&] {
       net384.setInput(b384);
@@ -314,6 +335,12 @@ void BM_DetectSteps1080p(benchmark::State& state) {
       cv::dnn::blobFromImage(crop, bref, 1.0 / 255.0);
       refiner.setInput(bref);
       benchmark::DoNotOptimize(refiner.forward().data);
+    });
+    timed("refiner_opencv_layers", [&] {
+      cv::resize(f.bgr(tip), crop, {64, 64}, 0, 0, cv::INTER_AREA);
+      cv::dnn::blobFromImage(crop, bref, 1.0 / 255.0);
+      refiner_opencv_layers.setInput(bref);
+      benchmark::DoNotOptimize(refiner_opencv_layers.forward().data);
     });
   }
   for (auto& [name, v] : ms) {

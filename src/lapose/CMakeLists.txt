@@ -14,6 +14,8 @@ set(LAPOSE_SOURCES
   calibrate/calibrate.cc
   annotate/annotate.cc
   pixel_detection/pixel_detection.cc
+  pixel_detection/fast_layers.cc
+  pixel_detection/area_resize.cc
   pose_estimation/incision.cc
   pose_estimation/depth_smoothing.cc
   pose_estimation/pose_estimation.cc
@@ -60,6 +62,8 @@ if(LAPOSE_BUILD_TESTS)
     edge_detection/edge_detection_test.cc
     eval/evaluation_test.cc
     pixel_detection/pixel_detection_test.cc
+    pixel_detection/fast_layers_test.cc
+    pixel_detection/area_resize_test.cc
     tracker/tracker_test.cc
     pixel_detection/shipped_model_test.cc
     tracker/igtl_server_test.cc

@@ -9,6 +9,8 @@
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 
+#include "lapose/pixel_detection/area_resize.h"
+#include "lapose/pixel_detection/fast_layers.h"
 #include "lapose/util/error.h"
 
 namespace lapose {
@@ -229,7 +231,8 @@ class HeatmapDetector final : public PixelDetector {
       cv::resize(bgr, half_, cv::Size(bgr.cols / 2, bgr.rows / 2), 0, 0, cv::INTER_AREA);
       src = &half_;
     }
-    cv::resize(*src, canvas_(cv::Rect(0, 0, nw, nh)), cv::Size(nw, nh), 0, 0, cv::INTER_AREA);
+    cv::Mat content = canvas_(cv::Rect(0, 0, nw, nh));
+    ResizeArea(*src, content);  // cv::resize INTER_AREA, byte for byte (faster at 3x: 1080p)
     const int n_views = o_.detector_views;
     views_[0] = canvas_;
     for (int i = 1; i < n_views; ++i) cv::flip(canvas_, views_[i], FlipCode(i));
@@ -785,6 +788,7 @@ std::string NeedOnnxMetadata(const std::map<std::string, std::string>& meta, con
 }
 
 cv::dnn::Net LoadOnnxNet(const std::string& path, const std::string& what) {
+  RegisterFastLayers();  // before the importer builds any Resize layer
   try {
     cv::dnn::Net net = cv::dnn::readNetFromONNX(path);
     net.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
