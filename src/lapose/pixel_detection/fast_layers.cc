@@ -3,14 +3,13 @@
 #include <algorithm>
 #include <atomic>
 #include <mutex>
-#include <set>
-#include <string>
-#include <utility>
 #include <opencv2/core.hpp>
 #include <opencv2/core/hal/intrin.hpp>
 #include <opencv2/dnn.hpp>
 #include <opencv2/dnn/all_layers.hpp>
-#include <opencv2/dnn/layer.details.hpp>
+#include <set>
+#include <string>
+#include <utility>
 #include <vector>
 
 namespace lapose {
