@@ -192,5 +192,23 @@ TEST(FastLayers, ShippedNetworksGiveOpenCvsOutputs) {
   }
 }
 
+TEST(FastLayers, TheEdgeRefinerKeepsOpenCvsLayersAndOutputs) {
+  // Full 3x3 convolutions, padding and pooling only: nothing of it is
+  // lapose's, and its outputs are OpenCV's bit for bit.
+  const std::string path = ResolveModelPath("model", "lapose-edge-refiner.onnx");
+  UseFastLayers(false);
+  cv::dnn::Net builtin = LoadOnnxNet(path, "edge refiner");
+  UseFastLayers(true);
+  cv::dnn::Net fast = LoadOnnxNet(path, "edge refiner");
+  const std::vector<std::string> convolutions = LayersOfType(fast, "Convolution");
+  ASSERT_FALSE(convolutions.empty());
+  for (const std::string& c : convolutions)
+    EXPECT_NE(dynamic_cast<cv::dnn::ConvolutionLayer*>(fast.getLayer(fast.getLayerId(c)).get()), nullptr) << c;
+  cv::Mat in = (RandomBlob({6, 3, 16, 48}, 4) + 5.0) / 10.0;
+  const std::vector<cv::Mat> a = WarmUpOnnxNet(builtin, in), b = WarmUpOnnxNet(fast, in);
+  ASSERT_EQ(a.size(), b.size());
+  for (size_t i = 0; i < a.size(); ++i) EXPECT_EQ(cv::norm(a[i], b[i], cv::NORM_INF), 0.0) << "output " << i;
+}
+
 }  // namespace
 }  // namespace lapose
