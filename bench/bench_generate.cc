@@ -307,18 +307,13 @@ void BM_DetectSteps1080p(benchmark::State& state) {
     cv::dnn::blobFromImage(c320, b320, 1.0 / 255.0);
     cv::dnn::blobFromImage(c384, b384, 1.0 / 255.0);
     std::vector<cv::Mat> outs;
-    timed("net320", [&] {
-      net320.setInput(b320);
-      net320.forward(outs, net320.getUnconnectedOutLayersNames());
-    });
-    timed("net320_opencv_layers", [&] {
-      net320_opencv_layers.setInput(b320);
-      net320_opencv_layers.forward(outs, net320_opencv_layers.getUnconnectedOutLayersNames());
-    });
-    timed("net384", [&] {
-      net384.setInput(b384);
-      net384.forward(outs, net384.getUnconnectedOutLayersNames());
-    });
+    const auto forward = [&](cv::dnn::Net& net, const cv::Mat& blob) {
+      net.setInput(blob);
+      net.forward(outs, net.getUnconnectedOutLayersNames());
+    };
+    timed("net320", [&] { forward(net320, b320); });
+    timed("net320_opencv_layers", [&] { forward(net320_opencv_layers, b320); });
+    timed("net384", [&] { forward(net384, b384); });
     timed("orient", [&] {
       // Points 2-5 laid on the head side, so that the rule reads both sides
       // and reflects them (its full cost).
@@ -330,18 +325,14 @@ void BM_DetectSteps1080p(benchmark::State& state) {
       det.points[0].px = f.points[0];
       benchmark::DoNotOptimize(OrientPointsByShading(f.bgr, 25, &det));
     });
-    timed("refiner", [&] {
+    const auto refine = [&](cv::dnn::Net& net) {
       cv::resize(f.bgr(tip), crop, {64, 64}, 0, 0, cv::INTER_AREA);
       cv::dnn::blobFromImage(crop, bref, 1.0 / 255.0);
-      refiner.setInput(bref);
-      benchmark::DoNotOptimize(refiner.forward().data);
-    });
-    timed("refiner_opencv_layers", [&] {
-      cv::resize(f.bgr(tip), crop, {64, 64}, 0, 0, cv::INTER_AREA);
-      cv::dnn::blobFromImage(crop, bref, 1.0 / 255.0);
-      refiner_opencv_layers.setInput(bref);
-      benchmark::DoNotOptimize(refiner_opencv_layers.forward().data);
-    });
+      net.setInput(bref);
+      benchmark::DoNotOptimize(net.forward().data);
+    };
+    timed("refiner", [&] { refine(refiner); });
+    timed("refiner_opencv_layers", [&] { refine(refiner_opencv_layers); });
   }
   for (auto& [name, v] : ms) {
     std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());

@@ -200,11 +200,10 @@ int AllEqual(const cv::dnn::LayerParams& p, const char* key, int want) {
 // weights [C, 1, 3, 3] and an optional bias [C]; any key beyond those it
 // writes for one means another case. Returns d, or 0.
 int DilatedDepthwise3x3(const cv::dnn::LayerParams& p) {
-  for (auto it = p.begin(); it != p.end(); ++it) {
-    static const std::set<std::string> known = {"kernel_size", "stride", "dilation", "pad",
-                                                "group",       "num_output", "has_dynamic_shapes"};
+  static const std::set<std::string> known = {"kernel_size", "stride",     "dilation",          "pad",
+                                              "group",       "num_output", "has_dynamic_shapes"};
+  for (auto it = p.begin(); it != p.end(); ++it)
     if (!known.count(it->first)) return 0;
-  }
   if (p.blobs.empty() || p.blobs.size() > 2 || p.get<bool>("has_dynamic_shapes", false)) return 0;
   const cv::Mat& w = p.blobs[0];
   if (w.type() != CV_32F || w.dims != 4 || w.size[1] != 1 || w.size[2] != 3 || w.size[3] != 3) return 0;

@@ -788,7 +788,7 @@ std::string NeedOnnxMetadata(const std::map<std::string, std::string>& meta, con
 }
 
 cv::dnn::Net LoadOnnxNet(const std::string& path, const std::string& what) {
-  RegisterFastLayers();  // before the importer builds any Resize layer
+  RegisterFastLayers();  // before the importer builds any Resize or Convolution layer
   try {
     cv::dnn::Net net = cv::dnn::readNetFromONNX(path);
     net.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
