@@ -305,6 +305,25 @@ int RunEval(int argc, char** argv) {
   bool exit_now;
   const int rc = ParseOrExit(app, argc, argv, &exit_now);
   if (exit_now) return rc;
+  // A flag that the chosen point source never reads would otherwise be
+  // ignored without a word, and the run's figures taken for what was asked.
+  {
+    const bool oracle = e.detector == "oracle";
+    const std::vector<std::string> unread =
+        oracle ? std::vector<std::string>{"--detector-format", "--yolo-input", "--yolo-point-spacing-mm", "--refiner",
+                                          "--refiner-views", "--detector-views", "--detector-recheck-jump",
+                                          "--detector-input", "--orient-min-contrast", "--detector-offsets",
+                                          "--confidence-threshold", "--detector-threads"}
+               : std::vector<std::string>{"--oracle-noise-px", "--oracle-dropout", "--seed"};
+    std::string given;
+    for (const std::string& flag : unread)
+      if (app.count(flag)) given += (given.empty() ? "" : ", ") + flag;
+    if (!given.empty())
+      throw InputError(given + (oracle ? " set the learned detector, but --detector is oracle (the ground truth plus "
+                                         "noise): give --detector model or PATH.onnx, or drop them"
+                                       : " set the oracle's points, but --detector is " + e.detector +
+                                             ": drop them, or give --detector oracle"));
+  }
   // A learned detector: its points 2-5 are not at their true axial
   // distances (models/README.md), so their spacing is not used by default.
   if (e.detector != "oracle" && !app.count("--use-point-spacing")) p.use_point_spacing = false;

@@ -4,7 +4,7 @@
 # the poses lapose eval scores with --incision-whole-run --smooth-depth-s
 # (the tracker and the evaluation share the code), their summary says what
 # was done, and misuse is refused with exit code 2 and a message saying what
-# to do.
+# to do (lapose eval's too: flags its point source would not read).
 # Usage: track_cli_test.sh PATH/TO/lapose
 set -euo pipefail
 lapose=${1:?usage: track_cli_test.sh PATH/TO/lapose}
@@ -46,4 +46,21 @@ expect_refusal() {
 }
 expect_refusal "use --mode offline" --input "$work/data" --two-pass --mode live
 expect_refusal "must be in \[0, 5\] s" --input "$work/data" --smooth-depth-s -1
+# lapose eval: a flag the chosen point source never reads is refused, not ignored.
+expect_eval_refusal() {
+  local what=$1
+  shift
+  set +e
+  "$lapose" eval --data "$work/data" --out "$work/eval-refused" --quiet "$@" > /dev/null 2> "$work/err.txt"
+  local rc=$?
+  set -e
+  if [ "$rc" -ne 2 ] || ! grep -q -- "$what" "$work/err.txt" || [ -e "$work/eval-refused/summary.json" ]; then
+    echo "expected exit 2, '$what' and no summary for: lapose eval $*; got $rc:"; cat "$work/err.txt"; exit 1
+  fi
+}
+expect_eval_refusal "--refiner-views, --detector-threads set the learned detector, but --detector is oracle" \
+  --refiner-views 8 --detector-threads 1
+expect_eval_refusal "give --detector model or PATH.onnx" --detector oracle --detector-input 384 224
+expect_eval_refusal "--oracle-noise-px, --seed set the oracle's points, but --detector is model" \
+  --detector model --oracle-noise-px 1 --seed 3
 echo "track CLI: recording flags OK"
