@@ -8,6 +8,7 @@
 #include <fstream>
 #include <map>
 #include <numeric>
+#include <optional>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
@@ -887,7 +888,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
          "pose_ms,points_found,p1_err_px,p2_err_px,p3_err_px,p4_err_px,p5_err_px,left_edge_err_px,right_edge_err_px,"
          "edge_angle_err_deg,err_along_axis_mm,gt_axis_x,gt_axis_y,gt_axis_z,est_axis_x,est_axis_y,est_axis_z,incision_prior,tip_reprojection_px,"
          "width_err_tip_px,width_err_base_px,pair_length_px,mask_width_px,pair_width_px,pair_incision_cost,pair_incision_angle_deg,"
-         "pose_incision_cost\n";
+         "pose_incision_cost,pose_p2_err_px,pose_p3_err_px,pose_p4_err_px,pose_p5_err_px,pose_p5_along_px\n";
   std::vector<double> ex, ey, ez, ee, eo, t_det, t_con, t_edg, t_tip, t_pose;
   std::array<std::vector<double>, 5> pose_point_px;
   int with_pose = 0, fully_visible = 0, fully_visible_with_pose = 0;
@@ -1146,14 +1147,25 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     // from the estimated tip, projected): the Table 2 layout for the whole
     // pipeline, where point_error_px is the detector's alone. Point 1 is the
     // tip_reprojection_px column (compare p1_err_px, the detector's own).
+    // Points 2-5 go in the last columns, with point 5's error along the
+    // true shaft (+ toward the handle): a depth error moves the far points
+    // along the shaft, an axis error across it.
+    std::array<std::optional<double>, 5> pose_err_px;
+    std::optional<double> p5_along_px;
     if (r.ok) {
       for (int k = 0; k < 5; ++k) {
         const Eigen::Vector3d P = r.pose.tip_in_cam_mm + (k * data.point_spacing_mm()) * r.pose.axis_in_cam;
         if (!gt.points[k].present || P.z() <= 1) continue;
         const cv::Point2d q = work_of(gt).camera().Project(P);
-        pose_point_px[k].push_back(std::hypot(q.x - gt.points[k].u_px, q.y - gt.points[k].v_px));
-        if (k == 0) csv << pose_point_px[0].back();
+        pose_err_px[k] = std::hypot(q.x - gt.points[k].u_px, q.y - gt.points[k].v_px);
+        pose_point_px[k].push_back(*pose_err_px[k]);
+        if (k == 4 && gt.points[0].present) {
+          const cv::Point2d along(gt.points[4].u_px - gt.points[0].u_px, gt.points[4].v_px - gt.points[0].v_px);
+          const double len = cv::norm(along);
+          if (len > 0) p5_along_px = ((q.x - gt.points[4].u_px) * along.x + (q.y - gt.points[4].v_px) * along.y) / len;
+        }
       }
+      if (pose_err_px[0]) csv << *pose_err_px[0];
     }
     // The pair's width error at its two ends, in the undistorted image where
     // the true edges are straight: their difference is what tilts the axis
@@ -1175,6 +1187,12 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     if (r.pair_incision_angle_deg >= 0 && r.pair_incision_angle_deg < 1e8) csv << r.pair_incision_angle_deg;
     csv << ',';
     if (r.pose_incision_cost >= 0 && r.pose_incision_cost < 1e17) csv << r.pose_incision_cost;
+    for (int k = 1; k < 5; ++k) {
+      csv << ',';
+      if (pose_err_px[k]) csv << *pose_err_px[k];
+    }
+    csv << ',';
+    if (p5_along_px) csv << *p5_along_px;
     csv << '\n';
     const int gt_points = gt.NumPointsPresent();
     if (gt_points >= 2) {

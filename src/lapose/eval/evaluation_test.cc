@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <fstream>
+#include <sstream>
 #include <opencv2/imgproc.hpp>
 
 #include "lapose/synth/generator.h"
@@ -635,6 +637,39 @@ TEST(Evaluate, WritesPerFrameAndSummaryWithTheDocumentedKeys) {
     const double all = s["pose_point_error_px"]["all"]["mean"].get<double>();
     EXPECT_GE(all, lo - 1e-9);
     EXPECT_LE(all, hi + 1e-9);
+    // per_frame.csv's last five columns: points 2-5 as the pose places them
+    // (their means are the summary's) and point 5's error along the shaft
+    // (no larger than its whole error).
+    std::ifstream csv(std::filesystem::path(out) / "per_frame.csv");
+    std::string line;
+    ASSERT_TRUE(std::getline(csv, line));
+    EXPECT_NE(line.find(",pose_p2_err_px,pose_p3_err_px,pose_p4_err_px,pose_p5_err_px,pose_p5_along_px"),
+              std::string::npos);
+    EXPECT_EQ(line.rfind("pose_p5_along_px"), line.size() - std::string("pose_p5_along_px").size());
+    double sum[4] = {0, 0, 0, 0};
+    int n[4] = {0, 0, 0, 0};
+    while (std::getline(csv, line)) {
+      std::vector<std::string> f;
+      std::stringstream ss(line);
+      for (std::string c; std::getline(ss, c, ',');) f.push_back(c);
+      if (!line.empty() && line.back() == ',') f.push_back("");
+      ASSERT_GE(f.size(), 5u);
+      const size_t last = f.size() - 5;
+      for (int k = 0; k < 4; ++k)
+        if (!f[last + k].empty()) {
+          sum[k] += std::stod(f[last + k]);
+          ++n[k];
+        }
+      if (!f[last + 3].empty() && !f[last + 4].empty()) {
+        EXPECT_LE(std::abs(std::stod(f[last + 4])), std::stod(f[last + 3]) + 1e-4);
+      }
+    }
+    for (int k = 0; k < 4; ++k) {
+      const Json& e = s["pose_point_error_px"]["p" + std::to_string(k + 2)];
+      ASSERT_EQ(n[k] == 0, e["mean"].is_null()) << "point " << k + 2;
+      if (n[k] == 0) continue;
+      EXPECT_NEAR(sum[k] / n[k], e["mean"].get<double>(), 1e-3) << "point " << k + 2;
+    }
   }
   for (const char* k : {"x", "y", "z", "euclid"}) EXPECT_TRUE(s["error_mm"][k].contains("p95"));
   for (const char* k : {"detect", "contour", "edges", "tip", "pose"}) EXPECT_TRUE(s["stage_ms"][k].contains("mean"));
