@@ -102,7 +102,7 @@ endif()
 
 if(LAPOSE_BUILD_TESTS)
   # lapose track --two-pass --smooth-depth-s through the CLI: the same poses as
-  # lapose eval with the matching flags, and misuse refused with a message.
+  # lapose eval with the matching flags, and misuse of both refused with a message.
   add_test(NAME TrackRecordingFlagsCli
            COMMAND bash ${PROJECT_SOURCE_DIR}/src/exe/track_cli_test.sh $<TARGET_FILE:lapose>)
   set_tests_properties(TrackRecordingFlagsCli PROPERTIES TIMEOUT 300 ENVIRONMENT "OPENCV_LOG_LEVEL=ERROR")
