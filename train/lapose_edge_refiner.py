@@ -93,10 +93,10 @@ class EdgeNet(nn.Module):
         return self.head(self.features((x - 0.45) * 4.0))
 
 
-def silhouettes(tip_mm, axis, radius_mm, K, dist, s_mm):
-    """The two projected tangent lines of the shaft cylinder (the sides the
-    camera sees) and the projected axis, at axial distances s_mm from the
-    tip: three arrays [len(s_mm), 2] (image px, lens distortion applied)."""
+def limb_points(tip_mm, axis, radius_mm, s_mm):
+    """The cylinder's two limbs (where the camera's rays graze it) and its
+    axis, at axial distances s_mm from the tip: three arrays [len(s_mm), 3]
+    (mm, camera frame; NaN where the camera is inside the cylinder)."""
     a = axis / np.linalg.norm(axis)
     A = tip_mm[None, :] + s_mm[:, None] * a[None, :]
     w = -A
@@ -108,10 +108,34 @@ def silhouettes(tip_mm, axis, radius_mm, K, dist, s_mm):
     e2 = np.cross(a[None, :], e1)
     c = (radius_mm ** 2 / h)[:, None]
     q = radius_mm * np.sqrt(np.maximum(0.0, 1 - (radius_mm / h) ** 2))[:, None]
+    return A + c * e1 + q * e2, A + c * e1 - q * e2, A
+
+
+def silhouettes(tip_mm, axis, radius_mm, K, dist, s_mm):
+    """The two projected tangent lines of the shaft cylinder (the sides the
+    camera sees) and the projected axis, at axial distances s_mm from the
+    tip: three arrays [len(s_mm), 2] (image px, lens distortion applied)."""
     out = []
-    for P in (A + c * e1 + q * e2, A + c * e1 - q * e2, A):
+    for P in limb_points(tip_mm, axis, radius_mm, s_mm):
         uv, _ = cv2.projectPoints(P.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, dist)
         out.append(uv.reshape(-1, 2))
+    return out
+
+
+def limb_light_angles_deg(tip_mm, axis, radius_mm, light_mm, s_mm):
+    """The light's angle at each limb of silhouettes()' two sides: asin of
+    the limb's outward surface normal dotted with the unit direction from
+    the limb to the light (deg; + the limb faces the light, - it is turned
+    away). Two arrays [len(s_mm)]. Why: a light beside the lens lights one
+    limb and leaves the other in its own shade, and the edge refiner places
+    the two differently (models/README.md, "Not good enough yet")."""
+    left, right, A = limb_points(tip_mm, axis, radius_mm, s_mm)
+    out = []
+    for P in (left, right):
+        n = (P - A) / radius_mm
+        to_light = np.asarray(light_mm, float)[None, :] - P
+        cos_to_normal = (n * to_light).sum(axis=1) / np.linalg.norm(to_light, axis=1)
+        out.append(np.degrees(np.arcsin(np.clip(cos_to_normal, -1.0, 1.0))))
     return out
 
 

@@ -191,6 +191,29 @@ assert n > 0 and math.isfinite(r["all"]["mean_px"]), r["all"]
 for table in ("by_outside_grey", "by_contrast_in_minus_out"):
     assert sum(v["n"] for v in r[table].values()) == n, (table, r[table])
 PY
+# The lean by the light's angle at the limb: every strip in one side class
+# and one angle bin; and the angle itself: 0 on every limb with the light
+# at the camera centre, + on the limb that faces a light beside it.
+/usr/bin/python3 "$here/edge_refiner_lean_by_light.py" --data "$work/data" --model "$work/edge/model.onnx" \
+  --frames 12 --per-side 2 --out "$work/lean/lean-light.json" > /dev/null
+/usr/bin/python3 - "$work/lean/lean-light.json" "$here" <<'PY'
+import json, sys
+import numpy as np
+sys.path.insert(0, sys.argv[2])
+import lapose_edge_refiner as le
+r = json.load(open(sys.argv[1]))
+n = r["all"]["n"]
+assert n > 0, r["all"]
+assert sum(v["all"]["n"] for v in r["by_side"].values()) == n, r["by_side"]
+assert sum(v["n"] for v in r["by_alpha_deg"].values()) == n, r["by_alpha_deg"]
+s = np.arange(0.0, 50.0, 5.0)
+for a in le.limb_light_angles_deg(np.array([3.0, -2.0, 100.0]), np.array([0.3, 0.9, 0.4]), 2.5, [0, 0, 0], s):
+    assert np.abs(a).max() < 1e-9, a
+left, right = le.limb_light_angles_deg(np.array([0.0, 0.0, 100.0]), np.array([0.0, 1.0, 0.0]), 2.5, [5, 0, 0], s)
+l_limb, r_limb, _ = le.limb_points(np.array([0.0, 0.0, 100.0]), np.array([0.0, 1.0, 0.0]), 2.5, s)
+facing, away = (right, left) if r_limb[0, 0] > l_limb[0, 0] else (left, right)
+assert (facing > 2.5).all() and (away < -2.5).all(), (facing, away)
+PY
 # train/upscale_dataset.py (the small-frame training sets) against the C++
 # working resolution: the 480x270 set evaluated upscaled by lapose eval
 # itself, and its copy upscaled on disk evaluated as it is, must agree
