@@ -47,6 +47,28 @@ def summary(err):
                 mean_abs_px=float(np.abs(err).mean()))
 
 
+def predicted_offsets(model_path, net_input):
+    """The model's offsets (px) for [N, ALONG, across, 3] uint8 inputs, run
+    with OpenCV DNN (the C++ path's library)."""
+    net = cv2.dnn.readNetFromONNX(model_path)
+    pred = []
+    for i in range(0, len(net_input), 512):
+        net.setInput(cv2.dnn.blobFromImages(list(net_input[i:i + 512]), 1.0 / 255.0))
+        pred.append(net.forward().reshape(-1, 2)[:, 0])
+    return np.concatenate(pred)
+
+
+def grey_beside_silhouette(strips, offsets):
+    """Mean grey levels 2-6 px outside and inside the true silhouette of each
+    strip (the shaft is on the strip's right: column (ACROSS - 1) / 2 +
+    offset): (outside [N], inside [N])."""
+    grey = strips.astype(np.float32).mean(axis=3)
+    col = np.clip(np.round((le.STRIP_ACROSS - 1) / 2 + offsets).astype(int), 6, le.STRIP_ACROSS - 7)
+    outside = np.array([grey[i, :, c - 6:c - 2].mean() for i, c in enumerate(col)])
+    inside = np.array([grey[i, :, c + 2:c + 6].mean() for i, c in enumerate(col)])
+    return outside, inside
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", required=True, help="a lapose dataset at its scopes' full resolution")
@@ -66,19 +88,9 @@ def main():
              f"{args.seed}.npz")
     strips, other, offsets, sequences = te.cut_strip_pairs(args.data, cache, args.per_side, args.seed,
                                                            args.max_displacement_px)
-    net = cv2.dnn.readNetFromONNX(args.model)
     net_input = le.pair_input(strips, other) if le.onnx_is_paired(args.model) else strips
-    pred = []
-    for i in range(0, len(strips), 512):
-        net.setInput(cv2.dnn.blobFromImages(list(net_input[i:i + 512]), 1.0 / 255.0))
-        pred.append(net.forward().reshape(-1, 2)[:, 0])
-    err = np.concatenate(pred) - offsets
-    # Grey levels 2-6 px either side of the true silhouette (the shaft is on
-    # the strip's right: column (ACROSS - 1) / 2 + offset).
-    grey = strips.astype(np.float32).mean(axis=3)
-    col = np.clip(np.round((le.STRIP_ACROSS - 1) / 2 + offsets).astype(int), 6, le.STRIP_ACROSS - 7)
-    outside = np.array([grey[i, :, c - 6:c - 2].mean() for i, c in enumerate(col)])
-    inside = np.array([grey[i, :, c + 2:c + 6].mean() for i, c in enumerate(col)])
+    err = predicted_offsets(args.model, net_input) - offsets
+    outside, inside = grey_beside_silhouette(strips, offsets)
     contrast = inside - outside
     rep = dict(data=args.data, model=args.model, all=summary(err),
                by_outside_grey={f"{lo}-{hi}": summary(err[(outside >= lo) & (outside < hi)]) for lo, hi in GREY_BINS},

@@ -37,6 +37,7 @@ import cv2
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import edge_refiner_lean as lean  # noqa: E402
 import lapose_edge_refiner as le  # noqa: E402
 import train_edge_refiner as te  # noqa: E402
 
@@ -121,17 +122,8 @@ def main():
         raise SystemExit("--frames must be >= 0 and --per-side >= 1")
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     strips, offsets, alpha, dist = cut(args.data, args.frames, args.per_side, args.seed, args.max_displacement_px)
-    net = cv2.dnn.readNetFromONNX(args.model)
-    pred = []
-    for i in range(0, len(strips), 512):
-        net.setInput(cv2.dnn.blobFromImages(list(strips[i:i + 512]), 1.0 / 255.0))
-        pred.append(net.forward().reshape(-1, 2)[:, 0])
-    err = np.concatenate(pred) - offsets
-    # Grey levels 2-6 px outside the true silhouette (the shaft is on the
-    # strip's right: column (ACROSS - 1) / 2 + offset).
-    grey = strips.astype(np.float32).mean(axis=3)
-    col = np.clip(np.round((le.STRIP_ACROSS - 1) / 2 + offsets).astype(int), 6, le.STRIP_ACROSS - 7)
-    dark = np.array([grey[i, :, c - 6:c - 2].mean() for i, c in enumerate(col)]) < DARK_OUTSIDE
+    err = lean.predicted_offsets(args.model, strips) - offsets
+    dark = lean.grey_beside_silhouette(strips, offsets)[0] < DARK_OUTSIDE
     classes = dict(away=alpha < -0.5, lit=alpha > 0.5, edge_on=np.abs(alpha) <= 0.5)
     rep = dict(data=args.data, model=args.model, all=summary(err, np.ones(len(err), bool)),
                by_side={k: dict(all=summary(err, m), dark_outside=summary(err, m & dark)) for k, m in classes.items()},
