@@ -69,18 +69,27 @@ def grey_beside_silhouette(strips, offsets):
     return outside, inside
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def parse_strip_arguments(description, model_help="an edge refiner (ONNX)", extra=None):
+    """The lean scripts' common flags (a dataset, a model, the JSON to write,
+    how strips are cut), plus `extra(ap)`'s; the model must exist."""
+    ap = argparse.ArgumentParser(description=description, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", required=True, help="a lapose dataset at its scopes' full resolution")
-    ap.add_argument("--model", default="models/lapose-edge-refiner.onnx")
+    ap.add_argument("--model", default="models/lapose-edge-refiner.onnx", help=model_help)
     ap.add_argument("--out", required=True, help="JSON file to write")
     ap.add_argument("--per-side", type=int, default=4, help="strips per side of each frame")
     ap.add_argument("--max-displacement-px", type=float, default=3.0,
                     help="strips displaced across the side by at most this (px): where the refiner ends up")
     ap.add_argument("--seed", type=int, default=99)
+    if extra:
+        extra(ap)
     args = ap.parse_args()
     if not os.path.isfile(args.model):
         raise SystemExit(f"--model {args.model}: no such file")
+    return args
+
+
+def main():
+    args = parse_strip_arguments(__doc__)
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     # The strips are cut once per set and recipe (a few seconds a hundred
     # frames) and reused beside the output: comparing models reads the same strips.

@@ -27,7 +27,6 @@ Why: on every test set the side turned away from the light leans inward
 and the lit side does not, which narrows the pair and puts the tip too far
 (models/README.md, "Not good enough yet").
 """
-import argparse
 import csv
 import json
 import os
@@ -82,8 +81,8 @@ def cut(data_dir, frames, per_side, seed, max_displacement_px):
         axis = np.array([float(r[k]) for k in ("axis_x", "axis_y", "axis_z")])
         light = lights.get(int(r["sequence"]), default_light)
         sides = le.silhouettes(tip, axis, radius, K, dist, te.S_MM)
-        side_alpha = le.limb_light_angles_deg(tip, axis, radius, light, te.S_MM)
         limbs = le.limb_points(tip, axis, radius, te.S_MM)
+        side_alpha = le.limb_light_angles_deg(limbs, radius, light)
         h, w = img.shape[:2]
         for sil, alpha, limb in zip(sides[:2], side_alpha, limbs[:2]):
             idx = te.stations(te.in_frame_px(sil, w, h))
@@ -103,18 +102,9 @@ def cut(data_dir, frames, per_side, seed, max_displacement_px):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--data", required=True, help="a lapose dataset at its scopes' full resolution")
-    ap.add_argument("--model", default="models/lapose-edge-refiner.onnx", help="a single-strip edge refiner (ONNX)")
-    ap.add_argument("--out", required=True, help="JSON file to write")
-    ap.add_argument("--frames", type=int, default=240, help="frames spread over the set (0: all)")
-    ap.add_argument("--per-side", type=int, default=4, help="strips per side of each frame")
-    ap.add_argument("--max-displacement-px", type=float, default=3.0,
-                    help="strips displaced across the side by at most this (px): where the refiner ends up")
-    ap.add_argument("--seed", type=int, default=99)
-    args = ap.parse_args()
-    if not os.path.isfile(args.model):
-        raise SystemExit(f"--model {args.model}: no such file")
+    args = lean.parse_strip_arguments(
+        __doc__, "a single-strip edge refiner (ONNX)",
+        lambda ap: ap.add_argument("--frames", type=int, default=240, help="frames spread over the set (0: all)"))
     if le.onnx_is_paired(args.model):
         raise SystemExit(f"--model {args.model}: a paired model; this script scores single-strip models "
                          f"(train/edge_refiner_lean.py scores both)")

@@ -122,14 +122,15 @@ def silhouettes(tip_mm, axis, radius_mm, K, dist, s_mm):
     return out
 
 
-def limb_light_angles_deg(tip_mm, axis, radius_mm, light_mm, s_mm):
-    """The light's angle at each limb of silhouettes()' two sides: asin of
-    the limb's outward surface normal dotted with the unit direction from
-    the limb to the light (deg; + the limb faces the light, - it is turned
-    away). Two arrays [len(s_mm)]. Why: a light beside the lens lights one
-    limb and leaves the other in its own shade, and the edge refiner places
-    the two differently (models/README.md, "Not good enough yet")."""
-    left, right, A = limb_points(tip_mm, axis, radius_mm, s_mm)
+def limb_light_angles_deg(limbs, radius_mm, light_mm):
+    """The light's angle at each limb of limb_points()' two sides (`limbs`,
+    its output): asin of the limb's outward surface normal dotted with the
+    unit direction from the limb to the light (deg; + the limb faces the
+    light, - it is turned away). Two arrays [len(s_mm)]. Why: a light beside
+    the lens lights one limb and leaves the other in its own shade, and the
+    edge refiner places the two differently (models/README.md, "Not good
+    enough yet")."""
+    left, right, A = limbs
     out = []
     for P in (left, right):
         n = (P - A) / radius_mm

@@ -207,10 +207,12 @@ assert n > 0, r["all"]
 assert sum(v["all"]["n"] for v in r["by_side"].values()) == n, r["by_side"]
 assert sum(v["n"] for v in r["by_alpha_deg"].values()) == n, r["by_alpha_deg"]
 s = np.arange(0.0, 50.0, 5.0)
-for a in le.limb_light_angles_deg(np.array([3.0, -2.0, 100.0]), np.array([0.3, 0.9, 0.4]), 2.5, [0, 0, 0], s):
+limbs = le.limb_points(np.array([3.0, -2.0, 100.0]), np.array([0.3, 0.9, 0.4]), 2.5, s)
+for a in le.limb_light_angles_deg(limbs, 2.5, [0, 0, 0]):
     assert np.abs(a).max() < 1e-9, a
-left, right = le.limb_light_angles_deg(np.array([0.0, 0.0, 100.0]), np.array([0.0, 1.0, 0.0]), 2.5, [5, 0, 0], s)
-l_limb, r_limb, _ = le.limb_points(np.array([0.0, 0.0, 100.0]), np.array([0.0, 1.0, 0.0]), 2.5, s)
+limbs = le.limb_points(np.array([0.0, 0.0, 100.0]), np.array([0.0, 1.0, 0.0]), 2.5, s)
+left, right = le.limb_light_angles_deg(limbs, 2.5, [5, 0, 0])
+l_limb, r_limb, _ = limbs
 facing, away = (right, left) if r_limb[0, 0] > l_limb[0, 0] else (left, right)
 assert (facing > 2.5).all() and (away < -2.5).all(), (facing, away)
 PY
