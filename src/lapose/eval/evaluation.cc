@@ -738,6 +738,30 @@ bool GeometryTipPoseStage(const CameraModel& camera, const GeometryPipelineOptio
 }
 
 namespace {
+// How far inside the frame's border a point clipped onto it is placed (px):
+// the edge search's windows reach 4-5 px around each sample.
+constexpr double kReflectClipInsetPx = 4.0;
+// The shortest pair, in its own widths, that a retry from a clipped point
+// accepts (GeometryReflectRetry).
+constexpr double kClippedMinLengthWidths = 1.5;
+
+// Where the segment from `inside` (in the frame) toward `outside` leaves the
+// frame shrunk by `inset_px` on every side: `inside` + t (`outside` − `inside`)
+// with the largest t in [0, 1] that stays in it.
+cv::Point2d ClipRayToFrame(const cv::Point2d& inside, const cv::Point2d& outside, const cv::Size& frame,
+                           double inset_px) {
+  const cv::Point2d d = outside - inside;
+  const double lo[2] = {inset_px, inset_px};
+  const double hi[2] = {frame.width - 1 - inset_px, frame.height - 1 - inset_px};
+  const double a[2] = {inside.x, inside.y}, v[2] = {d.x, d.y};
+  double t = 1.0;
+  for (int k = 0; k < 2; ++k) {
+    if (v[k] > 0 && a[k] + t * v[k] > hi[k]) t = std::max(0.0, (hi[k] - a[k]) / v[k]);
+    if (v[k] < 0 && a[k] + t * v[k] < lo[k]) t = std::max(0.0, (lo[k] - a[k]) / v[k]);
+  }
+  return inside + t * d;
+}
+
 void RunGeometryInto(const cv::Mat& bgr, const std::vector<cv::Point2d>& points, const CameraModel& camera,
                      const GeometryPipelineOptions& o, const std::vector<int>& point_index, double spacing_mm,
                      const ShaftMaskView& shaft_mask, const IncisionEstimator* incision, EdgeRefiner* edge_refiner,
@@ -773,20 +797,57 @@ bool GeometryReflectRetry(const cv::Mat& bgr, const ShaftMaskView& shaft_mask, c
   GeometryWork g;
   g.points = {pts[0]};
   g.point_index = {0};
+  g.spacing_mm = w->spacing_mm;
+  bool clipped = false;
   for (size_t i = 1; i < pts.size(); ++i) {
     const cv::Point2d d = pts[i] - pts[0];
     const cv::Point2d q = d.dot(majority) > 0 ? pts[0] - d : pts[i];
-    if (q.x < 0 || q.y < 0 || q.x > bgr.cols - 1 || q.y > bgr.rows - 1) break;
+    if (q.x < 0 || q.y < 0 || q.x > bgr.cols - 1 || q.y > bgr.rows - 1) {
+      // The first reflected point already outside: a shaft that leaves the
+      // frame within one point spacing of the tip (a scope close to the
+      // tool; the head then looks longer than the shaft's visible part, and
+      // the detector's points followed the head). The direction still
+      // holds, so the search runs from point 1 to where that direction
+      // leaves the frame, without the points' spacing (the point there is
+      // not at its index's distance). Close-up set, tip 46-50 mm from the
+      // lens: models/README.md, "Close to the scope".
+      if (g.points.size() == 1) {
+        const cv::Point2d p = ClipRayToFrame(pts[0], q, bgr.size(), kReflectClipInsetPx);
+        if (cv::norm(p - pts[0]) >= o.edges.min_length_px) {
+          g.points.push_back(p);
+          g.point_index.push_back(w->point_index.empty() ? static_cast<int>(i) : w->point_index[i]);
+          g.spacing_mm = 0;
+          clipped = true;
+        }
+      }
+      break;
+    }
     g.points.push_back(q);
     g.point_index.push_back(w->point_index.empty() ? static_cast<int>(i) : w->point_index[i]);
   }
   if (g.points.size() < 2) return false;
-  g.spacing_mm = w->spacing_mm;
   g.incision = w->incision;
   g.edge_refiner = edge_refiner;
   g.camera = &camera;
+  // A pair from a clipped point that is shorter than kClippedMinLengthWidths
+  // of its widths does not hold the axis: with neither the points' spacing
+  // nor a longer stretch of shaft to steady it, such poses were mostly tens
+  // of mm off (close-up sets: of 16 such poses, the 10 shorter than 1.45
+  // widths 5-104 mm off, the 4 longer than 1.75 within 0.05 mm).
+  auto clipped_pair_too_short = [&] {
+    if (!clipped) return false;
+    const double length_px = cv::norm(g.result.edges.left.base_px - g.result.edges.left.tip_px);
+    const double width_px = EdgeDetector::PairWidthPx(g.result.edges.left, g.result.edges.right, g.points);
+    if (length_px >= kClippedMinLengthWidths * width_px) return false;
+    g.result.edges.ok = false;
+    g.result.failed_stage = "edges";
+    g.result.reason = "too little of the shaft in view to hold its axis (the pair " +
+                      std::to_string(static_cast<int>(std::lround(length_px))) + " px long, " +
+                      std::to_string(static_cast<int>(std::lround(width_px))) + " px wide)";
+    return true;
+  };
   const bool ok = GeometryContourStage(bgr, shaft_mask, o, &g) && GeometryEdgeStage(o, &g) &&
-                  GeometryTipPoseStage(camera, o, &g);
+                  !clipped_pair_too_short() && GeometryTipPoseStage(camera, o, &g);
   // The result that stands (the retry's pose, or else the frame's own
   // failure) carries both runs' stage times.
   GeometryResult& kept = ok ? g.result : w->result;
