@@ -809,8 +809,9 @@ bool GeometryReflectRetry(const cv::Mat& bgr, const ShaftMaskView& shaft_mask, c
       // the detector's points followed the head). The direction still
       // holds, so the search runs from point 1 to where that direction
       // leaves the frame, without the points' spacing (the point there is
-      // not at its index's distance). Close-up set, tip 46-50 mm from the
-      // lens: models/README.md, "Close to the scope".
+      // not at its index's distance). Measured on configs/
+      // detector-test-close.yaml: docs/geometry-pipeline.md, "Close to the
+      // scope".
       if (g.points.size() == 1) {
         const cv::Point2d p = ClipRayToFrame(pts[0], q, bgr.size(), kReflectClipInsetPx);
         if (cv::norm(p - pts[0]) >= o.edges.min_length_px) {
@@ -832,8 +833,9 @@ bool GeometryReflectRetry(const cv::Mat& bgr, const ShaftMaskView& shaft_mask, c
   // A pair from a clipped point that is shorter than kClippedMinLengthWidths
   // of its widths does not hold the axis: with neither the points' spacing
   // nor a longer stretch of shaft to steady it, such poses were mostly tens
-  // of mm off (close-up sets: of 16 such poses, the 10 shorter than 1.45
-  // widths 5-104 mm off, the 4 longer than 1.75 within 0.05 mm).
+  // of mm off (configs/detector-test-close.yaml: of 16 such poses, the 10
+  // shorter than 1.45 widths 5-104 mm off, the 4 longer than 1.75 within
+  // 0.05 mm).
   auto clipped_pair_too_short = [&] {
     if (!clipped) return false;
     const double length_px = cv::norm(g.result.edges.left.base_px - g.result.edges.left.tip_px);
