@@ -744,6 +744,9 @@ constexpr double kReflectClipInsetPx = 4.0;
 // The shortest pair, in its own widths, that a retry from a clipped point
 // accepts (GeometryReflectRetry).
 constexpr double kClippedMinLengthWidths = 1.5;
+// The largest incision cost (GeometryResult::pose_incision_cost) that such
+// a retry's pose may have.
+constexpr double kClippedMaxIncisionCost = 5.0;
 
 // Where the segment from `inside` (in the frame) toward `outside` leaves the
 // frame shrunk by `inset_px` on every side: `inside` + t (`outside` − `inside`)
@@ -833,9 +836,8 @@ bool GeometryReflectRetry(const cv::Mat& bgr, const ShaftMaskView& shaft_mask, c
   // A pair from a clipped point that is shorter than kClippedMinLengthWidths
   // of its widths does not hold the axis: with neither the points' spacing
   // nor a longer stretch of shaft to steady it, such poses were mostly tens
-  // of mm off (configs/detector-test-close.yaml: of 16 such poses, the 10
-  // shorter than 1.45 widths 5-104 mm off, the 4 longer than 1.75 within
-  // 0.05 mm).
+  // of mm off (three close-up sets, configs/detector-test-close.yaml and two
+  // other seeds of it: 10 of the 12 such poses 5-104 mm or more than 5° off).
   auto clipped_pair_too_short = [&] {
     if (!clipped) return false;
     const double length_px = cv::norm(g.result.edges.left.base_px - g.result.edges.left.tip_px);
@@ -848,8 +850,28 @@ bool GeometryReflectRetry(const cv::Mat& bgr, const ShaftMaskView& shaft_mask, c
                       std::to_string(static_cast<int>(std::lround(width_px))) + " px wide)";
     return true;
   };
+  // And its pose must fit the incision closely: without the points'
+  // spacing the incision is the one check on it that the frame's own
+  // edges do not give. On the same sets, of the 32 longer pairs' poses the
+  // 23 fitting at a cost of at most 4.7 were all within 0.36 mm and 2.5°;
+  // of the 4 above 6, three were 15-184 mm off. Before the run has an
+  // incision estimate (its first poses) there is no check, and two of the
+  // five such poses were 11° and 52° off. A fourth seed, made after these
+  // were chosen, still let one pose 113 mm off through (docs/
+  // geometry-pipeline.md, "Close to the scope").
+  auto clipped_pose_unchecked = [&] {
+    if (!clipped) return false;
+    if (g.result.incision_prior_used && g.result.pose_incision_cost >= 0 &&
+        g.result.pose_incision_cost <= kClippedMaxIncisionCost)
+      return false;
+    g.result.ok = false;
+    g.result.pose.ok = false;
+    g.result.failed_stage = "pose";
+    g.result.reason = "a pose from a clipped point that the incision does not confirm";
+    return true;
+  };
   const bool ok = GeometryContourStage(bgr, shaft_mask, o, &g) && GeometryEdgeStage(o, &g) &&
-                  !clipped_pair_too_short() && GeometryTipPoseStage(camera, o, &g);
+                  !clipped_pair_too_short() && GeometryTipPoseStage(camera, o, &g) && !clipped_pose_unchecked();
   // The result that stands (the retry's pose, or else the frame's own
   // failure) carries both runs' stage times.
   GeometryResult& kept = ok ? g.result : w->result;

@@ -93,72 +93,6 @@ TEST(Geometry, ReflectRetryFoldsPointsFromTheHeadsSideBack) {
   EXPECT_GE(tried, 4);
 }
 
-// A scope close to the tool: the shaft leaves the frame within one point
-// spacing of the tip, and the detector's one other point lies on the head's
-// side. Its mirror image is outside the frame; the retry then searches from
-// point 1 to where the mirrored direction leaves the frame, without the
-// points' spacing (the clipped point is not at its index's distance). The
-// close view is made by cropping a clean frame across its shaft, 200 px
-// from the tip (the crop's camera: the principal point moved with it).
-TEST(Geometry, ReflectRetryClipsAMirroredPointOutsideTheFrameToItsBorder) {
-  CameraModel full;
-  const auto frames = CleanTestFrames(12, 4, &full);
-  ASSERT_GE(frames.size(), 4u);
-  const double shaft_in_view_px = 200;
-  int tried = 0;
-  for (const TestFrame& f : frames) {
-    const cv::Point2d p1(f.gt.points[0].u_px, f.gt.points[0].v_px), p2(f.gt.points[1].u_px, f.gt.points[1].v_px);
-    const cv::Point2d u = (p2 - p1) * (1.0 / cv::norm(p2 - p1));  // toward the handle
-    // Crop across the shaft's dominant direction; the other one whole.
-    const bool along_x = std::abs(u.x) >= std::abs(u.y);
-    const double c = along_x ? p1.x : p1.y, uc = along_x ? u.x : u.y;
-    const int extent = along_x ? f.bgr.cols : f.bgr.rows;
-    const double border = c + shaft_in_view_px * uc;  // where the shaft leaves the crop
-    const int lo = uc > 0 ? 0 : static_cast<int>(std::ceil(border));
-    const int hi = uc > 0 ? static_cast<int>(std::floor(border)) : extent;
-    if (lo < 0 || hi > extent || hi - lo < 600) continue;
-    const cv::Rect crop = along_x ? cv::Rect(lo, 0, hi - lo, f.bgr.rows) : cv::Rect(0, lo, f.bgr.cols, hi - lo);
-    const cv::Mat bgr = f.bgr(crop).clone();
-    const cv::Matx33d& K = full.K();
-    const CameraModel cam(crop.width, crop.height, K(0, 0), K(1, 1), K(0, 2) - crop.x, K(1, 2) - crop.y);
-    const cv::Point2d q1 = p1 - cv::Point2d(crop.x, crop.y);
-    // Distance along u from q1 to the crop's border on the shaft's side.
-    const double shaft_side_px = (uc > 0 ? (hi - lo - 1) - (c - lo) : (c - lo)) / std::abs(uc);
-    const double k = shaft_side_px + 20;  // the wrong point: its mirror 20 px outside
-    const cv::Point2d wrong = q1 - k * u;
-    if (wrong.x < 0 || wrong.y < 0 || wrong.x > bgr.cols - 1 || wrong.y > bgr.rows - 1) continue;
-    ++tried;
-    GeometryPipelineOptions o;
-    GeometryWork w;
-    w.points = {q1, wrong};
-    w.point_index = {0, 1};
-    w.spacing_mm = 10.0;
-    w.result.failed_stage = "tip";
-    w.result.reason = "no shaft/head junction along the midline";
-    ASSERT_TRUE(GeometryReflectRetry(bgr, ShaftMaskView(), cam, o, nullptr, &w))
-        << w.result.failed_stage << ": " << w.result.reason;
-    ASSERT_EQ(w.points.size(), 2u);
-    EXPECT_LT(cv::norm(w.points[0] - q1), 1e-9);
-    // On the mirrored line, 4 px inside the border (4 / |uc| along it).
-    EXPECT_NEAR(cv::norm(w.points[1] - q1), shaft_side_px - 4 / std::abs(uc), 1.0);
-    EXPECT_LT(std::abs((w.points[1] - q1).cross(u)), 1e-6);
-    EXPECT_EQ(w.spacing_mm, 0.0);
-    const GeometryResult& r = w.result;
-    ASSERT_TRUE(r.ok);
-    EXPECT_TRUE(r.points_reflected);
-    EXPECT_LT((r.pose.tip_in_cam_mm - f.gt.tip_in_cam_mm).norm(), 3.0);
-    EXPECT_LT(std::acos(std::clamp(r.pose.axis_in_cam.dot(f.gt.axis_in_cam), -1.0, 1.0)) * 180 / M_PI, 1.5);
-    // Less of the shaft in view than the edge search needs: no retry.
-    o.edges.min_length_px = shaft_side_px + 10;
-    GeometryWork short_side;
-    short_side.points = {q1, wrong};
-    short_side.point_index = {0, 1};
-    short_side.result.failed_stage = "tip";
-    EXPECT_FALSE(GeometryReflectRetry(bgr, ShaftMaskView(), cam, o, nullptr, &short_side));
-  }
-  EXPECT_GE(tried, 3);
-}
-
 TEST(Geometry, PointReprojectionResidualFlagsInconsistentPoses) {
   CameraModel cam;
   const auto frames = CleanTestFrames(4, 4, &cam);
@@ -238,6 +172,89 @@ IncisionEstimator TrainedIncisionEstimator(const std::vector<TestFrame>& frames,
     estimator.Add(tip, (u + (2.0 * M_PI / 180) * (rng.Normal() * e1 + rng.Normal() * e2)).normalized());
   }
   return estimator;
+}
+
+// A scope close to the tool: the shaft leaves the frame within one point
+// spacing of the tip, and the detector's one other point lies on the head's
+// side. Its mirror image is outside the frame; the retry then searches from
+// point 1 to where the mirrored direction leaves the frame, without the
+// points' spacing (the clipped point is not at its index's distance), and
+// keeps the pose only where the incision confirms it. The close view is
+// made by cropping a clean frame across its shaft, 200 px from the tip (the
+// crop's camera: the principal point moved with it; the camera frame, and
+// so the incision, unchanged).
+TEST(Geometry, ReflectRetryClipsAMirroredPointOutsideTheFrameToItsBorder) {
+  CameraModel full;
+  const auto frames = CleanTestFrames(12, 4, &full);
+  ASSERT_GE(frames.size(), 4u);
+  const IncisionEstimator incision = TrainedIncisionEstimator(frames, nullptr);
+  ASSERT_TRUE(incision.has_estimate());
+  const double shaft_in_view_px = 200;
+  int tried = 0;
+  for (const TestFrame& f : frames) {
+    const cv::Point2d p1(f.gt.points[0].u_px, f.gt.points[0].v_px), p2(f.gt.points[1].u_px, f.gt.points[1].v_px);
+    const cv::Point2d u = (p2 - p1) * (1.0 / cv::norm(p2 - p1));  // toward the handle
+    // Crop across the shaft's dominant direction; the other one whole.
+    const bool along_x = std::abs(u.x) >= std::abs(u.y);
+    const double c = along_x ? p1.x : p1.y, uc = along_x ? u.x : u.y;
+    const int extent = along_x ? f.bgr.cols : f.bgr.rows;
+    const double border = c + shaft_in_view_px * uc;  // where the shaft leaves the crop
+    const int lo = uc > 0 ? 0 : static_cast<int>(std::ceil(border));
+    const int hi = uc > 0 ? static_cast<int>(std::floor(border)) : extent;
+    if (lo < 0 || hi > extent || hi - lo < 600) continue;
+    const cv::Rect crop = along_x ? cv::Rect(lo, 0, hi - lo, f.bgr.rows) : cv::Rect(0, lo, f.bgr.cols, hi - lo);
+    const cv::Mat bgr = f.bgr(crop).clone();
+    const cv::Matx33d& K = full.K();
+    const CameraModel cam(crop.width, crop.height, K(0, 0), K(1, 1), K(0, 2) - crop.x, K(1, 2) - crop.y);
+    const cv::Point2d q1 = p1 - cv::Point2d(crop.x, crop.y);
+    // Distance along u from q1 to the crop's border on the shaft's side.
+    const double shaft_side_px = (uc > 0 ? (hi - lo - 1) - (c - lo) : (c - lo)) / std::abs(uc);
+    const double k = shaft_side_px + 20;  // the wrong point: its mirror 20 px outside
+    const cv::Point2d wrong = q1 - k * u;
+    if (wrong.x < 0 || wrong.y < 0 || wrong.x > bgr.cols - 1 || wrong.y > bgr.rows - 1) continue;
+    ++tried;
+    GeometryPipelineOptions o;
+    // No incision estimate yet (a run's first poses): nothing to check the
+    // pose against, so no retry from a clipped point.
+    GeometryWork unchecked;
+    unchecked.points = {q1, wrong};
+    unchecked.point_index = {0, 1};
+    unchecked.spacing_mm = 10.0;
+    unchecked.result.failed_stage = "tip";
+    EXPECT_FALSE(GeometryReflectRetry(bgr, ShaftMaskView(), cam, o, nullptr, &unchecked));
+    EXPECT_EQ(unchecked.result.failed_stage, "tip");  // the frame's own failure stands
+    GeometryWork w;
+    w.incision = &incision;
+    w.points = {q1, wrong};
+    w.point_index = {0, 1};
+    w.spacing_mm = 10.0;
+    w.result.failed_stage = "tip";
+    w.result.reason = "no shaft/head junction along the midline";
+    ASSERT_TRUE(GeometryReflectRetry(bgr, ShaftMaskView(), cam, o, nullptr, &w))
+        << w.result.failed_stage << ": " << w.result.reason;
+    ASSERT_EQ(w.points.size(), 2u);
+    EXPECT_LT(cv::norm(w.points[0] - q1), 1e-9);
+    // On the mirrored line, 4 px inside the border (4 / |uc| along it).
+    EXPECT_NEAR(cv::norm(w.points[1] - q1), shaft_side_px - 4 / std::abs(uc), 1.0);
+    EXPECT_LT(std::abs((w.points[1] - q1).cross(u)), 1e-6);
+    EXPECT_EQ(w.spacing_mm, 0.0);
+    const GeometryResult& r = w.result;
+    ASSERT_TRUE(r.ok);
+    EXPECT_TRUE(r.points_reflected);
+    EXPECT_TRUE(r.incision_prior_used);
+    EXPECT_LE(r.pose_incision_cost, 5.0);
+    EXPECT_LT((r.pose.tip_in_cam_mm - f.gt.tip_in_cam_mm).norm(), 3.0);
+    EXPECT_LT(std::acos(std::clamp(r.pose.axis_in_cam.dot(f.gt.axis_in_cam), -1.0, 1.0)) * 180 / M_PI, 1.5);
+    // Less of the shaft in view than the edge search needs: no retry.
+    o.edges.min_length_px = shaft_side_px + 10;
+    GeometryWork short_side;
+    short_side.incision = &incision;
+    short_side.points = {q1, wrong};
+    short_side.point_index = {0, 1};
+    short_side.result.failed_stage = "tip";
+    EXPECT_FALSE(GeometryReflectRetry(bgr, ShaftMaskView(), cam, o, nullptr, &short_side));
+  }
+  EXPECT_GE(tried, 3);
 }
 
 // Clean frames of one spiral (seed 5) and an estimator that has seen the
