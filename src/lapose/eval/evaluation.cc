@@ -747,6 +747,9 @@ constexpr double kClippedMinLengthWidths = 1.5;
 // The largest incision cost (GeometryResult::pose_incision_cost) that such
 // a retry's pose may have.
 constexpr double kClippedMaxIncisionCost = 5.0;
+// The narrowest pair, in the detector's mask widths, that such a retry
+// accepts.
+constexpr double kClippedMinMaskWidths = 1.0;
 
 // Where the segment from `inside` (in the frame) toward `outside` leaves the
 // frame shrunk by `inset_px` on every side: `inside` + t (`outside` − `inside`)
@@ -842,12 +845,24 @@ bool GeometryReflectRetry(const cv::Mat& bgr, const ShaftMaskView& shaft_mask, c
     if (!clipped) return false;
     const double length_px = cv::norm(g.result.edges.left.base_px - g.result.edges.left.tip_px);
     const double width_px = EdgeDetector::PairWidthPx(g.result.edges.left, g.result.edges.right, g.points);
-    if (length_px >= kClippedMinLengthWidths * width_px) return false;
+    const auto px = [](double v) { return std::to_string(static_cast<int>(std::lround(v))); };
+    if (length_px < kClippedMinLengthWidths * width_px) {
+      g.result.reason = "too little of the shaft in view to hold its axis (the pair " + px(length_px) + " px long, " +
+                        px(width_px) + " px wide)";
+    } else if (g.mask_width_px > 0 && width_px < kClippedMinMaskWidths * g.mask_width_px) {
+      // The detector's mask, at its low resolution, comes out narrower than
+      // a shaft this close (its right poses: pairs 1.2-1.7x the mask), so a
+      // pair narrower than the mask lies inside the shaft, on the head's or
+      // the highlight's edges (four close-up sets, without the checks: 8 of
+      // the 19 wrong poses this path added, 0.49-0.96x; none of the 39
+      // right ones).
+      g.result.reason = "the pair (" + px(width_px) + " px) is narrower than the detector's shaft mask (" +
+                        px(g.mask_width_px) + " px)";
+    } else {
+      return false;
+    }
     g.result.edges.ok = false;
     g.result.failed_stage = "edges";
-    g.result.reason = "too little of the shaft in view to hold its axis (the pair " +
-                      std::to_string(static_cast<int>(std::lround(length_px))) + " px long, " +
-                      std::to_string(static_cast<int>(std::lround(width_px))) + " px wide)";
     return true;
   };
   // And its pose must fit the incision closely: without the points'
@@ -857,8 +872,9 @@ bool GeometryReflectRetry(const cv::Mat& bgr, const ShaftMaskView& shaft_mask, c
   // of the 4 above 6, three were 15-184 mm off. Before the run has an
   // incision estimate (its first poses) there is no check, and two of the
   // five such poses were 11° and 52° off. A fourth seed, made after these
-  // were chosen, still let one pose 113 mm off through (docs/
-  // geometry-pipeline.md, "Close to the scope").
+  // were chosen, still let one pose 113 mm off through, which the mask
+  // check above now refuses (docs/geometry-pipeline.md, "Close to the
+  // scope").
   auto clipped_pose_unchecked = [&] {
     if (!clipped) return false;
     if (g.result.incision_prior_used && g.result.pose_incision_cost >= 0 &&
