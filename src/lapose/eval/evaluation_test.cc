@@ -179,7 +179,8 @@ IncisionEstimator TrainedIncisionEstimator(const std::vector<TestFrame>& frames,
 // side. Its mirror image is outside the frame; the retry then searches from
 // point 1 to where the mirrored direction leaves the frame, without the
 // points' spacing (the clipped point is not at its index's distance), and
-// keeps the pose only where the incision confirms it. The close view is
+// keeps the pose only where the incision confirms it and the pair is as
+// wide as the detector's shaft mask. The close view is
 // made by cropping a clean frame across its shaft, 200 px from the tip (the
 // crop's camera: the principal point moved with it; the camera frame, and
 // so the incision, unchanged).
@@ -245,6 +246,24 @@ TEST(Geometry, ReflectRetryClipsAMirroredPointOutsideTheFrameToItsBorder) {
     EXPECT_LE(r.pose_incision_cost, 5.0);
     EXPECT_LT((r.pose.tip_in_cam_mm - f.gt.tip_in_cam_mm).norm(), 3.0);
     EXPECT_LT(std::acos(std::clamp(r.pose.axis_in_cam.dot(f.gt.axis_in_cam), -1.0, 1.0)) * 180 / M_PI, 1.5);
+    // The detector's shaft mask across the pair: at 0.8 of the pair's width
+    // (the network's mask is narrower than a close shaft) the pose stands;
+    // at 1.25 times it the pair lies inside the shaft, and is refused by the
+    // mask check itself (the width floor, 0.75 of the mask, lets it by).
+    const double pair_width_px = EdgeDetector::PairWidthPx(r.edges.left, r.edges.right, w.points);
+    for (const double mask_widths : {0.8, 1.25}) {
+      cv::Mat mask(bgr.size(), CV_8U, cv::Scalar(0));
+      cv::line(mask, q1, q1 + 2.0 * shaft_side_px * u, cv::Scalar(255),
+               static_cast<int>(std::lround(mask_widths * pair_width_px)));
+      GeometryWork masked;
+      masked.incision = &incision;
+      masked.points = {q1, wrong};
+      masked.point_index = {0, 1};
+      masked.spacing_mm = 10.0;
+      masked.result.failed_stage = "tip";
+      EXPECT_EQ(GeometryReflectRetry(bgr, ShaftMaskView(mask), cam, o, nullptr, &masked), mask_widths < 1.0)
+          << "mask " << mask_widths << " pair widths: " << masked.result.failed_stage << ": " << masked.result.reason;
+    }
     // Less of the shaft in view than the edge search needs: no retry.
     o.edges.min_length_px = shaft_side_px + 10;
     GeometryWork short_side;
