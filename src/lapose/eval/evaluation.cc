@@ -753,7 +753,8 @@ constexpr double kClippedMinMaskWidths = 1.0;
 
 // Where the segment from `inside` (in the frame) toward `outside` leaves the
 // frame shrunk by `inset_px` on every side: `inside` + t (`outside` − `inside`)
-// with the largest t in [0, 1] that stays in it.
+// with the largest t in [0, 1] that stays in it. By hand because
+// cv::clipLine takes integer points, and the search starts from this one.
 cv::Point2d ClipRayToFrame(const cv::Point2d& inside, const cv::Point2d& outside, const cv::Size& frame,
                            double inset_px) {
   const cv::Point2d d = outside - inside;
@@ -833,6 +834,9 @@ bool GeometryReflectRetry(const cv::Mat& bgr, const ShaftMaskView& shaft_mask, c
     g.point_index.push_back(w->point_index.empty() ? static_cast<int>(i) : w->point_index[i]);
   }
   if (g.points.size() < 2) return false;
+  // A pose from a clipped point stands only where the incision confirms it
+  // (below): without an estimate yet, the stages need not run.
+  if (clipped && !(w->incision && w->incision->has_estimate())) return false;
   g.incision = w->incision;
   g.edge_refiner = edge_refiner;
   g.camera = &camera;
@@ -841,7 +845,7 @@ bool GeometryReflectRetry(const cv::Mat& bgr, const ShaftMaskView& shaft_mask, c
   // nor a longer stretch of shaft to steady it, such poses were mostly tens
   // of mm off (three close-up sets, configs/detector-test-close.yaml and two
   // other seeds of it: 10 of the 12 such poses 5-104 mm or more than 5° off).
-  auto clipped_pair_too_short = [&] {
+  auto clipped_pair_refused = [&] {
     if (!clipped) return false;
     const double length_px = cv::norm(g.result.edges.left.base_px - g.result.edges.left.tip_px);
     const double width_px = EdgeDetector::PairWidthPx(g.result.edges.left, g.result.edges.right, g.points);
@@ -887,7 +891,7 @@ bool GeometryReflectRetry(const cv::Mat& bgr, const ShaftMaskView& shaft_mask, c
     return true;
   };
   const bool ok = GeometryContourStage(bgr, shaft_mask, o, &g) && GeometryEdgeStage(o, &g) &&
-                  !clipped_pair_too_short() && GeometryTipPoseStage(camera, o, &g) && !clipped_pose_unchecked();
+                  !clipped_pair_refused() && GeometryTipPoseStage(camera, o, &g) && !clipped_pose_unchecked();
   // The result that stands (the retry's pose, or else the frame's own
   // failure) carries both runs' stage times.
   GeometryResult& kept = ok ? g.result : w->result;

@@ -215,22 +215,23 @@ TEST(Geometry, ReflectRetryClipsAMirroredPointOutsideTheFrameToItsBorder) {
     if (wrong.x < 0 || wrong.y < 0 || wrong.x > bgr.cols - 1 || wrong.y > bgr.rows - 1) continue;
     ++tried;
     GeometryPipelineOptions o;
+    // The frame as the tip stage left it: point 1 and the wrong point.
+    auto tip_failed = [&](const IncisionEstimator* estimate) {
+      GeometryWork work;
+      work.incision = estimate;
+      work.points = {q1, wrong};
+      work.point_index = {0, 1};
+      work.spacing_mm = 10.0;
+      work.result.failed_stage = "tip";
+      work.result.reason = "no shaft/head junction along the midline";
+      return work;
+    };
     // No incision estimate yet (a run's first poses): nothing to check the
     // pose against, so no retry from a clipped point.
-    GeometryWork unchecked;
-    unchecked.points = {q1, wrong};
-    unchecked.point_index = {0, 1};
-    unchecked.spacing_mm = 10.0;
-    unchecked.result.failed_stage = "tip";
+    GeometryWork unchecked = tip_failed(nullptr);
     EXPECT_FALSE(GeometryReflectRetry(bgr, ShaftMaskView(), cam, o, nullptr, &unchecked));
     EXPECT_EQ(unchecked.result.failed_stage, "tip");  // the frame's own failure stands
-    GeometryWork w;
-    w.incision = &incision;
-    w.points = {q1, wrong};
-    w.point_index = {0, 1};
-    w.spacing_mm = 10.0;
-    w.result.failed_stage = "tip";
-    w.result.reason = "no shaft/head junction along the midline";
+    GeometryWork w = tip_failed(&incision);
     ASSERT_TRUE(GeometryReflectRetry(bgr, ShaftMaskView(), cam, o, nullptr, &w))
         << w.result.failed_stage << ": " << w.result.reason;
     ASSERT_EQ(w.points.size(), 2u);
@@ -255,22 +256,13 @@ TEST(Geometry, ReflectRetryClipsAMirroredPointOutsideTheFrameToItsBorder) {
       cv::Mat mask(bgr.size(), CV_8U, cv::Scalar(0));
       cv::line(mask, q1, q1 + 2.0 * shaft_side_px * u, cv::Scalar(255),
                static_cast<int>(std::lround(mask_widths * pair_width_px)));
-      GeometryWork masked;
-      masked.incision = &incision;
-      masked.points = {q1, wrong};
-      masked.point_index = {0, 1};
-      masked.spacing_mm = 10.0;
-      masked.result.failed_stage = "tip";
+      GeometryWork masked = tip_failed(&incision);
       EXPECT_EQ(GeometryReflectRetry(bgr, ShaftMaskView(mask), cam, o, nullptr, &masked), mask_widths < 1.0)
           << "mask " << mask_widths << " pair widths: " << masked.result.failed_stage << ": " << masked.result.reason;
     }
     // Less of the shaft in view than the edge search needs: no retry.
     o.edges.min_length_px = shaft_side_px + 10;
-    GeometryWork short_side;
-    short_side.incision = &incision;
-    short_side.points = {q1, wrong};
-    short_side.point_index = {0, 1};
-    short_side.result.failed_stage = "tip";
+    GeometryWork short_side = tip_failed(&incision);
     EXPECT_FALSE(GeometryReflectRetry(bgr, ShaftMaskView(), cam, o, nullptr, &short_side));
   }
   EXPECT_GE(tried, 3);
