@@ -214,6 +214,9 @@ int RunEval(int argc, char** argv) {
   app.add_option("--theta-step-deg", p.edges.theta_rotate_step_deg, "θ_rotate-step (deg)")->capture_default_str();
   app.add_option("--lambda-shift-px", p.edges.lambda_shift_px, "λ_shift (px)")->capture_default_str();
   app.add_option("--lambda-step-px", p.edges.lambda_shift_step_px, "λ_shift-step (px)")->capture_default_str();
+  app.add_option("--edge-min-score", p.edges.min_score,
+                 "a side whose best segment scores below this has no edge (fraction of full edge intensity)")
+      ->capture_default_str();
   app.add_option("--shaft-radius-mm", p.pose.shaft_radius_mm, "shaft radius (mm)")->capture_default_str();
   app.add_flag("--no-refine", no_refine, "skip the sub-pixel edge refinement (the paper's lines as they are)");
   bool paper_edges = false, no_pairing = false, no_mirror = false;

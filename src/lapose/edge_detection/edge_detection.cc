@@ -298,6 +298,8 @@ void EdgeSearchOptions::Check() const {
   if (!(lambda_shift_px > 0 && lambda_shift_step_px > 0))
     throw InputError("edges.lambda_shift_px and lambda_shift_step_px must be positive");
   if (!(min_length_px >= 2)) throw InputError("edges.min_length_px must be at least 2 (px)");
+  if (!(min_score > 0 && min_score < 1))
+    throw InputError("edges.min_score must be in (0, 1) (a fraction of full edge intensity; 0.02 by default)");
   if (theta_rotate_deg / theta_rotate_step_deg > 2000 || lambda_shift_px / lambda_shift_step_px > 2000)
     throw InputError("edges: the search grid is too fine (over 2000 steps)");
   if (!(refine_band_px > 0.5 && refine_band_px < 20 && refine_band_mirrored_px > 0.5 && refine_band_mirrored_px < 20))
@@ -597,6 +599,7 @@ EdgeSearchResult EdgeDetector::Process(const cv::Mat& edges, const std::vector<c
       too_narrow(out.left.tip_px, out.left.base_px, out.right.tip_px, out.right.base_px))
     return refuse_narrow();
   if (out.left_score < o_.min_score || out.right_score < o_.min_score) {
+    out.faint_side = true;
     out.reason = "no edge pair found (best segment scores " + std::to_string(out.left_score) + ", " +
                  std::to_string(out.right_score) + ")";
     return out;

@@ -141,6 +141,8 @@ struct EdgeSearchResult {
   double ramp_shift_px[2] = {0, 0};
   // Not ok because every candidate pair was narrower than min_width_px.
   bool no_wide_pair = false;
+  // Not ok because a side's best segment scored under min_score.
+  bool faint_side = false;
   // With pairing: the next-best pairs (left, right), best first.
   std::vector<std::pair<ImageSegment, ImageSegment>> alternatives;
 };

@@ -112,6 +112,8 @@ void GeometryPipelineOptions::Check() const {
   if (!(incision_pair_recheck_cost >= 0) || !(incision_pair_cost_ratio > 0 && incision_pair_cost_ratio <= 1))
     throw InputError("incision_pair_recheck_cost must be >= 0 (0: off) and incision_pair_cost_ratio in (0, 1]");
   if (!(max_pose_incision_cost >= 0)) throw InputError("max_pose_incision_cost must be >= 0 (0: off)");
+  if (!(faint_edges_min_score >= 0 && faint_edges_min_score < 1))
+    throw InputError("faint_edges_min_score must be in [0, 1) (a fraction of full edge intensity; 0: off)");
   if (!(width_floor_mask_fallback >= 0 && width_floor_mask_fallback < 1))
     throw InputError("width_floor_mask_fallback must be in [0, 1) (a fraction of the learned mask's width; 0: off)");
   incision.Check();
@@ -273,6 +275,18 @@ bool GeometryEdgeStage(const GeometryPipelineOptions& o, GeometryWork* w) {
       min_width_px = fallback_floor_px;
       if (spacing_floor_px > 0) spacing_floor_px = fallback_floor_px;
       r.width_floor_lowered = true;
+    }
+  }
+  if (!r.edges.ok && r.edges.faint_side && o.faint_edges_min_score > 0 &&
+      o.faint_edges_min_score < edge_options.min_score) {
+    // Last: a side with edges too faint for the search's score, after every
+    // search above (so a frame that one of them gives a pair keeps it).
+    EdgeSearchOptions faint_options = edge_options;
+    faint_options.min_score = o.faint_edges_min_score;
+    EdgeSearchResult retry = EdgeDetector(faint_options).Process(w->contour.edges, points, w->grey, min_width_px);
+    if (retry.ok) {
+      r.edges = std::move(retry);
+      r.faint_edges = true;
     }
   }
   // A side left on its shadow's ramp: after the choice above, which compares

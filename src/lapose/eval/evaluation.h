@@ -78,6 +78,13 @@ struct GeometryPipelineOptions {
   // one, median 0.36 mm). Half the mask still refuses the specular stripe
   // (about a third of the shaft).
   double width_floor_mask_fallback = 0.5;
+  // When a side's edges are still too faint for edges.min_score after the
+  // second chance and the floor's fallback (a dark shaft over dark, shadowed
+  // tissue in soft, compressed video: its outline breaks into short pieces,
+  // and the segments along it score 0.010-0.019), the search runs once more
+  // accepting sides that score this much (0: off). Only frames that would
+  // otherwise have no pose take this path, so a frame with a pose keeps it.
+  double faint_edges_min_score = 0.01;
   // The incision-point prior (IncisionEstimator): fused into the pose with
   // the edges (and the points) once the caller's estimator has placed the
   // incision. RunGeometry itself keeps no state; eval and the tracker own
@@ -176,6 +183,9 @@ struct GeometryResult {
   // No pair met the width floor; the mask's lower floor found one
   // (width_floor_mask_fallback).
   bool width_floor_lowered = false;
+  // No side scored edges.min_score; the pair came from the search with
+  // faint_edges_min_score.
+  bool faint_edges = false;
   // The pair was a runner-up, taken for agreeing with the incision
   // (incision_pair_recheck_cost). Its pose is not learned from (it would
   // only confirm the estimate): pose_without_prior.ok is false.

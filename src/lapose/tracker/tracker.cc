@@ -173,6 +173,7 @@ Json TrackerOptions::ToJson() const {
                      {"theta_rotate_step_deg", geometry.edges.theta_rotate_step_deg},
                      {"lambda_shift_px", geometry.edges.lambda_shift_px},
                      {"min_length_px", geometry.edges.min_length_px},
+                     {"min_score", geometry.edges.min_score},
                      {"pair_base_asymmetry_weight", geometry.edges.pair_base_asymmetry_weight},
                      {"lambda_shift_step_px", geometry.edges.lambda_shift_step_px},
                      {"subpixel_refine", geometry.edges.subpixel_refine},
@@ -264,6 +265,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
     g.Get("theta_rotate_step_deg", &geometry.edges.theta_rotate_step_deg);
     g.Get("lambda_shift_px", &geometry.edges.lambda_shift_px);
     g.Get("min_length_px", &geometry.edges.min_length_px);
+    g.Get("min_score", &geometry.edges.min_score);
     g.Get("pair_base_asymmetry_weight", &geometry.edges.pair_base_asymmetry_weight);
     g.Get("lambda_shift_step_px", &geometry.edges.lambda_shift_step_px);
     g.Get("subpixel_refine", &geometry.edges.subpixel_refine);
