@@ -296,6 +296,10 @@ int RunEval(int argc, char** argv) {
                  "when no edge pair is as wide as the floor (the points' spacing, or the mask) asks, search once more "
                  "with the floor at this fraction of the learned mask's width (0: off)")
       ->capture_default_str();
+  app.add_option("--faint-edges-min-score", p.faint_edges_min_score,
+                 "when a side's edges score under --edge-min-score after every other search, search once more "
+                 "accepting sides that score this (0: off)")
+      ->capture_default_str();
   app.add_option("--segmentation-band-px", p.contour.segmentation_band_px,
                  "segmentation contour: keep image edges this close to the learned outline (0: the outline alone)")
       ->capture_default_str();

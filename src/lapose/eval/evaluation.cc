@@ -1024,6 +1024,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   int junctions = 0, junctions_rim_fitted = 0;  // the tip module's junctions, and those its rim fit placed
   int poses_reflected = 0;  // poses from the points folded through point 1 (GeometryReflectRetry)
   int poses_width_floor_lowered = 0;  // poses after the width floor fell (width_floor_mask_fallback)
+  int poses_faint_edges = 0;          // poses from sides under edges.min_score (faint_edges_min_score)
   int poses_pair_by_incision = 0;     // poses from a runner-up pair chosen by the incision (incision_pair_recheck_cost)
   int poses_withheld_by_incision = 0;  // poses withheld for their fit to the incision (max_pose_incision_cost)
   // One frame's points: the learned detector's, or the ground truth's with
@@ -1198,6 +1199,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     }
     poses_reflected += r.ok && r.points_reflected;
     poses_width_floor_lowered += r.ok && r.width_floor_lowered;
+    poses_faint_edges += r.ok && r.faint_edges;
     poses_pair_by_incision += r.ok && r.pair_chosen_by_incision;
     poses_withheld_by_incision += r.rejected_by_incision;
     if (r.tip.ok) {
@@ -1363,6 +1365,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
   s["reflect_retry"] = {{"enabled", pipe.reflect_retry}, {"poses", poses_reflected}};
   s["width_floor_lowered"] = {{"fraction_of_mask", pipe.width_floor_mask_fallback},
                               {"poses", poses_width_floor_lowered}};
+  s["faint_edges"] = {{"min_score", pipe.faint_edges_min_score}, {"poses", poses_faint_edges}};
   s["pair_by_incision"] = {{"recheck_cost", pipe.incision_pair_recheck_cost},
                            {"cost_ratio", pipe.incision_pair_cost_ratio},
                            {"poses", poses_pair_by_incision},
@@ -1501,6 +1504,11 @@ std::string FormatSummary(const Json& s) {
                   "(at least %.2f of the mask's width)\n",
                   s["width_floor_lowered"]["poses"].get<int>(),
                   s["width_floor_lowered"]["fraction_of_mask"].get<double>());
+    os << buf;
+  }
+  if (s.contains("faint_edges") && s["faint_edges"]["poses"].get<int>() > 0) {
+    std::snprintf(buf, sizeof(buf), "faint edges: %d poses from sides scoring under the search's minimum (at least %.3f)\n",
+                  s["faint_edges"]["poses"].get<int>(), s["faint_edges"]["min_score"].get<double>());
     os << buf;
   }
   if (s.contains("pair_by_incision") && s["pair_by_incision"]["poses"].get<int>() > 0) {

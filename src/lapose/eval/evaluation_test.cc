@@ -518,6 +518,58 @@ TEST(Geometry, APairNarrowerThanTheMasksFloorIsFoundOnTheSecondSearch) {
   EXPECT_LT(EdgeDetector::MidlineOffsetPx(found.edges.left, found.edges.right, pts), 1.5);
 }
 
+// A dark shaft on dark red tissue whose outline the edge image holds only
+// in pieces, as on the real in-vivo frames 157-196 (soft, compressed video
+// upscaled 3.3x: the sides' best segments scored 0.012-0.019). The edge
+// stage runs on an F' made by hand: each side of the shaft (rows 470-530)
+// drawn only along 20 px of every 200, after the second chance (so that
+// its brightness edges, which would find this clean step, add nothing).
+// Each side then scores under edges.min_score, and the last search, at
+// faint_edges_min_score, finds the pair; with it off the frame has none.
+TEST(Geometry, SidesTooFaintForTheSearchAreFoundByItsLastSearch) {
+  cv::Mat img(1080, 1920, CV_8UC3, cv::Scalar(40, 40, 120));
+  cv::rectangle(img, cv::Rect(0, 470, 1300, 60), cv::Scalar::all(45), cv::FILLED);
+  const std::vector<cv::Point2d> pts = {{1200, 500}, {1000, 500}, {800, 500}, {600, 500}, {400, 500}};
+  auto edge_stage = [&](const cv::Mat& f_prime, const GeometryPipelineOptions& o) {
+    GeometryWork w;
+    w.points = pts;
+    w.point_index = {0, 1, 2, 3, 4};
+    EXPECT_TRUE(GeometryContourStage(img, ShaftMaskView(), o, &w));
+    if (!f_prime.empty()) {
+      w.contour.edges = f_prime;
+      w.contour.brightness_added = true;
+    }
+    GeometryEdgeStage(o, &w);
+    return w.result;
+  };
+  cv::Mat pieces(img.size(), CV_8U, cv::Scalar(0));
+  for (int x = 0; x < 1300; x += 200) {
+    cv::line(pieces, {x, 470}, {x + 19, 470}, cv::Scalar(255));
+    cv::line(pieces, {x, 529}, {x + 19, 529}, cv::Scalar(255));
+  }
+  GeometryPipelineOptions o;
+  o.faint_edges_min_score = 0;
+  const GeometryResult refused = edge_stage(pieces, o);
+  EXPECT_FALSE(refused.edges.ok);
+  EXPECT_EQ(refused.failed_stage, "edges");
+  EXPECT_NE(refused.reason.find("no edge pair found"), std::string::npos) << refused.reason;
+  o.faint_edges_min_score = 0.01;
+  const GeometryResult found = edge_stage(pieces, o);
+  ASSERT_TRUE(found.edges.ok) << found.reason;
+  EXPECT_TRUE(found.faint_edges);
+  RecordProperty("side_scores", std::to_string(found.edges.left_score) + " " + std::to_string(found.edges.right_score));
+  EXPECT_LT(std::max(found.edges.left_score, found.edges.right_score), o.edges.min_score);
+  EXPECT_GE(std::min(found.edges.left_score, found.edges.right_score), o.faint_edges_min_score);
+  // The sides refined on the frame's step: rows 469.5 and 529.5 (pixel centres).
+  EXPECT_NEAR(EdgeDetector::PairWidthPx(found.edges.left, found.edges.right, pts), 60, 1);
+  EXPECT_LT(EdgeDetector::MidlineOffsetPx(found.edges.left, found.edges.right, pts), 1.0);
+  // The frame's own edges, whole: the first search finds the sides.
+  const GeometryResult whole = edge_stage(cv::Mat(), o);
+  ASSERT_TRUE(whole.edges.ok) << whole.reason;
+  EXPECT_FALSE(whole.faint_edges);
+  EXPECT_GE(std::min(whole.edges.left_score, whole.edges.right_score), o.edges.min_score);
+}
+
 TEST(Geometry, APairOffThePointsLineTakesTheSecondChance) {
   // A dark shaft (rows 470-530) on red tissue, with a grey strip along its
   // lower side (rows 530-560): the colour edges are the shaft's upper border

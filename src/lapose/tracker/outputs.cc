@@ -56,6 +56,7 @@ std::string TrackJsonLine(const TrackRecord& r) {
             {"instruments", r.instruments},
             {"incision_prior", r.incision_prior},
             {"points_reflected", r.points_reflected},
+            {"faint_edges", r.faint_edges},
             {"confidence", r.confidence},
             {"latency_ms", r.latency_ms},
             {"stage_ms", {{"detect", r.detect_ms}, {"contour", r.contour_ms}, {"edges", r.edges_ms},

@@ -213,6 +213,7 @@ Json TrackerOptions::ToJson() const {
           {"use_point_spacing", geometry.use_point_spacing},
           {"mask_width_floor", geometry.mask_width_floor},
           {"width_floor_mask_fallback", geometry.width_floor_mask_fallback},
+          {"faint_edges_min_score", geometry.faint_edges_min_score},
           {"shaft_radius_mm", geometry.pose.shaft_radius_mm}};
 }
 
@@ -320,6 +321,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
   f.Get("use_point_spacing", &geometry.use_point_spacing);
   f.Get("mask_width_floor", &geometry.mask_width_floor);
   f.Get("width_floor_mask_fallback", &geometry.width_floor_mask_fallback);
+  f.Get("faint_edges_min_score", &geometry.faint_edges_min_score);
   f.Get("shaft_radius_mm", &geometry.pose.shaft_radius_mm);
   f.Finish();
 }
@@ -342,6 +344,7 @@ Json TrackSummary::ToJson() const {
           {"frames_tracked", frames_tracked},
           {"frames_points_reflected", frames_points_reflected},
           {"frames_pair_by_incision", frames_pair_by_incision},
+          {"frames_faint_edges", frames_faint_edges},
           {"frames_rejected_by_incision", frames_rejected_by_incision},
           {"frames_detector_rechecked", frames_detector_rechecked},
           {"frames_with_several_instruments", frames_with_several_instruments},
@@ -660,6 +663,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
       r.incision_prior = g.incision_prior_used;
       r.points_reflected = g.points_reflected;
       r.pair_by_incision = g.pair_chosen_by_incision;
+      r.faint_edges = g.faint_edges;
       r.tip_in_cam_mm = g.pose.tip_in_cam_mm;
       r.axis_in_cam = g.pose.axis_in_cam;
       r.junction_px = g.tip.junction_px;
@@ -723,6 +727,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
     summary.frames_with_incision_prior += r.incision_prior;
     summary.frames_points_reflected += r.status == "ok" && r.points_reflected;
     summary.frames_pair_by_incision += r.status == "ok" && r.pair_by_incision;
+    summary.frames_faint_edges += r.status == "ok" && r.faint_edges;
     summary.frames_held += r.status == "held";
     latency.push_back(r.latency_ms);
     t_det.push_back(r.detect_ms);

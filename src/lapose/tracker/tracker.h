@@ -99,6 +99,9 @@ struct TrackRecord {
   // The edge pair is a runner-up, taken because the chosen one fitted the
   // incision prior badly (GeometryPipelineOptions::incision_pair_recheck_cost).
   bool pair_by_incision = false;
+  // A side's edges were too faint for the edge search's score; the pair came
+  // from its last search (GeometryPipelineOptions::faint_edges_min_score).
+  bool faint_edges = false;
   // How well the pose's pair fits the incision prior (the cost of fusing
   // them, a sum of squares in units of sigma: under 2 on 99 % of right
   // pairs, tens to thousands on wrong ones); -1 where not computed (no
@@ -139,6 +142,7 @@ struct TrackSummary {
   int64_t frames_with_incision_prior = 0;
   int64_t frames_points_reflected = 0;  // ok poses from the folded points (GeometryReflectRetry)
   int64_t frames_pair_by_incision = 0;  // ok poses from a runner-up pair (incision_pair_recheck_cost)
+  int64_t frames_faint_edges = 0;       // ok poses from sides under edges.min_score (faint_edges_min_score)
   int64_t frames_rejected_by_incision = 0;  // poses withheld for their fit to the incision (max_pose_incision_cost)
   int64_t frames_detector_rechecked = 0;  // DetectorOptions::recheck_jump_fraction fired
   // The priors came from an earlier pass (Tracker::UseIncision) made of
