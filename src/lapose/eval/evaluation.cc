@@ -114,6 +114,10 @@ void GeometryPipelineOptions::Check() const {
   if (!(max_pose_incision_cost >= 0)) throw InputError("max_pose_incision_cost must be >= 0 (0: off)");
   if (!(faint_edges_min_score >= 0 && faint_edges_min_score < 1))
     throw InputError("faint_edges_min_score must be in [0, 1) (a fraction of full edge intensity; 0: off)");
+  if (faint_edges_min_score > 0 && !(faint_edges_min_score < edges.min_score))
+    throw InputError("faint_edges_min_score (" + std::to_string(faint_edges_min_score) +
+                     ") must be below edges.min_score (" + std::to_string(edges.min_score) +
+                     "): its search accepts sides the first searches refused; 0 turns it off");
   if (!(width_floor_mask_fallback >= 0 && width_floor_mask_fallback < 1))
     throw InputError("width_floor_mask_fallback must be in [0, 1) (a fraction of the learned mask's width; 0: off)");
   incision.Check();
@@ -277,8 +281,7 @@ bool GeometryEdgeStage(const GeometryPipelineOptions& o, GeometryWork* w) {
       r.width_floor_lowered = true;
     }
   }
-  if (!r.edges.ok && r.edges.faint_side && o.faint_edges_min_score > 0 &&
-      o.faint_edges_min_score < edge_options.min_score) {
+  if (!r.edges.ok && r.edges.faint_side && o.faint_edges_min_score > 0) {
     // Last: a side with edges too faint for the search's score, after every
     // search above (so a frame that one of them gives a pair keeps it).
     EdgeSearchOptions faint_options = edge_options;

@@ -568,6 +568,12 @@ TEST(Geometry, SidesTooFaintForTheSearchAreFoundByItsLastSearch) {
   ASSERT_TRUE(whole.edges.ok) << whole.reason;
   EXPECT_FALSE(whole.faint_edges);
   EXPECT_GE(std::min(whole.edges.left_score, whole.edges.right_score), o.edges.min_score);
+  // Its floor must lie under the first searches' (else it would search for nothing new).
+  EXPECT_NO_THROW(o.Check());
+  o.faint_edges_min_score = o.edges.min_score;
+  EXPECT_THROW(o.Check(), InputError);
+  o.faint_edges_min_score = 0;
+  EXPECT_NO_THROW(o.Check());
 }
 
 TEST(Geometry, APairOffThePointsLineTakesTheSecondChance) {
