@@ -186,7 +186,7 @@ Json TrackerOptions::ToJson() const {
                             {"max_move_px", geometry.edge_refiner.max_move_px},
                             {"passes", geometry.edge_refiner.passes},
                             {"repeat_move_px", geometry.edge_refiner.repeat_move_px}}},
-          {"tip", {{"rim_fit", geometry.tip.rim_fit}, {"rim_gamma", geometry.tip.rim_gamma}}},
+          {"tip", {{"rim_fit", geometry.tip.rim_fit}, {"rim_gamma", geometry.tip.rim_gamma}, {"min_contrast", geometry.tip.min_contrast}}},
           {"max_point_residual_px", geometry.max_point_residual_px},
           {"mirror_retry_residual_px", geometry.mirror_retry_residual_px},
           {"fuse_points_sigma_px", geometry.fuse_points_sigma_px},
@@ -289,6 +289,7 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
     JsonFields g(s, w);
     g.Get("rim_fit", &geometry.tip.rim_fit);
     g.Get("rim_gamma", &geometry.tip.rim_gamma);
+    g.Get("min_contrast", &geometry.tip.min_contrast);
     g.Finish();
   });
   f.Get("max_point_residual_px", &geometry.max_point_residual_px);
