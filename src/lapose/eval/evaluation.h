@@ -81,7 +81,7 @@ struct GeometryPipelineOptions {
   // When a side's edges are still too faint for edges.min_score after the
   // second chance and the floor's fallback (a dark shaft over dark, shadowed
   // tissue in soft, compressed video: its outline breaks into short pieces,
-  // and the segments along it score 0.010-0.019), the search runs once more
+  // and the segments along it score 0.011-0.019), the search runs once more
   // accepting sides that score this much (0: off). Only frames that would
   // otherwise have no pose take this path, so a frame with a pose keeps it.
   double faint_edges_min_score = 0.01;

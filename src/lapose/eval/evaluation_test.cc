@@ -520,7 +520,7 @@ TEST(Geometry, APairNarrowerThanTheMasksFloorIsFoundOnTheSecondSearch) {
 
 // A dark shaft on dark red tissue whose outline the edge image holds only
 // in pieces, as on the real in-vivo frames 157-196 (soft, compressed video
-// upscaled 3.3x: the sides' best segments scored 0.012-0.019). The edge
+// upscaled 3.3x: the sides' best segments scored 0.011-0.019). The edge
 // stage runs on an F' made by hand: each side of the shaft (rows 470-530)
 // drawn only along 20 px of every 200, after the second chance (so that
 // its brightness edges, which would find this clean step, add nothing).
