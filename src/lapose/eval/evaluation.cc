@@ -1510,7 +1510,8 @@ std::string FormatSummary(const Json& s) {
     os << buf;
   }
   if (s.contains("faint_edges") && s["faint_edges"]["poses"].get<int>() > 0) {
-    std::snprintf(buf, sizeof(buf), "faint edges: %d poses from sides scoring under the search's minimum (at least %.3f)\n",
+    std::snprintf(buf, sizeof(buf),
+                  "faint edges: %d poses from sides scoring under the search's minimum (at least %.3f)\n",
                   s["faint_edges"]["poses"].get<int>(), s["faint_edges"]["min_score"].get<double>());
     os << buf;
   }
