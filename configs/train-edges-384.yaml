@@ -1,9 +1,11 @@
-# Quarter-PAL training data for the learned edge refiner (an experiment, not in the recipe): the eight scopes of
-# configs/train-edges.yaml rendered at 384x288 (seed 316), 160 frames per scope
-# (1,280), then upscaled to 1280 wide by train/upscale_dataset.py, as the
-# tracker's working resolution upscales small frames before the geometry
-# (src/lapose/camera/working_resolution.h): the refiner learns the blurred,
-# upscaled edge of an ordinary scope (models/README.md, "Edge refiner").
+# Quarter-PAL (384x288) training data for the small-frame edge refiner
+# (models/lapose-edge-refiner-small.onnx, scripts/train-detector.sh): the
+# eight scopes of configs/train-edges.yaml rendered at 384x288 (seed 316),
+# 160 frames per scope (1,280), then upscaled to 1280 wide by
+# train/upscale_dataset.py, as the tracker's working resolution upscales
+# small frames before the geometry (src/lapose/camera/working_resolution.h):
+# the refiner learns the blurred, upscaled edge of a small scope's frame
+# (models/README.md, "Small frames").
 #   ./build/lapose generate --config configs/train-edges-384.yaml --out data/train-edges-384
 #   /usr/bin/python3 train/upscale_dataset.py data/train-edges-384 data/train-edges-384up --width 1280
 frames: 160

@@ -5,7 +5,10 @@
 #   2. train the point-1 refiner (resumes from runs/refiner/checkpoint.pt if
 #      interrupted), then the edge refiner on its own three 1080p sets (one
 #      of quick moves) and two small-frame sets upscaled to the working
-#      resolution, with motion blur (runs/edge-refiner/),
+#      resolution, with motion blur (runs/edge-refiner/), and the
+#      small-frame edge refiner on four sets of frames 320-640 px wide
+#      upscaled to the working resolution (runs/edge-refiner-small/), which
+#      the pipeline gives frames upscaled 2.5x or more (512 px wide and under),
 #   3. train the detector under the seeds of DETECTOR_SEEDS in turn
 #      (default "10 11"; runs/detector-sSEED/, each resumable), each then
 #      given a second cosine cycle of DETECTOR_RESTART_STEPS (default 3500)
@@ -29,20 +32,25 @@
 #      0.609 mm capped mean, and the second seed costs about 40 minutes).
 #      Why 10 and 11: the two whose second cycle was measured here (seed
 #      7's was not),
-#   4. install the three as models/lapose-detector.onnx,
-#      models/lapose-refiner.onnx and models/lapose-edge-refiner.onnx,
+#   4. install the four as models/lapose-detector.onnx,
+#      models/lapose-refiner.onnx, models/lapose-edge-refiner.onnx and
+#      models/lapose-edge-refiner-small.onnx,
 #   5. evaluate them through the C++ path (lapose eval / detect) and check
 #      PyTorch-vs-C++ parity.
 # On a 2-core CPU (measured 2026-12-24, from scratch, the steps in this
 # order): the data 13 min, the point-1 refiner 30 min, the edge refiner
 # 27-32 min (24,000 steps; at 8,000 it measured worse through the
-# pipeline, models/README.md "Three times as long"), the detector about
-# 26 min per seed and 13 more for its second cycle, the choice and the
-# checks a few minutes: about two hours with one seed that passes
-# (docs/detector.md has the measured run), 40 minutes more for each
+# pipeline, models/README.md "Three times as long"), the small-frame edge
+# refiner 37 min (24,000 steps, run alone with tests beside it, not yet
+# within a whole recipe run; models/README.md, "Small frames"), the
+# detector about 26 min per seed and 13 more for its second cycle, the
+# choice and the checks a few minutes: about two and a half hours with one
+# seed that passes (docs/detector.md has the measured run, from before the
+# small-frame edge refiner: 1 h 54 min), 40 minutes more for each
 # further seed trained. Run from the
 # repository root after building (cmake --build build). STEPS,
-# REFINER_STEPS, EDGE_REFINER_STEPS and DETECTOR_RESTART_STEPS override the
+# REFINER_STEPS, EDGE_REFINER_STEPS, EDGE_REFINER_SMALL_STEPS and
+# DETECTOR_RESTART_STEPS override the
 # step counts, DETECTOR_SEEDS and DETECTOR_CANDIDATES the seeds.
 #
 # Where it reads and writes (defaults: the repository's data/, runs/,
@@ -104,13 +112,14 @@ stage() {
   printf 'train-detector.sh: [%s, %d min in] %s\n' "$(date +%H:%M:%S)" $(((SECONDS - recipe_start) / 60)) "$*" >&2
 }
 stage "generating the data sets that are missing in $data/"
-for c in train-a train-b train-edges train-edges-variety train-edges-640 train-edges-960 train-edges-fast detector-test detector-negatives detector-select; do
+for c in train-a train-b train-edges train-edges-variety train-edges-640 train-edges-960 train-edges-fast \
+  train-edges-320 train-edges-384 train-edges-480 detector-test detector-negatives detector-select; do
   if [ ! -f "$data/$c/manifest.json" ]; then
     "$lapose" generate --config "configs/$c.yaml" --out "$data/$c" --overwrite "${generate_args[@]}"
   fi
 done
 # The small-frame sets as the tracker's geometry sees them (1280 wide).
-for c in train-edges-640 train-edges-960; do
+for c in train-edges-640 train-edges-960 train-edges-320 train-edges-384 train-edges-480; do
   [ -f "$data/${c}up/ground_truth.csv" ] || "$python" train/upscale_dataset.py "$data/$c" "$data/${c}up" --width 1280
 done
 stage "training the point-1 refiner ($runs/refiner/)"
@@ -127,6 +136,16 @@ stage "training the edge refiner ($runs/edge-refiner/)"
   --data "$data/train-edges-640up" --data "$data/train-edges-960up" --data "$data/train-edges-fast" --test "$data/detector-test" \
   --out "$runs/edge-refiner" --steps "${EDGE_REFINER_STEPS:-24000}" --seed 13 --blur-fraction 0.3 --max-blur-px 16 \
   "${train_args[@]}"
+# Frames upscaled 2.5x or more get their own edge refiner: their sides are
+# blurs that the native one places too far in (384x288: depth 3.8 % too far;
+# models/README.md, "Small frames"). The native sets are left out: trained
+# on both kinds, one model cost the native frames a quarter of their depth
+# accuracy.
+stage "training the small-frame edge refiner ($runs/edge-refiner-small/)"
+"$python" train/train_edge_refiner.py --data "$data/train-edges-320up" --data "$data/train-edges-384up" \
+  --data "$data/train-edges-480up" --data "$data/train-edges-640up" --test "$data/detector-test" \
+  --out "$runs/edge-refiner-small" --steps "${EDGE_REFINER_SMALL_STEPS:-24000}" --seed 17 --blur-fraction 0.3 \
+  --max-blur-px 16 "${train_args[@]}"
 # The detector under each seed of DETECTOR_SEEDS (each resumes from its own
 # runs/detector-sSEED/checkpoint.pt), then its second cycle. The guard
 # judges the last cycle: a run whose final validation finds >= 2 points on
@@ -188,13 +207,15 @@ stage "choosing among the seeds on $data/detector-select"
 # The seed whose poses are best on the selection set (capped mean tip error;
 # train/select_detector.py), a set no training or test set shares.
 "$python" train/select_detector.py --data "$data/detector-select" --refiner "$runs/refiner/model.onnx" \
-  --edge-refiner "$runs/edge-refiner/model.onnx" "${candidates[@]}" --out "$results/detector-select" --lapose "$lapose"
+  --edge-refiner "$runs/edge-refiner/model.onnx" --edge-refiner-small "$runs/edge-refiner-small/model.onnx" \
+  "${candidates[@]}" --out "$results/detector-select" --lapose "$lapose"
 chosen=$("$python" -c 'import json, sys; print(json.load(open(sys.argv[1]))["chosen_run"])' \
   "$results/detector-select/selection.json")
 cp "$chosen/model.onnx" "$models/lapose-detector.onnx"
 cp "$runs/refiner/model.onnx" "$models/lapose-refiner.onnx"
 cp "$runs/edge-refiner/model.onnx" "$models/lapose-edge-refiner.onnx"
-echo "train-detector.sh: installed $chosen/model.onnx and the two refiners in $models/" >&2
+cp "$runs/edge-refiner-small/model.onnx" "$models/lapose-edge-refiner-small.onnx"
+echo "train-detector.sh: installed $chosen/model.onnx and the three refiners in $models/" >&2
 # `--detector model` and its companions resolve in $models from here on.
 export LAPOSE_MODEL_DIR
 LAPOSE_MODEL_DIR=$(cd "$models" && pwd)

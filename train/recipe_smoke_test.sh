@@ -2,7 +2,7 @@
 # CI run of the shipped models' whole recipe, scripts/train-detector.sh, at
 # a few frames and steps (not of the models' quality: train/smoke_test.sh
 # checks each trainer, this the script's wiring): every data set generated,
-# the point-1 refiner and the edge refiner trained, the detector under two
+# the point-1 refiner and the two edge refiners trained, the detector under two
 # seeds (DETECTOR_CANDIDATES=2), each with its second cycle, the choice
 # between them through lapose eval, the install, the evaluations and the
 # PyTorch-vs-C++ parity, in the script's present order, into a scratch
@@ -29,7 +29,7 @@ shipped_before=$(md5sum "$repo"/models/*.onnx)
 # [VAR=VALUE...] runs the script into $work with those settings.
 small=(GENERATE_ARGS="--frames 8 --width 480 --height 270 --sequence-frames 4 --quiet"
   TRAIN_ARGS="--batch 4 --val-every-seq 2 --eval-every 2 --checkpoint-every 2 --log-every 1"
-  STEPS=2 REFINER_STEPS=2 EDGE_REFINER_STEPS=2 DETECTOR_RESTART_STEPS=2 EXPORT_THRESHOLD=0.01 MIN_VAL_DETECTION=0)
+  STEPS=2 REFINER_STEPS=2 EDGE_REFINER_STEPS=2 EDGE_REFINER_SMALL_STEPS=2 DETECTOR_RESTART_STEPS=2 EXPORT_THRESHOLD=0.01 MIN_VAL_DETECTION=0)
 recipe() {
   local models_out=$1 log=$2
   shift 2
@@ -72,6 +72,7 @@ diff <(steps_of "$work/recipe.log") - <<'STEPS' || {
 generating the data sets that are missing
 training the point-1 refiner
 training the edge refiner
+training the small-frame edge refiner
 training the detector, seed 10, first cycle
 training the detector, seed 10, second cycle
 training the detector, seed 11, first cycle
@@ -83,7 +84,7 @@ STEPS
   echo "recipe_smoke_test: the recipe's step lines (above: < the log, > expected) are not the expected ones" >&2
   exit 1
 }
-for f in lapose-detector.onnx lapose-refiner.onnx lapose-edge-refiner.onnx; do
+for f in lapose-detector.onnx lapose-refiner.onnx lapose-edge-refiner.onnx lapose-edge-refiner-small.onnx; do
   test -s "$work/models/$f"
 done
 for seed in 10 11; do  # each seed's first cycle and its second
@@ -113,6 +114,8 @@ assert set(sel["candidates"]) == {"detector-s10-c2", "detector-s11-c2"}, sel["ca
 assert filecmp.cmp(f"{chosen}/model.onnx", f"{w}/models/lapose-detector.onnx", shallow=False)
 assert filecmp.cmp(f"{w}/runs/refiner/model.onnx", f"{w}/models/lapose-refiner.onnx", shallow=False)
 assert filecmp.cmp(f"{w}/runs/edge-refiner/model.onnx", f"{w}/models/lapose-edge-refiner.onnx", shallow=False)
+assert filecmp.cmp(f"{w}/runs/edge-refiner-small/model.onnx", f"{w}/models/lapose-edge-refiner-small.onnx",
+                   shallow=False)
 # The final evaluation ran with the installed files, not the shipped ones.
 s = json.load(open(f"{w}/results/detector-test/summary.json"))
 assert os.path.realpath(f"{w}/models") in s["detector"], s["detector"]

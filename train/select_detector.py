@@ -5,7 +5,7 @@ The detector recipe's result swings with the seed: seed 7 gave a usable
 network, seed 8 one whose points 2-5 stay under the threshold (point 1 7.7 px
 off, depth 1.6 mm; models/README.md). So scripts/train-detector.sh trains
 several seeds and keeps the one whose poses are best through the whole C++
-pipeline (`lapose eval`, with the point-1 refiner and edge refiner given
+pipeline (`lapose eval`, with the point-1 refiner and edge refiners given
 here) on a selection set that no training and no test set shares
 (configs/detector-select.yaml: its own two scopes, incision and seed).
 
@@ -19,6 +19,7 @@ has no export is not scored.
 
   /usr/bin/python3 train/select_detector.py --data data/detector-select \\
       --refiner runs/refiner/model.onnx --edge-refiner runs/edge-refiner/model.onnx \\
+      --edge-refiner-small runs/edge-refiner-small/model.onnx \\
       --candidate runs/detector-s7 --candidate runs/detector-s8 --out results/detector-select
 
 Writes OUT/selection.json (every candidate's figures, the choice) and
@@ -60,10 +61,14 @@ def score_candidate(args, run_dir, out_dir):
         # The C++ side resolves `--detector model` and its companions in
         # LAPOSE_MODEL_DIR under the shipped names.
         for src, name in ((model, "lapose-detector.onnx"), (args.refiner, "lapose-refiner.onnx"),
-                          (args.edge_refiner, "lapose-edge-refiner.onnx")):
-            os.symlink(os.path.abspath(src), os.path.join(models, name))
+                          (args.edge_refiner, "lapose-edge-refiner.onnx"),
+                          (args.edge_refiner_small, "lapose-edge-refiner-small.onnx")):
+            if src:
+                os.symlink(os.path.abspath(src), os.path.join(models, name))
         env = dict(os.environ, LAPOSE_MODEL_DIR=models)
         cmd = [args.lapose, "eval", "--data", args.data, "--detector", "model", "--out", out_dir, "--quiet"]
+        if not args.edge_refiner_small:  # frames upscaled 2.5x or more get --edge-refiner then
+            cmd += ["--edge-refiner-small", "none"]
         done = subprocess.run(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     if done.returncode != 0:
         return None, f"lapose eval failed ({done.returncode}): {done.stdout.strip()[-400:]}"
@@ -89,12 +94,15 @@ def main():
     ap.add_argument("--candidate", action="append", required=True, help="a detector run folder (repeatable)")
     ap.add_argument("--refiner", required=True, help="the point-1 refiner ONNX the candidates run with")
     ap.add_argument("--edge-refiner", required=True, help="the edge refiner ONNX the candidates run with")
+    ap.add_argument("--edge-refiner-small", default="",
+                    help="the edge refiner for frames upscaled 2.5x or more to the working width (a selection set "
+                         "512 px wide or under); not given: --edge-refiner on every frame")
     ap.add_argument("--out", required=True)
     ap.add_argument("--cap-mm", type=float, default=10.0, help="tip error cap, and the cost of a frame without a pose")
     ap.add_argument("--lapose", default="./build/lapose")
     args = ap.parse_args()
     for path, what in ((args.data, "--data"), (args.refiner, "--refiner"), (args.edge_refiner, "--edge-refiner"),
-                       (args.lapose, "--lapose")):
+                       (args.lapose, "--lapose"), (args.edge_refiner_small or args.lapose, "--edge-refiner-small")):
         if not os.path.exists(path):
             sys.exit(f"select_detector: {what} {path} does not exist")
     if not os.path.isfile(os.path.join(args.data, "manifest.json")):
@@ -128,7 +136,8 @@ def main():
               f"{'   <- chosen' if k == chosen else ''}")
     with open(os.path.join(args.out, "selection.json"), "w") as f:
         json.dump({"data": args.data, "cap_mm": args.cap_mm, "refiner": args.refiner,
-                   "edge_refiner": args.edge_refiner, "candidates": results,
+                   "edge_refiner": args.edge_refiner, "edge_refiner_small": args.edge_refiner_small or None,
+                   "candidates": results,
                    "chosen": results[chosen]["model"] if chosen else None,
                    "chosen_run": next((c for c in args.candidate
                                        if os.path.basename(os.path.normpath(c)) == chosen), None)}, f, indent=2)

@@ -92,6 +92,15 @@ inline void AddEdgeRefinerFlags(CLI::App& app, EdgeRefinerOptions* o) {
                  "learned edge refiner, which places each side of the edge pair on the shaft's silhouette: model (the "
                  "shipped models/lapose-edge-refiner.onnx), none, or PATH.onnx")
       ->capture_default_str();
+  app.add_option("--edge-refiner-small", o->small_frame_model,
+                 "the edge refiner for frames upscaled --edge-refiner-small-min-upscale times or more to the working "
+                 "width: model (the shipped models/lapose-edge-refiner-small.onnx), none (--edge-refiner on every "
+                 "frame), or PATH.onnx; an --edge-refiner PATH.onnx given alone applies to every frame")
+      ->capture_default_str();
+  app.add_option("--edge-refiner-small-min-upscale", o->small_frame_min_upscale,
+                 "frames upscaled this many times or more (the working width over the frame's width) get "
+                 "--edge-refiner-small")
+      ->capture_default_str();
   app.add_option("--edge-refiner-passes", o->passes,
                  "look again at a side that the edge refiner moved more than --edge-refiner-repeat-move-px, up to "
                  "this many passes in all")
@@ -114,6 +123,14 @@ inline void AddEdgeRefinerFlags(CLI::App& app, EdgeRefinerOptions* o) {
   app.add_option("--edge-refiner-max-move-px", o->max_move_px,
                  "a side the edge refiner would move farther than this (px, at either end) stays where it was")
       ->capture_default_str();
+}
+
+// After parsing: an --edge-refiner PATH.onnx given without
+// --edge-refiner-small applies to every frame (whoever names a model means
+// that model, not ours on the small frames).
+inline void ApplyEdgeRefinerFlags(const CLI::App& app, EdgeRefinerOptions* o) {
+  if (app.count("--edge-refiner") && !app.count("--edge-refiner-small") && o->model != "model")
+    o->small_frame_model = "none";
 }
 
 inline void AddReflectRetryFlag(CLI::App& app, bool* reflect_retry) {

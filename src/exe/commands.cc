@@ -342,6 +342,7 @@ int RunEval(int argc, char** argv) {
   p.ApplyContourDefaults();
   if (app.count("--edge-refiner")) p.edge_refiner.model = edge_refiner;  // asked for, even on a mask outline
   else if (paper_edges) p.edge_refiner.model = "none";
+  ApplyEdgeRefinerFlags(app, &p.edge_refiner);
   // On a clean outline a finer tilt step pays (benchmark: orientation 1.5° at
   // 0.5°, 0.65° at 0.1°); on cluttered Canny edges it only finds more clutter.
   if (p.contour.variant == ContourVariant::kMask && !app.count("--theta-step-deg")) p.edges.theta_rotate_step_deg = 0.1;

@@ -4,7 +4,8 @@
 # the poses lapose eval scores with --incision-whole-run --smooth-depth-s
 # (the tracker and the evaluation share the code), their summary says what
 # was done, and misuse is refused with exit code 2 and a message saying what
-# to do (lapose eval's too: flags its point source would not read).
+# to do (lapose eval's too: flags its point source would not read); an
+# --edge-refiner given alone turns the small-frame edge refiner off.
 # Usage: track_cli_test.sh PATH/TO/lapose
 set -euo pipefail
 lapose=${1:?usage: track_cli_test.sh PATH/TO/lapose}
@@ -63,4 +64,16 @@ expect_eval_refusal "--refiner-views, --detector-threads set the learned detecto
 expect_eval_refusal "give --detector model or PATH.onnx" --detector oracle --detector-input 384 224
 expect_eval_refusal "--oracle-noise-px, --seed set the oracle's points, but --detector is model" \
   --detector model --oracle-noise-px 1 --seed 3
+# The small-frame edge refiner: an --edge-refiner PATH.onnx given alone
+# applies to every frame; given with --edge-refiner-small, both are kept.
+small_model() {
+  "$lapose" track --print-config json "$@" |
+    /usr/bin/python3 -c 'import json, sys; e = json.load(sys.stdin)["edge_refiner"]; print(e["model"], e["small_frame_model"])'
+}
+[ "$(small_model)" = "model model" ] || { echo "default edge refiners: $(small_model)" >&2; exit 1; }
+[ "$(small_model --edge-refiner mine.onnx)" = "mine.onnx none" ] ||
+  { echo "--edge-refiner alone: $(small_model --edge-refiner mine.onnx)" >&2; exit 1; }
+[ "$(small_model --edge-refiner mine.onnx --edge-refiner-small small.onnx)" = "mine.onnx small.onnx" ] ||
+  { echo "--edge-refiner with --edge-refiner-small: not both kept" >&2; exit 1; }
+[ "$(small_model --edge-refiner model)" = "model model" ] || { echo "--edge-refiner model turned the small one off" >&2; exit 1; }
 echo "track CLI: recording flags OK"

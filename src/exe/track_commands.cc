@@ -129,8 +129,9 @@ void PrintSummary(const TrackSummary& s, const char* who) {
                  who, static_cast<long long>(s.frames_rejected_by_incision));
   if (s.working_size != s.input_size)
     std::fprintf(stderr, "%s: %dx%d frames upscaled to %dx%d for the pipeline (--min-working-width; outputs in the "
-                 "frames' own pixels)\n",
-                 who, s.input_size.width, s.input_size.height, s.working_size.width, s.working_size.height);
+                 "frames' own pixels); edge refiner %s\n",
+                 who, s.input_size.width, s.input_size.height, s.working_size.width, s.working_size.height,
+                 s.edge_refiner_model.c_str());
   if (!s.end_reason.empty()) std::fprintf(stderr, "%s: input ended: %s\n", who, s.end_reason.c_str());
 }
 
@@ -254,6 +255,7 @@ int RunTrack(int argc, char** argv) {
   const int rc = ParseOrExit(app, argc, argv, &exit_now);
   if (exit_now) return rc;
   if (!config.empty()) o.UpdateFromJson(LoadConfigFile(config), "config '" + config + "'");
+  ApplyEdgeRefinerFlags(app, &o.geometry.edge_refiner);
   if (app.count("--contour") || config.empty()) o.geometry.contour.variant = ParseContourVariant(contour);
   o.geometry.ApplyContourDefaults();
   if (app.count("--print-config")) {
@@ -478,6 +480,7 @@ int RunBench(int argc, char** argv) {
   const int rc = ParseOrExit(app, argc, argv, &exit_now);
   if (exit_now) return rc;
   if (frames < 10 || paper_frames < 2) throw InputError("--frames must be >= 10 and --paper-frames >= 2");
+  ApplyEdgeRefinerFlags(app, &custom.geometry.edge_refiner);
   InstallCancelHandler();
   fs::create_directories(out);
   // Frames: a 1080p box-trainer clip, rendered and encoded once, decoded into memory.

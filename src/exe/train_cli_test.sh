@@ -17,7 +17,7 @@ fail() { echo "train_cli_test: $*" >&2; exit 1; }
 # when no seed passes the guard.
 cat > "$work/recipe.sh" <<'SH'
 for v in LAPOSE LAPOSE_DATA LAPOSE_RUNS LAPOSE_RESULTS LAPOSE_MODELS_OUT DETECTOR_SEEDS DETECTOR_CANDIDATES STEPS \
-  DETECTOR_RESTART_STEPS REFINER_STEPS EDGE_REFINER_STEPS TRAIN_ARGS GENERATE_ARGS; do
+  DETECTOR_RESTART_STEPS REFINER_STEPS EDGE_REFINER_STEPS EDGE_REFINER_SMALL_STEPS TRAIN_ARGS GENERATE_ARGS; do
   echo "$v=${!v-unset}"
 done > "$RECIPE_OUT"
 exit 3
@@ -26,7 +26,8 @@ mkdir -p "$work/here"
 rc=0
 (cd "$work/here" && env -u LAPOSE RECIPE_OUT="$work/got.txt" TRAIN_ARGS="--batch 4" GENERATE_ARGS="--frames 8" \
   "$lapose" train --script ../recipe.sh --data d --runs ../r --results res --models-out m --seeds "12 13" \
-  --candidates 2 --steps 50 --restart-steps 0 --refiner-steps 60 --edge-refiner-steps 70 --threads 1 \
+  --candidates 2 --steps 50 --restart-steps 0 --refiner-steps 60 --edge-refiner-steps 70 --edge-refiner-small-steps 80 \
+  --threads 1 \
   2> "$work/stderr.txt") || rc=$?
 [ "$rc" -eq 3 ] || fail "lapose train exited $rc, not the recipe's 3"
 diff "$work/got.txt" - <<EOF || fail "the recipe's settings (above: < got, > expected)"
@@ -41,6 +42,7 @@ STEPS=50
 DETECTOR_RESTART_STEPS=0
 REFINER_STEPS=60
 EDGE_REFINER_STEPS=70
+EDGE_REFINER_SMALL_STEPS=80
 TRAIN_ARGS=--batch 4 --threads 1
 GENERATE_ARGS=--frames 8
 EOF

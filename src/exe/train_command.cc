@@ -65,7 +65,7 @@ int RunTrain(int argc, char** argv) {
   app.add_option("--results", o.results_dir, "evaluations (default: the tree's results/)");
   app.add_option(
       "--models-out", o.models_out_dir,
-      "where the three trained models are installed (default: the tree's models/, replacing the shipped ones)");
+      "where the four trained models are installed (default: the tree's models/, replacing the shipped ones)");
   app.add_option("--seeds", o.seeds, "the detector's seeds, tried in turn (default \"10 11\")");
   // The counts: flag, the script's setting, its range, help. Only those
   // given reach the script (CLI11's count()).
@@ -84,6 +84,8 @@ int RunTrain(int argc, char** argv) {
       {"--restart-steps", "DETECTOR_RESTART_STEPS", 0, kMaxSteps, "its second cycle, in steps (default 3500; 0: none)"},
       {"--refiner-steps", "REFINER_STEPS", 1, kMaxSteps, "the point-1 refiner, in steps (default 15000)"},
       {"--edge-refiner-steps", "EDGE_REFINER_STEPS", 1, kMaxSteps, "the edge refiner, in steps (default 24000)"},
+      {"--edge-refiner-small-steps", "EDGE_REFINER_SMALL_STEPS", 1, kMaxSteps,
+       "the small-frame edge refiner, in steps (default 24000)"},
   };
   for (Count& c : counts) c.option = app.add_option(c.flag, c.value, c.help)->check(CLI::Range(c.min, c.max));
   int torch_threads = 0;

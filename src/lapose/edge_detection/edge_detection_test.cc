@@ -431,6 +431,42 @@ TEST(EdgeRefinerStrips, StayWithinTheSpanFromTheTip) {
   EXPECT_THROW(o.Check(), InputError);
 }
 
+// Frames upscaled 2.5x or more to the working width (512 px wide and
+// under) get the small-frame model (EdgeRefinerOptions::small_frame_model);
+// native frames and those upscaled less (960 and 640 wide) keep `model`; "none" on either side turns the choice off.
+TEST(EdgeRefinerOptions, TheSmallFrameModelIsForFramesUpscaledEnough) {
+  EdgeRefinerOptions o;
+  const std::string shipped_small = o.SmallFrameModelPath();
+  EXPECT_NE(shipped_small.find("lapose-edge-refiner-small.onnx"), std::string::npos) << shipped_small;
+  EXPECT_EQ(o.ForUpscale(1.0).model, "model");
+  EXPECT_EQ(o.ForUpscale(1280.0 / 960).model, "model");  // 960x540
+  EXPECT_FALSE(o.UsesSmallFrameModel(1280.0 / 960));
+  EXPECT_EQ(o.ForUpscale(2.0).model, "model");  // 640 wide
+  EXPECT_EQ(o.ForUpscale(2.5).model, shipped_small);  // 512 wide
+  EXPECT_EQ(o.ForUpscale(1280.0 / 384).model, shipped_small);  // 384x288
+  EXPECT_TRUE(o.UsesSmallFrameModel(1280.0 / 480));
+  // Everything but the model carries over.
+  o.strips_per_side = 9;
+  EXPECT_EQ(o.ForUpscale(3.0).strips_per_side, 9);
+  o.small_frame_model = "other.onnx";
+  EXPECT_EQ(o.ForUpscale(3.0).model, "other.onnx");
+  o.small_frame_min_upscale = 1.5;
+  EXPECT_EQ(o.ForUpscale(1.4).model, "model");
+  EXPECT_EQ(o.ForUpscale(2.0).model, "other.onnx");
+  o.small_frame_model = "none";
+  EXPECT_EQ(o.ForUpscale(4.0).model, "model");
+  EXPECT_EQ(o.SmallFrameModelPath(), "none");
+  o.small_frame_model = "model";
+  o.model = "none";  // the refiner off is off on every frame
+  EXPECT_EQ(o.ForUpscale(4.0).model, "none");
+  EXPECT_NO_THROW(o.Check());
+  o.small_frame_min_upscale = 0.9;
+  EXPECT_THROW(o.Check(), InputError);
+  o.small_frame_min_upscale = 2.5;
+  o.small_frame_model = "";
+  EXPECT_THROW(o.Check(), InputError);
+}
+
 // A paired model's opposite strip sits at the foot of the station on the
 // other side, perpendicular to that side, and only where the foot falls on
 // the side itself: beyond its tip or base end there is no side to see.

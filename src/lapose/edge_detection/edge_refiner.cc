@@ -25,6 +25,25 @@ void EdgeRefinerOptions::Check() const {
   if (!(max_move_px > 0)) throw InputError("edge_refiner.max_move_px must be > 0 (px)");
   if (passes < 1 || passes > 4) throw InputError("edge_refiner.passes must be in [1, 4]");
   if (!(repeat_move_px >= 0)) throw InputError("edge_refiner.repeat_move_px must be >= 0 (px)");
+  if (small_frame_model.empty())
+    throw InputError("--edge-refiner-small: give 'model', 'none' or PATH.onnx");
+  if (!(small_frame_min_upscale >= 1))
+    throw InputError("edge_refiner.small_frame_min_upscale must be >= 1 (the working width over the frame's width)");
+}
+
+bool EdgeRefinerOptions::UsesSmallFrameModel(double upscale) const {
+  return model != "none" && small_frame_model != "none" && upscale >= small_frame_min_upscale;
+}
+
+std::string EdgeRefinerOptions::SmallFrameModelPath() const {
+  return small_frame_model == "none" ? small_frame_model
+                                     : ResolveModelPath(small_frame_model, "lapose-edge-refiner-small.onnx");
+}
+
+EdgeRefinerOptions EdgeRefinerOptions::ForUpscale(double upscale) const {
+  EdgeRefinerOptions o = *this;
+  if (UsesSmallFrameModel(upscale)) o.model = SmallFrameModelPath();
+  return o;
 }
 
 struct EdgeRefiner::Impl {
@@ -61,7 +80,7 @@ EdgeRefiner::EdgeRefiner(const EdgeRefinerOptions& options) : impl_(std::make_un
   m.o = options;
   m.path = ResolveModelPath(options.model, "lapose-edge-refiner.onnx");
   if (!std::filesystem::exists(m.path))
-    throw InputError("edge refiner '" + m.path + "': no such file (give --edge-refiner model, none or PATH.onnx)");
+    throw InputError("edge refiner '" + m.path + "': no such file (give --edge-refiner, or --edge-refiner-small for frames upscaled to the working width, model, none or PATH.onnx)");
   const auto meta = ReadOnnxMetadata(m.path);
   const std::string format = NeedKey(meta, "lapose_format", m.path);
   if (format != "lapose-edge-refiner-v1")

@@ -114,6 +114,33 @@ struct EdgeRefinerOptions {
   // camera; see Refine): a straight 3D edge is straight there, a curve in
   // the distorted frame. false: fit in the frame, as before (for A/B).
   bool undistorted_fit = true;
+  // Frames upscaled to the working width (camera/working_resolution.h) by
+  // at least small_frame_min_upscale are refined by small_frame_model
+  // instead of `model`: "model" (the shipped
+  // models/lapose-edge-refiner-small.onnx), "none" (`model` on every
+  // frame), or PATH.onnx. Why: a frame blown up 3x has blurred sides that
+  // the refiner trained on native frames places too far in (384x288
+  // upscaled 3.3x: the pair 1.65 px narrow at the tip, the range 3.8 % too
+  // far); one model trained on both kinds of strip halved that but cost
+  // the native unseen scope a quarter of its depth accuracy. The
+  // small-frame model, trained only on upscaled 320-640 px frames
+  // (scripts/train-detector.sh), on the unseen-scope set rendered small,
+  // mean depth error: 384x288 3.80 -> 1.27 mm, 320x240 8.18 -> 1.97,
+  // 480x360 2.16 -> 1.12 (models/README.md, "Small frames").
+  // 2.5 (frames 512 px wide and under), chosen on the selection set
+  // rendered small: at 384x288 (3.3x) 2.06 -> 1.15 mm, but at 640x360 (2x)
+  // 0.66 -> 0.74 mm, so 640-wide frames keep `model`; nothing between 2x
+  // and 2.67x (480 wide) was measured.
+  std::string small_frame_model = "model";
+  double small_frame_min_upscale = 2.5;
+  // These options for frames upscaled `upscale` times (1: native): `model`
+  // replaced by the small-frame model where that applies (its shipped
+  // name resolved, as EdgeRefiner resolves `model`).
+  EdgeRefinerOptions ForUpscale(double upscale) const;
+  // small_frame_model with its shipped name resolved ("none" stays).
+  std::string SmallFrameModelPath() const;
+  // Whether frames upscaled `upscale` times get small_frame_model.
+  bool UsesSmallFrameModel(double upscale) const;
   void Check() const;
 };
 

@@ -997,7 +997,21 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     throw InputError("--contour segmentation needs a learned detector's mask (--detector model or PATH.onnx); "
                      "with the oracle use --contour mask");
   }
-  const std::unique_ptr<EdgeRefiner> edge_refiner = MakeEdgeRefiner(pipe.edge_refiner);
+  // The edge refiner per scope: frames upscaled enough to the working width
+  // get the small-frame model (EdgeRefinerOptions::small_frame_model); one
+  // instance per model, shared by the scopes that use it.
+  std::map<std::string, std::unique_ptr<EdgeRefiner>> edge_refiners;
+  std::vector<EdgeRefiner*> scope_edge_refiner;
+  for (const WorkingResolution& w : works) {
+    const EdgeRefinerOptions o = pipe.edge_refiner.ForUpscale(w.scale_x());
+    auto it = edge_refiners.find(o.model);
+    if (it == edge_refiners.end()) it = edge_refiners.emplace(o.model, MakeEdgeRefiner(o)).first;
+    scope_edge_refiner.push_back(it->second.get());
+  }
+  auto edge_refiner_of = [&](const GroundTruthRow& gt) { return scope_edge_refiner.at(static_cast<size_t>(gt.camera)); };
+  const EdgeRefiner* const native_edge_refiner =
+      edge_refiners.count(pipe.edge_refiner.model) ? edge_refiners.at(pipe.edge_refiner.model).get() : nullptr;
+  int frames_small_frame_refiner = 0;  // measured frames whose scope uses the small-frame model
   ContourDetector::WarmUp();  // so that the first frame's contour time is its own
   // Table 2 (pixel error per point) and Table 3 (detection rate per
   // background x path) of the paper, and false positives on tool-free frames.
@@ -1121,7 +1135,7 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
       const IncisionEstimator* prior = learning ? &learning->causal() : prior_for(i, &causal, &causal_estimator);
       GeometryWork work;
       RunGeometryInto(bgr, pts, work_of(*row).camera(), pipe, idx, spacing_mm, mask_for(*row, det), prior,
-                      edge_refiner.get(), &work);
+                      edge_refiner_of(*row), &work);
       const GeometryResult& r = work.result;
       if (r.pose_without_prior.ok) {
         if (learning)
@@ -1181,7 +1195,8 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     if (pipe.incision.prior_sigma_deg > 0) incision_truth[gt.camera] = gt.incision_in_cam_mm;
     IncisionEstimator* incision = nullptr;
     const IncisionEstimator* prior = prior_for(i, &incisions, &incision);
-    RunGeometryInto(bgr, pts, work_of(gt).camera(), pipe, idx, spacing_mm, mask, prior, edge_refiner.get(), &work);
+    RunGeometryInto(bgr, pts, work_of(gt).camera(), pipe, idx, spacing_mm, mask, prior, edge_refiner_of(gt), &work);
+    frames_small_frame_refiner += pipe.edge_refiner.UsesSmallFrameModel(work_of(gt).scale_x());
     GeometryResult& r = work.result;
     if (smoothing && r.ok && raw_samples[i].measured) {
       // The same pose as the pose pass's (same frame, same prior): scaled
@@ -1354,16 +1369,22 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     for (const auto& [camera, d] : scope_detectors) rechecked += d->rechecked_frames();
     s["detector_rechecked_frames"] = rechecked;
   }
-  if (edge_refiner)
-    s["edge_refiner"] = {{"model", edge_refiner->path()},
+  if (!edge_refiners.empty() && edge_refiners.begin()->second) {
+    s["edge_refiner"] = {{"model", native_edge_refiner ? native_edge_refiner->path()
+                                                       : ResolveModelPath(pipe.edge_refiner.model,
+                                                                          "lapose-edge-refiner.onnx")},
+                         {"small_frame_model", pipe.edge_refiner.SmallFrameModelPath()},
+                         {"small_frame_min_upscale", pipe.edge_refiner.small_frame_min_upscale},
+                         {"frames_small_frame_model", frames_small_frame_refiner},
                          {"undistorted_fit", pipe.edge_refiner.undistorted_fit},
                          {"passes", pipe.edge_refiner.passes},
                          {"repeat_move_px", pipe.edge_refiner.repeat_move_px},
                          {"sides_moved", sides_refined},
                          {"pairs_refused_implausible", refinements_refused},
                          {"sides_of_pairs", sides_searched}};
-  else
+  } else {
     s["edge_refiner"] = "none";
+  }
   s["tip"] = {{"rim_fit", pipe.tip.rim_fit}, {"junctions", junctions}, {"rim_fitted", junctions_rim_fitted}};
   s["reflect_retry"] = {{"enabled", pipe.reflect_retry}, {"poses", poses_reflected}};
   s["width_floor_lowered"] = {{"fraction_of_mask", pipe.width_floor_mask_fallback},
@@ -1491,10 +1512,20 @@ std::string FormatSummary(const Json& s) {
   os << buf;
   if (s.contains("edge_refiner") && s["edge_refiner"].is_object()) {
     const Json& er = s["edge_refiner"];
-    std::snprintf(buf, sizeof(buf), "edge refiner: %s, moved %d of %d sides (%d pairs refused: left implausible)\n",
-                  er["model"].get<std::string>().c_str(), er["sides_moved"].get<int>(), er["sides_of_pairs"].get<int>(),
-                  er.value("pairs_refused_implausible", 0));
-    os << buf;
+    // The model the frames saw: the small-frame one when their scope is
+    // upscaled enough (older summaries have no such key).
+    const int small_frames = er.value("frames_small_frame_model", 0);
+    char upscale[32];
+    std::snprintf(upscale, sizeof(upscale), "%.2f", er.value("small_frame_min_upscale", 0.0));
+    const std::string model = small_frames == 0 ? er["model"].get<std::string>()
+                              : small_frames == s["frames"].get<int>()
+                                  ? er["small_frame_model"].get<std::string>() + " (frames upscaled " +
+                                        std::string(upscale) + "x or more)"
+                                  : er["model"].get<std::string>() + ", on " + std::to_string(small_frames) +
+                                        " upscaled frames " + er["small_frame_model"].get<std::string>();
+    os << "edge refiner: " << model << ", moved " << er["sides_moved"].get<int>() << " of "
+       << er["sides_of_pairs"].get<int>() << " sides (" << er.value("pairs_refused_implausible", 0)
+       << " pairs refused: left implausible)\n";
   }
   if (s.contains("reflect_retry") && s["reflect_retry"]["poses"].get<int>() > 0) {
     std::snprintf(buf, sizeof(buf), "reflect retry: %d poses from points 2-5 folded through point 1\n",

@@ -854,5 +854,55 @@ TEST(ShippedModel, TracksAnOrdinary640x360ScopeAtTheWorkingResolution) {
   fs::remove_all(dir);
 }
 
+// A quarter-PAL (384x288) scope, as the real in-vivo frames are: upscaled
+// 3.3x to the working width, each side's edge is a blur that the native
+// edge refiner places too far in (the pair narrow, the tip too far away).
+// The tracker gives such frames the small-frame refiner
+// (models/lapose-edge-refiner-small.onnx, EdgeRefinerOptions::
+// small_frame_model), trained on strips of upscaled small frames
+// (measured on the unseen-scope set at 384x288: mean depth error 3.80 ->
+// 1.27 mm; models/README.md, "Small frames"). Here, 24 fresh frames:
+// median 2.83 -> 0.63 mm.
+TEST(ShippedModel, GivesUpscaledQuarterPalFramesTheSmallFrameEdgeRefiner) {
+  GeneratorOptions g = FreshFrames();
+  g.image_width = 384;
+  g.image_height = 288;
+  const fs::path dir = fs::temp_directory_path() / "lapose_small_frame_refiner_test";
+  fs::remove_all(dir);
+  ASSERT_TRUE(GenerateDataset(g, dir.string(), true, false).complete);
+  const Dataset ds = Dataset::Open(dir.string());
+  auto run = [&](const std::string& small_frame_model, std::vector<double>* z_err_mm) {
+    TrackerOptions o = TrackDefaults();
+    o.geometry.edge_refiner.small_frame_model = small_frame_model;
+    Tracker tracker(o, ds.cameras()[0]);
+    auto source = OpenFrameSource(dir.string());
+    return tracker.Run(*source, [&](const TrackRecord& r, const cv::Mat&) {
+      const GroundTruthRow& gt = ds.rows().at(static_cast<size_t>(r.input_index));
+      if (r.status == "ok" && gt.visible) z_err_mm->push_back(std::abs(r.tip_in_cam_mm.z() - gt.tip_in_cam_mm.z()));
+    });
+  };
+  std::vector<double> z_small, z_native;
+  const TrackSummary s = run("model", &z_small);
+  EXPECT_EQ(s.working_size, cv::Size(1280, 960));
+  EXPECT_NE(s.edge_refiner_model.find("lapose-edge-refiner-small.onnx"), std::string::npos) << s.edge_refiner_model;
+  const TrackSummary s_native = run("none", &z_native);
+  EXPECT_NE(s_native.edge_refiner_model.find("lapose-edge-refiner.onnx"), std::string::npos)
+      << s_native.edge_refiner_model;
+  ASSERT_GE(z_small.size(), 18u);
+  ASSERT_GE(z_native.size(), 18u);
+  auto median = [](std::vector<double> v) {
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  };
+  const double small_mm = median(z_small), native_mm = median(z_native);
+  RecordProperty("median_z_err_mm_small_frame_refiner", std::to_string(small_mm));
+  RecordProperty("median_z_err_mm_native_refiner", std::to_string(native_mm));
+  std::printf("median |dZ|: small-frame refiner %.3f mm, native refiner %.3f mm (%zu / %zu poses)\n", small_mm,
+              native_mm, z_small.size(), z_native.size());
+  EXPECT_LT(small_mm, 1.2);
+  EXPECT_LT(small_mm, 0.5 * native_mm);
+  fs::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace lapose

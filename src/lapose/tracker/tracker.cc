@@ -180,6 +180,8 @@ Json TrackerOptions::ToJson() const {
                      {"refine_gamma", geometry.edges.refine_gamma},
                      {"ramp_foot_min_rise", geometry.edges.ramp_foot_min_rise}}},
           {"edge_refiner", {{"model", geometry.edge_refiner.model},
+                            {"small_frame_model", geometry.edge_refiner.small_frame_model},
+                            {"small_frame_min_upscale", geometry.edge_refiner.small_frame_min_upscale},
                             {"strips_per_side", geometry.edge_refiner.strips_per_side},
                             {"max_span_widths", geometry.edge_refiner.max_span_widths},
                             {"undistorted_fit", geometry.edge_refiner.undistorted_fit},
@@ -280,6 +282,12 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
   f.GetObject("edge_refiner", [&](const Json& s, const std::string& w) {
     JsonFields g(s, w);
     g.Get("model", &geometry.edge_refiner.model);
+    // A model named without a small-frame one applies to every frame, as
+    // --edge-refiner PATH.onnx alone does.
+    if (s.contains("model") && geometry.edge_refiner.model != "model" && !s.contains("small_frame_model"))
+      geometry.edge_refiner.small_frame_model = "none";
+    g.Get("small_frame_model", &geometry.edge_refiner.small_frame_model);
+    g.Get("small_frame_min_upscale", &geometry.edge_refiner.small_frame_min_upscale);
     g.Get("strips_per_side", &geometry.edge_refiner.strips_per_side);
     g.Get("max_span_widths", &geometry.edge_refiner.max_span_widths);
     g.Get("undistorted_fit", &geometry.edge_refiner.undistorted_fit);
@@ -359,6 +367,7 @@ Json TrackSummary::ToJson() const {
           {"stage_ms", {{"detect", detect_ms}, {"contour", contour_ms}, {"edges", edges_ms}, {"tip_pose", tip_pose_ms}}},
           {"working_resolution", {{"input", {input_size.width, input_size.height}},
                                   {"working", {working_size.width, working_size.height}}}},
+          {"edge_refiner_model", edge_refiner_model},
           {"end_reason", end_reason}};
 }
 
@@ -395,9 +404,12 @@ Tracker::Tracker(const TrackerOptions& options, const CameraModel& camera, std::
   }
   CheckDetectorForContour(options.geometry.contour, *detector);
   impl_->detector = std::move(detector);
-  impl_->edge_refiner = MakeEdgeRefiner(options.geometry.edge_refiner);
+  // Frames upscaled enough to the working width get the small-frame model
+  // (EdgeRefinerOptions::small_frame_model).
+  const EdgeRefinerOptions edge_refiner = options.geometry.edge_refiner.ForUpscale(impl_->work.scale_x());
+  impl_->edge_refiner = MakeEdgeRefiner(edge_refiner);
   ContourDetector::WarmUp();  // before the first frame, not inside it
-  impl_->predicted_edge_refiner = MakeEdgeRefiner(options.geometry.edge_refiner);
+  impl_->predicted_edge_refiner = MakeEdgeRefiner(edge_refiner);
 }
 
 Tracker::Tracker(const TrackerOptions& options, const CameraModel& camera) : Tracker(options, camera, nullptr) {}
@@ -769,6 +781,7 @@ TrackSummary Tracker::Run(FrameSource& source, const Sink& sink, const std::atom
   summary.end_reason = (cancel && *cancel) ? "interrupted" : source.end_reason();
   summary.input_size = work.input_size();
   summary.working_size = work.working_size();
+  summary.edge_refiner_model = impl_->edge_refiner ? impl_->edge_refiner->path() : "none";
   learning.Finish();
   // The incision reported: this run's last estimate, or the given
   // schedule's for the last frame.

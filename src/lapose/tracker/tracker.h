@@ -165,6 +165,9 @@ struct TrackSummary {
   // The frames' size and the size the pipeline worked at (the same unless
   // TrackerOptions::min_working_width_px upscaled them).
   cv::Size input_size, working_size;
+  // The learned edge refiner's model path ("none": off); the small-frame
+  // one where the frames are upscaled enough (EdgeRefinerOptions).
+  std::string edge_refiner_model = "none";
   Json ToJson() const;
 };
 

@@ -553,6 +553,27 @@ TEST(TrackerOptions, PrintedConfigReadsBackToTheSameOptions) {
   Json bad = o.ToJson();
   bad["predict_frames"] = 3;  // not a key: refused by name
   EXPECT_THROW(back.UpdateFromJson(bad, "test"), InputError);
+  // The small-frame edge refiner's keys round-trip; a config that names an
+  // edge refiner without one gets that model on every frame, as
+  // --edge-refiner PATH.onnx alone does.
+  o.geometry.edge_refiner.small_frame_model = "small.onnx";
+  o.geometry.edge_refiner.small_frame_min_upscale = 3;
+  TrackerOptions small_back;
+  small_back.UpdateFromJson(o.ToJson(), "test");
+  EXPECT_EQ(small_back.geometry.edge_refiner.small_frame_model, "small.onnx");
+  EXPECT_DOUBLE_EQ(small_back.geometry.edge_refiner.small_frame_min_upscale, 3);
+  TrackerOptions named;
+  named.UpdateFromJson(Json{{"edge_refiner", {{"model", "mine.onnx"}}}}, "test");
+  EXPECT_EQ(named.geometry.edge_refiner.model, "mine.onnx");
+  EXPECT_EQ(named.geometry.edge_refiner.small_frame_model, "none");
+  TrackerOptions shipped;
+  shipped.UpdateFromJson(Json{{"edge_refiner", {{"model", "model"}}}}, "test");
+  EXPECT_EQ(shipped.geometry.edge_refiner.small_frame_model, "model");
+  Json bad_upscale = o.ToJson();
+  bad_upscale["edge_refiner"]["small_frame_min_upscale"] = 0.5;
+  TrackerOptions refused;
+  refused.UpdateFromJson(bad_upscale, "test");
+  EXPECT_THROW(refused.Check(), InputError);
 }
 
 TEST(Tracker, SinkErrorsStopTheRunAndReachTheCaller) {
