@@ -128,9 +128,11 @@ struct EdgeRefinerOptions {
   // mean depth error: 384x288 3.80 -> 1.27 mm, 320x240 8.18 -> 1.97,
   // 480x360 2.16 -> 1.12 (models/README.md, "Small frames").
   // 2.5 (frames 512 px wide and under), chosen on the selection set
-  // rendered small: at 384x288 (3.3x) 2.06 -> 1.15 mm, but at 640x360 (2x)
-  // 0.66 -> 0.74 mm, so 640-wide frames keep `model`; nothing between 2x
-  // and 2.67x (480 wide) was measured.
+  // rendered small, mean depth error native -> small-frame model: 640x360
+  // (2x) 0.66 -> 0.74 mm, 560x420 (2.29x) 0.82 -> 0.91, 512x384 (2.5x)
+  // even (1.04 -> 1.01 mm, poses over 3 mm off 21 -> 13, but the median
+  // 0.56 -> 0.65 mm and orientation 0.69 -> 0.88 deg), 384x288 (3.33x)
+  // 2.06 -> 1.15.
   std::string small_frame_model = "model";
   double small_frame_min_upscale = 2.5;
   // These options for frames upscaled `upscale` times (1: native): `model`
