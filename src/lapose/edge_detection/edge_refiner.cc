@@ -28,7 +28,8 @@ void EdgeRefinerOptions::Check() const {
   if (small_frame_model.empty())
     throw InputError("--edge-refiner-small: give 'model', 'none' or PATH.onnx");
   if (!(small_frame_min_upscale >= 1))
-    throw InputError("edge_refiner.small_frame_min_upscale must be >= 1 (the working width over the frame's width)");
+    throw InputError("--edge-refiner-small-min-upscale (config edge_refiner.small_frame_min_upscale) must be >= 1 "
+                     "(the working width over the frame's width)");
 }
 
 bool EdgeRefinerOptions::UsesSmallFrameModel(double upscale) const {
