@@ -901,6 +901,16 @@ TEST(ShippedModel, GivesUpscaledQuarterPalFramesTheSmallFrameEdgeRefiner) {
               native_mm, z_small.size(), z_native.size());
   EXPECT_LT(small_mm, 1.2);
   EXPECT_LT(small_mm, 0.5 * native_mm);
+  // lapose eval chooses the same way, and its summary says so.
+  GeometryPipelineOptions p;
+  p.use_point_spacing = false;  // as `lapose eval --detector model` runs
+  EvalOptions e;
+  e.detector = "model";
+  const Json summary = Evaluate(ds, e, p, (dir / "eval").string(), false);
+  const Json& er = summary.at("edge_refiner");
+  EXPECT_EQ(er.at("frames_small_frame_model").get<int>(), summary.at("frames").get<int>());
+  EXPECT_NE(er.at("small_frame_model").get<std::string>().find("lapose-edge-refiner-small.onnx"), std::string::npos);
+  EXPECT_LT(summary.at("error_mm").at("z").at("median").get<double>(), 1.2);
   fs::remove_all(dir);
 }
 
