@@ -126,11 +126,9 @@ inline void AddEdgeRefinerFlags(CLI::App& app, EdgeRefinerOptions* o) {
 }
 
 // After parsing: an --edge-refiner PATH.onnx given without
-// --edge-refiner-small applies to every frame (whoever names a model means
-// that model, not ours on the small frames).
+// --edge-refiner-small applies to every frame.
 inline void ApplyEdgeRefinerFlags(const CLI::App& app, EdgeRefinerOptions* o) {
-  if (app.count("--edge-refiner") && !app.count("--edge-refiner-small") && o->model != "model")
-    o->small_frame_model = "none";
+  if (app.count("--edge-refiner") && !app.count("--edge-refiner-small")) o->NamedWithoutSmallFrameModel();
 }
 
 inline void AddReflectRetryFlag(CLI::App& app, bool* reflect_retry) {

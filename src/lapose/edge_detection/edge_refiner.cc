@@ -32,6 +32,10 @@ void EdgeRefinerOptions::Check() const {
                      "(the working width over the frame's width)");
 }
 
+void EdgeRefinerOptions::NamedWithoutSmallFrameModel() {
+  if (model != "model") small_frame_model = "none";
+}
+
 bool EdgeRefinerOptions::UsesSmallFrameModel(double upscale) const {
   return model != "none" && small_frame_model != "none" && upscale >= small_frame_min_upscale;
 }

@@ -141,6 +141,10 @@ struct EdgeRefinerOptions {
   EdgeRefinerOptions ForUpscale(double upscale) const;
   // small_frame_model with its shipped name resolved ("none" stays).
   std::string SmallFrameModelPath() const;
+  // For a `model` named without a small_frame_model (a flag or a config
+  // key): a model other than the shipped one applies to every frame
+  // (whoever names a model means that model, not ours on small frames).
+  void NamedWithoutSmallFrameModel();
   // Whether frames upscaled `upscale` times get small_frame_model.
   bool UsesSmallFrameModel(double upscale) const;
   void Check() const;

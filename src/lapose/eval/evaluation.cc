@@ -1009,8 +1009,6 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     scope_edge_refiner.push_back(it->second.get());
   }
   auto edge_refiner_of = [&](const GroundTruthRow& gt) { return scope_edge_refiner.at(static_cast<size_t>(gt.camera)); };
-  const EdgeRefiner* const native_edge_refiner =
-      edge_refiners.count(pipe.edge_refiner.model) ? edge_refiners.at(pipe.edge_refiner.model).get() : nullptr;
   int frames_small_frame_refiner = 0;  // measured frames whose scope uses the small-frame model
   ContourDetector::WarmUp();  // so that the first frame's contour time is its own
   // Table 2 (pixel error per point) and Table 3 (detection rate per
@@ -1369,10 +1367,9 @@ Json Evaluate(const Dataset& data, const EvalOptions& eval, const GeometryPipeli
     for (const auto& [camera, d] : scope_detectors) rechecked += d->rechecked_frames();
     s["detector_rechecked_frames"] = rechecked;
   }
-  if (!edge_refiners.empty() && edge_refiners.begin()->second) {
-    s["edge_refiner"] = {{"model", native_edge_refiner ? native_edge_refiner->path()
-                                                       : ResolveModelPath(pipe.edge_refiner.model,
-                                                                          "lapose-edge-refiner.onnx")},
+  if (pipe.edge_refiner.model != "none") {
+    // The path as EdgeRefiner resolves it, whether or not a scope used it.
+    s["edge_refiner"] = {{"model", ResolveModelPath(pipe.edge_refiner.model, "lapose-edge-refiner.onnx")},
                          {"small_frame_model", pipe.edge_refiner.SmallFrameModelPath()},
                          {"small_frame_min_upscale", pipe.edge_refiner.small_frame_min_upscale},
                          {"frames_small_frame_model", frames_small_frame_refiner},
@@ -1515,14 +1512,13 @@ std::string FormatSummary(const Json& s) {
     // The model the frames saw: the small-frame one when their scope is
     // upscaled enough (older summaries have no such key).
     const int small_frames = er.value("frames_small_frame_model", 0);
-    char upscale[32];
-    std::snprintf(upscale, sizeof(upscale), "%.2f", er.value("small_frame_min_upscale", 0.0));
-    const std::string model = small_frames == 0 ? er["model"].get<std::string>()
-                              : small_frames == s["frames"].get<int>()
-                                  ? er["small_frame_model"].get<std::string>() + " (frames upscaled " +
-                                        std::string(upscale) + "x or more)"
-                                  : er["model"].get<std::string>() + ", on " + std::to_string(small_frames) +
-                                        " upscaled frames " + er["small_frame_model"].get<std::string>();
+    std::string model = er["model"].get<std::string>();
+    if (small_frames == s["frames"].get<int>()) {
+      std::snprintf(buf, sizeof(buf), " (frames upscaled %.2fx or more)", er["small_frame_min_upscale"].get<double>());
+      model = er["small_frame_model"].get<std::string>() + buf;
+    } else if (small_frames > 0) {
+      model += ", on " + std::to_string(small_frames) + " upscaled frames " + er["small_frame_model"].get<std::string>();
+    }
     os << "edge refiner: " << model << ", moved " << er["sides_moved"].get<int>() << " of "
        << er["sides_of_pairs"].get<int>() << " sides (" << er.value("pairs_refused_implausible", 0)
        << " pairs refused: left implausible)\n";

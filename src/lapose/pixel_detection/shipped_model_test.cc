@@ -18,6 +18,7 @@
 #include "lapose/tracker/frame_source.h"
 #include "lapose/tracker/tracker.h"
 #include "lapose/util/error.h"
+#include "lapose/util/stats.h"
 
 namespace lapose {
 namespace {
@@ -808,18 +809,26 @@ TEST(ShippedModel, ALiveRunThatDropsNothingGivesTheOfflinePosesWithTheJumpRechec
   fs::remove_all(dir);
 }
 
+// FreshFrames() rendered at width x height into a fresh temporary folder
+// named `name`.
+fs::path GenerateFreshFramesAt(int width, int height, const std::string& name) {
+  GeneratorOptions g = FreshFrames();
+  g.image_width = width;
+  g.image_height = height;
+  const fs::path dir = fs::temp_directory_path() / name;
+  fs::remove_all(dir);
+  EXPECT_TRUE(GenerateDataset(g, dir.string(), true, false).complete);
+  return dir;
+}
+
 // An ordinary 640x360 scope, tracked with the shipped models: upscaled to
 // the working width (TrackerOptions::min_working_width_px, default 1280)
 // the pose holds (measured on the unseen-scope set at 640x360: depth 27 mm
 // -> 1.30 mm mean, orientation 62° -> 2.15°; here median 12.3 -> 0.52 mm);
 // the pixel outputs are the frames' own.
 TEST(ShippedModel, TracksAnOrdinary640x360ScopeAtTheWorkingResolution) {
-  GeneratorOptions g = FreshFrames();
-  g.image_width = 640;
-  g.image_height = 360;
-  const fs::path dir = fs::temp_directory_path() / "lapose_working_resolution_test";
-  fs::remove_all(dir);
-  ASSERT_TRUE(GenerateDataset(g, dir.string(), true, false).complete);
+  const fs::path dir = GenerateFreshFramesAt(640, 360, "lapose_working_resolution_test");
+  ASSERT_FALSE(::testing::Test::HasFailure());
   const Dataset ds = Dataset::Open(dir.string());
   auto run = [&](double min_width_px, std::vector<double>* z_err_mm, std::vector<double>* tip_err_px) {
     TrackerOptions o = TrackDefaults();
@@ -864,12 +873,8 @@ TEST(ShippedModel, TracksAnOrdinary640x360ScopeAtTheWorkingResolution) {
 // 1.27 mm; models/README.md, "Small frames"). Here, 24 fresh frames:
 // median 2.83 -> 0.63 mm.
 TEST(ShippedModel, GivesUpscaledQuarterPalFramesTheSmallFrameEdgeRefiner) {
-  GeneratorOptions g = FreshFrames();
-  g.image_width = 384;
-  g.image_height = 288;
-  const fs::path dir = fs::temp_directory_path() / "lapose_small_frame_refiner_test";
-  fs::remove_all(dir);
-  ASSERT_TRUE(GenerateDataset(g, dir.string(), true, false).complete);
+  const fs::path dir = GenerateFreshFramesAt(384, 288, "lapose_small_frame_refiner_test");
+  ASSERT_FALSE(::testing::Test::HasFailure());
   const Dataset ds = Dataset::Open(dir.string());
   auto run = [&](const std::string& small_frame_model, std::vector<double>* z_err_mm) {
     TrackerOptions o = TrackDefaults();
@@ -890,11 +895,7 @@ TEST(ShippedModel, GivesUpscaledQuarterPalFramesTheSmallFrameEdgeRefiner) {
       << s_native.edge_refiner_model;
   ASSERT_GE(z_small.size(), 18u);
   ASSERT_GE(z_native.size(), 18u);
-  auto median = [](std::vector<double> v) {
-    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-    return v[v.size() / 2];
-  };
-  const double small_mm = median(z_small), native_mm = median(z_native);
+  const double small_mm = Median(z_small), native_mm = Median(z_native);
   RecordProperty("median_z_err_mm_small_frame_refiner", std::to_string(small_mm));
   RecordProperty("median_z_err_mm_native_refiner", std::to_string(native_mm));
   std::printf("median |dZ|: small-frame refiner %.3f mm, native refiner %.3f mm (%zu / %zu poses)\n", small_mm,

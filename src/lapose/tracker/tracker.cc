@@ -282,10 +282,8 @@ void TrackerOptions::UpdateFromJson(const Json& j, const std::string& where) {
   f.GetObject("edge_refiner", [&](const Json& s, const std::string& w) {
     JsonFields g(s, w);
     g.Get("model", &geometry.edge_refiner.model);
-    // A model named without a small-frame one applies to every frame, as
-    // --edge-refiner PATH.onnx alone does.
-    if (s.contains("model") && geometry.edge_refiner.model != "model" && !s.contains("small_frame_model"))
-      geometry.edge_refiner.small_frame_model = "none";
+    // As --edge-refiner PATH.onnx alone does.
+    if (s.contains("model") && !s.contains("small_frame_model")) geometry.edge_refiner.NamedWithoutSmallFrameModel();
     g.Get("small_frame_model", &geometry.edge_refiner.small_frame_model);
     g.Get("small_frame_min_upscale", &geometry.edge_refiner.small_frame_min_upscale);
     g.Get("strips_per_side", &geometry.edge_refiner.strips_per_side);
