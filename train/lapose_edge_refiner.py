@@ -73,19 +73,24 @@ def onnx_is_paired(path):
 class EdgeNet(nn.Module):
     """About 2.4 M multiply-adds per strip (twice that paired): a frame's 16
     strips cost about as much as a tenth of the detector. `across`: the
-    input's width (2 * STRIP_ACROSS for a paired model)."""
+    input's width (2 * STRIP_ACROSS for a paired model). `width`: every
+    layer's channels times this (1: the shipped models; 2 is about 4x the
+    work, for the question whether capacity is what the per-scene lean of
+    models/README.md, "Not good enough yet", lacks)."""
 
-    def __init__(self, across=STRIP_ACROSS):
+    def __init__(self, across=STRIP_ACROSS, width=1):
         super().__init__()
         self.across = across
+        self.width = width
+        c1, c2, c3 = 12 * width, 24 * width, 32 * width
 
         def conv(cin, cout):
             return nn.Sequential(nn.Conv2d(cin, cout, 3, 1, 1), nn.ReLU(inplace=True))
         self.features = nn.Sequential(
-            conv(3, 12), nn.AvgPool2d(2),                     # 8 x 24
-            conv(12, 24), conv(24, 24), nn.AvgPool2d((2, 1)),  # 4 x 24
-            conv(24, 32), nn.AvgPool2d((4, 1)))               # 1 x 24: across resolution kept for the offset
-        self.head = nn.Sequential(nn.Flatten(1), nn.Linear(32 * (across // 2), 32), nn.ReLU(inplace=True),
+            conv(3, c1), nn.AvgPool2d(2),                     # 8 x 24
+            conv(c1, c2), conv(c2, c2), nn.AvgPool2d((2, 1)),  # 4 x 24
+            conv(c2, c3), nn.AvgPool2d((4, 1)))               # 1 x 24: across resolution kept for the offset
+        self.head = nn.Sequential(nn.Flatten(1), nn.Linear(c3 * (across // 2), 32), nn.ReLU(inplace=True),
                                   nn.Linear(32, 2))
 
     def forward(self, x):

@@ -170,6 +170,13 @@ if /usr/bin/python3 "$here/train_edge_refiner.py" --data "$work/data" --out "$wo
   echo "resuming a --paired run without --paired must fail" >&2; exit 1
 fi
 grep -q "trained with --paired" "$work/edge-paired-resume.txt"
+# A run's network width is its own: resuming with another --width is refused
+# (the checkpoint's tensors would not fit), an export takes the run's.
+if /usr/bin/python3 "$here/train_edge_refiner.py" --data "$work/data" --out "$work/edge" --steps 6 \
+  --strips-per-side 4 --width 2 > "$work/edge-width-resume.txt" 2>&1; then
+  echo "resuming a --width 1 run with --width 2 must fail" >&2; exit 1
+fi
+grep -q "trained with --width 1" "$work/edge-width-resume.txt"
 "$lapose" eval --data "$work/data" --edge-refiner "$work/edge-paired/model.onnx" --out "$work/eval-edge-paired" \
   --max-frames 6 > "$work/eval-edge-paired.txt"
 /usr/bin/python3 - "$work/eval-edge-paired/summary.json" <<'PY'

@@ -373,6 +373,8 @@ def main():
     ap.add_argument("--paired", action="store_true",
                     help="the network also sees the opposite side's strip at the same place along the shaft "
                          "(lapose_edge_refiner.pair_input; twice the work per strip)")
+    ap.add_argument("--width", type=int, default=1,
+                    help="every layer's channels times this (1: the shipped models' network; 2: about 4x the work)")
     ap.add_argument("--steps", type=int, default=4000)
     ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--lr", type=float, default=2e-3)
@@ -404,15 +406,27 @@ def main():
             raise SystemExit(f"{d}: no such folder (generate it with lapose generate)")
     ckpt_path = os.path.join(args.out, "checkpoint.pt")
     if os.path.exists(ckpt_path):
-        was_paired = bool(torch.load(ckpt_path, map_location="cpu").get("args", {}).get("paired", False))
+        was = torch.load(ckpt_path, map_location="cpu").get("args", {})
+        was_paired = bool(was.get("paired", False))
         if was_paired != args.paired:
             raise SystemExit(f"{ckpt_path}: trained {'with' if was_paired else 'without'} --paired; give the same "
                              f"flag to resume, or another --out")
-    model = le.EdgeNet(2 * le.STRIP_ACROSS if args.paired else le.STRIP_ACROSS)
+        if int(was.get("width", 1)) != args.width:
+            if not args.export_only:
+                raise SystemExit(f"{ckpt_path}: trained with --width {was.get('width', 1)}; give the same to "
+                                 f"resume, or another --out")
+            args.width = int(was.get("width", 1))  # an export builds the network the run trained
+    if args.width < 1:
+        raise SystemExit(f"--width {args.width}: must be 1 or more")
+    model = le.EdgeNet(2 * le.STRIP_ACROSS if args.paired else le.STRIP_ACROSS, args.width)
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=1e-4)
     warmup = min(200, args.steps // 10)
     step, log_rows, rng = resume(ckpt_path, model, opt, args.seed)
-    meta = lambda run=args: training_metadata(run, step, strips_per_side=run.strips_per_side)  # noqa: E731
+    # network_width only where it is not 1: the width-1 models' files stay
+    # what they were (their md5 in models/README.md).
+    meta = lambda run=args: training_metadata(  # noqa: E731
+        run, step, strips_per_side=run.strips_per_side,
+        **({"network_width": run.width} if getattr(run, "width", 1) != 1 else {}))
     # The largest offset the C++ path takes from this model (its metadata):
     # a fifth beyond the widest displacement it was trained on.
     max_offset_px = 1.2 * args.max_displacement_px
