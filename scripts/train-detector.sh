@@ -130,12 +130,14 @@ stage "training the point-1 refiner ($runs/refiner/)"
   "${train_args[@]}"
 # Exits 1 if the exported model and PyTorch differ by 0.1 px or more.
 # Motion blur: the fast set (50 mm/s) and 30 % of the strips smeared across
-# the side (models/README.md, "Motion blur").
+# the side (models/README.md, "Motion blur"). Twice the channels (--width 2):
+# the per-scene lean that biases depth drops with it (models/README.md,
+# "Twice as wide").
 stage "training the edge refiner ($runs/edge-refiner/)"
 "$python" train/train_edge_refiner.py --data "$data/train-edges" --data "$data/train-edges-variety" \
   --data "$data/train-edges-640up" --data "$data/train-edges-960up" --data "$data/train-edges-fast" --test "$data/detector-test" \
   --out "$runs/edge-refiner" --steps "${EDGE_REFINER_STEPS:-24000}" --seed 13 --blur-fraction 0.3 --max-blur-px 16 \
-  "${train_args[@]}"
+  --width 2 "${train_args[@]}"
 # Frames upscaled 2.5x or more get their own edge refiner: their sides are
 # blurs that the native one places too far in (384x288: depth 3.8 % too far;
 # models/README.md, "Small frames"). The native sets are left out: trained

@@ -71,12 +71,13 @@ def onnx_is_paired(path):
 
 
 class EdgeNet(nn.Module):
-    """About 2.4 M multiply-adds per strip (twice that paired): a frame's 16
-    strips cost about as much as a tenth of the detector. `across`: the
-    input's width (2 * STRIP_ACROSS for a paired model). `width`: every
-    layer's channels times this (1: the shipped models; 2 is about 4x the
-    work, for the question whether capacity is what the per-scene lean of
-    models/README.md, "Not good enough yet", lacks)."""
+    """About 2.4 M multiply-adds per strip at width 1 (40 K parameters;
+    twice that paired), 9.2 M at width 2 (109 K). `across`: the input's
+    width (2 * STRIP_ACROSS for a paired model). `width`: every layer's
+    channels times this: 2 for the shipped native edge refiner (its
+    per-scene lean, which biases a scene's depth, is smaller; 1.8 -> 4.9 ms
+    a 1080p frame; models/README.md, "Twice as wide"), 1 for the
+    small-frame one."""
 
     def __init__(self, across=STRIP_ACROSS, width=1):
         super().__init__()

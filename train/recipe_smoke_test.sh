@@ -116,6 +116,11 @@ assert filecmp.cmp(f"{w}/runs/refiner/model.onnx", f"{w}/models/lapose-refiner.o
 assert filecmp.cmp(f"{w}/runs/edge-refiner/model.onnx", f"{w}/models/lapose-edge-refiner.onnx", shallow=False)
 assert filecmp.cmp(f"{w}/runs/edge-refiner-small/model.onnx", f"{w}/models/lapose-edge-refiner-small.onnx",
                    shallow=False)
+# The native edge refiner is the twice-as-wide network, the small-frame one
+# the plain network (models/README.md, "Twice as wide").
+edge_meta = {p.key: p.value for p in onnx.load(f"{w}/models/lapose-edge-refiner.onnx").metadata_props}
+small_meta = {p.key: p.value for p in onnx.load(f"{w}/models/lapose-edge-refiner-small.onnx").metadata_props}
+assert edge_meta.get("network_width") == "2" and "network_width" not in small_meta, (edge_meta, small_meta)
 # The final evaluation ran with the installed files, not the shipped ones.
 s = json.load(open(f"{w}/results/detector-test/summary.json"))
 assert os.path.realpath(f"{w}/models") in s["detector"], s["detector"]

@@ -666,7 +666,14 @@ TEST(ShippedModel, TheEdgeRefinerFitsStraightEdgesInTheUndistortedImage) {
   RecordProperty("axis_error_deg_frame_fit", std::to_string(mean(tilt_frame)));
   RecordProperty("axis_error_deg_undistorted_fit", std::to_string(mean(tilt_undistorted)));
   EXPECT_LT(mean(ends_undistorted), 0.6 * mean(ends_frame));
-  EXPECT_LT(mean(tilt_undistorted), 0.8 * mean(tilt_frame));
+  // The axis: with the width-1 edge refiner the frame fit's tilt was 0.28
+  // deg against 0.16 undistorted; the twice-as-wide one holds the frame
+  // fit to 0.11-0.14 deg (its strips lie within 8 widths of the tip, where
+  // the sagitta is small) and the undistorted fit stays at 0.17, so the
+  // two no longer differ beyond these 24 frames' spread. What must hold is
+  // the undistorted fit's own tilt (a frame fit of a curve tilts the axis
+  // by the sagitta's imbalance, the ends' width error above).
+  EXPECT_LT(mean(tilt_undistorted), 0.25);
 }
 
 // Misuse says what is wrong and what to give instead.
