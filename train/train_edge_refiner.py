@@ -374,7 +374,9 @@ def main():
                     help="the network also sees the opposite side's strip at the same place along the shaft "
                          "(lapose_edge_refiner.pair_input; twice the work per strip)")
     ap.add_argument("--width", type=int, default=1,
-                    help="every layer's channels times this (1: the shipped models' network; 2: about 4x the work)")
+                    help="every layer's channels times this: 1 the plain network (the small-frame edge refiner's), "
+                         "2 twice the channels and about 4x the work (the native edge refiner's, "
+                         "scripts/train-detector.sh)")
     ap.add_argument("--steps", type=int, default=4000)
     ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--lr", type=float, default=2e-3)
