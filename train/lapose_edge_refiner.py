@@ -82,7 +82,6 @@ class EdgeNet(nn.Module):
     def __init__(self, across=STRIP_ACROSS, width=1):
         super().__init__()
         self.across = across
-        self.width = width
         c1, c2, c3 = 12 * width, 24 * width, 32 * width
 
         def conv(cin, cout):

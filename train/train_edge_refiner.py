@@ -393,6 +393,8 @@ def main():
     for name, (lo, hi) in (("--gain-range", args.gain_range), ("--contrast-range", args.contrast_range)):
         if not 0.0 < lo <= hi:
             raise SystemExit(f"{name} {lo:g} {hi:g}: must be 0 < LO <= HI")
+    if args.width < 1:
+        raise SystemExit(f"--width {args.width}: must be 1 or more")
     if not 0.0 <= args.blur_fraction <= 1.0:
         raise SystemExit(f"--blur-fraction {args.blur_fraction}: must be in [0, 1]")
     if not 2.0 <= args.max_blur_px <= 0.5 * le.STRIP_ACROSS:
@@ -413,13 +415,12 @@ def main():
         if was_paired != args.paired:
             raise SystemExit(f"{ckpt_path}: trained {'with' if was_paired else 'without'} --paired; give the same "
                              f"flag to resume, or another --out")
-        if int(was.get("width", 1)) != args.width:
+        was_width = int(was.get("width", 1))
+        if was_width != args.width:
             if not args.export_only:
-                raise SystemExit(f"{ckpt_path}: trained with --width {was.get('width', 1)}; give the same to "
-                                 f"resume, or another --out")
-            args.width = int(was.get("width", 1))  # an export builds the network the run trained
-    if args.width < 1:
-        raise SystemExit(f"--width {args.width}: must be 1 or more")
+                raise SystemExit(f"{ckpt_path}: trained with --width {was_width}; give the same to resume, "
+                                 f"or another --out")
+            args.width = was_width  # an export builds the network the run trained
     model = le.EdgeNet(2 * le.STRIP_ACROSS if args.paired else le.STRIP_ACROSS, args.width)
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=1e-4)
     warmup = min(200, args.steps // 10)
@@ -428,7 +429,7 @@ def main():
     # what they were (their md5 in models/README.md).
     meta = lambda run=args: training_metadata(  # noqa: E731
         run, step, strips_per_side=run.strips_per_side,
-        **({"network_width": run.width} if getattr(run, "width", 1) != 1 else {}))
+        **({"network_width": run.width} if run.width != 1 else {}))
     # The largest offset the C++ path takes from this model (its metadata):
     # a fifth beyond the widest displacement it was trained on.
     max_offset_px = 1.2 * args.max_displacement_px
