@@ -4,7 +4,7 @@
 // Each pixel's viewing ray comes from the camera model (distortion included),
 // so the instrument appears exactly where projecting the ground truth puts it.
 // The shaft is ray-cast in closed form; pixels on an outline are
-// supersampled (4×4) so edges sit where the analytic contour lies.
+// supersampled (3×3) so edges sit where the analytic contour lies.
 // Light: a small spherical source at the scope tip (inverse-square falloff and
 // a spot cone), hence shadows close to the tool. Motion blur: the tool layer
 // (premultiplied colour and coverage) is smeared along the tip's image motion
@@ -36,7 +36,7 @@ struct RenderOptions {
   double vignetting = 0.5;
   // Cast the tool's shadow on the floor.
   bool shadows = true;
-  // Supersample outline pixels (4×4).
+  // Supersample outline pixels (3×3).
   bool antialias = true;
   // Sensor noise, as standard deviations in fractions of full scale: read noise,
   // and shot noise at full scale (grows with the square root of the signal).
