@@ -39,12 +39,13 @@
 #      PyTorch-vs-C++ parity.
 # On a 2-core CPU (measured 2026-12-24, from scratch, the steps in this
 # order): the data 13 min, the point-1 refiner 30 min, the edge refiner
-# 27-32 min (24,000 steps; at 8,000 it measured worse through the
+# 47 min at --width 2 (2026-12-25, its step alone; 27-32 min at the plain
+# width; 24,000 steps: at 8,000 it measured worse through the
 # pipeline, models/README.md "Three times as long"), the small-frame edge
 # refiner 37 min (24,000 steps, run alone with tests beside it, not yet
 # within a whole recipe run; models/README.md, "Small frames"), the
 # detector about 26 min per seed and 13 more for its second cycle, the
-# choice and the checks a few minutes: about two and a half hours with one
+# choice and the checks a few minutes: about 2 h 45 min with one
 # seed that passes (docs/detector.md has the measured run, from before the
 # small-frame edge refiner: 1 h 54 min), 40 minutes more for each
 # further seed trained. Run from the
