@@ -27,7 +27,16 @@ int RunMetrics(int argc, char** argv) {
   app.add_option("--out", out, "output folder")->required();
   app.add_flag("--compare", compare, "each input is a session of its own (e.g. trainee.csv expert.csv), side by side");
   app.add_option("--ground-truth", ground_truth, "dataset folder whose ground truth the (first) session is compared with");
-  app.add_option("--max-gap-s", o.max_gap_s, "pose gaps longer than this split the trajectory (s)")->capture_default_str();
+  app.add_option("--max-gap-s", o.max_gap_s,
+                 "tracked frames farther apart than this split the trajectory; shorter gaps are bridged (s)")
+      ->capture_default_str();
+  app.add_option("--spike-min-mm", o.spike_min_mm,
+                 "leave out a tip farther than this from the median of the tips within --spike-half-window-s either "
+                 "side (mm; 0: off)")
+      ->capture_default_str();
+  app.add_option("--spike-half-window-s", o.spike_half_window_s,
+                 "the spike test's neighbourhood, either side (s; at least one frame)")
+      ->capture_default_str();
   app.add_option("--resample-hz", o.resample_hz, "resampling rate (0: the input's frame rate)")->capture_default_str();
   app.add_option("--smoothing-cutoff-hz", o.smoothing_cutoff_hz, "low-pass cutoff before differentiation (Hz)")
       ->capture_default_str();

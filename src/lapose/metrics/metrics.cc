@@ -30,6 +30,9 @@ void MetricsOptions::Check() const {
   if (!(reference_path_mm >= 0)) throw InputError("--reference-path-mm must be >= 0");
   if (!(sparc_cutoff_hz > 0 && sparc_amplitude_threshold > 0 && sparc_amplitude_threshold < 1))
     throw InputError("SPARC: need cutoff > 0 and 0 < amplitude threshold < 1");
+  if (!(spike_min_mm >= 0)) throw InputError("--spike-min-mm must be >= 0 (mm; 0: off)");
+  if (!(spike_half_window_s > 0 && spike_half_window_s <= 2))
+    throw InputError("--spike-half-window-s must be in (0, 2] (s either side)");
 }
 
 namespace {
@@ -222,32 +225,71 @@ Trajectory LoadGroundTruthTrajectory(const std::string& dir, int camera) {
   return t;
 }
 
+std::vector<char> SpikeFrames(const Trajectory& t, const MetricsOptions& o) {
+  std::vector<char> spike(t.t_s.size(), 0);
+  if (o.spike_min_mm <= 0) return spike;
+  std::vector<size_t> tracked;
+  for (size_t i = 0; i < t.t_s.size(); ++i)
+    if (t.has_pose[i]) tracked.push_back(i);
+  std::vector<double> dts;
+  for (size_t i = 1; i < t.t_s.size(); ++i) dts.push_back(t.t_s[i] - t.t_s[i - 1]);
+  const double frame_dt = Median(dts, 1.0 / 30);
+  const int n = static_cast<int>(tracked.size());
+  const int h = std::max(1, static_cast<int>(std::lround(o.spike_half_window_s / frame_dt)));
+  if (n < 2 * h + 1) return spike;  // too short a run to tell a spike from motion
+  // A Hampel identifier on the tip (no library in this project's set has one
+  // for 3D time series): each tracked frame against the component-wise
+  // median of the 2h+1 tracked frames around it (h frames of the half-window;
+  // the window shifted inward at the ends), the threshold the larger of spike_min_mm and 3 scaled MADs of
+  // the window's distances to that median (a jittery track raises it).
+  std::vector<double> xs, ys, zs, d;
+  for (int k = 0; k < n; ++k) {
+    const int a = std::clamp(k - h, 0, n - 2 * h - 1);
+    xs.clear(), ys.clear(), zs.clear();
+    for (int m = a; m <= a + 2 * h; ++m) {
+      const Eigen::Vector3d& p = t.tip_mm[tracked[m]];
+      xs.push_back(p.x()), ys.push_back(p.y()), zs.push_back(p.z());
+    }
+    const Eigen::Vector3d med(Median(xs, 0), Median(ys, 0), Median(zs, 0));
+    d.clear();
+    for (int m = a; m <= a + 2 * h; ++m) d.push_back((t.tip_mm[tracked[m]] - med).norm());
+    const double mad = Median(d, 0);
+    if ((t.tip_mm[tracked[k]] - med).norm() > std::max(o.spike_min_mm, 3 * 1.4826 * mad)) spike[tracked[k]] = 1;
+  }
+  return spike;
+}
+
 std::vector<Segment> Segments(const Trajectory& t, const MetricsOptions& o) {
   std::vector<double> dts;
   for (size_t i = 1; i < t.t_s.size(); ++i) dts.push_back(t.t_s[i] - t.t_s[i - 1]);
   const double fs = o.resample_hz > 0 ? o.resample_hz : (dts.empty() ? 30.0 : 1.0 / Median(dts, 1.0 / 30));
   const double dt = 1.0 / fs;
+  // The frames whose poses are used: tracked and not spikes. Frames without
+  // one between two of them closer than max_gap_s are bridged (the linear
+  // resampling below runs across them); a longer gap splits.
+  const std::vector<char> spike = SpikeFrames(t, o);
+  std::vector<size_t> used;
+  for (size_t i = 0; i < t.t_s.size(); ++i)
+    if (t.has_pose[i] && !spike[i]) used.push_back(i);
   std::vector<Segment> out;
-  size_t i = 0;
-  while (i < t.t_s.size()) {
-    if (!t.has_pose[i]) {
-      ++i;
-      continue;
-    }
-    size_t j = i;
-    while (j + 1 < t.t_s.size() && t.has_pose[j + 1] && t.t_s[j + 1] - t.t_s[j] <= o.max_gap_s) ++j;
-    if (j > i) {
+  size_t a = 0;
+  while (a < used.size()) {
+    size_t b = a;
+    while (b + 1 < used.size() && t.t_s[used[b + 1]] - t.t_s[used[b]] <= o.max_gap_s) ++b;
+    if (b > a) {
+      const size_t i = used[a], j = used[b];
       Segment s;
       s.t0_s = t.t_s[i];
       s.dt_s = dt;
       const int n = static_cast<int>(std::floor((t.t_s[j] - t.t_s[i]) / dt + 1e-9)) + 1;
-      size_t k = i;
+      size_t k = a;  // resample between used[k] and used[k + 1]
       for (int m = 0; m < n; ++m) {
         const double tm = t.t_s[i] + m * dt;
-        while (k + 1 < j && t.t_s[k + 1] < tm) ++k;
-        const double w = std::clamp((tm - t.t_s[k]) / (t.t_s[k + 1] - t.t_s[k]), 0.0, 1.0);
-        s.p.push_back((1 - w) * t.tip_mm[k] + w * t.tip_mm[k + 1]);
-        s.axis.push_back(((1 - w) * t.axis[k] + w * t.axis[k + 1]).normalized());
+        while (k + 1 < b && t.t_s[used[k + 1]] < tm) ++k;
+        const size_t k0 = used[k], k1 = used[k + 1];
+        const double w = std::clamp((tm - t.t_s[k0]) / (t.t_s[k1] - t.t_s[k0]), 0.0, 1.0);
+        s.p.push_back((1 - w) * t.tip_mm[k0] + w * t.tip_mm[k1]);
+        s.axis.push_back(((1 - w) * t.axis[k0] + w * t.axis[k1]).normalized());
       }
       // σ of a Gaussian whose response is −3 dB at the cutoff: σ_f = f_c / 1.1774.
       const double sigma_s = 1.0 / (2 * M_PI * o.smoothing_cutoff_hz / 1.1774);
@@ -257,7 +299,7 @@ std::vector<Segment> Segments(const Trajectory& t, const MetricsOptions& o) {
       s.j = Derivative(s.a, dt);
       if (s.p.size() >= 2) out.push_back(std::move(s));
     }
-    i = j + 1;
+    a = b + 1;
   }
   return out;
 }
@@ -378,6 +420,9 @@ Json ComputeMetrics(const Trajectory& t, const MetricsOptions& o) {
   const double ref =
       o.reference_path_mm > 0 ? o.reference_path_mm : (segs.back().p.back() - segs.front().p.front()).norm();
   m["segments"] = segs.size();
+  int spikes = 0;
+  for (char c : SpikeFrames(t, o)) spikes += c;
+  m["spike_frames"] = spikes;
   m["tracked_motion_time_s"] = time;
   m["path_length_mm"] = path;
   m["depth_path_length_mm"] = depth;

@@ -38,7 +38,9 @@ std::vector<Trajectory> LoadPoseFile(const std::string& path);
 Trajectory LoadGroundTruthTrajectory(const std::string& dataset_dir, int camera = 0);
 
 struct MetricsOptions {
-  double max_gap_s = 0.25;            // longer gaps split the trajectory
+  // Consecutive tracked frames farther apart than this split the trajectory;
+  // frames without a pose between closer ones are bridged by the resampling.
+  double max_gap_s = 0.25;
   double resample_hz = 0.0;           // 0: the input's median frame rate
   // Gaussian low-pass (−3 dB here) before differentiation. 3 Hz keeps hand
   // motion (mostly below 2 Hz in box-trainer tasks) and removes most tracker
@@ -50,8 +52,27 @@ struct MetricsOptions {
   double reference_path_mm = 0.0;     // economy of motion reference; 0: straight line first → last position
   double sparc_cutoff_hz = 10.0;      // SPARC defaults of Balasubramanian et al. 2015
   double sparc_amplitude_threshold = 0.05;
+  // Spikes: a tracked tip farther than spike_min_mm from the component-wise
+  // median of the tracked tips within spike_half_window_s either side (at
+  // least one frame each side), and than 3 scaled MADs of their distances to
+  // it (the window's own motion and jitter raise the threshold: 13 mm at
+  // 30 mm/s and 30 fps), is not used (a gap, bridged as above; counted as spike_frames). Why:
+  // a wholly wrong edge pair puts one pose 15-50 mm off along its camera ray
+  // (models/README.md, "Three more unseen scopes"); one such frame adds
+  // twice that to the path and dominates jerk, and a hand does not jump 10
+  // mm and back within a tenth of a second. A median follows steady motion
+  // and steps, so neither is taken for a spike; runs of wrong frames longer
+  // than the half-window are not caught, and a reversal sharp enough to
+  // leave its neighbours' median by 10 mm is taken for one (at 10 fps a
+  // 1.5 Hz swing of 40 mm amplitude; at 30 fps twice as fast). 0: off.
+  double spike_min_mm = 10.0;
+  double spike_half_window_s = 0.1;
   void Check() const;
 };
+
+// Which tracked frames of `t` are spikes (MetricsOptions::spike_min_mm);
+// false everywhere when that is 0.
+std::vector<char> SpikeFrames(const Trajectory& t, const MetricsOptions& o);
 
 // A uniformly resampled, smoothed piece of trajectory with its derivatives.
 struct Segment {

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -111,6 +112,80 @@ TEST(Metrics, GapsSplitSegmentsAndCountAsOffScreen) {
   EXPECT_NEAR(m["off_screen_time_s"].get<double>(), 1.0, 0.05);
   // The path does not bridge the gap (10 mm travelled unseen).
   EXPECT_NEAR(m["path_length_mm"].get<double>(), 40 - 10 - 10.0 / 30 * 2, 0.8);
+}
+
+TEST(Metrics, ShortHolesAreBridgedNotSplit) {
+  // 10 mm/s along x; three frames without a pose (0.13 s between the tracked
+  // neighbours, under max_gap_s): one segment, the path across the hole kept.
+  Trajectory t = Make("holes", 4, 30, [](double s) { return Eigen::Vector3d(10 * s, 0, 90); });
+  for (size_t i = 50; i < 53; ++i) {
+    t.has_pose[i] = 0;
+    t.status[i] = "no_pose";
+  }
+  const Json m = ComputeMetrics(t, MetricsOptions());
+  EXPECT_EQ(m["segments"].get<int>(), 1);
+  EXPECT_NEAR(m["path_length_mm"].get<double>(), 40.0, 0.2);
+  EXPECT_EQ(m["spike_frames"].get<int>(), 0);
+}
+
+TEST(Metrics, SpikesAreLeftOutOfThePath) {
+  // A circle (R 20 mm, 30 mm/s): at 10 fps one pose 40 % nearer along its
+  // camera ray (a wholly wrong edge pair, ~41 mm off); at 30 fps that and a
+  // 2-frame run 20 mm off (the half-window 0.1 s holds 3 frames there; the
+  // window's own motion, 3 MADs, sets the threshold at ~13 mm here).
+  const double R = 20, v = 30, T = 20;
+  auto circle = [&](double s) { return Eigen::Vector3d(R * std::cos(v / R * s), R * std::sin(v / R * s), 100); };
+  for (const double fps : {10.0, 30.0}) {
+    const Trajectory clean = Make("clean", T, fps, circle);
+    Trajectory t = clean;
+    std::vector<size_t> bad = {57};
+    t.tip_mm[57] *= 0.6;
+    if (fps == 30) {
+      bad = {57, 120, 121};
+      t.tip_mm[120] += Eigen::Vector3d(0, 0, 20);
+      t.tip_mm[121] += Eigen::Vector3d(0, 0, 20);
+    }
+    const std::vector<char> spikes = SpikeFrames(t, MetricsOptions());
+    for (size_t i = 0; i < spikes.size(); ++i)
+      EXPECT_EQ(spikes[i] != 0, std::count(bad.begin(), bad.end(), i) > 0) << fps << " fps, frame " << i;
+    const Json m = ComputeMetrics(t, MetricsOptions()), m0 = ComputeMetrics(clean, MetricsOptions());
+    EXPECT_EQ(m["spike_frames"].get<int>(), static_cast<int>(bad.size()));
+    EXPECT_EQ(m0["spike_frames"].get<int>(), 0);
+    const double path0 = m0["path_length_mm"].get<double>();
+    EXPECT_NEAR(path0, v * T, 0.02 * v * T);
+    EXPECT_NEAR(m["path_length_mm"].get<double>(), path0, 0.01 * path0) << fps;
+    const double jerk0 = m0["mean_jerk_mm_s3"].get<double>();
+    EXPECT_NEAR(m["mean_jerk_mm_s3"].get<double>(), jerk0, 0.05 * jerk0) << fps;
+    // Without the test the spikes add to the path (the low-pass takes off
+    // part of it) and dominate jerk.
+    MetricsOptions off;
+    off.spike_min_mm = 0;
+    const Json m_off = ComputeMetrics(t, off);
+    EXPECT_GT(m_off["path_length_mm"].get<double>(), path0 + 10) << fps;
+    EXPECT_GT(m_off["mean_jerk_mm_s3"].get<double>(), 2 * jerk0) << fps;
+  }
+}
+
+TEST(Metrics, QuickMotionAndStepsAreNotSpikes) {
+  for (const double fps : {10.0, 30.0}) {
+    // A 1 Hz swing of 30 mm amplitude (188 mm/s at its fastest) along x,
+    // drifting in y, then a 40 mm step to a place held still.
+    Trajectory t = Make("quick", 6, fps, [](double s) {
+      const double x = s < 4 ? 30 * std::sin(2 * M_PI * s) : 70;
+      return Eigen::Vector3d(x, 10 * s, 90);
+    });
+    const std::vector<char> spikes = SpikeFrames(t, MetricsOptions());
+    EXPECT_EQ(std::count(spikes.begin(), spikes.end(), 1), 0) << fps << " fps";
+  }
+}
+
+TEST(Metrics, SpikeOptionsAreChecked) {
+  MetricsOptions o;
+  o.spike_min_mm = -1;
+  EXPECT_THROW(o.Check(), InputError);
+  o = MetricsOptions();
+  o.spike_half_window_s = 0;
+  EXPECT_THROW(o.Check(), InputError);
 }
 
 TEST(Metrics, BimanualDexterityIsTheSpeedCorrelation) {

@@ -151,14 +151,17 @@ std::string RenderReport(const std::vector<Session>& sessions, const MetricsOpti
        ".row{display:flex;flex-wrap:wrap}.note{color:#666;font-size:12px}</style></head><body>";
   h << "<h1>lapose session report</h1><p class=\"note\">Motion metrics from 3D tooltip trajectories "
        "(definitions: docs/metrics.md). Trajectories are cut at pose gaps &gt; "
-    << Fmt(o.max_gap_s) << " s, resampled and low-passed at " << Fmt(o.smoothing_cutoff_hz)
+    << Fmt(o.max_gap_s) << " s (shorter ones bridged), "
+    << (o.spike_min_mm > 0 ? "spikes over " + Fmt(o.spike_min_mm) + " mm from their neighbours' median left out, "
+                           : std::string())
+    << "resampled and low-passed at " << Fmt(o.smoothing_cutoff_hz)
     << " Hz before differentiation; idle below " << Fmt(o.idle_speed_mm_s) << " mm/s; a movement is above "
     << Fmt(o.movement_speed_mm_s) << " mm/s for at least " << Fmt(o.min_movement_s) << " s.</p>";
   // Metric table: one column per (session, instrument).
   const char* keys[] = {"task_time_s", "visible_time_s", "off_screen_time_s", "path_length_mm", "depth_path_length_mm",
                         "economy_of_motion", "mean_speed_mm_s", "mean_acceleration_mm_s2", "mean_jerk_mm_s3",
                         "log_dimensionless_jerk", "sparc", "idle_time_s", "number_of_movements",
-                        "working_volume_bbox_mm3", "working_volume_hull_mm3", "frames", "frames_with_pose"};
+                        "working_volume_bbox_mm3", "working_volume_hull_mm3", "frames", "frames_with_pose", "spike_frames"};
   h << "<h2>Metrics</h2><table id=\"metrics\"><tr><th>metric</th>";
   for (const auto& s : sessions)
     for (const auto& m : s.metrics["instruments"]) h << "<th>" << Esc(s.label) << "<br>" << Esc(m["instrument"].get<std::string>()) << "</th>";
@@ -271,7 +274,9 @@ Json SessionsToJson(const std::vector<Session>& sessions, const MetricsOptions& 
                   {"min_movement_s", o.min_movement_s},
                   {"reference_path_mm", o.reference_path_mm},
                   {"sparc_cutoff_hz", o.sparc_cutoff_hz},
-                  {"sparc_amplitude_threshold", o.sparc_amplitude_threshold}};
+                  {"sparc_amplitude_threshold", o.sparc_amplitude_threshold},
+                  {"spike_min_mm", o.spike_min_mm},
+                  {"spike_half_window_s", o.spike_half_window_s}};
   j["sessions"] = Json::array();
   for (const auto& s : sessions) {
     Json e = s.metrics;
