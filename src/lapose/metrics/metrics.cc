@@ -239,9 +239,11 @@ std::vector<char> SpikeFrames(const Trajectory& t, const MetricsOptions& o) {
   if (n < 2 * h + 1) return spike;  // too short a run to tell a spike from motion
   // A Hampel identifier on the tip (no library in this project's set has one
   // for 3D time series): each tracked frame against the component-wise
-  // median of the 2h+1 tracked frames around it (h frames of the half-window;
-  // the window shifted inward at the ends), the threshold the larger of spike_min_mm and 3 scaled MADs of
-  // the window's distances to that median (a jittery track raises it).
+  // median of the 2h+1 tracked frames around it (h: the half-window in
+  // frames at the median frame rate; the window shifted inward at the ends),
+  // the threshold the larger of spike_min_mm and 3 scaled MADs of the
+  // window's distances to that median (its motion and jitter raise it). A
+  // step, across a gap or not, keeps each side's majority: no spike.
   std::vector<double> xs, ys, zs, d;
   for (int k = 0; k < n; ++k) {
     const int a = std::clamp(k - h, 0, n - 2 * h - 1);

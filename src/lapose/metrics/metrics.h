@@ -53,8 +53,9 @@ struct MetricsOptions {
   double sparc_cutoff_hz = 10.0;      // SPARC defaults of Balasubramanian et al. 2015
   double sparc_amplitude_threshold = 0.05;
   // Spikes: a tracked tip farther than spike_min_mm from the component-wise
-  // median of the tracked tips within spike_half_window_s either side (at
-  // least one frame each side), and than 3 scaled MADs of their distances to
+  // median of the tracked tips around it (as many either side as
+  // spike_half_window_s holds at the median frame rate, at least one), and
+  // than 3 scaled MADs of their distances to
   // it (the window's own motion and jitter raise the threshold: 13 mm at
   // 30 mm/s and 30 fps), is not used (a gap, bridged as above; counted as spike_frames). Why:
   // a wholly wrong edge pair puts one pose 15-50 mm off along its camera ray

@@ -169,13 +169,18 @@ TEST(Metrics, SpikesAreLeftOutOfThePath) {
 TEST(Metrics, QuickMotionAndStepsAreNotSpikes) {
   for (const double fps : {10.0, 30.0}) {
     // A 1 Hz swing of 30 mm amplitude (188 mm/s at its fastest) along x,
-    // drifting in y, then a 40 mm step to a place held still.
+    // drifting in y, then a 70 mm step to a place held still.
     Trajectory t = Make("quick", 6, fps, [](double s) {
       const double x = s < 4 ? 30 * std::sin(2 * M_PI * s) : 70;
       return Eigen::Vector3d(x, 10 * s, 90);
     });
     const std::vector<char> spikes = SpikeFrames(t, MetricsOptions());
     EXPECT_EQ(std::count(spikes.begin(), spikes.end(), 1), 0) << fps << " fps";
+    // The step inside a second without pose: still no spike either side.
+    for (size_t i = 0; i < t.t_s.size(); ++i)
+      if (t.t_s[i] > 3.5 && t.t_s[i] < 4.5) t.has_pose[i] = 0;
+    const std::vector<char> across = SpikeFrames(t, MetricsOptions());
+    EXPECT_EQ(std::count(across.begin(), across.end(), 1), 0) << fps << " fps, across a gap";
   }
 }
 
