@@ -261,7 +261,7 @@ std::vector<char> SpikeFrames(const Trajectory& t, const MetricsOptions& o) {
   return spike;
 }
 
-std::vector<Segment> Segments(const Trajectory& t, const MetricsOptions& o) {
+std::vector<Segment> Segments(const Trajectory& t, const MetricsOptions& o, int* spike_frames) {
   std::vector<double> dts;
   for (size_t i = 1; i < t.t_s.size(); ++i) dts.push_back(t.t_s[i] - t.t_s[i - 1]);
   const double fs = o.resample_hz > 0 ? o.resample_hz : (dts.empty() ? 30.0 : 1.0 / Median(dts, 1.0 / 30));
@@ -270,6 +270,7 @@ std::vector<Segment> Segments(const Trajectory& t, const MetricsOptions& o) {
   // one between two of them closer than max_gap_s are bridged (the linear
   // resampling below runs across them); a longer gap splits.
   const std::vector<char> spike = SpikeFrames(t, o);
+  if (spike_frames) *spike_frames = static_cast<int>(std::count(spike.begin(), spike.end(), 1));
   std::vector<size_t> used;
   for (size_t i = 0; i < t.t_s.size(); ++i)
     if (t.has_pose[i] && !spike[i]) used.push_back(i);
@@ -369,7 +370,8 @@ Json ComputeMetrics(const Trajectory& t, const MetricsOptions& o) {
   m["task_time_s"] = task_time;
   m["visible_time_s"] = with_pose * frame_dt;
   m["off_screen_time_s"] = std::max(0.0, task_time - with_pose * frame_dt);
-  const auto segs = Segments(t, o);
+  int spikes = 0;
+  const auto segs = Segments(t, o, &spikes);
   if (segs.empty()) {
     m["error"] = "no two consecutive frames with a pose: motion metrics cannot be computed";
     return m;
@@ -422,8 +424,6 @@ Json ComputeMetrics(const Trajectory& t, const MetricsOptions& o) {
   const double ref =
       o.reference_path_mm > 0 ? o.reference_path_mm : (segs.back().p.back() - segs.front().p.front()).norm();
   m["segments"] = segs.size();
-  int spikes = 0;
-  for (char c : SpikeFrames(t, o)) spikes += c;
   m["spike_frames"] = spikes;
   m["tracked_motion_time_s"] = time;
   m["path_length_mm"] = path;

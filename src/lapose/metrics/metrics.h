@@ -55,17 +55,17 @@ struct MetricsOptions {
   // Spikes: a tracked tip farther than spike_min_mm from the component-wise
   // median of the tracked tips around it (as many either side as
   // spike_half_window_s holds at the median frame rate, at least one), and
-  // than 3 scaled MADs of their distances to
-  // it (the window's own motion and jitter raise the threshold: 13 mm at
-  // 30 mm/s and 30 fps), is not used (a gap, bridged as above; counted as spike_frames). Why:
-  // a wholly wrong edge pair puts one pose 15-50 mm off along its camera ray
-  // (models/README.md, "Three more unseen scopes"); one such frame adds
-  // twice that to the path and dominates jerk, and a hand does not jump 10
-  // mm and back within a tenth of a second. A median follows steady motion
-  // and steps, so neither is taken for a spike; runs of wrong frames longer
-  // than the half-window are not caught, and a reversal sharp enough to
-  // leave its neighbours' median by 10 mm is taken for one (at 10 fps a
-  // 1.5 Hz swing of 40 mm amplitude; at 30 fps twice as fast). 0: off.
+  // than 3 scaled MADs of their distances to it (the window's own motion and
+  // jitter raise the threshold: 13 mm at 30 mm/s and 30 fps), is not used (a
+  // gap, bridged as above; counted as spike_frames). Why: a wholly wrong edge
+  // pair puts one pose 15-50 mm off along its camera ray (models/README.md,
+  // "Three more unseen scopes"); one such frame adds twice that to the path
+  // and dominates jerk, and a hand does not jump 10 mm and back within a
+  // tenth of a second. A median follows steady motion and steps, so neither
+  // is taken for a spike; runs of wrong frames longer than the half-window
+  // are not caught, and a reversal sharp enough to leave its neighbours'
+  // median by 10 mm is taken for one (at 10 fps a 1.5 Hz swing of 40 mm
+  // amplitude; at 30 fps twice as fast). 0: off.
   double spike_min_mm = 10.0;
   double spike_half_window_s = 0.1;
   void Check() const;
@@ -81,7 +81,8 @@ struct Segment {
   std::vector<Eigen::Vector3d> p, v, a, j, axis;
   double duration_s() const { return p.empty() ? 0 : (p.size() - 1) * dt_s; }
 };
-std::vector<Segment> Segments(const Trajectory& t, const MetricsOptions& o);
+// `spike_frames` (may be null): how many tracked frames were left out as spikes.
+std::vector<Segment> Segments(const Trajectory& t, const MetricsOptions& o, int* spike_frames = nullptr);
 
 // Metrics of one instrument (snake_case keys with units).
 Json ComputeMetrics(const Trajectory& t, const MetricsOptions& o);
