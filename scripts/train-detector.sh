@@ -38,12 +38,12 @@
 #   5. evaluate them through the C++ path (lapose eval / detect) and check
 #      PyTorch-vs-C++ parity.
 # On a 2-core CPU (measured 2026-12-24, from scratch, the steps in this
-# order): the data 13 min, the point-1 refiner 30 min, the edge refiner
-# 47 min at --width 2 (2026-12-25, its step alone; 27-32 min at the plain
+# order; the three refiners again 2026-12-25 by this script, each giving
+# the shipped file bit for bit): the data 13 min, the point-1 refiner 30
+# min, the edge refiner 49 min at --width 2 (27-32 min at the plain
 # width; 24,000 steps: at 8,000 it measured worse through the
 # pipeline, models/README.md "Three times as long"), the small-frame edge
-# refiner 37 min (24,000 steps, run alone with tests beside it, not yet
-# within a whole recipe run; models/README.md, "Small frames"), the
+# refiner 27 min (24,000 steps; models/README.md, "Small frames"), the
 # detector about 26 min per seed and 13 more for its second cycle, the
 # choice and the checks a few minutes: about 2 h 45 min with one
 # seed that passes (docs/detector.md has the measured run, from before the
