@@ -32,14 +32,16 @@
 #      0.609 mm capped mean, and the second seed costs about 40 minutes).
 #      Why 10 and 11: the two whose second cycle was measured here (seed
 #      7's was not),
-#   4. install the four as models/lapose-detector.onnx,
+#   4. say how each new file compares with the repository's shipped one
+#      (train/compare_models.py: the same weights bit for bit, or how far
+#      apart), then install the four as models/lapose-detector.onnx,
 #      models/lapose-refiner.onnx, models/lapose-edge-refiner.onnx and
 #      models/lapose-edge-refiner-small.onnx,
 #   5. evaluate them through the C++ path (lapose eval / detect) and check
 #      PyTorch-vs-C++ parity.
 # On a 2-core CPU (measured 2026-12-24, from scratch, the steps in this
-# order; the three refiners again 2026-12-25 by this script, each giving
-# the shipped file bit for bit): the data 13 min, the point-1 refiner 30
+# order; all four again 2026-12-25 by this script, each giving the shipped
+# weights bit for bit): the data 13 min, the point-1 refiner 30
 # min, the edge refiner 49 min at --width 2 (27-32 min at the plain
 # width; 24,000 steps: at 8,000 it measured worse through the
 # pipeline, models/README.md "Three times as long"), the small-frame edge
@@ -214,6 +216,12 @@ stage "choosing among the seeds on $data/detector-select"
   "${candidates[@]}" --out "$results/detector-select" --lapose "$lapose"
 chosen=$("$python" -c 'import json, sys; print(json.load(open(sys.argv[1]))["chosen_run"])' \
   "$results/detector-select/selection.json")
+# Each new file against the repository's shipped one, before the install
+# may replace it: the same weights bit for bit (its metadata names this
+# run's folders, so md5sum alone would differ), or how far apart.
+"$python" train/compare_models.py "$chosen/model.onnx" models/lapose-detector.onnx \
+  "$runs/refiner/model.onnx" models/lapose-refiner.onnx "$runs/edge-refiner/model.onnx" models/lapose-edge-refiner.onnx \
+  "$runs/edge-refiner-small/model.onnx" models/lapose-edge-refiner-small.onnx | sed 's/^/train-detector.sh: /' >&2
 cp "$chosen/model.onnx" "$models/lapose-detector.onnx"
 cp "$runs/refiner/model.onnx" "$models/lapose-refiner.onnx"
 cp "$runs/edge-refiner/model.onnx" "$models/lapose-edge-refiner.onnx"

@@ -87,6 +87,13 @@ STEPS
 for f in lapose-detector.onnx lapose-refiner.onnx lapose-edge-refiner.onnx lapose-edge-refiner-small.onnx; do
   test -s "$work/models/$f"
 done
+# Before the install each new file was compared with the shipped one; a
+# few steps of training do not give the shipped weights.
+if [ "$(grep -c '^train-detector.sh: .* against models/lapose-[a-z-]*\.onnx: weights differ: ' "$work/recipe.log")" -ne 4 ]; then
+  grep 'against models/' "$work/recipe.log" >&2 || true
+  echo "recipe_smoke_test: expected four lines comparing the new files with the shipped ones (weights differ)" >&2
+  exit 1
+fi
 for seed in 10 11; do  # each seed's first cycle and its second
   test -s "$work/runs/detector-s$seed/checkpoint.pt"
   test -s "$work/runs/detector-s$seed-c2/model.onnx"

@@ -98,6 +98,10 @@ if(LAPOSE_BUILD_TESTS)
   add_test(NAME YoloDetectorContract
            COMMAND bash ${PROJECT_SOURCE_DIR}/train/yolo_contract_test.sh $<TARGET_FILE:lapose>)
   set_tests_properties(YoloDetectorContract PROPERTIES TIMEOUT 300 ENVIRONMENT "OPENCV_LOG_LEVEL=ERROR")
+  # train/compare_models.py (the recipe's check of each new file against the
+  # shipped one): every verdict and exit status on known copies.
+  add_test(NAME ModelComparison COMMAND bash ${PROJECT_SOURCE_DIR}/train/compare_models_test.sh)
+  set_tests_properties(ModelComparison PROPERTIES TIMEOUT 120)
 endif()
 
 if(LAPOSE_BUILD_TESTS)
