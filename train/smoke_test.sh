@@ -177,6 +177,17 @@ if /usr/bin/python3 "$here/train_edge_refiner.py" --data "$work/data" --out "$wo
   echo "resuming a --width 1 run with --width 2 must fail" >&2; exit 1
 fi
 grep -q "trained with --width 1" "$work/edge-width-resume.txt"
+# --channels-last (measured, not in the recipe): trains and exports with
+# parity, and a run is resumed only in the memory format it began in.
+/usr/bin/python3 "$here/train_edge_refiner.py" --data "$work/data" --out "$work/edge-cl" --steps 4 --batch 16 \
+  --strips-per-side 4 --eval-every 2 --checkpoint-every 2 --log-every 1 --val-every-seq 2 --seed 1 --channels-last \
+  | tee "$work/edge-cl.log"
+grep -q "PyTorch vs OpenCV DNN: max offset difference" "$work/edge-cl.log"
+if /usr/bin/python3 "$here/train_edge_refiner.py" --data "$work/data" --out "$work/edge-cl" --steps 6 \
+  --strips-per-side 4 > "$work/edge-cl-resume.txt" 2>&1; then
+  echo "resuming a --channels-last run without the flag must fail" >&2; exit 1
+fi
+grep -q "trained with --channels-last" "$work/edge-cl-resume.txt"
 "$lapose" eval --data "$work/data" --edge-refiner "$work/edge-paired/model.onnx" --out "$work/eval-edge-paired" \
   --max-frames 6 > "$work/eval-edge-paired.txt"
 /usr/bin/python3 - "$work/eval-edge-paired/summary.json" <<'PY'

@@ -377,6 +377,10 @@ def main():
                     help="every layer's channels times this: 1 the plain network (the small-frame edge refiner's), "
                          "2 twice the channels and about 4x the work (the native edge refiner's, "
                          "scripts/train-detector.sh)")
+    ap.add_argument("--channels-last", action="store_true",
+                    help="train in channels-last memory format: the same float32 arithmetic in another order, "
+                         "0.73x the training time at --width 2 here; measured, not in the recipe (models/README.md, "
+                         "\"Why the recipe takes 2 h 45 min\")")
     ap.add_argument("--steps", type=int, default=4000)
     ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--lr", type=float, default=2e-3)
@@ -415,6 +419,10 @@ def main():
         if was_paired != args.paired:
             raise SystemExit(f"{ckpt_path}: trained {'with' if was_paired else 'without'} --paired; give the same "
                              f"flag to resume, or another --out")
+        was_channels_last = bool(was.get("channels_last", False))
+        if was_channels_last != args.channels_last and not args.export_only:
+            raise SystemExit(f"{ckpt_path}: trained {'with' if was_channels_last else 'without'} --channels-last; "
+                             f"give the same flag to resume (the floats follow it), or another --out")
         was_width = int(was.get("width", 1))
         if was_width != args.width:
             if not args.export_only:
@@ -422,6 +430,11 @@ def main():
                                  f"or another --out")
             args.width = was_width  # an export builds the network the run trained
     model = le.EdgeNet(2 * le.STRIP_ACROSS if args.paired else le.STRIP_ACROSS, args.width)
+    # Why a flag and not the default: the floats follow the memory format,
+    # the shipped files were trained without it, and the one model trained
+    # with it measured mixed through the pipeline (models/README.md).
+    memory_format = torch.channels_last if args.channels_last else torch.contiguous_format
+    model = model.to(memory_format=memory_format)
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=1e-4)
     warmup = min(200, args.steps // 10)
     step, log_rows, rng = resume(ckpt_path, model, opt, args.seed)
@@ -468,7 +481,7 @@ def main():
         x = le.to_tensor(augment(blur_strips(strips[pick], rng, args.blur_fraction, args.max_blur_px, args.paired),
                                  rng, args.gain_range, args.contrast_range))
         y = torch.from_numpy(offsets[pick])
-        out = model(x)
+        out = model(x.contiguous(memory_format=memory_format))
         # Laplace negative log-likelihood: an L1 on the offset that also
         # learns how far to trust each strip (the line fit weighs by it).
         log_b = out[:, 1].clamp(-4, 4)
