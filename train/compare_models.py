@@ -53,8 +53,9 @@ def load(path):
 
 def compare(new_path, old_path):
     """(same_weights, line)"""
-    if md5(new_path) == md5(old_path):
-        return True, f"identical file (md5 {md5(new_path)})"
+    new_md5 = md5(new_path)
+    if new_md5 == md5(old_path):
+        return True, f"identical file (md5 {new_md5})"
     new_t, new_m = load(new_path)
     old_t, old_m = load(old_path)
     if set(new_t) != set(old_t) or any(new_t[k].shape != old_t[k].shape for k in new_t):
@@ -62,9 +63,11 @@ def compare(new_path, old_path):
                        "names or shapes differ)")
     differing = [k for k in new_t if not np.array_equal(new_t[k], old_t[k])]
     if differing:
-        abs_diff = max(float(np.max(np.abs(new_t[k].astype(np.float64) - old_t[k]))) for k in differing)
-        rel_diff = max(float(np.max(np.abs(new_t[k].astype(np.float64) - old_t[k]))
-                             / max(float(np.max(np.abs(old_t[k]))), 1e-30)) for k in differing)
+        abs_diff = rel_diff = 0.0
+        for k in differing:
+            d = float(np.max(np.abs(new_t[k].astype(np.float64) - old_t[k])))
+            abs_diff = max(abs_diff, d)
+            rel_diff = max(rel_diff, d / max(float(np.max(np.abs(old_t[k]))), 1e-30))
         return False, (f"weights differ: {len(differing)} of {len(new_t)} tensors, largest difference "
                        f"{abs_diff:.3g} (relative to the tensor's largest {rel_diff:.3g})")
     keys = sorted(k for k in set(new_m) | set(old_m) if new_m.get(k) != old_m.get(k))
