@@ -45,9 +45,11 @@
 # min, the edge refiner 49 min at --width 2 (27-32 min at the plain
 # width; 24,000 steps: at 8,000 it measured worse through the
 # pipeline, models/README.md "Three times as long"), the small-frame edge
-# refiner 27 min (24,000 steps; models/README.md, "Small frames"), the
-# detector about 26 min per seed and 13 more for its second cycle, the
-# choice and the checks a few minutes: about 2 h 45 min with one
+# refiner 27 min (24,000 steps; models/README.md, "Small frames"; at 8,000
+# worse too), the detector about 26 min per seed and 13 more for its
+# second cycle, the choice and the checks a few minutes: about 2 h 45 min
+# then, about 2 h 30 min since the two edge refiners run with their
+# threads pinned (40 and 22 min, the same files; below) with one
 # seed that passes (docs/detector.md has the measured run, from before the
 # small-frame edge refiner: 1 h 54 min), 40 minutes more for each
 # further seed trained. Run from the
@@ -106,6 +108,15 @@ if [ ! -x "$lapose" ]; then
   exit 2
 fi
 mkdir -p "$data" "$runs" "$results" "$models"
+# The edge refiners' trainer, with its two PyTorch threads pinned one to a
+# core, took 0.80x the time (the small-frame model) and 0.89x (the native one
+# at --width 2) of the same runs unpinned, measured in alternation on this
+# 2-core machine (2026-12-25; models/README.md, "Why the recipe takes"), its
+# weights bit for bit the same: the order of the arithmetic does not depend on
+# where the threads run. The detector's and the point-1 refiner's trainers
+# gained nothing from it, so only those two calls get it. A binding already
+# set in the environment (OMP_PROC_BIND, OMP_PLACES) is kept.
+pinned=(env "OMP_PROC_BIND=${OMP_PROC_BIND:-close}" "OMP_PLACES=${OMP_PLACES:-cores}")
 # A line before each long step, with the clock and the minutes so far, so
 # that whoever watches a run of hours (or reads its log afterwards) sees
 # where it is and where the time went; the trainers' own lines say how far
@@ -136,8 +147,8 @@ stage "training the point-1 refiner ($runs/refiner/)"
 # the side (models/README.md, "Motion blur"). Twice the channels (--width 2):
 # the per-scene lean that biases depth drops with it (models/README.md,
 # "Twice as wide").
-stage "training the edge refiner ($runs/edge-refiner/)"
-"$python" train/train_edge_refiner.py --data "$data/train-edges" --data "$data/train-edges-variety" \
+stage "training the edge refiner ($runs/edge-refiner/, with ${pinned[*]:1})"
+"${pinned[@]}" "$python" train/train_edge_refiner.py --data "$data/train-edges" --data "$data/train-edges-variety" \
   --data "$data/train-edges-640up" --data "$data/train-edges-960up" --data "$data/train-edges-fast" --test "$data/detector-test" \
   --out "$runs/edge-refiner" --steps "${EDGE_REFINER_STEPS:-24000}" --seed 13 --blur-fraction 0.3 --max-blur-px 16 \
   --width 2 "${train_args[@]}"
@@ -146,8 +157,8 @@ stage "training the edge refiner ($runs/edge-refiner/)"
 # models/README.md, "Small frames"). The native sets are left out: trained
 # on both kinds, one model cost the native frames a quarter of their depth
 # accuracy.
-stage "training the small-frame edge refiner ($runs/edge-refiner-small/)"
-"$python" train/train_edge_refiner.py --data "$data/train-edges-320up" --data "$data/train-edges-384up" \
+stage "training the small-frame edge refiner ($runs/edge-refiner-small/, with ${pinned[*]:1})"
+"${pinned[@]}" "$python" train/train_edge_refiner.py --data "$data/train-edges-320up" --data "$data/train-edges-384up" \
   --data "$data/train-edges-480up" --data "$data/train-edges-640up" --test "$data/detector-test" \
   --out "$runs/edge-refiner-small" --steps "${EDGE_REFINER_SMALL_STEPS:-24000}" --seed 17 --blur-fraction 0.3 \
   --max-blur-px 16 "${train_args[@]}"

@@ -87,6 +87,14 @@ STEPS
 for f in lapose-detector.onnx lapose-refiner.onnx lapose-edge-refiner.onnx lapose-edge-refiner-small.onnx; do
   test -s "$work/models/$f"
 done
+# Both edge refiners train with their threads pinned (unless the caller's
+# environment set a binding), and their step lines say so.
+binding="OMP_PROC_BIND=${OMP_PROC_BIND:-close} OMP_PLACES=${OMP_PLACES:-cores}"
+if [ "$(grep -c "edge refiner (.*, with $binding)\$" "$work/recipe.log")" -ne 2 ]; then
+  grep 'edge refiner (' "$work/recipe.log" >&2 || true
+  echo "recipe_smoke_test: expected both edge refiners' step lines to name the binding $binding" >&2
+  exit 1
+fi
 # Before the install each new file was compared with the shipped one; a
 # few steps of training do not give the shipped weights.
 if [ "$(grep -c '^train-detector.sh: .* against models/lapose-[a-z-]*\.onnx: weights differ: ' "$work/recipe.log")" -ne 4 ]; then

@@ -380,7 +380,7 @@ def main():
     ap.add_argument("--channels-last", action="store_true",
                     help="train in channels-last memory format: the same float32 arithmetic in another order, "
                          "0.73x the training time at --width 2 here; measured, not in the recipe (models/README.md, "
-                         "\"Why the recipe takes 2 h 45 min\")")
+                         "\"Why the recipe takes about 2 h 30 min\")")
     ap.add_argument("--steps", type=int, default=4000)
     ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--lr", type=float, default=2e-3)

@@ -26,7 +26,7 @@ const Command kCommands[] = {
     {"eval", lapose::RunEval, "run the geometric pipeline over a dataset and measure it (Table 1, --sweep)"},
     {"detect", lapose::RunDetect, "the pixel detector alone: five shaft points per frame, as CSV"},
     {"annotate", lapose::RunAnnotate, "labels for real video from a per-frame pose CSV (marker, robot, EM)"},
-    {"train", lapose::RunTrain, "train the shipped models from scratch: data, refiners, detector, checks (about 2 h 45 min)"},
+    {"train", lapose::RunTrain, "train the shipped models from scratch: data, refiners, detector, checks (about 2 h 30 min)"},
 };
 
 void Usage() {

@@ -50,7 +50,7 @@ int RunTrain(int argc, char** argv) {
       "Train the shipped models from scratch with fixed seeds: generate the data, train the point-1 refiner, "
       "the two edge refiners and the detector (seed 10, two cosine cycles; the next seed only if it fails the "
       "validation guard), log whether each has the shipped file's weights (train/compare_models.py), "
-      "install them, evaluate them through the C++ path and check PyTorch-vs-C++ parity. About 2 h 45 min "
+      "install them, evaluate them through the C++ path and check PyTorch-vs-C++ parity. About 2 h 30 min "
       "on a 2-core CPU; every step resumes where it stopped. Runs scripts/train-detector.sh "
       "(docs/detector.md, \"Training\"); flags not given keep the script's defaults or the environment's "
       "settings (GENERATE_ARGS, TRAIN_ARGS, ... in the script's header).",
