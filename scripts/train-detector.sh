@@ -47,9 +47,9 @@
 # pipeline, models/README.md "Three times as long"), the small-frame edge
 # refiner 27 min (24,000 steps; models/README.md, "Small frames"; at 8,000
 # worse too), the detector about 26 min per seed and 13 more for its
-# second cycle, the choice and the checks a few minutes: about 2 h 45 min
-# then, about 2 h 30 min since the two edge refiners run with their
-# threads pinned (40 and 22 min, the same files; below) with one
+# second cycle, the choice and the checks a few minutes. Since the two
+# edge refiners run with their threads pinned (below) they take 40 and 22
+# min instead of 49 and 27, the same files: about 2 h 30 min with one
 # seed that passes (docs/detector.md has the measured run, from before the
 # small-frame edge refiner: 1 h 54 min), 40 minutes more for each
 # further seed trained. Run from the
@@ -109,10 +109,10 @@ if [ ! -x "$lapose" ]; then
 fi
 mkdir -p "$data" "$runs" "$results" "$models"
 # The edge refiners' trainer, with its two PyTorch threads pinned one to a
-# core, took 0.80x the time (the small-frame model) and 0.89x (the native one
-# at --width 2) of the same runs unpinned, measured in alternation on this
-# 2-core machine (2026-12-25; models/README.md, "Why the recipe takes"), its
-# weights bit for bit the same: the order of the arithmetic does not depend on
+# core, took 0.81x the time (the small-frame model) and 0.80x (the native one
+# at --width 2) of the same runs unpinned, whole runs on this 2-core machine
+# (2026-12-25; models/README.md, "Threads pinned to cores"), its files
+# identical: the order of the arithmetic does not depend on
 # where the threads run. The detector's and the point-1 refiner's trainers
 # gained nothing from it, so only those two calls get it. A binding already
 # set in the environment (OMP_PROC_BIND, OMP_PLACES) is kept.
