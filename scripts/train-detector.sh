@@ -49,9 +49,10 @@
 # worse too), the detector about 26 min per seed and 13 more for its
 # second cycle, the choice and the checks a few minutes. Since the two
 # edge refiners run with their threads pinned (below) they take 40 and 22
-# min instead of 49 and 27, the same files: about 2 h 30 min with one
-# seed that passes (docs/detector.md has the measured run, from before the
-# small-frame edge refiner: 1 h 54 min), 40 minutes more for each
+# min instead of 49 and 27, the same files. Run whole so (2026-12-25, on
+# the data already made) the recipe took 2 h 11 min with one seed that
+# passes, about 2 h 24 min with the data (models/README.md, "The present
+# recipe run whole, its edge refiners pinned"), 40 minutes more for each
 # further seed trained. Run from the
 # repository root after building (cmake --build build). STEPS,
 # REFINER_STEPS, EDGE_REFINER_STEPS, EDGE_REFINER_SMALL_STEPS and
@@ -114,7 +115,7 @@ mkdir -p "$data" "$runs" "$results" "$models"
 # (2026-12-25; models/README.md, "Threads pinned to cores"), its files
 # identical: the order of the arithmetic does not depend on
 # where the threads run. The detector's and the point-1 refiner's trainers
-# gained nothing from it, so only those two calls get it. A binding already
+# gained nothing from it, so only the edge refiners' calls get it. A binding already
 # set in the environment (OMP_PROC_BIND, OMP_PLACES) is kept.
 pinned=(env "OMP_PROC_BIND=${OMP_PROC_BIND:-close}" "OMP_PLACES=${OMP_PLACES:-cores}")
 # A line before each long step, with the clock and the minutes so far, so
